@@ -1,0 +1,268 @@
+"""Side-by-side: hjreach vs hj_reachability 0.7.0 on the same problems, grid and scheme.
+
+Scheme for both: WENO5, TVD-RK3, CFL 0.75, global Lax-Friedrichs (node-wise coefficients from the
+partial bounds over all gradients, as ToolboxLS and hj_reachability define GLF), ghost cells
+extrapolated away from zero (both libraries' default), float32, fixed horizon.
+
+Problems (issue 2):
+
+* Air3D: two Dubins cars (speed 5, turn rate 1, collision radius 5), evader controls (max),
+  pursuer disturbs (min); grid 101^3 over [-6, 20] x [-10, 10] x [0, 2 pi) periodic in theta;
+  BRT (min(0, H)) to 2.8 s; l = |(x, y)| - 5.
+* Quad x-subsystem of the 10D quadrotor relative to FaSTrack's kinematic planner
+  (x_r' = v - b + d_x, v' = g tan(theta), theta' = -d1 theta + omega, omega' = -d0 theta + n0 u;
+  |u| <= 20 deg, |b| <= 0.5, |d_x| <= 0.1; n0 = 10, d1 = 8, d0 = 10); the tracker minimizes, the
+  planner and disturbance maximize; cost l = x_r^2 with V <- max(V, l) after every step; grid 31^4
+  over [-1, 1] x [-2, 2] x [-0.6, 0.6] x [-4, 4]; horizon 5 s.
+
+``--quick`` uses 51^3 and 21^4. Each (library, problem) runs in its own subprocess so that its peak
+memory (ru_maxrss, which includes the ~0.3 GB of a process that imported jax) is its own. For each
+library the compile time is measured apart from the run (hj_reachability: ``jit.lower().compile()``;
+hjreach: first call minus a second identical call). Finally hjreach's time to convergence of the
+quad problem under its interior convergence test is reported.
+
+Usage::
+
+    python benchmarks/solver_vs_hj_reachability.py --quick
+    python benchmarks/solver_vs_hj_reachability.py            # full sizes (~20 min on 2 cores)
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import resource
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+os.environ.setdefault("JAX_PLATFORMS", "cpu")
+
+SIZES = {"full": {"air3d": (101, 101, 101), "quad": (31, 31, 31, 31)},
+         "quick": {"air3d": (51, 51, 51), "quad": (21, 21, 21, 21)}}
+HORIZON = {"air3d": 2.8, "quad": 5.0}
+DOMAIN = {"air3d": ((-6.0, -10.0, 0.0), (20.0, 10.0, 2 * math.pi), (False, False, True)),
+          "quad": ((-1.0, -2.0, -0.6, -4.0), (1.0, 2.0, 0.6, 4.0), (False,) * 4)}
+QUAD = dict(n0=10.0, d1=8.0, d0=10.0, g=9.81, u_max=math.pi / 9, b_max=0.5, d_max=0.1)
+
+
+def _peak_mb() -> float:
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+
+
+# ---------------------------------------------------------------------------------------------
+def run_hjreach(problem: str, shape, out: str, convergence: bool = False) -> dict:
+    from dataclasses import dataclass
+
+    import jax.numpy as jnp
+    import numpy as np
+
+    from hjreach.grid import Grid
+    from hjreach.sets import Box
+    from hjreach.solver import SolverSettings, solve, solve_to_convergence
+    from hjreach.system import AffineDynamics
+
+    lo, hi, per = DOMAIN[problem]
+    grid = Grid(lo, hi, shape, per)
+    settings = SolverSettings(scheme="weno5", integrator="rk3", cfl=0.75, dissipation="global",
+                              boundary="extrapolate_away", dtype="float32")
+    if problem == "air3d":
+        @dataclass(frozen=True)
+        class Air3D(AffineDynamics):
+            control_mode = "max"
+            disturbance_mode = "min"
+            control_set = Box([-1.0], [1.0])
+            disturbance_set = Box([-1.0], [1.0])
+
+            def drift(self, x):
+                return jnp.array([-5.0 + 5.0 * jnp.cos(x[2]), 5.0 * jnp.sin(x[2]), 0.0 * x[0]])
+
+            def control_matrix(self, x):
+                return jnp.array([[x[1]], [-x[0]], [-1.0 + 0 * x[0]]])
+
+            def disturbance_matrix(self, x):
+                return jnp.array([[0.0], [0.0], [1.0]], dtype=x.dtype)
+
+        dyn = Air3D()
+        states = grid.states
+        l = np.linalg.norm(states[..., :2], axis=-1) - 5.0
+        kw = dict(kind="brt")
+    else:
+        q = QUAD
+
+        @dataclass(frozen=True)
+        class QuadX(AffineDynamics):
+            control_mode = "min"
+            disturbance_mode = "max"
+            control_set = Box([-q["u_max"]], [q["u_max"]])
+            disturbance_set = Box([-q["b_max"], -q["d_max"]], [q["b_max"], q["d_max"]])
+
+            def drift(self, x):
+                return jnp.array([x[1], q["g"] * jnp.tan(x[2]), -q["d1"] * x[2] + x[3], -q["d0"] * x[2]])
+
+            def control_matrix(self, x):
+                return jnp.array([[0.0], [0.0], [0.0], [q["n0"]]], dtype=x.dtype)
+
+            def disturbance_matrix(self, x):
+                return jnp.array([[-1.0, 1.0], [0.0, 0.0], [0.0, 0.0], [0.0, 0.0]], dtype=x.dtype)
+
+        dyn = QuadX()
+        l = grid.states[..., 0] ** 2
+        kw = dict(kind="max_cost", cost=l)
+    res = {"lib": "hjreach", "problem": problem, "shape": list(shape), "rss_setup_mb": _peak_mb()}
+    if convergence:
+        t0 = time.perf_counter()
+        sol = solve_to_convergence(dyn, grid, l, tol=1e-3, max_time=100.0, interior_margin=3,
+                                   settings=settings, **kw)
+        res.update(conv_first_s=time.perf_counter() - t0)
+        t0 = time.perf_counter()
+        sol = solve_to_convergence(dyn, grid, l, tol=1e-3, max_time=100.0, interior_margin=3,
+                                   settings=settings, **kw)
+        res.update(conv_s=time.perf_counter() - t0, conv_tau=float(sol.times[-1]),
+                   converged=sol.converged, residual=sol.residual, conv_steps=sol.steps,
+                   v_origin=float(grid.interpolate(sol.final, np.zeros(grid.ndim))))
+        return res
+    times = [HORIZON[problem]]
+    t0 = time.perf_counter()
+    sol = solve(dyn, grid, l, times, settings=settings, **kw)
+    first = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    sol = solve(dyn, grid, l, times, settings=settings, **kw)
+    run = time.perf_counter() - t0
+    np.save(out, sol.final.astype(np.float32))
+    res.update(run_s=run, compile_s=max(first - run, 0.0), steps=sol.steps, dt=sol.dt,
+               peak_mb=_peak_mb())
+    return res
+
+
+def run_peer(problem: str, shape, out: str) -> dict:
+    import jax
+    import jax.numpy as jnp
+    import numpy as np
+
+    import hj_reachability as hj
+
+    lo, hi, per = DOMAIN[problem]
+    pdims = tuple(i for i, p in enumerate(per) if p) or None
+    grid = hj.Grid.from_lattice_parameters_and_boundary_conditions(
+        hj.sets.Box(np.array(lo), np.array(hi)), shape,
+        periodic_dims=pdims[0] if pdims and len(pdims) == 1 else pdims)
+    if problem == "air3d":
+        dyn = hj.systems.Air3d()
+        values = jnp.linalg.norm(grid.states[..., :2], axis=-1) - 5.0
+        settings = hj.SolverSettings.with_accuracy(
+            "very_high", hamiltonian_postprocessor=hj.solver.backwards_reachable_tube)
+    else:
+        q = QUAD
+
+        class QuadX(hj.ControlAndDisturbanceAffineDynamics):
+            def __init__(self):
+                super().__init__("min", "max", hj.sets.Box(jnp.array([-q["u_max"]]), jnp.array([q["u_max"]])),
+                                 hj.sets.Box(jnp.array([-q["b_max"], -q["d_max"]]),
+                                             jnp.array([q["b_max"], q["d_max"]])))
+
+            def open_loop_dynamics(self, x, t):
+                return jnp.array([x[1], q["g"] * jnp.tan(x[2]), -q["d1"] * x[2] + x[3], -q["d0"] * x[2]])
+
+            def control_jacobian(self, x, t):
+                return jnp.array([[0.0], [0.0], [0.0], [q["n0"]]])
+
+            def disturbance_jacobian(self, x, t):
+                return jnp.array([[-1.0, 1.0], [0.0, 0.0], [0.0, 0.0], [0.0, 0.0]])
+
+        dyn = QuadX()
+        values = grid.states[..., 0] ** 2
+        cost = values
+        settings = hj.SolverSettings.with_accuracy(
+            "very_high", value_postprocessor=lambda t, v: jnp.maximum(v, cost))
+    times = jnp.array([0.0, -HORIZON[problem]])
+    res = {"lib": "hj_reachability", "version": hj.__version__ if hasattr(hj, "__version__") else "0.7.0",
+           "problem": problem, "shape": list(shape), "rss_setup_mb": _peak_mb()}
+    t0 = time.perf_counter()
+    compiled = hj.solve.lower(settings, dyn, grid, times, values, progress_bar=False).compile()
+    res["compile_s"] = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    out_values = compiled(settings, grid, times, values)
+    out_values = jax.block_until_ready(out_values)
+    res["run_s"] = time.perf_counter() - t0
+    np.save(out, np.asarray(out_values[-1], dtype=np.float32))
+    res["peak_mb"] = _peak_mb()
+    return res
+
+
+# ---------------------------------------------------------------------------------------------
+def _child(args) -> None:
+    if args.child == "hjreach":
+        res = run_hjreach(args.problem, tuple(args.shape), args.out, convergence=args.convergence)
+    else:
+        res = run_peer(args.problem, tuple(args.shape), args.out)
+    print("RESULT " + json.dumps(res), flush=True)
+
+
+def _spawn(lib: str, problem: str, shape, out: str, convergence: bool = False) -> dict:
+    cmd = [sys.executable, __file__, "--child", lib, "--problem", problem, "--out", out,
+           "--shape", *map(str, shape)] + (["--convergence"] if convergence else [])
+    proc = subprocess.run(cmd, capture_output=True, text=True)
+    for line in proc.stdout.splitlines():
+        if line.startswith("RESULT "):
+            return json.loads(line[7:])
+    raise RuntimeError(f"{lib} {problem} failed (rc {proc.returncode}):\n{proc.stderr[-3000:]}")
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--quick", action="store_true", help="51^3 and 21^4 instead of 101^3 and 31^4")
+    ap.add_argument("--problems", nargs="+", default=["air3d", "quad"], choices=["air3d", "quad"])
+    ap.add_argument("--no-convergence", action="store_true", help="skip the convergence run")
+    ap.add_argument("--child", choices=["hjreach", "peer"], help=argparse.SUPPRESS)
+    ap.add_argument("--problem", help=argparse.SUPPRESS)
+    ap.add_argument("--shape", nargs="+", type=int, help=argparse.SUPPRESS)
+    ap.add_argument("--out", help=argparse.SUPPRESS)
+    ap.add_argument("--convergence", action="store_true", help=argparse.SUPPRESS)
+    args = ap.parse_args()
+    if args.child:
+        _child(args)
+        return
+
+    import numpy as np
+
+    size = "quick" if args.quick else "full"
+    print(f"hjreach vs hj_reachability, {size} sizes, WENO5 + TVD-RK3 + CFL 0.75 + global LF, float32, "
+          f"{os.cpu_count()} CPU cores")
+    ratios = []
+    with tempfile.TemporaryDirectory() as tmp:
+        for problem in args.problems:
+            shape = SIZES[size][problem]
+            a_out, b_out = str(Path(tmp) / f"{problem}_hjreach.npy"), str(Path(tmp) / f"{problem}_peer.npy")
+            a = _spawn("hjreach", problem, shape, a_out)
+            b = _spawn("peer", problem, shape, b_out)
+            va, vb = np.load(a_out), np.load(b_out)
+            diff = float(np.max(np.abs(va - vb)))
+            vrange = float(vb.max() - vb.min())
+            ratio = b["run_s"] / a["run_s"]
+            ratios.append(ratio)
+            grid_s = "x".join(map(str, shape))
+            print(f"\n{problem} {grid_s}, horizon {HORIZON[problem]} s ({a['steps']} steps of <= {a['dt']:.4g} s)")
+            print(f"  hjreach          run {a['run_s']:8.2f} s   compile {a['compile_s']:6.2f} s   "
+                  f"peak RSS {a['peak_mb']:7.0f} MB")
+            print(f"  hj_reachability  run {b['run_s']:8.2f} s   compile {b['compile_s']:6.2f} s   "
+                  f"peak RSS {b['peak_mb']:7.0f} MB")
+            print(f"  ratio (hj_reachability / hjreach run time): {ratio:.2f}x")
+            print(f"  max |V_hjreach - V_hj_reachability| = {diff:.3e}  "
+                  f"(value range {vrange:.3g}; relative {diff / vrange:.2e})")
+        if "quad" in args.problems and not args.no_convergence:
+            shape = SIZES[size]["quad"]
+            c = _spawn("hjreach", "quad", shape, str(Path(tmp) / "conv.npy"), convergence=True)
+            print(f"\nquad {'x'.join(map(str, shape))} to convergence (hjreach, max |dV/dtau| < 1e-3 over cells "
+                  f">= 3 from the boundary): converged={c['converged']} at tau = {c['conv_tau']:.2f} s "
+                  f"({c['conv_steps']} steps) in {c['conv_s']:.2f} s (first call {c['conv_first_s']:.2f} s); "
+                  f"V(0) = {c['v_origin']:.4f} m^2 -> TEB sqrt = {math.sqrt(max(c['v_origin'], 0)):.3f} m")
+    print(f"\nspeedup vs hj_reachability: min {min(ratios):.2f}x")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,67 @@
+"""Ghost cells along one axis of an n-D array: periodic and extrapolating boundaries.
+
+A boundary condition is ``pad(values, axis, width) -> padded`` with ``width`` ghost nodes added
+on each side of ``axis`` (the stencils of `hjreach.upwind` read them). Whole-array slices and
+concatenations only, so XLA fuses the ghost cells into the stencil loop.
+
+* `periodic`: ghost values wrap around (``v[-k] = v[n-k]``).
+* `extrapolate`: linear extrapolation with the end slope, ``v[-k] = v[0] + k (v[0] - v[1])``.
+* `extrapolate_away`: ToolboxLS ``addGhostExtrapolate`` (default) and hj_reachability's
+  ``extrapolate_away_from_zero``: the end slope's magnitude, directed away from zero,
+  ``v[-k] = v[0] + k sign(v[0]) |v[1] - v[0]|``; ghost values never change sign, so a level set
+  never leaks in from outside the domain.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Callable
+
+import jax.numpy as jnp
+from jax import lax
+
+Array = Any
+BoundaryCondition = Callable[[Array, int, int], Array]
+
+
+def _ramp(k: int, axis: int, ndim: int, dtype) -> Array:
+    shape = [1] * ndim
+    shape[axis] = k
+    return jnp.arange(1, k + 1, dtype=dtype).reshape(shape)
+
+
+def periodic(v: Array, axis: int, width: int) -> Array:
+    n = v.shape[axis]
+    return jnp.concatenate([lax.slice_in_dim(v, n - width, n, axis=axis), v,
+                            lax.slice_in_dim(v, 0, width, axis=axis)], axis=axis)
+
+
+def _extrap(v: Array, axis: int, width: int, away: bool) -> Array:
+    n = v.shape[axis]
+    v0 = lax.slice_in_dim(v, 0, 1, axis=axis)
+    v1 = lax.slice_in_dim(v, 1, 2, axis=axis)
+    vn = lax.slice_in_dim(v, n - 1, n, axis=axis)
+    vm = lax.slice_in_dim(v, n - 2, n - 1, axis=axis)
+    if away:
+        s_lo = jnp.sign(v0) * jnp.abs(v1 - v0)
+        s_hi = jnp.sign(vn) * jnp.abs(vn - vm)
+    else:
+        s_lo = v0 - v1
+        s_hi = vn - vm
+    r = _ramp(width, axis, v.ndim, v.dtype)
+    left = v0 + jnp.flip(r, axis=axis) * s_lo   # ghost -width .. -1
+    right = vn + r * s_hi                        # ghost n .. n+width-1
+    return jnp.concatenate([left, v, right], axis=axis)
+
+
+def extrapolate(v: Array, axis: int, width: int) -> Array:
+    return _extrap(v, axis, width, away=False)
+
+
+def extrapolate_away(v: Array, axis: int, width: int) -> Array:
+    return _extrap(v, axis, width, away=True)
+
+
+BOUNDARIES: dict[str, BoundaryCondition] = {
+    "extrapolate": extrapolate,
+    "extrapolate_away": extrapolate_away,
+}

@@ -1,0 +1,442 @@
+"""Fault-injection campaigns: randomized, seeded, resumable, parallel episodes of an RTA scenario.
+
+A campaign runs N episodes of a :class:`Scenario` (mountain car, later the quadrotor studies). Each
+episode is drawn from its own generator, ``default_rng(SeedSequence([campaign seed, episode id]))``:
+a start state in φ_safe and one fault (kind by ``id mod len(fault_kinds)``, so the kinds are
+balanced; parameters drawn by :func:`hjreach.faults.sample_fault`). The same episode is run twice,
+once with the RTA stack (AC + SC + DM) and once with the AC alone, so the two are compared on the
+same starts and the same faults. Per run the scenario reports the outcome (goal / fall / timeout),
+the number of plant steps outside φ_safe (checked at every plant step), the steps under the AC and
+the DM's switches.
+
+Results are JSON lines, one per episode, appended (and flushed) as episodes finish, so a killed
+campaign loses at most the episodes in flight; re-running with the same file skips the ids already
+there (resume) and refuses a file written for another scenario, seed or artifact. Episodes run in
+``workers`` processes (``concurrent.futures.ProcessPoolExecutor``), each building the scenario
+once. Any episode can be re-run from (seed, id) by :func:`replay`, with its trace saved to MCAP.
+
+    config = CampaignConfig("mountaincar", episodes=1000, workers=2, seed=0, out=Path("mc.jsonl"))
+    summary = run_campaign(config);  print(summary.table())
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import json
+import os
+import sys
+import time
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any, Iterable, Mapping, Optional, Protocol, runtime_checkable
+
+import numpy as np
+
+from hjreach.errors import ConfigError, HjreachError
+from hjreach.faults import FaultSpec
+
+OUTCOMES: tuple[str, ...] = ("goal", "fall", "timeout")
+STACKS: tuple[str, ...] = ("rta", "ac")
+
+#: Scenario registry: name -> "module:factory"; factory(**scenario_kwargs) -> Scenario.
+SCENARIOS: dict[str, str] = {"mountaincar": "hjreach.demos.mountaincar:make_scenario"}
+
+
+@dataclass(frozen=True)
+class EpisodeSpec:
+    """One episode: its id, its seed, the start state (in φ_safe) and the fault injected into the AC."""
+
+    episode_id: int
+    seed: int
+    start: tuple[float, ...]
+    fault: FaultSpec
+    progress_expected: bool  # the fault lets the AC (or the SC, once the AC stops) reach the goal
+                             # (hjreach.faults.allows_progress)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"id": self.episode_id, "seed": self.seed, "start": list(self.start),
+                "fault": self.fault.to_dict(), "progress_expected": self.progress_expected}
+
+    @classmethod
+    def from_dict(cls, d: Mapping[str, Any]) -> "EpisodeSpec":
+        return cls(int(d["id"]), int(d["seed"]), tuple(float(x) for x in d["start"]),
+                   FaultSpec.from_dict(d["fault"]), bool(d["progress_expected"]))
+
+
+@dataclass(frozen=True)
+class EpisodeResult:
+    """What one run of one stack did.
+
+    outcome: "goal" | "fall" (entered the failure set) | "timeout" (step limit reached).
+    steps: plant steps taken. violations: plant steps at which the state was outside φ_safe;
+    first_violation: the first such step (None if none). steps_in_ac: plant steps during which the
+    AC's command drove the plant. switches: DM mode switches. contained: AC publishes refused by the
+    output contract plus AC exceptions the module contained.
+    """
+
+    stack: str
+    outcome: str
+    steps: int
+    violations: int
+    first_violation: Optional[int]
+    steps_in_ac: int
+    switches: int
+    contained: int = 0
+
+    def __post_init__(self) -> None:
+        if self.outcome not in OUTCOMES:
+            raise ConfigError("EpisodeResult.outcome", f"must be one of {OUTCOMES}, got {self.outcome!r}")
+
+    def to_dict(self) -> dict[str, Any]:
+        d = asdict(self)
+        d.pop("stack")
+        return d
+
+    @classmethod
+    def from_dict(cls, stack: str, d: Mapping[str, Any]) -> "EpisodeResult":
+        fv = d.get("first_violation")
+        return cls(stack, str(d["outcome"]), int(d["steps"]), int(d["violations"]),
+                   None if fv is None else int(fv), int(d["steps_in_ac"]), int(d["switches"]),
+                   int(d.get("contained", 0)))
+
+
+@runtime_checkable
+class Scenario(Protocol):
+    """A case study the campaign can drive: how to draw an episode and how to run it on a stack.
+
+    name: registry name. fault_kinds: the kinds drawn, cycled by episode id.
+    identity(): JSON-able facts a results file must agree on to be resumed (e.g. the artifact's
+    checksum and Δ, the AC weights, the step limit).
+    sample_episode(id, seed, rng): an EpisodeSpec with a start in φ_safe and a fault, from rng only.
+    run_episode(spec, stack, mcap=None): run "rta" (AC+SC+DM) or "ac" (the faulty AC alone, through
+    the same output contract) and return an EpisodeResult; with mcap, write the run's trace there.
+    """
+
+    name: str
+    fault_kinds: tuple[str, ...]
+
+    def identity(self) -> dict[str, Any]: ...
+
+    def sample_episode(self, episode_id: int, seed: int, rng: np.random.Generator) -> EpisodeSpec: ...
+
+    def run_episode(self, spec: EpisodeSpec, stack: str, *, mcap: Optional[Path] = None) -> EpisodeResult: ...
+
+
+@dataclass(frozen=True)
+class CampaignConfig:
+    """A campaign: which scenario (registry name or "module:factory") with which factory arguments,
+    how many episodes (ids 0..episodes-1), processes, seed, results file, progress bar."""
+
+    scenario: str
+    episodes: int
+    workers: int = 1
+    seed: int = 0
+    out: Path = Path("campaign.jsonl")
+    scenario_kwargs: Mapping[str, Any] = field(default_factory=dict)
+    progress: bool = True
+
+    def __post_init__(self) -> None:
+        if int(self.episodes) != self.episodes or self.episodes < 1:
+            raise ConfigError("--episodes", f"must be a positive integer, got {self.episodes!r}")
+        if int(self.workers) != self.workers or self.workers < 1:
+            raise ConfigError("--workers", f"must be a positive integer, got {self.workers!r}")
+        if int(self.seed) != self.seed or self.seed < 0:
+            raise ConfigError("--seed", f"must be a non-negative integer, got {self.seed!r}")
+        object.__setattr__(self, "out", Path(self.out))
+
+
+def make_scenario(ref: str, kwargs: Mapping[str, Any] | None = None) -> Scenario:
+    """Build a scenario from a registry name or "package.module:factory"."""
+    target = SCENARIOS.get(ref, ref)
+    if ":" not in target:
+        raise ConfigError("scenario", f"unknown scenario {ref!r}; known: {sorted(SCENARIOS)} "
+                                      "(or give 'package.module:factory')")
+    mod, fn = target.split(":", 1)
+    factory = getattr(importlib.import_module(mod), fn)
+    scen = factory(**dict(kwargs or {}))
+    if not isinstance(scen, Scenario):
+        raise ConfigError("scenario", f"{target} did not return a Scenario (needs name, fault_kinds, "
+                                      "identity, sample_episode, run_episode)")
+    return scen
+
+
+def episode_seed(campaign_seed: int, episode_id: int) -> int:
+    """The episode's own seed: the first word of SeedSequence([campaign_seed, episode_id])."""
+    return int(np.random.SeedSequence([int(campaign_seed), int(episode_id)]).generate_state(1)[0])
+
+
+def episode_spec(scenario: Scenario, campaign_seed: int, episode_id: int) -> EpisodeSpec:
+    """Draw episode `episode_id` of a campaign deterministically from (campaign_seed, episode_id)."""
+    seed = episode_seed(campaign_seed, episode_id)
+    return scenario.sample_episode(episode_id, seed, np.random.default_rng(seed))
+
+
+def run_one(scenario: Scenario, campaign_seed: int, episode_id: int,
+            stacks: Iterable[str] = STACKS) -> dict[str, Any]:
+    """Run one episode on every stack; returns its JSON line (as a dict)."""
+    t0 = time.perf_counter()
+    spec = episode_spec(scenario, campaign_seed, episode_id)
+    line = spec.to_dict()
+    for stack in stacks:
+        line[stack] = scenario.run_episode(spec, stack).to_dict()
+    line["wall_s"] = round(time.perf_counter() - t0, 4)
+    return line
+
+
+# ---- worker processes -------------------------------------------------------------------------
+
+_WORKER: dict[str, Any] = {}
+
+
+def _init_worker(ref: str, kwargs: Mapping[str, Any], campaign_seed: int) -> None:
+    _WORKER["scenario"] = make_scenario(ref, kwargs)
+    _WORKER["seed"] = campaign_seed
+
+
+def _worker_run(episode_id: int) -> dict[str, Any]:
+    return run_one(_WORKER["scenario"], _WORKER["seed"], episode_id)
+
+
+# ---- results file -----------------------------------------------------------------------------
+
+def _header(scenario: Scenario, config: CampaignConfig) -> dict[str, Any]:
+    return {"scenario": scenario.name, "seed": int(config.seed), "identity": scenario.identity()}
+
+
+def read_results(path: Path, header: Optional[dict[str, Any]] = None) -> dict[int, dict[str, Any]]:
+    """Episode id -> line of a results file. With `header`, refuse lines from another campaign.
+
+    A final line without its newline (a campaign killed mid-write) is ignored; any other line that
+    is not valid JSON is an error naming the file and the line number.
+    """
+    path = Path(path)
+    if not path.exists():
+        return {}
+    text = path.read_text()
+    lines = text.split("\n")
+    complete, tail = lines[:-1], lines[-1]
+    done: dict[int, dict[str, Any]] = {}
+    for no, raw in enumerate(complete, start=1):
+        if not raw.strip():
+            continue
+        try:
+            rec = json.loads(raw)
+            eid = int(rec["id"])
+        except (json.JSONDecodeError, KeyError, TypeError, ValueError) as exc:
+            raise ConfigError("results", f"line {no} is not an episode record ({exc})", source=path) from exc
+        if header is not None and rec.get("campaign") != header:
+            raise ConfigError("results", f"line {no} belongs to another campaign {rec.get('campaign')}; "
+                                         f"this one is {header} (use another --out)", source=path)
+        done[eid] = rec
+    del tail  # an unterminated last line is an interrupted write: dropped and overwritten
+    return done
+
+
+def _truncate_partial_line(path: Path) -> None:
+    if path.exists():
+        data = path.read_bytes()
+        if data and not data.endswith(b"\n"):
+            path.write_bytes(data[: data.rfind(b"\n") + 1])
+
+
+# ---- summary ----------------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class StackStats:
+    """Aggregate over episodes of one stack: counts per outcome, φ_safe exits, time in AC, switches."""
+
+    episodes: int
+    goal: int
+    fall: int
+    timeout: int
+    violation_episodes: int  # episodes with at least one plant step outside φ_safe
+    violation_steps: int
+    mean_steps_to_goal: Optional[float]
+    ac_share: Optional[float]  # steps under the AC / all steps
+    mean_switches: float
+    contained: int
+
+    @classmethod
+    def of(cls, results: list[EpisodeResult]) -> "StackStats":
+        n = len(results)
+        goal_steps = [r.steps for r in results if r.outcome == "goal"]
+        steps = sum(r.steps for r in results)
+        return cls(
+            n, sum(r.outcome == "goal" for r in results), sum(r.outcome == "fall" for r in results),
+            sum(r.outcome == "timeout" for r in results), sum(r.violations > 0 for r in results),
+            sum(r.violations for r in results), float(np.mean(goal_steps)) if goal_steps else None,
+            (sum(r.steps_in_ac for r in results) / steps) if steps else None,
+            float(np.mean([r.switches for r in results])) if n else 0.0,
+            sum(r.contained for r in results),
+        )
+
+
+@dataclass(frozen=True)
+class Summary:
+    """Campaign figures per fault kind and overall ("all"), per stack, plus the headline checks."""
+
+    scenario: str
+    seed: int
+    episodes: int
+    rows: dict[str, dict[str, StackStats]]  # fault kind | "all" -> stack -> stats
+    progress_episodes: int  # episodes whose fault allows progress
+    progress_goal: int  # of those, reached the goal with the RTA stack
+    wall_s: float = 0.0
+
+    @property
+    def rta_safe(self) -> bool:
+        """0 falls and 0 exits from φ_safe for the RTA stack."""
+        a = self.rows["all"].get("rta")
+        return a is not None and a.fall == 0 and a.violation_episodes == 0
+
+    @property
+    def passed(self) -> bool:
+        """RTA safe, and the goal reached in every episode whose fault allows progress."""
+        return self.rta_safe and self.progress_goal == self.progress_episodes
+
+    def table(self) -> str:
+        """A fixed-width table: one row per (fault kind, stack)."""
+        head = (f"{'fault':<10} {'stack':<5} {'eps':>5} {'goal':>5} {'fall':>5} {'tmout':>5} "
+                f"{'exits':>5} {'steps>goal':>10} {'AC share':>8} {'switches':>8}")
+        out = [f"campaign {self.scenario} seed {self.seed}: {self.episodes} episodes", head, "-" * len(head)]
+        for kind, per in self.rows.items():
+            if kind == "all":
+                out.append("-" * len(head))
+            for stack, s in per.items():
+                msg = "-" if s.mean_steps_to_goal is None else f"{s.mean_steps_to_goal:.1f}"
+                share = "-" if s.ac_share is None else f"{100 * s.ac_share:.1f}%"
+                out.append(f"{kind:<10} {stack:<5} {s.episodes:>5} {s.goal:>5} {s.fall:>5} {s.timeout:>5} "
+                           f"{s.violation_episodes:>5} {msg:>10} {share:>8} {s.mean_switches:>8.2f}")
+        a = self.rows["all"]
+        lines = [f"RTA: {a['rta'].fall} falls, {a['rta'].violation_episodes} episodes leaving phi_safe "
+                 f"({a['rta'].violation_steps} steps); goal in {self.progress_goal}/{self.progress_episodes} "
+                 f"episodes whose fault allows progress"] if "rta" in a else []
+        if "ac" in a:
+            lines.append(f"AC alone: {a['ac'].fall}/{a['ac'].episodes} falls "
+                         f"({100 * a['ac'].fall / max(1, a['ac'].episodes):.1f}%), "
+                         f"{a['ac'].violation_episodes} episodes leaving phi_safe")
+        lines.append(f"verdict: {'PASS' if self.passed else 'FAIL'}")
+        return "\n".join(out + lines)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"scenario": self.scenario, "seed": self.seed, "episodes": self.episodes,
+                "progress_episodes": self.progress_episodes, "progress_goal": self.progress_goal,
+                "rta_safe": self.rta_safe, "passed": self.passed, "wall_s": self.wall_s,
+                "rows": {k: {s: asdict(v) for s, v in per.items()} for k, per in self.rows.items()}}
+
+
+def summarize(records: Iterable[Mapping[str, Any]], *, scenario: str = "", seed: int = 0,
+              kinds: Iterable[str] = (), wall_s: float = 0.0) -> Summary:
+    """Aggregate episode records (lines of a results file) into a Summary."""
+    recs = sorted(records, key=lambda r: int(r["id"]))
+    order = list(kinds) or sorted({r["fault"]["kind"] for r in recs})
+    rows: dict[str, dict[str, StackStats]] = {}
+    for kind in [*order, "all"]:
+        sel = [r for r in recs if kind == "all" or r["fault"]["kind"] == kind]
+        if not sel:
+            continue
+        rows[kind] = {st: StackStats.of([EpisodeResult.from_dict(st, r[st]) for r in sel if st in r])
+                      for st in STACKS if any(st in r for r in sel)}
+    prog = [r for r in recs if r.get("progress_expected")]
+    return Summary(scenario, seed, len(recs), rows, len(prog),
+                   sum(1 for r in prog if r.get("rta", {}).get("outcome") == "goal"), wall_s)
+
+
+# ---- entry points -----------------------------------------------------------------------------
+
+def run_campaign(config: CampaignConfig) -> Summary:
+    """Run (or resume) a campaign; returns the summary over episode ids 0..episodes-1.
+
+    Lines are appended to `config.out` as episodes finish; ids already in the file are skipped.
+    """
+    scenario = make_scenario(config.scenario, config.scenario_kwargs)
+    header = _header(scenario, config)
+    out = config.out
+    done = read_results(out, header)
+    todo = [i for i in range(config.episodes) if i not in done]
+    out.parent.mkdir(parents=True, exist_ok=True)
+    _truncate_partial_line(out)
+    t0 = time.perf_counter()
+    from tqdm import tqdm
+
+    bar = tqdm(total=len(todo), disable=not config.progress, desc=f"campaign {scenario.name}",
+               unit="ep", file=sys.stderr)
+    with open(out, "a") as fh:
+        def emit(line: dict[str, Any]) -> None:
+            rec = {"campaign": header, **line}
+            fh.write(json.dumps(rec, separators=(",", ":")) + "\n")
+            fh.flush()
+            done[int(line["id"])] = rec
+            bar.update(1)
+
+        if config.workers == 1 or len(todo) <= 1:
+            for i in todo:
+                emit(run_one(scenario, config.seed, i))
+        else:
+            with ProcessPoolExecutor(max_workers=config.workers, initializer=_init_worker,
+                                     initargs=(config.scenario, dict(config.scenario_kwargs), config.seed)) as pool:
+                futures = {pool.submit(_worker_run, i): i for i in todo}
+                for fut in as_completed(futures):
+                    try:
+                        emit(fut.result())
+                    except Exception as exc:
+                        for f in futures:
+                            f.cancel()
+                        raise HjreachError(f"episode {futures[fut]} of campaign {header['scenario']} seed "
+                                           f"{config.seed} failed: {type(exc).__name__}: {exc} (re-run it "
+                                           f"alone with --replay {futures[fut]})") from exc
+    bar.close()
+    sel = [done[i] for i in range(config.episodes) if i in done]
+    return summarize(sel, scenario=scenario.name, seed=config.seed, kinds=scenario.fault_kinds,
+                     wall_s=time.perf_counter() - t0)
+
+
+def replay(config: CampaignConfig, episode_id: int, *, mcap: Optional[Path] = None,
+           stacks: Iterable[str] = STACKS) -> dict[str, Any]:
+    """Re-run episode `episode_id` of the campaign (from its seed and id) on each stack.
+
+    With `mcap`, the RTA run's trace is written there (the AC-alone run's to `<stem>_ac.mcap`).
+    Returns the episode's line, plus "matches_record": whether it equals the line stored in
+    `config.out` for that id (None when the file has no such line).
+    """
+    scenario = make_scenario(config.scenario, config.scenario_kwargs)
+    spec = episode_spec(scenario, config.seed, episode_id)
+    line: dict[str, Any] = spec.to_dict()
+    for stack in stacks:
+        path = None
+        if mcap is not None:
+            mcap = Path(mcap)
+            path = mcap if stack == "rta" else mcap.with_name(f"{mcap.stem}_{stack}{mcap.suffix}")
+        line[stack] = scenario.run_episode(spec, stack, mcap=path).to_dict()
+    stored = read_results(config.out, _header(scenario, config)).get(episode_id) if config.out.exists() else None
+    line["matches_record"] = None if stored is None else all(stored.get(s) == line[s] for s in stacks)
+    return line
+
+
+def main(args: argparse.Namespace) -> int:
+    """`hjreach campaign <model> --episodes N [--workers K] [--seed S] [--out F] [--replay ID --mcap FILE]`.
+
+    Exit status 0 when the RTA stack was safe and reached the goal wherever the fault allows
+    progress, 1 otherwise (so a CI job fails on a breach).
+    """
+    kwargs: dict[str, Any] = {}
+    if getattr(args, "artifact", None):
+        kwargs["artifact"] = args.artifact
+    config = CampaignConfig(args.model, episodes=int(args.episodes), workers=int(args.workers),
+                            seed=int(args.seed), out=Path(args.out), scenario_kwargs=kwargs,
+                            progress=not getattr(args, "quiet", False))
+    if getattr(args, "replay", None) is not None:
+        line = replay(config, int(args.replay), mcap=Path(args.mcap) if args.mcap else None)
+        print(json.dumps(line, indent=1))
+        if args.mcap:
+            print(f"wrote trace to {args.mcap}")
+        return 0 if line["rta"]["violations"] == 0 and line["rta"]["outcome"] != "fall" else 1
+    if getattr(args, "mcap", None):
+        raise ConfigError("--mcap", "only with --replay EPISODE")
+    summary = run_campaign(config)
+    print(summary.table())
+    print(f"results in {config.out} ({summary.episodes} episodes, {summary.wall_s:.1f} s this run, "
+          f"{config.workers} worker(s), pid {os.getpid()})")
+    return 0 if summary.passed else 1

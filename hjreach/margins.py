@@ -1,0 +1,298 @@
+"""Conservative margins epsilon for value tables (numpy only; design notes, FORMAT.md "Margins").
+
+A lookup's "safe" answer needs the interpolated value I(s) to clear the set's level by epsilon, where
+epsilon bounds |V_true(s) - I(s)| for every s on the grid. The bound is a sum of terms:
+
+- interpolation: the multilinear interpolant at s is a convex combination sum_k w_k V(c_k) of its
+  cell's corners, w_k = prod_i (f_i or 1 - f_i), f_i in [0, 1] the position in the cell. If V is
+  Lipschitz with constant L_i along axis i, |V(s) - V(c_k)| <= sum_i L_i |s_i - c_k,i|, hence
+  |V(s) - I(s)| <= sum_i L_i * sum_k w_k |s_i - c_k,i| = sum_i L_i * 2 f_i (1 - f_i) dx_i
+  <= sum_i L_i dx_i / 2. (One Euclidean constant L gives L * half the cell diagonal.)
+- discretization: the solver's own error at the nodes, measured as the gap between two resolutions.
+- command hold: while a command is held for one controller period the state moves by at most
+  |f_i|max * period along axis i, so V moves by at most sum_i L_i |f_i|max * period.
+- float32 storage: rounding to float32 moves each value by at most max|V| * 2^-24.
+
+Each helper returns a `MarginTerm`; `combine` sums them into a `Margin` whose `total` and `source`
+the pipeline stores as `Table.margin` and `Table.margin_source`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, Sequence
+
+import numpy as np
+
+from hjreach.artifact import GridSpec, Table
+from hjreach.errors import ConfigError
+
+
+@dataclass(frozen=True)
+class MarginTerm:
+    """One term of a margin: its name, value (value units, >= 0) and how it was obtained."""
+
+    name: str
+    value: float
+    how: str
+
+    def __post_init__(self) -> None:
+        v = float(self.value)
+        if not np.isfinite(v) or v < 0:
+            raise ConfigError(f"margin term '{self.name}'", f"must be finite and >= 0, got {self.value}")
+        object.__setattr__(self, "value", v)
+
+
+@dataclass(frozen=True)
+class Margin:
+    """A margin epsilon = the sum of its terms. `source` is the text for `Table.margin_source`."""
+
+    terms: tuple[MarginTerm, ...]
+
+    @property
+    def total(self) -> float:
+        return float(sum(t.value for t in self.terms))
+
+    @property
+    def components(self) -> dict[str, float]:
+        return {t.name: t.value for t in self.terms}
+
+    @property
+    def source(self) -> str:
+        if not self.terms:
+            return "no margin terms (epsilon = 0)"
+        return f"epsilon = {self.total:.6g} = " + " + ".join(
+            f"{t.name} {t.value:.6g} ({t.how})" for t in self.terms)
+
+
+def combine(*terms: MarginTerm) -> Margin:
+    """Sum margin terms into one `Margin` (the triangle inequality: the error bounds add)."""
+    for t in terms:
+        if not isinstance(t, MarginTerm):
+            raise ConfigError("margin term", f"expected a MarginTerm, got {type(t).__name__}")
+    return Margin(tuple(terms))
+
+
+def _grid_values(table_or_grid: Any, values: np.ndarray | None) -> tuple[GridSpec, np.ndarray]:
+    if isinstance(table_or_grid, Table):
+        return table_or_grid.grid, np.asarray(table_or_grid.values, dtype=np.float64)
+    if isinstance(table_or_grid, GridSpec) and values is not None:
+        v = np.asarray(values, dtype=np.float64)
+        if v.shape != table_or_grid.shape:
+            raise ConfigError("values", f"shape {v.shape} does not match the grid {table_or_grid.shape}")
+        return table_or_grid, v
+    raise ConfigError("table", "pass a Table, or a GridSpec and its values array")
+
+
+def lipschitz(table_or_grid: Table | GridSpec, values: np.ndarray | None = None) -> np.ndarray:
+    """Per-axis Lipschitz estimate L_i = max |V(x + dx_i e_i) - V(x)| / dx_i over the table.
+
+    Periodic axes include the wrap-around pair (last node, first node). Units: value units per axis
+    unit. This is the largest slope the table shows; a function steeper between nodes than at them
+    is not seen (use `safety` in `interpolation_term` for extra headroom).
+    """
+    grid, v = _grid_values(table_or_grid, values)
+    if not np.all(np.isfinite(v)):
+        raise ConfigError("values", "the table holds non-finite entries; a Lipschitz bound needs finite values")
+    out = np.empty(grid.ndim)
+    for i, (dx, per) in enumerate(zip(grid.spacing, grid.periodic)):
+        d = np.diff(v, axis=i)
+        m = float(np.max(np.abs(d))) if d.size else 0.0
+        if per:
+            wrap = np.take(v, [0], axis=i) - np.take(v, [-1], axis=i)
+            m = max(m, float(np.max(np.abs(wrap))))
+        out[i] = m / dx
+    return out
+
+
+def _extend_periodic(grid: GridSpec, v: np.ndarray) -> np.ndarray:
+    """Append the first slice after the last along each periodic axis (the wrap-around cell)."""
+    for i, per in enumerate(grid.periodic):
+        if per:
+            v = np.concatenate([v, np.take(v, [0], axis=i)], axis=i)
+    return v
+
+
+def _pair_max(a: np.ndarray, axis: int, fn=np.maximum) -> np.ndarray:
+    """fn of neighbouring entries along `axis` (nodes -> cells)."""
+    n = a.shape[axis]
+    return fn(np.take(a, range(0, n - 1), axis=axis), np.take(a, range(1, n), axis=axis))
+
+
+def _dilate(a: np.ndarray, periodic: tuple[bool, ...]) -> np.ndarray:
+    """Max over each cell and its neighbours (3 per axis; wraps on periodic axes)."""
+    for i, per in enumerate(periodic):
+        if a.shape[i] < 2:
+            continue
+        if per:
+            a = np.maximum(a, np.maximum(np.roll(a, 1, axis=i), np.roll(a, -1, axis=i)))
+        else:
+            n = a.shape[i]
+            up = np.concatenate([np.take(a, range(1, n), axis=i), np.take(a, [n - 1], axis=i)], axis=i)
+            dn = np.concatenate([np.take(a, [0], axis=i), np.take(a, range(0, n - 1), axis=i)], axis=i)
+            a = np.maximum(a, np.maximum(up, dn))
+    return a
+
+
+def cell_lipschitz(table_or_grid: Table | GridSpec, values: np.ndarray | None = None, *,
+                   neighbours: bool = True) -> list[np.ndarray]:
+    """Per-cell, per-axis Lipschitz estimates L_i(C): the largest |dV|/dx_i on the 2^(d-1) edges of
+    cell C parallel to axis i (and, with `neighbours`, of the adjacent cells too, so that a slope
+    steeper between nodes than at the cell's own edges is still seen). Arrays of the cell shape
+    (n_i - 1 per axis, n_i on a periodic axis, whose last cell wraps to the first node)."""
+    grid, v = _grid_values(table_or_grid, values)
+    ve = _extend_periodic(grid, v)
+    out = []
+    for i, dx in enumerate(grid.spacing):
+        D = np.abs(np.diff(ve, axis=i)) / dx
+        for j in range(grid.ndim):
+            if j != i:
+                D = _pair_max(D, j)
+        out.append(_dilate(D, grid.periodic) if neighbours else D)
+    return out
+
+
+def interpolation_term(table_or_grid: Table | GridSpec, values: np.ndarray | None = None, *,
+                       level: float | Sequence[float] | None = None, slack: float = 0.0,
+                       safety: float = 1.0, neighbours: bool = True) -> MarginTerm:
+    """Interpolation error bound: max over cells of e_C = safety * sum_i L_i(C) dx_i / 2.
+
+    Derivation in the module docstring; L_i(C) from `cell_lipschitz`. With `level` (the level(s)
+    of the sets the table encodes) the max runs only over the cells where a decision can be wrong:
+    in cell C, |V_true - I| <= e_C + slack (slack = the other margin terms: discretization, command
+    hold, float32), and a wrong answer needs I(s) within that distance of the level; I(s) lies in
+    [min corner, max corner], so only cells with min - e_C - slack <= level <= max + e_C + slack
+    matter, and epsilon = max of their e_C + slack is sound. Without `level`: every cell.
+    """
+    if not safety >= 1.0:
+        raise ConfigError("safety", f"must be >= 1, got {safety}")
+    if not (np.isfinite(slack) and slack >= 0):
+        raise ConfigError("slack", f"must be finite and >= 0, got {slack}")
+    grid, v = _grid_values(table_or_grid, values)
+    Ls = cell_lipschitz(grid, v, neighbours=neighbours)
+    dx = np.asarray(grid.spacing)
+    e = sum(L * (h / 2) for L, h in zip(Ls, dx)) * safety
+    where = "all cells"
+    if level is not None:
+        ve = _extend_periodic(grid, v)
+        cmin, cmax = ve, ve
+        for j in range(grid.ndim):
+            cmin = _pair_max(cmin, j, np.minimum)
+            cmax = _pair_max(cmax, j, np.maximum)
+        band = np.zeros(e.shape, dtype=bool)
+        for c in np.atleast_1d(np.asarray(level, dtype=float)):
+            band |= (cmin - e - slack <= c) & (c <= cmax + e + slack)
+        where = f"{int(band.sum())} of {band.size} cells within reach of level {np.atleast_1d(level).tolist()}"
+        e = e[band] if band.any() else np.zeros(1)
+    value = float(np.max(e))
+    Lg = np.array([float(np.max(L)) for L in Ls])
+    return MarginTerm("interpolation", value,
+                      f"max over {where} of sum_i L_i(C) dx_i/2"
+                      + (f" x {safety:g}" if safety != 1.0 else "")
+                      + f", L_i(C) = max finite-difference slope on the cell"
+                      + (" and its neighbours" if neighbours else "")
+                      + f" (global max L={_fmt(Lg)}), dx={_fmt(dx)}")
+
+
+def _shared_slices(coarse: GridSpec, fine: GridSpec) -> tuple[slice, ...]:
+    if coarse.ndim != fine.ndim or coarse.axes != fine.axes:
+        raise ConfigError("grids", f"axes differ: coarse {coarse.axes}, fine {fine.axes}")
+    sl = []
+    for i, ax in enumerate(coarse.axes):
+        if (coarse.lo[i], coarse.hi[i], coarse.periodic[i]) != (fine.lo[i], fine.hi[i], fine.periodic[i]):
+            raise ConfigError("grids", f"axis '{ax}': bounds or periodic flag differ between resolutions")
+        nc, nf = coarse.shape[i], fine.shape[i]
+        cells_c, cells_f = (nc, nf) if coarse.periodic[i] else (nc - 1, nf - 1)
+        if cells_f % cells_c:
+            raise ConfigError("grids", f"axis '{ax}': the fine grid ({nf} points) is not a refinement "
+                              f"of the coarse one ({nc} points); choose n_fine - 1 = r (n_coarse - 1) "
+                              "(periodic: n_fine = r n_coarse) so that nodes are shared")
+        sl.append(slice(None, None, cells_f // cells_c))
+    return tuple(sl)
+
+
+def discretization_term(coarse: Table | tuple[GridSpec, np.ndarray], fine: Table | tuple[GridSpec, np.ndarray],
+                        *, order: float = 1.0, shipped: str = "fine") -> MarginTerm:
+    """Solver error from two resolutions: gap = max |V_fine - V_coarse| over the shared nodes.
+
+    For a scheme converging with order p (error ~ C h^p, fine spacing = coarse / r), the error of
+    the shipped table is gap / (r^p - 1) (fine) or gap * r^p / (r^p - 1) (coarse). Default p = 1:
+    near the kinks of a value function first order is what WENO/ENO schemes deliver.
+    """
+    gc, vc = _grid_values(*coarse) if isinstance(coarse, tuple) else _grid_values(coarse, None)
+    gf, vf = _grid_values(*fine) if isinstance(fine, tuple) else _grid_values(fine, None)
+    if shipped not in ("fine", "coarse"):
+        raise ConfigError("shipped", f"must be 'fine' or 'coarse', got {shipped!r}")
+    if not order > 0:
+        raise ConfigError("order", f"must be > 0, got {order}")
+    sl = _shared_slices(gc, gf)
+    gap = float(np.max(np.abs(vf[sl] - vc)))
+    ratios = {(gf.shape[i] if gf.periodic[i] else gf.shape[i] - 1) / (gc.shape[i] if gc.periodic[i] else gc.shape[i] - 1)
+              for i in range(gc.ndim)}
+    r = min(ratios)
+    if r <= 1:
+        raise ConfigError("grids", "the fine grid must be strictly finer than the coarse one on every axis")
+    rp = r ** order
+    factor = 1.0 / (rp - 1.0) if shipped == "fine" else rp / (rp - 1.0)
+    return MarginTerm("discretization", gap * factor,
+                      f"max |V_{_fmt_shape(gf.shape)} - V_{_fmt_shape(gc.shape)}| = {gap:.6g} at "
+                      f"{vc.size} shared nodes, x {factor:.3g} for the {shipped} table (order {order:g}, "
+                      f"refinement {r:g})")
+
+
+def hold_drift_term(f_bound: float | Sequence[float], period: float,
+                    lipschitz_constants: float | Sequence[float]) -> MarginTerm:
+    """Drift while a command is held: sum_i L_i |f_i|max * period.
+
+    f_bound: bound on |ds_i/dt| per axis (axis units / s) or one bound on ||f|| with one Euclidean L;
+    period: the controller period [s]; lipschitz_constants: L_i per axis (as from `lipschitz`).
+    """
+    f = np.atleast_1d(np.asarray(f_bound, dtype=float))
+    L = np.atleast_1d(np.asarray(lipschitz_constants, dtype=float))
+    if f.shape != L.shape:
+        raise ConfigError("f_bound", f"has {f.size} entries but there are {L.size} Lipschitz constants")
+    if not (np.all(np.isfinite(f)) and np.all(f >= 0) and np.all(np.isfinite(L)) and np.all(L >= 0)):
+        raise ConfigError("f_bound/lipschitz", "must be finite and >= 0")
+    if not (np.isfinite(period) and period > 0):
+        raise ConfigError("period", f"must be finite and > 0, got {period}")
+    value = float(np.sum(L * f) * period)
+    return MarginTerm("command hold", value, f"sum_i L_i |f_i|max T, |f|max={_fmt(f)}, T={period:g} s")
+
+
+def float32_term(values: np.ndarray) -> MarginTerm:
+    """Rounding the table to float32: at most max|V| * 2^-24 per value."""
+    v = np.asarray(values, dtype=np.float64)
+    finite = v[np.isfinite(v)]
+    m = float(np.max(np.abs(finite))) if finite.size else 0.0
+    return MarginTerm("float32 storage", m * 2.0 ** -24, f"max|V| 2^-24, max|V|={m:.6g}")
+
+
+def table_margin(table_or_grid: Table | GridSpec, values: np.ndarray | None = None, *,
+                 level: float | Sequence[float] | None = None,
+                 coarse: Table | tuple[GridSpec, np.ndarray] | None = None, order: float = 1.0,
+                 f_bound: float | Sequence[float] | None = None, period: float | None = None,
+                 safety: float = 1.0, extra: Sequence[MarginTerm] = ()) -> Margin:
+    """The usual margin of a shipped (fine) table: interpolation (restricted to the cells near
+    `level` if given) + discretization (if `coarse` is given) + command hold (if `f_bound` and
+    `period` are given; global Lipschitz constants) + float32 storage + `extra` terms."""
+    grid, v = _grid_values(table_or_grid, values)
+    others = []
+    if coarse is not None:
+        others.append(discretization_term(coarse, (grid, v), order=order, shipped="fine"))
+    if (f_bound is None) != (period is None):
+        raise ConfigError("f_bound/period", "give both (for the command-hold term) or neither")
+    if f_bound is not None:
+        others.append(hold_drift_term(f_bound, period, lipschitz(grid, v) * safety))
+    others.append(float32_term(v))
+    others.extend(extra)
+    slack = float(sum(t.value for t in others))
+    interp = interpolation_term(grid, v, level=level, slack=slack, safety=safety)
+    return combine(interp, *others)
+
+
+def _fmt(a: np.ndarray) -> str:
+    return "[" + ", ".join(f"{x:.4g}" for x in np.atleast_1d(a)) + "]"
+
+
+def _fmt_shape(s: tuple[int, ...]) -> str:
+    return "x".join(str(n) for n in s)

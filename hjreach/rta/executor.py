@@ -1,0 +1,459 @@
+"""The discrete-event executor: SOTER's operational semantics (§3.3, Figure 5).
+
+Configuration (L, OE, ct, FN, Topics): local state per node, the output-enable map, the current
+time (integer ns), the nodes still to fire at ct, and the topic values. Transitions:
+
+- Discrete-Time-Progress-Step: when FN is empty, ct' = the next calendar time (node k·δ(N), or a
+  scheduled environment input), FN' = the nodes due at ct'. In simulation a `ContinuousPlant` is
+  integrated over [ct, ct'] with its inputs held, φ_safe checked after every sub-step; its
+  observation is then written to its topics.
+- Environment-Input: scheduled inputs (time, topic, value) on IS are applied at their time, before
+  the nodes due then fire; an input the topic's contract refuses is not admitted (traced).
+- DM-Step: Figure 4 on state_of(Topics); OE[ac] = (mode == AC), OE[sc] = not OE[ac].
+- AC-or-SC-Step: the node always steps (local state advances); its outputs are published only
+  if OE[node]. Plain nodes always publish. A publish the topic's contract refuses is dropped and
+  the topic keeps its old value.
+
+Same-instant order (Figure 5 allows any). Default: nodes with role "plant"/"sensor", then DMs,
+then controllers (AC, SC) and "app" nodes, each group in declaration order, so the DM decides on
+the state the controllers act on. `Executor(..., rng=np.random.default_rng(seed))` instead draws a
+uniformly random order of FN at every instant (for tests). At t = 0 plant/sensor nodes always fire
+first, then the start check: the run refuses to start (`UnsafeStartError`) if a module's φ_safe
+(or the plant's) does not hold.
+
+Faults (design choices, documented):
+- AC raises, returns an undeclared topic, or (while enabled) publishes out of contract: nothing of
+  that step is published (a controller's outputs are published atomically), the event is traced
+  as "contained_fault", and if the AC was in control its module switches to SC *at that event*
+  (the paper's DM acts only every Δ; switching at once is safe because the refused publish never
+  reached the plant, which holds the last admitted command, and the invariant of Theorem 4.1 in AC
+  mode gives at least Δ ≥ δ(SC) before φ_safe can be left). The DM may hand back at its next step
+  if the state is in φ_safer. The AC's local state is not advanced by a step that raised.
+- A DM predicate that raises, or a non-finite DM state: treated as unsafe (mode SC).
+- SC raises or publishes out of contract: traced as "sc_fault", then `SafeControllerError`.
+- A plain node raises: `NodeError`. Every error raised mid-run carries the partial trace as
+  `.trace`.
+
+Wall-clock mode (`run(..., wall_clock=True)`): each instant starts at its time on
+`time.monotonic()`; a step finishing after its deadline (scheduled time + period) is a
+"deadline_miss"; a DM that misses forces its module to SC. A plant is still integrated over the
+scheduled (simulated) interval.
+
+Usage::
+
+    ex = Executor(RTASystem([module], nodes=[...]), plant=plant)
+    trace = ex.run(10.0)                 # simulated seconds, as fast as possible
+    print(trace.format()); trace.summary(); trace.to_mcap("run.mcap")
+"""
+
+from __future__ import annotations
+
+import time as _time
+from dataclasses import dataclass
+from typing import Any, Callable, Iterable, Mapping, Optional
+
+import numpy as np
+
+from hjreach.errors import ConfigError, HjreachError, SafeControllerError
+from hjreach.rta.module import AC, SC, RTAModule, truth
+from hjreach.rta.node import Node, NodeError, to_ns
+from hjreach.rta.plant import ContinuousPlant
+from hjreach.rta.system import RTASystem
+from hjreach.rta.trace import (CONTAINED_FAULT, DEADLINE_MISS, DROPPED_PUBLISH, REFUSED_INPUT,
+                               SC_FAULT, SWITCH, VIOLATION, VIOLATION_END, Trace)
+
+
+class UnsafeStartError(HjreachError):
+    """The run would start outside φ_safe (Theorem 4.1 needs the initial state to satisfy φ_Inv)."""
+
+    def __init__(self, source: str, state: Any):
+        self.source, self.state = source, state
+        super().__init__(f"refusing to start: '{source}' is outside φ_safe at t = 0 "
+                         f"(state {np.asarray(state).tolist()})")
+
+
+@dataclass(frozen=True)
+class _Entry:
+    node: Node
+    kind: str                      # "plain" | "dm" | "ac" | "sc"
+    module: Optional[RTAModule]
+    group: int                     # same-instant order group
+
+
+class Executor:
+    """Runs an `RTASystem` (optionally with a `ContinuousPlant`). See the module docstring.
+
+    Args:
+        system: the RTA system.
+        plant: a continuous plant integrated between events (None: no continuous plant).
+        rng: a numpy Generator; when given, nodes due at the same instant fire in random order.
+        record_topics: keep every accepted topic value in the trace (for MCAP export / plots).
+    """
+
+    def __init__(self, system: RTASystem, *, plant: Optional[ContinuousPlant] = None,
+                 rng: Optional[np.random.Generator] = None, record_topics: bool = True):
+        if not isinstance(system, RTASystem):
+            raise ConfigError("Executor.system", "expected an RTASystem")
+        self.system, self.plant, self.rng, self.record_topics = system, plant, rng, record_topics
+        entries: list[_Entry] = []
+        for n in system.nodes:
+            entries.append(_Entry(n, "plain", None, 0 if n.role in ("plant", "sensor") else 2))
+        for m in system.modules:
+            entries.append(_Entry(m.dm_node(), "dm", m, 1))
+            entries.append(_Entry(m.ac, "ac", m, 2))
+            entries.append(_Entry(m.sc, "sc", m, 2))
+        entries.sort(key=lambda e: e.group)  # stable: declaration order inside a group
+        self._entries = entries
+        if plant is not None:
+            for t in (*plant.subscribes, *plant.publishes):
+                if t not in system.topics:
+                    raise ConfigError(f"plant '{plant.name}'", f"uses undeclared topic '{t}'")
+            clash = set(plant.publishes) & system.outputs
+            if clash:
+                raise ConfigError(f"plant '{plant.name}'", f"publishes {sorted(clash)}, which nodes "
+                                  "also publish")
+
+    # ----------------------------------------------------------------------------------- run
+    def run(self, until: float, *, inputs: Iterable[tuple[float, str, Any]] = (),
+            initial_topics: Optional[Mapping[str, Any]] = None, wall_clock: bool = False,
+            stop_when: Optional[Callable[[Mapping[str, np.ndarray]], bool]] = None,
+            stop_on_violation: bool = False) -> Trace:
+        """Run from t = 0 to `until` seconds (events at t < until) and return the trace.
+
+        Args:
+            until: run length, seconds.
+            inputs: environment inputs (time_s, topic, value) on IS topics.
+            initial_topics: topic values replacing the defaults at t = 0 (must pass contracts).
+            wall_clock: keep the periods in real time and report deadline misses.
+            stop_when: predicate on the topic values checked after every instant; true ends the run.
+            stop_on_violation: end the run at the first φ_safe violation.
+        """
+        return _Run(self, to_ns(until, "until"), inputs, initial_topics or {}, wall_clock,
+                    stop_when, stop_on_violation).execute()
+
+
+def simulate(system: RTASystem, until: float, *, plant: Optional[ContinuousPlant] = None,
+             rng: Optional[np.random.Generator] = None, record_topics: bool = True,
+             **run_kwargs: Any) -> Trace:
+    """`Executor(system, plant=plant, rng=rng).run(until, **run_kwargs)` in simulated time."""
+    return Executor(system, plant=plant, rng=rng, record_topics=record_topics).run(until, **run_kwargs)
+
+
+class _Run:
+    """The mutable configuration (L, OE, ct, FN, Topics) of one run."""
+
+    def __init__(self, ex: Executor, until_ns: int, inputs: Iterable, initial: Mapping[str, Any],
+                 wall_clock: bool, stop_when: Any, stop_on_violation: bool):
+        sysm = ex.system
+        self.ex, self.sys, self.until_ns = ex, sysm, until_ns
+        self.wall, self.stop_when, self.stop_on_violation = wall_clock, stop_when, stop_on_violation
+        self.trace = Trace(modules=tuple(m.name for m in sysm.modules))
+        self.topics: dict[str, np.ndarray] = {n: t.default for n, t in sysm.topics.items()}
+        for name, v in initial.items():
+            if name not in sysm.topics:
+                raise ConfigError("initial_topics", f"unknown topic '{name}'")
+            arr, why = sysm.topics[name].admit(v)
+            if arr is None:
+                raise ConfigError(f"initial_topics['{name}']", f"refused by the topic contract: {why}")
+            self.topics[name] = arr
+        env_ok = sysm.inputs - (set(ex.plant.publishes) if ex.plant else set())
+        sched = []
+        for k, item in enumerate(inputs):
+            try:
+                t, name, v = item
+            except (TypeError, ValueError):
+                raise ConfigError("inputs", f"entry {k} must be (time_s, topic, value), got {item!r}") from None
+            if name not in env_ok:
+                raise ConfigError("inputs", f"entry {k}: topic '{name}' is not an environment input "
+                                  f"(IS = {sorted(env_ok)})")
+            sched.append((to_ns(t, f"inputs[{k}].time"), k, name, v))
+        self.inputs = sorted(sched)
+        self.L: dict[str, Any] = {}
+        self.OE: dict[str, bool] = {}
+        self.mode: dict[str, str] = {}
+        for e in ex._entries:
+            self.L[e.node.name] = SC if e.kind == "dm" else e.node.initial_state()
+            if e.kind in ("ac", "sc"):
+                self.OE[e.node.name] = e.kind == "sc"      # OE0: SC enabled, AC disabled
+        for m in sysm.modules:
+            self.mode[m.name] = SC
+        self.next_ns = [0 for _ in ex._entries]
+        self.x = ex.plant.initial_state() if ex.plant else None
+        self.outside: dict[str, bool] = {}
+        self.ct = 0
+        self.stopped = False
+        self.t0_wall = 0.0
+
+    # --------------------------------------------------------------------------- helpers
+    def _record(self, name: str, value: np.ndarray) -> None:
+        if self.ex.record_topics:
+            self.trace.samples.append((self.ct, name, tuple(np.ravel(value).tolist())))
+
+    def _publish(self, source: str, name: str, value: Any) -> bool:
+        """Write one value through the topic contract; False (and traced) when refused."""
+        arr, why = self.sys.topics[name].admit(value)
+        if arr is None:
+            self.trace.add(self.ct, DROPPED_PUBLISH, source, f"'{source}' -> '{name}' dropped: {why}",
+                           node=source, topic=name, value=_safe_list(value), reason=why)
+            return False
+        self.topics[name] = arr
+        self._record(name, arr)
+        return True
+
+    def _set_mode(self, m: RTAModule, new: str, reason: str, state: Any) -> None:
+        old = self.mode[m.name]
+        if new == old:
+            return
+        self.mode[m.name] = new
+        self.L[m.dm_name] = new
+        self.OE[m.ac.name] = new == AC
+        self.OE[m.sc.name] = new == SC
+        self.trace.add(self.ct, SWITCH, m.name, f"{old} -> {new} ({reason})", state,
+                       **{"from": old, "to": new, "reason": reason})
+
+    def _check_safe(self, where: str, view: Mapping[str, np.ndarray], x: Optional[np.ndarray],
+                    t_ns: int) -> None:
+        for m in self.sys.modules:
+            if m.phi_safe is None:
+                continue
+            try:
+                ok = m.is_safe(view)
+                st = m.state(view)
+            except Exception as exc:
+                ok, st = False, None
+                where = f"{where}; phi_safe raised {type(exc).__name__}: {exc}"
+            self._flag(m.name, bool(ok), st, where, t_ns, module=m.name)
+        p = self.ex.plant
+        if p is not None and p.phi_safe is not None and x is not None:
+            self._flag(p.name, truth(p.phi_safe(x), "plant.phi_safe") and bool(np.all(np.isfinite(x))),
+                       x, where, t_ns, module=p.name)
+
+    def _flag(self, source: str, ok: bool, state: Any, where: str, t_ns: int, **data: Any) -> None:
+        was_out = self.outside.get(source, False)
+        if not ok and not was_out:
+            self.outside[source] = True
+            self.trace.add(t_ns, VIOLATION, source, f"left φ_safe ({where})", state, where=where, **data)
+            if self.stop_on_violation:
+                self.stopped = True
+        elif ok and was_out:
+            self.outside[source] = False
+            self.trace.add(t_ns, VIOLATION_END, source, f"back in φ_safe ({where})", state,
+                           where=where, **data)
+
+    def _advance_plant(self, t_to: int) -> None:
+        p = self.ex.plant
+        if p is None or t_to <= self.ct:
+            return
+        u = {n: self.topics[n] for n in p.subscribes}
+        dt = (t_to - self.ct) / 1e9
+        has_checks = p.phi_safe is not None or any(m.phi_safe is not None for m in self.sys.modules)
+        for elapsed, x in p.substeps(self.x, u, dt):
+            self.x = x
+            if has_checks:
+                view = dict(self.topics)
+                view.update(self._observation(x, coerce=True))
+                t_ns = min(t_to, self.ct + int(round(elapsed * 1e9)))
+                self._check_safe("trajectory", view, x, t_ns)
+                if self.stopped:
+                    self.ct = t_ns
+                    return
+
+    def _observation(self, x: np.ndarray, coerce: bool = False) -> dict:
+        obs = self.ex.plant.observation(x)
+        if not coerce:
+            return dict(obs)
+        out = {}
+        for k, v in obs.items():
+            arr, _ = self.sys.topics[k].coerce(v)
+            out[k] = arr if arr is not None else np.full(self.sys.topics[k].shape, np.nan)
+        return out
+
+    # ----------------------------------------------------------------------- node steps
+    def _fire(self, e: _Entry) -> None:
+        name = e.node.name
+        self.trace.steps[name] = self.trace.steps.get(name, 0) + 1
+        if e.kind == "dm":
+            m = e.module
+            d = m.decide(self.mode[m.name], self.topics)
+            if d.reason is not None:
+                self._set_mode(m, d.mode, d.reason, d.state)
+                if d.mode == SC and d.reason not in ("ttf2d",):
+                    self.trace.add(self.ct, CONTAINED_FAULT, m.dm_name, d.reason, d.state,
+                                   node=m.dm_name)
+            return
+        inputs = {t: self.topics[t] for t in e.node.subscribes}
+        try:
+            new_state, outputs = e.node.step(self.L[name], inputs)
+            outputs = dict(outputs or {})
+            extra = set(outputs) - set(e.node.publishes)
+            if extra:
+                raise NodeError(name, f"returned undeclared topics {sorted(extra)}")
+        except Exception as exc:
+            self._node_raised(e, exc)
+            return
+        self.L[name] = new_state
+        if e.kind == "plain":
+            for t, v in outputs.items():
+                self._publish(name, t, v)
+            return
+        if False and not self.OE[name]:
+            if outputs:
+                self.trace.ignored_publishes[name] = self.trace.ignored_publishes.get(name, 0) + 1
+            return
+        admitted, refused = {}, []
+        for t, v in outputs.items():
+            arr, why = self.sys.topics[t].admit(v)
+            if arr is None:
+                refused.append((t, v, why))
+            else:
+                admitted[t] = arr
+        if refused:
+            for t, v, why in refused:
+                self.trace.add(self.ct, DROPPED_PUBLISH, name, f"'{name}' -> '{t}' dropped: {why}",
+                               node=name, topic=t, value=_safe_list(v), reason=why)
+            self._controller_fault(e, f"published out of contract on {[r[0] for r in refused]}")
+            return
+        for t, arr in admitted.items():
+            self.topics[t] = arr
+            self._record(t, arr)
+
+    def _node_raised(self, e: _Entry, exc: Exception) -> None:
+        detail = f"raised {type(exc).__name__}: {exc}"
+        if e.kind == "plain":
+            err = NodeError(e.node.name, f"{detail} at t = {self.ct / 1e9} s")
+            err.trace = self._finish()
+            raise err from exc
+        self._controller_fault(e, detail, exc)
+
+    def _controller_fault(self, e: _Entry, detail: str, exc: Optional[Exception] = None) -> None:
+        m = e.module
+        st = _try_state(m, self.topics)
+        if e.kind == "sc":
+            self.trace.add(self.ct, SC_FAULT, e.node.name, detail, st, node=e.node.name, module=m.name)
+            err = SafeControllerError(f"safe controller '{e.node.name}' of module '{m.name}' {detail} "
+                                      f"at t = {self.ct / 1e9} s; run stopped")
+            err.trace = self._finish()
+            if exc is not None:
+                raise err from exc
+            raise err
+        self.trace.add(self.ct, CONTAINED_FAULT, e.node.name, detail, st, node=e.node.name,
+                       module=m.name, in_control=self.mode[m.name] == AC)
+        if self.mode[m.name] == AC:
+            self._set_mode(m, SC, "ac_fault", st)
+
+    # ------------------------------------------------------------------------- main loop
+    def _wait_until(self, t_ns: int) -> None:
+        if self.wall:
+            delay = self.t0_wall + t_ns / 1e9 - _time.monotonic()
+            if delay > 0:
+                _time.sleep(delay)
+
+    def _late(self, e: _Entry, t_sched: int) -> None:
+        if not self.wall:
+            return
+        now = _time.monotonic() - self.t0_wall
+        deadline = (t_sched + e.node.period_ns) / 1e9
+        if now > deadline:
+            self.trace.add(t_sched, DEADLINE_MISS, e.node.name,
+                           f"finished {now - deadline:.6f} s after its deadline",
+                           node=e.node.name, scheduled_s=t_sched / 1e9, lateness_s=now - deadline)
+            if e.kind == "dm" and self.mode[e.module.name] == AC:
+                self._set_mode(e.module, SC, "dm_deadline_miss", _try_state(e.module, self.topics))
+
+    def _order(self, fn: list[int]) -> list[int]:
+        if self.ex.rng is None:
+            return fn
+        return [fn[i] for i in self.ex.rng.permutation(len(fn))]
+
+    def _instant(self, first: bool) -> None:
+        ents = self.ex._entries
+        fn = [i for i, t in enumerate(self.next_ns) if t == self.ct]
+        for i in fn:
+            self.next_ns[i] += ents[i].node.period_ns
+        if first:
+            g0 = [i for i in fn if ents[i].group == 0]
+            for i in self._order(g0):
+                self._fire(ents[i])
+                self._late(ents[i], self.ct)
+            self._start_check()
+            fn = [i for i in fn if ents[i].group != 0]
+        for i in self._order(fn):
+            self._fire(ents[i])
+            self._late(ents[i], self.ct)
+
+    def _start_check(self) -> None:
+        for m in self.sys.modules:
+            if m.phi_safe is not None:
+                ok = False
+                try:
+                    ok = bool(m.is_safe(self.topics))
+                except Exception:
+                    ok = False
+                if not ok:
+                    raise UnsafeStartError(m.name, _try_state(m, self.topics))
+        p = self.ex.plant
+        if p is not None and p.phi_safe is not None and not truth(p.phi_safe(self.x), "plant.phi_safe"):
+            raise UnsafeStartError(p.name, self.x)
+
+    def _write_plant(self) -> None:
+        if self.ex.plant is not None:
+            for k, v in self._observation(self.x).items():
+                self._publish(self.ex.plant.name, k, v)
+
+    def execute(self) -> Trace:
+        self.t0_wall = _time.monotonic()
+        self.trace.start_ns = 0
+        first = True
+        while not self.stopped:
+            t_next = min(self.next_ns)
+            if self.inputs:
+                t_next = min(t_next, self.inputs[0][0])
+            if t_next >= self.until_ns:
+                break
+            self._advance_plant(t_next)                         # time-progress step
+            if self.stopped:
+                break
+            self.ct = t_next
+            self._wait_until(self.ct)
+            self._write_plant()
+            while self.inputs and self.inputs[0][0] == self.ct:  # environment inputs
+                _, _, name, v = self.inputs.pop(0)
+                arr, why = self.sys.topics[name].admit(v)
+                if arr is None:
+                    self.trace.add(self.ct, REFUSED_INPUT, "environment", f"input on '{name}' refused: "
+                                   f"{why}", topic=name, value=_safe_list(v), reason=why)
+                else:
+                    self.topics[name] = arr
+                    self._record(name, arr)
+            if min(self.next_ns) == self.ct:
+                self._instant(first and self.ct == 0)
+                first = False
+            self._check_safe("event", self.topics, self.x, self.ct)
+            if self.stop_when is not None and self.stop_when(self.topics):
+                self.stopped = True
+        if not self.stopped:
+            self._advance_plant(self.until_ns)
+            self.ct = max(self.ct, self.until_ns) if not self.stopped else self.ct
+        return self._finish()
+
+    def _finish(self) -> Trace:
+        self.trace.end_ns = self.ct
+        self.trace.final_topics = dict(self.topics)
+        self.trace.final_states = dict(self.L)
+        if self.x is not None:
+            self.trace.final_states[self.ex.plant.name] = self.x
+        return self.trace
+
+
+def _safe_list(v: Any) -> Any:
+    try:
+        return np.asarray(v, dtype=float).ravel().tolist()
+    except (TypeError, ValueError):
+        return repr(v)
+
+
+def _try_state(m: RTAModule, topics: Mapping[str, np.ndarray]) -> Optional[np.ndarray]:
+    try:
+        return m.state(topics)
+    except Exception:
+        return None

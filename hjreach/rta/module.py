@@ -1,0 +1,255 @@
+"""RTA modules (SOTER Definition 3.1, Figure 7) and their generated decision module (Figure 4).
+
+    rta(name, ac, sc, delta, phi_safer, ttf2d, phi_safe=..., state_of=...)
+
+declares the module (N_ac, N_sc, N_dm, Δ, φ_safe, φ_safer). The decision module N_dm is generated:
+its local state is `mode ∈ {"AC", "SC"}` (initially "SC"), it reads I(N_dm) = I(N_ac) ∪ I(N_sc)
+(plus any extra `subscribes`), publishes nothing, runs every Δ, and applies Figure 4 to the state
+s = state_of(inputs)::
+
+    if   mode == SC and phi_safer(s):  mode = AC      # hand back to the advanced controller
+    elif mode == AC and ttf2d(s):      mode = SC      # Reach(s, *, 2Δ) ⊄ φ_safe: take over
+    else: unchanged
+
+`phi_safer` and `ttf2d` are plain callables `state -> bool`: write them by hand (appendix B.2) or
+take `LoadedArtifact.phi_safer` / `.ttf2d` from `hjreach.rta.load_artifact`. A state with a
+non-finite entry, or a predicate that raises or returns a non-scalar, counts as unsafe: the DM
+stays in / switches to SC.
+
+Well-formedness checked at construction (a violation raises `WellFormednessError` naming the
+module): P1a  δ(N_ac) ≤ Δ and δ(N_sc) ≤ Δ (Δ = δ(N_dm)); P1b  O(N_ac) = O(N_sc) (non-empty).
+With `artifact=` (or `rta_from_artifact`): the artifact's Δ equals the module's Δ (exactly, in
+ns); its recorded AC/SC periods are not shorter than the nodes' periods (its hold-drift margin
+assumed at most that long a hold); and the declared set of the output topic lies inside the input
+set the artifact's Reach(s, *, t) ranged over (checked once the output `Topic` is known: at
+construction when the nodes were declared with Topic objects, else when the system is built).
+P2 and P3 are properties of the SC and the tables: `hjreach check` verifies them, not the runtime.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any, Callable, Iterable, Mapping, Optional, Union
+
+import numpy as np
+
+from hjreach.errors import ConfigError, WellFormednessError
+from hjreach.rta.node import Node, to_ns
+from hjreach.rta.topics import Topic
+
+AC = "AC"
+SC = "SC"
+StatePredicate = Callable[[np.ndarray], Any]
+StateOf = Callable[[Mapping[str, np.ndarray]], Any]
+
+
+def truth(value: Any, what: str) -> bool:
+    """bool(value) for a scalar predicate result; raises ValueError for anything else."""
+    arr = np.asarray(value)
+    if arr.size != 1:
+        raise ValueError(f"{what} returned {arr.size} values for one state (expected one bool)")
+    return bool(arr.reshape(()))
+
+
+@dataclass(frozen=True)
+class Decision:
+    """One DM step: the new mode, why it changed (None when unchanged) and the state it saw."""
+
+    mode: str
+    reason: Optional[str]
+    state: Optional[np.ndarray]
+
+
+@dataclass(frozen=True)
+class RTAModule:
+    """An RTA module (N_ac, N_sc, N_dm, Δ, φ_safe, φ_safer). Build it with `rta(...)`."""
+
+    name: str
+    ac: Node
+    sc: Node
+    delta: float
+    phi_safer: StatePredicate
+    ttf2d: StatePredicate
+    phi_safe: Optional[StatePredicate]
+    state_of: StateOf
+    subscribes: tuple[str, ...]
+    artifact: Any = field(default=None, repr=False)
+    delta_ns: int = field(default=0, compare=False)
+
+    @property
+    def dm_name(self) -> str:
+        """Name of the generated decision-module node."""
+        return f"{self.name}.DM"
+
+    @property
+    def outputs(self) -> tuple[str, ...]:
+        """O(M) = O(N_ac) = O(N_sc)."""
+        return self.ac.publishes
+
+    @property
+    def nodes(self) -> tuple[str, str, str]:
+        return (self.ac.name, self.sc.name, self.dm_name)
+
+    def state(self, topics: Mapping[str, np.ndarray]) -> np.ndarray:
+        """The DM's state vector s = state_of(topics) as a float 1-D array."""
+        return np.asarray(self.state_of(topics), dtype=float).ravel()
+
+    def is_safe(self, topics: Mapping[str, np.ndarray]) -> Optional[bool]:
+        """φ_safe(state_of(topics)); None when the module has no φ_safe. Non-finite -> False."""
+        if self.phi_safe is None:
+            return None
+        s = self.state(topics)
+        if not np.all(np.isfinite(s)):
+            return False
+        return truth(self.phi_safe(s), f"{self.name}.phi_safe")
+
+    def decide(self, mode: str, topics: Mapping[str, np.ndarray]) -> Decision:
+        """Figure 4 on s = state_of(topics). Errors and non-finite states count as unsafe."""
+        try:
+            s = self.state(topics)
+        except Exception as exc:
+            return Decision(SC, None if mode == SC else f"state_of raised {type(exc).__name__}: {exc}",
+                            None)
+        if not np.all(np.isfinite(s)):
+            return Decision(SC, None if mode == SC else "non-finite state", s)
+        try:
+            if mode == SC:
+                if truth(self.phi_safer(s), f"{self.name}.phi_safer"):
+                    return Decision(AC, "phi_safer", s)
+                return Decision(SC, None, s)
+            if truth(self.ttf2d(s), f"{self.name}.ttf2d"):
+                return Decision(SC, "ttf2d", s)
+            return Decision(AC, None, s)
+        except Exception as exc:
+            return Decision(SC, None if mode == SC else f"DM predicate raised "
+                            f"{type(exc).__name__}: {exc}", s)
+
+    def dm_node(self) -> Node:
+        """N_dm as a plain Node (local state = mode, no outputs): Figure 4 as a transition."""
+        return Node(self.dm_name, self.delta, self.subscribes, (),
+                    lambda mode, inputs: (self.decide(mode, inputs).mode, {}), SC, "controller")
+
+    def check_topics(self, topics: Mapping[str, Topic]) -> None:
+        """Artifact check that needs the output Topic: declared set ⊆ artifact input set."""
+        art = self.artifact
+        if art is None:
+            return
+        input_set = getattr(art, "input_set", None)
+        if input_set is None:
+            raise WellFormednessError(self.name, "artifact input set",
+                                      "the artifact records no input set to check the output against")
+        wanted = getattr(art, "input_topic", None)
+        outs = [wanted] if wanted in self.outputs else list(self.outputs)
+        if len(outs) != 1:
+            raise WellFormednessError(self.name, "artifact input set",
+                                      f"module has outputs {list(self.outputs)}; the artifact must "
+                                      "name which one its input set is about (input_topic)")
+        t = topics.get(outs[0])
+        if t is None:
+            raise WellFormednessError(self.name, "artifact input set",
+                                      f"output topic '{outs[0]}' is not declared")
+        declared = t.declared_set
+        if declared is None:
+            raise WellFormednessError(self.name, "artifact input set",
+                                      f"output topic '{outs[0]}' has no declared set (assumes=Box/Ball)"
+                                      f", so it cannot imply the artifact's input set {input_set}")
+        if not declared.is_subset_of(input_set):
+            raise WellFormednessError(self.name, "artifact input set",
+                                      f"output topic '{outs[0]}' admits {declared.to_dict()}, which is "
+                                      f"not inside the artifact's input set {input_set.to_dict()}: "
+                                      "Reach(s, *, t) did not range over every admissible command")
+
+
+def _check_artifact(name: str, art: Any, delta_ns: int, ac: Node, sc: Node) -> None:
+    for attr in ("delta", "ac_period", "sc_period"):
+        if getattr(art, attr, None) is None:
+            raise WellFormednessError(name, "artifact", f"artifact has no '{attr}'")
+    if to_ns(art.delta, "artifact.delta") != delta_ns:
+        raise WellFormednessError(name, "artifact Δ", f"artifact was synthesized for Δ = {art.delta} s "
+                                  f"but the module runs its DM every Δ = {delta_ns / 1e9} s")
+    for role, nd, rec in (("AC", ac, art.ac_period), ("SC", sc, art.sc_period)):
+        if nd.period_ns > to_ns(rec, f"artifact.{role.lower()}_period"):
+            raise WellFormednessError(name, f"artifact {role} period",
+                                      f"{role} '{nd.name}' runs every {nd.period} s but the artifact's "
+                                      f"margins assume a command is held at most {rec} s")
+
+
+def rta(name: str, ac: Node, sc: Node, delta: Optional[float] = None,
+        phi_safer: Optional[StatePredicate] = None, ttf2d: Optional[StatePredicate] = None, *,
+        phi_safe: Optional[StatePredicate] = None, state_of: Optional[StateOf] = None,
+        subscribes: Iterable[Union[str, Topic]] = (), artifact: Any = None) -> RTAModule:
+    """Declare an RTA module (Figure 7: `rta M = {AC, SC, Δ, PhiSafer, TTF2D}`).
+
+    Args:
+        name: module name (the DM node is called f"{name}.DM").
+        ac, sc: the advanced and safe controller nodes.
+        delta: Δ = δ(N_dm) in seconds (default: the artifact's).
+        phi_safer: SC -> AC predicate on the DM state (default: the artifact's).
+        ttf2d: AC -> SC predicate, true when the state may leave φ_safe within 2Δ (default: artifact's).
+        phi_safe: the safe set, used to refuse a start outside it and to check trajectories.
+        state_of: maps the DM's input topic values to its state vector; may be left out when the DM
+            reads exactly one topic (its value is the state).
+        subscribes: extra topics for the DM beyond I(N_ac) ∪ I(N_sc).
+        artifact: a `LoadedArtifact` (duck-typed: .delta, .ac_period, .sc_period, .input_set,
+            .phi_safer, .ttf2d, .phi_safe) whose consistency with the module is checked.
+
+    Raises:
+        WellFormednessError: P1a, P1b or an artifact check fails.
+    """
+    if not isinstance(ac, Node) or not isinstance(sc, Node):
+        raise ConfigError(f"rta '{name}'", "ac and sc must be Node objects (use @node)")
+    if ac.name == sc.name:
+        raise WellFormednessError(name, "distinct nodes", f"AC and SC are the same node '{ac.name}'")
+    if artifact is not None:
+        delta = artifact.delta if delta is None else delta
+        phi_safer = artifact.phi_safer if phi_safer is None else phi_safer
+        ttf2d = artifact.ttf2d if ttf2d is None else ttf2d
+        phi_safe = getattr(artifact, "phi_safe", None) if phi_safe is None else phi_safe
+    if delta is None or phi_safer is None or ttf2d is None:
+        raise ConfigError(f"rta '{name}'", "needs delta, phi_safer and ttf2d (or an artifact)")
+    for what, f in (("phi_safer", phi_safer), ("ttf2d", ttf2d), ("phi_safe", phi_safe),
+                    ("state_of", state_of)):
+        if f is not None and not callable(f):
+            raise ConfigError(f"rta '{name}'.{what}", "must be callable")
+    delta_ns = to_ns(delta, f"rta '{name}'.delta")
+    if delta_ns <= 0:
+        raise WellFormednessError(name, "P1a", f"Δ must be > 0, got {delta}")
+    for role, nd in (("AC", ac), ("SC", sc)):
+        if nd.period_ns > delta_ns:
+            raise WellFormednessError(name, "P1a", f"δ({role} '{nd.name}') = {nd.period} s exceeds "
+                                      f"Δ = δ(DM) = {delta} s")
+    if set(ac.publishes) != set(sc.publishes) or not ac.publishes:
+        raise WellFormednessError(name, "P1b", f"O(AC '{ac.name}') = {sorted(ac.publishes)} must equal "
+                                  f"O(SC '{sc.name}') = {sorted(sc.publishes)} and be non-empty")
+    if artifact is not None:
+        _check_artifact(name, artifact, delta_ns, ac, sc)
+    extra: list[str] = []
+    decls: dict[str, Topic] = {**ac.topics, **sc.topics}
+    for it in subscribes:
+        if isinstance(it, Topic):
+            decls[it.name] = it
+            extra.append(it.name)
+        else:
+            extra.append(str(it))
+    subs = tuple(dict.fromkeys([*ac.subscribes, *sc.subscribes, *extra]))
+    if state_of is None:
+        if len(subs) != 1:
+            raise ConfigError(f"rta '{name}'.state_of", f"the DM reads {list(subs)}: give "
+                              "state_of=callable(topic values) -> state vector")
+        only = subs[0]
+
+        def state_of(topics: Mapping[str, np.ndarray], _t: str = only) -> np.ndarray:
+            return topics[_t]
+    mod = RTAModule(name, ac, sc, float(delta), phi_safer, ttf2d, phi_safe, state_of, subs,
+                    artifact, delta_ns)
+    if artifact is not None and all(o in decls for o in mod.outputs):
+        mod.check_topics(decls)
+    return mod
+
+
+def rta_from_artifact(name: str, ac: Node, sc: Node, artifact: Any, **kwargs: Any) -> RTAModule:
+    """`rta` with Δ, PhiSafer, TTF2D and φ_safe taken from a loaded artifact (all checks applied)."""
+    return rta(name, ac, sc, artifact=artifact, **kwargs)
+
+
+rta.from_artifact = rta_from_artifact  # type: ignore[attr-defined]

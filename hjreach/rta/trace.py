@@ -1,0 +1,175 @@
+"""The run trace: every event that matters for assurance, with its time and the state behind it.
+
+Event kinds (`Event.kind`):
+
+==================  ===========================================================================
+"switch"            a module's mode changed; data: from, to, reason ("phi_safer", "ttf2d",
+                    "ac_fault", "dm_deadline_miss", "non-finite state", ...); state: DM state
+"dropped_publish"   a publish refused by the topic contract (old value kept); data: node, topic,
+                    value, reason
+"refused_input"     an environment input refused by the topic contract; data: topic, value, reason
+"deadline_miss"     wall-clock mode: a step finished after its deadline (scheduled time + period);
+                    data: node, scheduled_s, lateness_s
+"contained_fault"   an AC (or a DM predicate) raised or published out of contract; SC took over
+"sc_fault"          the SC raised or published out of contract: the run stopped
+"violation"         φ_safe left (recorded on entry; data: module, where = "trajectory"|"event")
+"violation_end"     back inside φ_safe
+==================  ===========================================================================
+
+Times are integer nanoseconds of (simulated or wall-clock) run time; `Event.time` is seconds.
+Optionally the trace also holds every accepted topic value (`Trace.samples`, for MCAP export).
+`Trace.summary()` gives metrics: time in AC per module, switches, violations, drops, misses.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Iterator, Mapping, Optional
+
+import numpy as np
+
+SWITCH = "switch"
+DROPPED_PUBLISH = "dropped_publish"
+REFUSED_INPUT = "refused_input"
+DEADLINE_MISS = "deadline_miss"
+CONTAINED_FAULT = "contained_fault"
+SC_FAULT = "sc_fault"
+VIOLATION = "violation"
+VIOLATION_END = "violation_end"
+KINDS = (SWITCH, DROPPED_PUBLISH, REFUSED_INPUT, DEADLINE_MISS, CONTAINED_FAULT, SC_FAULT,
+         VIOLATION, VIOLATION_END)
+
+
+def _plain(x: Any) -> Any:
+    """JSON-friendly copy (numpy arrays -> lists, non-finite floats -> strings)."""
+    if isinstance(x, np.ndarray):
+        return _plain(x.tolist())
+    if isinstance(x, (list, tuple)):
+        return [_plain(v) for v in x]
+    if isinstance(x, dict):
+        return {str(k): _plain(v) for k, v in x.items()}
+    if isinstance(x, (np.floating, float)):
+        f = float(x)
+        return f if np.isfinite(f) else str(f)
+    if isinstance(x, (np.integer,)):
+        return int(x)
+    if isinstance(x, (np.bool_,)):
+        return bool(x)
+    return x
+
+
+@dataclass(frozen=True)
+class Event:
+    """One trace event. `source` is the module or node it concerns."""
+
+    time_ns: int
+    kind: str
+    source: str
+    detail: str
+    state: Optional[tuple[float, ...]] = None
+    data: Mapping[str, Any] = field(default_factory=dict)
+
+    @property
+    def time(self) -> float:
+        return self.time_ns / 1e9
+
+    def to_dict(self) -> dict:
+        return {"time": self.time, "time_ns": self.time_ns, "kind": self.kind, "source": self.source,
+                "detail": self.detail, "state": None if self.state is None else _plain(list(self.state)),
+                "data": _plain(dict(self.data))}
+
+
+@dataclass
+class Trace:
+    """Events, optional topic samples and per-module mode history of one run."""
+
+    modules: tuple[str, ...] = ()
+    events: list[Event] = field(default_factory=list)
+    samples: list[tuple[int, str, tuple]] = field(default_factory=list)
+    start_ns: int = 0
+    end_ns: int = 0
+    ignored_publishes: dict[str, int] = field(default_factory=dict)
+    steps: dict[str, int] = field(default_factory=dict)
+    final_topics: dict[str, np.ndarray] = field(default_factory=dict)
+    final_states: dict[str, Any] = field(default_factory=dict)
+
+    def add(self, time_ns: int, kind: str, source: str, detail: str,
+            state: Any = None, **data: Any) -> Event:
+        st = None if state is None else tuple(float(v) for v in np.ravel(np.asarray(state, dtype=float)))
+        ev = Event(int(time_ns), kind, source, detail, st, data)
+        self.events.append(ev)
+        return ev
+
+    def of(self, kind: str, source: Optional[str] = None) -> list[Event]:
+        """Events of one kind (optionally of one source)."""
+        return [e for e in self.events if e.kind == kind and (source is None or e.source == source)]
+
+    def switches(self, module: Optional[str] = None) -> list[Event]:
+        return self.of(SWITCH, module)
+
+    @property
+    def violations(self) -> list[Event]:
+        return self.of(VIOLATION)
+
+    def mode_intervals(self, module: str) -> Iterator[tuple[int, int, str]]:
+        """(start_ns, end_ns, mode) pieces of the run for one module; every module starts in SC."""
+        t, mode = self.start_ns, "SC"
+        for e in self.switches(module):
+            if e.time_ns > t:
+                yield t, e.time_ns, mode
+            t, mode = max(t, e.time_ns), e.data["to"]
+        if self.end_ns > t:
+            yield t, self.end_ns, mode
+
+    def time_in_ac(self, module: str) -> float:
+        """Seconds module `module` spent with the AC in control."""
+        return sum(b - a for a, b, m in self.mode_intervals(module) if m == "AC") / 1e9
+
+    def summary(self) -> dict:
+        """Metrics: duration, per module (time in AC, its fraction, switches each way), counts."""
+        dur = (self.end_ns - self.start_ns) / 1e9
+        per = {}
+        for m in self.modules:
+            sw = self.switches(m)
+            tac = self.time_in_ac(m)
+            per[m] = {"time_in_ac_s": tac, "fraction_ac": tac / dur if dur > 0 else 0.0,
+                      "switches": len(sw), "to_ac": sum(e.data["to"] == "AC" for e in sw),
+                      "to_sc": sum(e.data["to"] == "SC" for e in sw)}
+        return {"duration_s": dur, "modules": per,
+                "violations": len(self.of(VIOLATION)), "dropped_publishes": len(self.of(DROPPED_PUBLISH)),
+                "refused_inputs": len(self.of(REFUSED_INPUT)), "deadline_misses": len(self.of(DEADLINE_MISS)),
+                "contained_faults": len(self.of(CONTAINED_FAULT)), "sc_faults": len(self.of(SC_FAULT)),
+                "ignored_publishes": dict(self.ignored_publishes)}
+
+    def to_rows(self) -> list[dict]:
+        """The events as a plain table: one dict per event (time, kind, source, detail, state, data)."""
+        return [e.to_dict() for e in self.events]
+
+    def to_csv(self, path: str | Path) -> Path:
+        """Write the event table as CSV; `state` and `data` columns hold JSON."""
+        path = Path(path)
+        with path.open("w", newline="") as fh:
+            w = csv.writer(fh)
+            w.writerow(["time", "time_ns", "kind", "source", "detail", "state", "data"])
+            for r in self.to_rows():
+                w.writerow([repr(r["time"]), r["time_ns"], r["kind"], r["source"], r["detail"],
+                            json.dumps(r["state"]), json.dumps(r["data"])])
+        return path
+
+    def to_mcap(self, path: str | Path) -> Path:
+        """Write this trace as MCAP (see `hjreach.rta.mcap_export.export_mcap`)."""
+        from hjreach.rta.mcap_export import export_mcap
+
+        return export_mcap(self, path)
+
+    def format(self, kinds: tuple[str, ...] = (SWITCH,)) -> str:
+        """Human-readable lines for the events of the given kinds."""
+        lines = []
+        for e in self.events:
+            if e.kind in kinds:
+                st = "" if e.state is None else " state=" + np.array2string(np.asarray(e.state), precision=4)
+                lines.append(f"t={e.time:9.4f}s {e.kind:<15} {e.source:<12} {e.detail}{st}")
+        return "\n".join(lines)

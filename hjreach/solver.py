@@ -1,0 +1,500 @@
+"""Hamilton-Jacobi level-set solves: reachable sets and tubes, reach-avoid, max-cost, time-to-reach.
+
+Conventions (stated once for the whole package)
+-----------------------------------------------
+* Time is a **positive horizon** ``tau >= 0`` (time-to-go). The value ``V(x, tau)`` solves
+
+      dV/dtau = H(x, grad V),    V(x, 0) = l(x),     H(x, p) = opt_u opt_d p . f(x, u, d)
+
+  where each player's ``opt`` is its ``control_mode`` / ``disturbance_mode`` (`hjreach.system`).
+* **Sign:** ``l(x) < 0`` inside the target set. The set at horizon ``tau`` is ``{V(., tau) <= 0}``.
+  With ``control_mode="min"`` the control tries to reach the target (the set grows); with
+  ``"max"`` it tries to stay out (the set is what it cannot avoid).
+* Problem kinds (``kind=``):
+
+  - ``"brs"`` backward reachable *set*: states that are in the target *at* time tau;
+    ``dV/dtau = Hhat``.
+  - ``"brt"`` backward reachable *tube*: states that hit the target *within* tau;
+    ``dV/dtau = min(0, Hhat)`` (equivalently ``V <- min(V, l)``). For an avoid tube of a failure
+    set take ``control_mode="max"``, ``disturbance_mode="min"``.
+  - ``"reach_avoid"``: the tube that reaches the target while never entering the obstacle
+    ``{o(x) < 0}``: ``dV/dtau = min(0, Hhat)`` then ``V <- max(V, -o)`` after every step
+    (``V(., 0) = max(l, -o)``).
+  - ``"max_cost"`` (FaSTrack): ``V(x) = opt sup_t cost(x(t))``; ``dV/dtau = Hhat`` then
+    ``V <- max(V, cost)`` after every step (``cost`` defaults to ``l``, ``V(., 0) = max(l, cost)``).
+
+  ``Hhat`` is the Lax-Friedrichs numerical Hamiltonian (`hjreach.dissipation`) with one-sided
+  gradients from `hjreach.upwind` and ghost cells from `hjreach.boundary`.
+* ``solve_to_convergence`` runs one of the kinds until ``max |dV/dtau|`` over the interior (cells
+  at least ``interior_margin`` nodes away from a non-periodic boundary, where extrapolated ghost
+  values keep creeping) falls under ``tol``, measured as ``|V(tau + D) - V(tau)| / D`` over a
+  check interval ``D`` of ``check_every`` steps.
+* ``time_to_reach`` returns ``T(x) = inf {tau : V_brt(x, tau) <= 0}`` over a horizon (``np.inf``
+  where never reached), the crossing located by linear interpolation in tau between steps, so
+  ``T(x) <= tau  <=>  V(x, tau) <= 0`` up to the discretisation, and ``{T > t}`` is the set that
+  stays out of the target for ``t``. With the players cooperating (both ``"min"``) and the target
+  the failure set, this is the time-to-failure of the design notes.
+
+Time stepping: the dissipation coefficients depend on ``x`` only (`Dynamics.partial_bounds`), so
+the CFL step ``dtau = cfl / max_x sum_i alpha_i(x)/dx_i`` is computed once per solve; each interval
+between requested output times is split into equal steps no longer than it, so every output time
+is hit exactly. The stepping between output times is one jitted ``lax.fori_loop`` (no Python and
+no reductions in the loop); it is compiled once per (dynamics, grid, settings, kind) and reused,
+and `enable_compilation_cache` keeps the compiled program across processes.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import time as _time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Sequence
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jax import lax
+
+from hjreach import boundary as _bc
+from hjreach.dissipation import DISSIPATIONS, cfl_step, lax_friedrichs
+from hjreach.errors import ConfigError, SolverError
+from hjreach.grid import Grid
+from hjreach.system import Dynamics
+from hjreach.time_integration import INTEGRATORS
+from hjreach.upwind import SCHEMES
+
+Array = Any
+
+KINDS = ("brs", "brt", "reach_avoid", "max_cost")
+_DTYPES = ("float32", "float64")
+
+
+def enable_compilation_cache(path: str | os.PathLike | None = None) -> Path:
+    """Turn on JAX's persistent compilation cache (default dir ``~/.cache/hjreach/jax``).
+
+    Later processes that solve the same problem shape load the compiled program instead of
+    recompiling it. Returns the cache directory.
+    """
+    p = Path(path) if path is not None else Path.home() / ".cache" / "hjreach" / "jax"
+    p.mkdir(parents=True, exist_ok=True)
+    jax.config.update("jax_compilation_cache_dir", str(p))
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.2)
+    jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
+    return p
+
+
+@dataclass(frozen=True)
+class SolverSettings:
+    """Numerical scheme of a solve.
+
+    scheme: ``"weno5"`` (5th order), ``"eno2"``, ``"upwind1"`` (`hjreach.upwind`).
+    dissipation: ``"global"`` or ``"local"`` Lax-Friedrichs (`hjreach.dissipation`).
+    integrator: ``"rk3"``, ``"rk2"`` (TVD Runge-Kutta) or ``"euler"``.
+    cfl: Courant number, ``0 < cfl <= 1`` (0.75 as ToolboxLS and hj_reachability).
+    dtype: ``"float32"`` (default) or ``"float64"`` (enabled for the solve only).
+    boundary: non-periodic ghost cells, ``"extrapolate_away"`` (ToolboxLS and hj_reachability
+        default) or ``"extrapolate"`` (plain linear), see `hjreach.boundary`.
+    """
+
+    scheme: str = "weno5"
+    dissipation: str = "global"
+    integrator: str = "rk3"
+    cfl: float = 0.75
+    dtype: str = "float32"
+    boundary: str = "extrapolate_away"
+
+    def __post_init__(self):
+        for name, valid in (("scheme", tuple(SCHEMES)), ("dissipation", DISSIPATIONS),
+                            ("integrator", tuple(INTEGRATORS)), ("dtype", _DTYPES),
+                            ("boundary", tuple(_bc.BOUNDARIES))):
+            if getattr(self, name) not in valid:
+                raise ConfigError(f"SolverSettings.{name}",
+                                  f"got {getattr(self, name)!r}; valid: {', '.join(valid)}")
+        cfl = float(self.cfl)
+        if not (0.0 < cfl <= 1.0):
+            raise ConfigError("SolverSettings.cfl", f"must be in (0, 1], got {self.cfl}")
+        object.__setattr__(self, "cfl", cfl)
+
+    @classmethod
+    def with_accuracy(cls, accuracy: str, **kwargs) -> "SolverSettings":
+        """Presets: ``"low"`` (upwind1 + euler), ``"medium"`` (eno2 + rk2), ``"high"`` (weno5 + rk3)."""
+        presets = {"low": ("upwind1", "euler"), "medium": ("eno2", "rk2"), "high": ("weno5", "rk3")}
+        if accuracy not in presets:
+            raise ConfigError("accuracy", f"got {accuracy!r}; valid: {', '.join(presets)}")
+        scheme, integrator = presets[accuracy]
+        return cls(scheme=scheme, integrator=integrator, **kwargs)
+
+
+@dataclass(frozen=True, eq=False)
+class Solution:
+    """Result of a solve.
+
+    times: (k,) horizons tau (s) of the outputs; values: (k, *grid.shape) the value at each.
+    status: ``"ok"``, ``"nan"`` (non-finite values appeared) or ``"not_converged"``.
+    dt: the CFL step limit used (s); steps: number of time steps taken.
+    converged / residual: `solve_to_convergence` only (residual = final max |dV/dtau| in the
+    interior). time_to_reach: `time_to_reach` only (``T(x)``, ``np.inf`` where never reached).
+    """
+
+    times: np.ndarray
+    values: np.ndarray
+    status: str
+    kind: str
+    grid: Grid
+    settings: SolverSettings
+    dt: float
+    steps: int
+    wall_time: float
+    converged: bool | None = None
+    residual: float | None = None
+    time_to_reach: np.ndarray | None = field(default=None, repr=False)
+
+    @property
+    def final(self) -> np.ndarray:
+        return self.values[-1]
+
+
+# ------------------------------------------------------------------------------------------------
+# The program: a static description of what one step does (hashable: part of the jit cache key)
+@dataclass(frozen=True)
+class _Program:
+    scheme: str
+    dissipation: str
+    integrator: str
+    boundary: str
+    tube: bool            # min(0, Hhat)
+    obstacle: bool        # V <- max(V, -o)
+    cost: bool            # V <- max(V, cost)
+    track_ttr: bool       # carry T(x)
+    dtype: str
+
+
+def _flat_states(grid: Grid, dtype) -> Array:
+    return grid.states_jnp(dtype).reshape(-1, grid.ndim)
+
+
+def _alpha_grid(dynamics: Dynamics, grid: Grid, dtype) -> list:
+    """Global partial bounds at every node: list of ndim arrays of the grid's shape."""
+    b = _gridmap(dynamics.partial_bounds, grid.ndim)(grid.states_jnp(dtype)).astype(dtype)
+    return [b[..., i] for i in range(grid.ndim)]
+
+
+def _gridmap(fn, nd: int):
+    """Map a per-point function of vectors (..., n) over the nd leading grid axes (nested vmap,
+    no reshapes: XLA then folds the stacked vector components back into the fused loop)."""
+    for _ in range(nd):
+        fn = jax.vmap(fn)
+    return fn
+
+
+def _make_rhs(dynamics: Dynamics, grid: Grid, prog: _Program, alpha):
+    scheme, width = SCHEMES[prog.scheme]
+    dtype = jnp.dtype(prog.dtype)
+    xs = grid.states_jnp(dtype)
+    nd = grid.ndim
+    ham = _gridmap(dynamics.hamiltonian, nd)
+
+    def rhs(v):
+        left, right = [], []
+        for i in range(nd):
+            pad = _bc.periodic if grid.periodic[i] else _bc.BOUNDARIES[prog.boundary]
+            pl, pr = scheme(pad(v, i, width), i, grid.spacing[i])
+            left.append(pl)
+            right.append(pr)
+        pavg = jnp.stack([(a + b) * 0.5 for a, b in zip(left, right)], axis=-1)
+        h = ham(xs, pavg).astype(dtype)
+        if prog.dissipation == "local":
+            lo = jnp.stack([jnp.minimum(a, b) for a, b in zip(left, right)], -1)
+            hi = jnp.stack([jnp.maximum(a, b) for a, b in zip(left, right)], -1)
+            b = _gridmap(dynamics.local_partial_bounds, nd)(xs, lo, hi).astype(dtype)
+            alphas = [b[..., i] for i in range(nd)]
+        else:
+            alphas = alpha
+        out = lax_friedrichs(h, left, right, alphas)
+        if prog.tube:
+            out = jnp.minimum(out, 0.0)
+        return out
+
+    return rhs
+
+
+def _advance_impl(dynamics, grid, prog, v, ttr, tau0, tau1, dt_max, aux):
+    """Step from tau0 to tau1 exactly in n = ceil((tau1 - tau0)/dt_max) equal steps."""
+    dtype = jnp.dtype(prog.dtype)
+    alpha = _alpha_grid(dynamics, grid, dtype) if prog.dissipation == "global" else None
+    rhs = _make_rhs(dynamics, grid, prog, alpha)
+    integrate = INTEGRATORS[prog.integrator]
+    span = tau1 - tau0
+    n = jnp.where(span > 0, jnp.maximum(jnp.ceil(span / dt_max * (1 - 1e-6)), 1), 0).astype(jnp.int32)
+    dt = jnp.where(n > 0, span / jnp.maximum(n, 1), 0).astype(dtype)
+
+    def body(k, carry):
+        v, ttr = carry
+        v_new = integrate(rhs, v, dt)
+        if prog.obstacle:
+            v_new = jnp.maximum(v_new, aux["neg_obstacle"])
+        if prog.cost:
+            v_new = jnp.maximum(v_new, aux["cost"])
+        if prog.track_ttr:
+            tau = tau0 + k.astype(dtype) * dt
+            denom = v - v_new
+            frac = jnp.clip(jnp.where(denom > 0, v / jnp.where(denom > 0, denom, 1), 1), 0, 1)
+            ttr = jnp.where(jnp.isinf(ttr) & (v_new <= 0), tau + frac * dt, ttr)
+        return v_new, ttr
+
+    v, ttr = lax.fori_loop(0, n, body, (v, ttr))
+    return v, ttr, n
+
+
+_advance = jax.jit(_advance_impl, static_argnums=(0, 1, 2))
+
+
+def _converge_impl(dynamics, grid, prog, v, step0, dt, n_total, check_every, tol, margin,
+                   max_checks, aux):
+    """Chunks of `check_every` steps until the interior rate < tol, n_total steps or max_checks."""
+    dtype = jnp.dtype(prog.dtype)
+    dummy = jnp.zeros((), dtype)
+    sl = tuple(slice(None) if p else slice(margin, n - margin)
+               for p, n in zip(grid.periodic, grid.shape))
+
+    def cond(c):
+        v, step, rate, checks = c
+        return (rate >= tol) & (step < n_total) & (checks < max_checks)
+
+    def body(c):
+        v, step, rate, checks = c
+        k = jnp.minimum(check_every, n_total - step)
+        tau0 = step.astype(dtype) * dt
+        v1, _, _ = _advance_impl(dynamics, grid, prog, v, dummy, tau0, tau0 + k.astype(dtype) * dt,
+                                 dt * (1 + 1e-5), aux)
+        rate = jnp.max(jnp.abs(v1[sl] - v[sl])) / (k.astype(dtype) * dt)
+        return v1, step + k, rate, checks + 1
+
+    init = (v, step0, jnp.asarray(jnp.inf, dtype), jnp.asarray(0, jnp.int32))
+    v, step, rate, _ = lax.while_loop(cond, body, init)
+    return v, step, rate
+
+
+_converge = jax.jit(_converge_impl, static_argnums=(0, 1, 2, 9))
+
+
+# ------------------------------------------------------------------------------------------------
+def _prepare(dynamics, grid, l, kind, settings, obstacle, cost, track_ttr=False):
+    if not isinstance(grid, Grid):
+        raise ConfigError("grid", f"expected hjreach.grid.Grid, got {type(grid).__name__}")
+    if not isinstance(dynamics, Dynamics):
+        raise ConfigError("dynamics", "expected an hjreach.system.Dynamics (or AffineDynamics) "
+                          f"subclass instance, got {type(dynamics).__name__}")
+    if settings is None:
+        settings = SolverSettings()
+    if not isinstance(settings, SolverSettings):
+        raise ConfigError("settings", f"expected SolverSettings, got {type(settings).__name__}")
+    if kind not in KINDS:
+        raise ConfigError("kind", f"got {kind!r}; valid: {', '.join(KINDS)}")
+    dynamics.check(grid.ndim)
+    npdt = np.dtype(settings.dtype)
+
+    def arr(name, a):
+        a = np.asarray(a, dtype=np.float64)
+        grid.check_values(a, name)
+        if not np.all(np.isfinite(a)):
+            raise ConfigError(name, f"must be finite everywhere ({np.sum(~np.isfinite(a))} non-finite entries)")
+        return a.astype(npdt)
+
+    l = arr("l", l)
+    aux = {}
+    if kind == "reach_avoid" and obstacle is None:
+        raise ConfigError("obstacle", "kind='reach_avoid' needs an obstacle function o(x) (< 0 inside)")
+    if obstacle is not None:
+        aux["neg_obstacle"] = -arr("obstacle", obstacle)
+    if kind == "max_cost":
+        aux["cost"] = arr("cost", cost) if cost is not None else l
+    elif cost is not None:
+        raise ConfigError("cost", f"only kind='max_cost' takes a cost (kind is {kind!r})")
+    v0 = l
+    if "neg_obstacle" in aux:
+        v0 = np.maximum(v0, aux["neg_obstacle"])
+    if "cost" in aux:
+        v0 = np.maximum(v0, aux["cost"])
+    prog = _Program(settings.scheme, settings.dissipation, settings.integrator, settings.boundary,
+                    tube=kind in ("brt", "reach_avoid"), obstacle="neg_obstacle" in aux,
+                    cost="cost" in aux, track_ttr=track_ttr, dtype=settings.dtype)
+    return settings, prog, v0, aux
+
+
+def _cfl_dt(dynamics, grid, prog, cfl) -> float:
+    dtype = jnp.dtype(prog.dtype)
+    alpha = jax.jit(_alpha_grid, static_argnums=(0, 1, 2))(dynamics, grid, dtype)
+    dt = float(cfl_step(alpha, grid.spacing, cfl))
+    if not np.isfinite(dt) or dt <= 0:
+        raise SolverError(f"CFL step is {dt}: partial_bounds of {type(dynamics).__name__} are not finite")
+    return dt
+
+
+def _x64(settings):
+    return jax.enable_x64(settings.dtype == "float64")
+
+
+def _check_times(times) -> np.ndarray:
+    t = np.atleast_1d(np.asarray(times, dtype=np.float64))
+    if t.ndim != 1 or t.size == 0:
+        raise ConfigError("times", f"expected a non-empty 1-D list of horizons, got shape {t.shape}")
+    if not np.all(np.isfinite(t)) or np.any(t < 0):
+        raise ConfigError("times", f"horizons must be finite and >= 0, got {t.tolist()}")
+    if np.any(np.diff(t) < 0):
+        raise ConfigError("times", f"horizons must be non-decreasing, got {t.tolist()}")
+    return t
+
+
+def _progress_bar(progress, total, desc):
+    if not progress:
+        return None
+    from tqdm.auto import tqdm
+
+    return tqdm(total=total, desc=desc, unit="s", bar_format="{l_bar}{bar}| {n:.3f}/{total:.3f} s "
+                "[{elapsed}<{remaining}]")
+
+
+def _run_intervals(dynamics, grid, prog, settings, v0, aux, times, progress, throw, kind):
+    t_start = _time.perf_counter()
+    dtype = jnp.dtype(prog.dtype)
+    dt = _cfl_dt(dynamics, grid, prog, settings.cfl)
+    v = jnp.asarray(v0, dtype)
+    ttr = jnp.where(v <= 0, jnp.asarray(0, dtype), jnp.asarray(jnp.inf, dtype)) if prog.track_ttr \
+        else jnp.zeros((), dtype)
+    aux_j = {k: jnp.asarray(a, dtype) for k, a in aux.items()}
+    outs, steps, tau, status = [], 0, 0.0, "ok"
+    bar = _progress_bar(progress, float(times[-1]), f"{kind} {grid.shape}")
+    for t in times:
+        v, ttr, n = _advance(dynamics, grid, prog, v, ttr, jnp.asarray(tau, dtype),
+                             jnp.asarray(t, dtype), jnp.asarray(dt, dtype), aux_j)
+        steps = steps + n
+        outs.append(v)
+        tau = float(t)
+        if bar is not None:
+            bar.update(tau - bar.n)
+    if bar is not None:
+        bar.close()
+    values = np.stack([np.asarray(o) for o in outs])
+    steps = int(steps)
+    if not np.all(np.isfinite(values)):
+        bad = times[np.flatnonzero(~np.all(np.isfinite(values.reshape(len(times), -1)), axis=1))[0]]
+        status = "nan"
+        if throw:
+            raise SolverError(f"non-finite values appeared in the {kind} solve by tau = {bad} "
+                              f"(grid {grid.shape}, dt {dt:.3g}); check the dynamics for NaN/inf")
+    return values, (np.asarray(ttr) if prog.track_ttr else None), dt, steps, status, \
+        _time.perf_counter() - t_start
+
+
+def solve(dynamics: Dynamics, grid: Grid, l: Array, times: Sequence[float], *, kind: str = "brt",
+          settings: SolverSettings | None = None, obstacle: Array | None = None,
+          cost: Array | None = None, progress: bool = False, throw: bool = True) -> Solution:
+    """Solve ``dV/dtau = H`` (see the module docstring) and return ``V`` at each horizon in ``times``.
+
+    **Main arguments**: ``l`` (grid-shaped, ``< 0`` inside the target), ``times`` (non-decreasing
+    horizons ``>= 0``, hit exactly; ``0`` returns the initial value), ``kind`` (one of `KINDS`),
+    ``obstacle`` (``o(x) < 0`` inside; required for ``"reach_avoid"``, applied as
+    ``V <- max(V, -o)`` for any kind), ``cost`` (``"max_cost"`` only; default ``l``).
+    ``progress`` shows a tqdm bar over the horizon.
+
+    **Returns** a `Solution` (``values[k]`` at ``times[k]``). **Raises** `ConfigError` on bad
+    input and `SolverError` if non-finite values appear (``throw=False`` returns status "nan").
+    """
+    times = _check_times(times)
+    settings, prog, v0, aux = _prepare(dynamics, grid, l, kind, settings, obstacle, cost)
+    with _x64(settings):
+        values, _, dt, steps, status, wall = _run_intervals(
+            dynamics, grid, prog, settings, v0, aux, times, progress, throw, kind)
+    return Solution(times=times, values=values, status=status, kind=kind, grid=grid,
+                    settings=settings, dt=dt, steps=steps, wall_time=wall)
+
+
+def time_to_reach(dynamics: Dynamics, grid: Grid, l: Array, horizon: float, *,
+                  settings: SolverSettings | None = None, obstacle: Array | None = None,
+                  progress: bool = False, return_solution: bool = False):
+    """``T(x) = inf {tau <= horizon : V_brt(x, tau) <= 0}`` (``np.inf`` where never reached).
+
+    The BRT (reach-avoid if ``obstacle`` is given) is solved to ``horizon``; the first crossing
+    of ``V`` through 0 is located by linear interpolation in tau within the step. ``T = 0``
+    where ``l <= 0``. Returns the numpy array, or ``(T, Solution)`` with ``return_solution``.
+    """
+    horizon = float(horizon)
+    if not (np.isfinite(horizon) and horizon > 0):
+        raise ConfigError("horizon", f"must be finite and > 0, got {horizon}")
+    kind = "reach_avoid" if obstacle is not None else "brt"
+    settings, prog, v0, aux = _prepare(dynamics, grid, l, kind, settings, obstacle, None,
+                                       track_ttr=True)
+    times = np.array([horizon])
+    with _x64(settings):
+        values, ttr, dt, steps, status, wall = _run_intervals(
+            dynamics, grid, prog, settings, v0, aux, times, progress, True, kind)
+    ttr = np.asarray(ttr, dtype=np.float64)
+    ttr = np.where(ttr <= horizon * (1 + 1e-6), np.minimum(ttr, horizon), np.inf)
+    if not return_solution:
+        return ttr
+    return ttr, Solution(times=times, values=values, status=status, kind=kind, grid=grid,
+                         settings=settings, dt=dt, steps=steps, wall_time=wall, time_to_reach=ttr)
+
+
+def solve_to_convergence(dynamics: Dynamics, grid: Grid, l: Array, *, kind: str = "brt",
+                         tol: float = 1e-3, max_time: float = 100.0, interior_margin: int = 3,
+                         check_every: int = 10, settings: SolverSettings | None = None,
+                         obstacle: Array | None = None, cost: Array | None = None,
+                         progress: bool = False, throw: bool = True) -> Solution:
+    """Run ``kind`` until ``max |dV/dtau| < tol`` over the interior, or ``tau = max_time``.
+
+    The rate is ``max |V(tau + D) - V(tau)| / D`` over the cells at least ``interior_margin``
+    nodes from every non-periodic boundary, with ``D`` = ``check_every`` CFL steps. Returns a
+    `Solution` with ``times = [0, tau_end]``, ``values = [V(0), V(tau_end)]``, ``converged``
+    (True iff the rate fell under ``tol`` before ``max_time``), ``residual`` (the last rate) and
+    status ``"ok"`` or ``"not_converged"``.
+    """
+    tol, max_time = float(tol), float(max_time)
+    if not (tol > 0 and np.isfinite(tol)):
+        raise ConfigError("tol", f"must be finite and > 0, got {tol}")
+    if not (max_time > 0 and np.isfinite(max_time)):
+        raise ConfigError("max_time", f"must be finite and > 0, got {max_time}")
+    margin, check_every = int(interior_margin), int(check_every)
+    if margin < 0 or any(not p and n <= 2 * margin for p, n in zip(grid.periodic, grid.shape)):
+        raise ConfigError("interior_margin", f"{interior_margin} leaves no interior on grid {grid.shape}")
+    if check_every < 1:
+        raise ConfigError("check_every", f"must be >= 1, got {check_every}")
+    settings, prog, v0, aux = _prepare(dynamics, grid, l, kind, settings, obstacle, cost)
+    t_start = _time.perf_counter()
+    with _x64(settings):
+        dtype = jnp.dtype(prog.dtype)
+        dt_max = _cfl_dt(dynamics, grid, prog, settings.cfl)
+        n_total = int(math.ceil(max_time / dt_max * (1 - 1e-6)))
+        dt = max_time / n_total
+        aux_j = {k: jnp.asarray(a, dtype) for k, a in aux.items()}
+        v = jnp.asarray(v0, dtype)
+        step, rate = 0, float("inf")
+        bar = _progress_bar(progress, max_time, f"{kind} to convergence {grid.shape}")
+        block = max(1, n_total // (check_every * 100)) if progress else n_total
+        while True:
+            v, step_j, rate_j = _converge(dynamics, grid, prog, v, jnp.asarray(step, jnp.int32),
+                                          jnp.asarray(dt, dtype), jnp.asarray(n_total, jnp.int32),
+                                          jnp.asarray(check_every, jnp.int32), jnp.asarray(tol, dtype),
+                                          margin, jnp.asarray(block, jnp.int32), aux_j)
+            step, rate = int(step_j), float(rate_j)
+            if bar is not None:
+                bar.update(step * dt - bar.n)
+                bar.set_postfix_str(f"rate {rate:.2e}")
+            if rate < tol or step >= n_total or not np.isfinite(rate):
+                break
+        if bar is not None:
+            bar.close()
+        final = np.asarray(v)
+    converged = bool(rate < tol)
+    status = "ok" if converged else "not_converged"
+    if not np.all(np.isfinite(final)):
+        status = "nan"
+        if throw:
+            raise SolverError(f"non-finite values appeared in the {kind} convergence solve by "
+                              f"tau = {step * dt:.4g} (grid {grid.shape})")
+    return Solution(times=np.array([0.0, step * dt]), values=np.stack([np.asarray(v0), final]),
+                    status=status, kind=kind, grid=grid, settings=settings, dt=dt, steps=step,
+                    wall_time=_time.perf_counter() - t_start, converged=converged, residual=rate)

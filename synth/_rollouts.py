@@ -1,0 +1,386 @@
+"""Independent numpy checks for the quadrotor pipeline: interpolation, worst-case rollouts, cell bounds.
+
+Nothing here reads the reach tables' set definitions to decide safety: phi_safe comes from the closed
+form in `synth.workspace`, trajectories from exact integration of piecewise-constant inputs
+(workspace model) or RK4 with small steps (tracking models), so a wrong table makes these checks fail.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from synth.workspace import SafeSetSpec, WorkspaceMap, planar_margin, stop_offset_planar, vertical_margin
+
+
+# ---------------------------------------------------------------------------------------------
+# numpy multilinear interpolation on the project grid convention (non-periodic axes)
+
+
+@dataclass(frozen=True)
+class NpGrid:
+    lo: tuple[float, ...]
+    hi: tuple[float, ...]
+    shape: tuple[int, ...]
+
+    @property
+    def spacing(self) -> np.ndarray:
+        return (np.asarray(self.hi) - np.asarray(self.lo)) / (np.asarray(self.shape) - 1)
+
+    @property
+    def coordinates(self) -> tuple[np.ndarray, ...]:
+        return tuple(l + np.arange(n) * d for l, n, d in zip(self.lo, self.shape, self.spacing))
+
+    def states(self) -> np.ndarray:
+        return np.stack(np.meshgrid(*self.coordinates, indexing="ij"), axis=-1)
+
+    def inside(self, xs: np.ndarray) -> np.ndarray:
+        xs = np.asarray(xs, float)
+        return np.all((xs >= np.asarray(self.lo)) & (xs <= np.asarray(self.hi)), axis=-1)
+
+    def interpolate(self, values: np.ndarray, xs: np.ndarray) -> np.ndarray:
+        """Multilinear interpolation; values (*shape, *extra); NaN outside the grid."""
+        xs = np.asarray(xs, dtype=float)
+        d = len(self.shape)
+        batch = xs.shape[:-1]
+        x2 = xs.reshape(-1, d)
+        pos = (x2 - np.asarray(self.lo)) / self.spacing
+        i0 = np.clip(np.floor(pos), 0, np.asarray(self.shape) - 2).astype(np.int64)
+        w = np.clip(pos - i0, 0.0, 1.0)
+        extra = values.shape[d:]
+        out = np.zeros((x2.shape[0], *extra))
+        for corner in itertools.product((0, 1), repeat=d):
+            idx = tuple(i0[:, k] + c for k, c in enumerate(corner))
+            wt = np.prod([w[:, k] if c else 1 - w[:, k] for k, c in enumerate(corner)], axis=0)
+            out += wt.reshape((-1,) + (1,) * len(extra)) * values[idx]
+        ok = self.inside(x2)
+        out[~ok] = np.nan
+        return out.reshape(*batch, *extra)
+
+    def gradient_table(self, values: np.ndarray) -> np.ndarray:
+        """Central differences (one-sided at the ends), shape (*shape, d)."""
+        return np.stack([np.gradient(values, dx, axis=i) for i, dx in enumerate(self.spacing)], axis=-1)
+
+
+# ---------------------------------------------------------------------------------------------
+# tracking rollouts (10D per-axis model, double-integrator reference)
+
+
+@dataclass(frozen=True)
+class TrackerParams:
+    n0: float
+    d1: float
+    d0: float
+    g: float
+    u_max: float
+    a_ref_max: float
+    d_x_max: float
+    d_v_max: float
+
+
+def track_x_rhs(x: np.ndarray, u: np.ndarray, dist: np.ndarray, p: TrackerParams) -> np.ndarray:
+    """(x_r, v_r, theta, omega) rates; dist = (a_ref, d_x, d_v)."""
+    return np.stack([x[:, 1] + dist[:, 1],
+                     p.g * np.tan(x[:, 2]) - dist[:, 0] + dist[:, 2],
+                     -p.d1 * x[:, 2] + x[:, 3],
+                     -p.d0 * x[:, 2] + p.n0 * u], axis=-1)
+
+
+def tracker_rollouts_x(grid: NpGrid, values: np.ndarray, x0: np.ndarray, p: TrackerParams, *,
+                       horizon: float, sc_period: float, dt: float = 1e-3,
+                       disturbance: str = "worst") -> dict:
+    """Roll out the bang-bang tracker (sign of dV/d omega, held for sc_period) against the worst-case
+    reference acceleration and disturbance from the value gradient (re-chosen every dt).
+
+    Returns max |x_r| per rollout, whether any left the grid, and the final states.
+    """
+    grad = grid.gradient_table(values)
+    x = np.array(x0, dtype=float)
+    n = x.shape[0]
+    hold = max(1, int(round(sc_period / dt)))
+    steps = int(math.ceil(horizon / dt))
+    max_err = np.abs(x[:, 0]).copy()
+    left = np.zeros(n, bool)
+    u = np.zeros(n)
+    for k in range(steps):
+        gk = grid.interpolate(grad, np.clip(x, grid.lo, grid.hi))
+        if k % hold == 0:
+            u = np.where(gk[:, 3] > 0, -p.u_max, p.u_max)
+        if disturbance == "worst":
+            dist = np.stack([np.where(-gk[:, 1] > 0, p.a_ref_max, -p.a_ref_max),
+                             np.where(gk[:, 0] > 0, p.d_x_max, -p.d_x_max),
+                             np.where(gk[:, 1] > 0, p.d_v_max, -p.d_v_max)], axis=-1)
+        else:  # "push": the reference and disturbance push x_r away from zero regardless of V
+            s = np.where(x[:, 0] >= 0, 1.0, -1.0)
+            dist = np.stack([-s * p.a_ref_max, s * p.d_x_max, s * p.d_v_max], axis=-1)
+        k1 = track_x_rhs(x, u, dist, p)
+        k2 = track_x_rhs(x + dt / 2 * k1, u, dist, p)
+        k3 = track_x_rhs(x + dt / 2 * k2, u, dist, p)
+        k4 = track_x_rhs(x + dt * k3, u, dist, p)
+        x = x + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        max_err = np.maximum(max_err, np.abs(x[:, 0]))
+        left |= ~grid.inside(x)
+    return {"max_err": max_err, "left_grid": left, "final": x}
+
+
+@dataclass(frozen=True)
+class TrackerZParams:
+    kT: float
+    g: float
+    u_T_min: float
+    u_T_max: float
+    a_ref_max: float
+    d_z_max: float
+    d_v_max: float
+
+
+def tracker_rollouts_z(grid: NpGrid, values: np.ndarray, x0: np.ndarray, p: TrackerZParams, *,
+                       horizon: float, sc_period: float, dt: float = 1e-3) -> dict:
+    """z tracker (thrust bang-bang on dV/dv_zr, held for sc_period) against the worst case."""
+    grad = grid.gradient_table(values)
+    x = np.array(x0, dtype=float)
+    hold = max(1, int(round(sc_period / dt)))
+    max_err = np.abs(x[:, 0]).copy()
+    left = np.zeros(x.shape[0], bool)
+    u = np.zeros(x.shape[0])
+    for k in range(int(math.ceil(horizon / dt))):
+        gk = grid.interpolate(grad, np.clip(x, grid.lo, grid.hi))
+        if k % hold == 0:
+            u = np.where(gk[:, 1] > 0, p.u_T_min, p.u_T_max)
+        a_ref = np.where(-gk[:, 1] > 0, p.a_ref_max, -p.a_ref_max)
+        dz = np.where(gk[:, 0] > 0, p.d_z_max, -p.d_z_max)
+        dv = np.where(gk[:, 1] > 0, p.d_v_max, -p.d_v_max)
+        # exact for constant inputs over dt (double integrator)
+        acc = p.kT * u - p.g - a_ref + dv
+        x = np.stack([x[:, 0] + (x[:, 1] + dz) * dt + 0.5 * acc * dt**2, x[:, 1] + acc * dt], axis=-1)
+        max_err = np.maximum(max_err, np.abs(x[:, 0]))
+        left |= ~grid.inside(x)
+    return {"max_err": max_err, "left_grid": left, "final": x}
+
+
+# ---------------------------------------------------------------------------------------------
+# P3 for the workspace: worst-case bang-bang rollouts and a per-cell reach bound
+
+
+@dataclass(frozen=True)
+class PlanarInputs:
+    a_max: float      # |a_i| <= a_max (AC acceleration per axis)
+    d_p_max: float
+    d_v_max: float
+
+
+def _planar_path(x0: np.ndarray, accs: np.ndarray, dps: np.ndarray, seg: float, samples: int) -> np.ndarray:
+    """States along piecewise-constant (a, d_v, d_p) segments of length seg, exact integration.
+
+    x0 (N, 4); accs, dps (N, S, 2) total acceleration and position disturbance per segment.
+    Returns (N, S * samples + 1, 4)."""
+    out = [x0]
+    x = x0.copy()
+    for s in range(accs.shape[1]):
+        a, dp = accs[:, s], dps[:, s]
+        p0, v0 = x[:, :2], x[:, 2:]
+        for j in range(1, samples + 1):
+            t = seg * j / samples
+            out.append(np.concatenate([p0 + (v0 + dp) * t + 0.5 * a * t**2, v0 + a * t], axis=-1))
+        x = out[-1]
+    return np.stack(out, axis=1)
+
+
+def planar_worst_case_rollouts(x0: np.ndarray, wmap: WorkspaceMap, spec: SafeSetSpec,
+                               inputs: PlanarInputs, *, horizon: float, ac_period: float,
+                               samples_per_period: int = 4) -> dict:
+    """Min closed-form phi_safe margin along bang-bang input signals over [0, horizon].
+
+    Signals: every constant corner of the acceleration box (a_i in {-a, 0, a}) with the
+    disturbance aligned to it; every one-switch pair of nonzero corners at 1/4, 1/2, 3/4 of the
+    horizon; and a greedy adversary that, at each AC period, picks the corner whose constant
+    continuation to the horizon ends with the smallest margin. Returns per-state min margin.
+    """
+    x0 = np.asarray(x0, float)
+    n = x0.shape[0]
+    periods = max(1, int(round(horizon / ac_period)))
+    seg = horizon / periods
+    A, dpm, dvm = inputs.a_max, inputs.d_p_max, inputs.d_v_max
+    corners = np.array(list(itertools.product((-1.0, 0.0, 1.0), repeat=2)))
+    nonzero = np.array(list(itertools.product((-1.0, 1.0), repeat=2)))
+    worst = np.full(n, np.inf)
+
+    def signal_margin(sig: np.ndarray) -> np.ndarray:  # sig (periods, 2) corner signs, same for all
+        accs = np.broadcast_to(sig * (A + dvm), (n, periods, 2))
+        dps = np.broadcast_to(sig * dpm, (n, periods, 2))
+        path = _planar_path(x0, accs, dps, seg, samples_per_period)
+        return planar_margin(path, wmap, spec).min(axis=1)
+
+    for c in corners:
+        worst = np.minimum(worst, signal_margin(np.repeat(c[None], periods, axis=0)))
+    for frac in (0.25, 0.5, 0.75):
+        k = max(1, min(periods - 1, int(round(frac * periods)))) if periods > 1 else 1
+        for c1 in nonzero:
+            for c2 in nonzero:
+                if np.array_equal(c1, c2):
+                    continue
+                sig = np.concatenate([np.repeat(c1[None], k, 0), np.repeat(c2[None], periods - k, 0)])[:periods]
+                worst = np.minimum(worst, signal_margin(sig))
+    # greedy adversary (state feedback, closed-form lookahead)
+    x = x0.copy()
+    greedy = planar_margin(x, wmap, spec)
+    for k in range(periods):
+        remaining = horizon - k * seg
+        best_val = np.full(n, np.inf)
+        best = np.zeros((n, 2))
+        for c in corners:
+            a = c * (A + dvm)
+            ends = np.stack([_planar_path(x, np.broadcast_to(a, (n, 1, 2)), np.broadcast_to(c * dpm, (n, 1, 2)),
+                                          remaining, samples_per_period)[:, -1]], axis=1)
+            val = planar_margin(ends, wmap, spec)[:, 0]
+            better = val < best_val
+            best_val = np.where(better, val, best_val)
+            best = np.where(better[:, None], c, best)
+        path = _planar_path(x, (best * (A + dvm))[:, None], (best * dpm)[:, None], seg, samples_per_period)
+        greedy = np.minimum(greedy, planar_margin(path, wmap, spec).min(axis=1))
+        x = path[:, -1]
+    worst = np.minimum(worst, greedy)
+    return {"min_margin": worst}
+
+
+def vertical_worst_case_rollouts(x0: np.ndarray, wmap: WorkspaceMap, spec: SafeSetSpec,
+                                 a_range: tuple[float, float], d_p_max: float, d_v_max: float, *,
+                                 horizon: float, ac_period: float, samples: int = 40) -> dict:
+    """Min vertical phi_safe margin along constant and one-switch bang-bang thrust signals."""
+    x0 = np.asarray(x0, float)
+    lo, hi = a_range
+    ts = np.linspace(0.0, horizon, samples + 1)
+    worst = np.full(x0.shape[0], np.inf)
+    options = [(lo - d_v_max, -d_p_max), (hi + d_v_max, d_p_max), (0.0, 0.0)]
+    for (a1, dp1), (a2, dp2) in itertools.product(options, repeat=2):
+        for frac in (0.0, 0.5, 1.0):
+            ts_sw = frac * horizon
+            z, v = x0[:, :1], x0[:, 1:]
+            t1 = np.minimum(ts, ts_sw)[None]
+            t2 = np.maximum(ts - ts_sw, 0.0)[None]
+            z1 = z + (v + dp1) * t1 + 0.5 * a1 * t1**2
+            v1 = v + a1 * t1
+            zz = z1 + (v1 + dp2) * t2 + 0.5 * a2 * t2**2
+            vv = v1 + a2 * t2
+            worst = np.minimum(worst, vertical_margin(np.stack([zz, vv], -1), wmap, spec).min(axis=1))
+    return {"min_margin": worst}
+
+
+def _planar_box_in_phi_safe(plo: np.ndarray, phi: np.ndarray, vlo: np.ndarray, vhi: np.ndarray,
+                            wmap: WorkspaceMap, spec: SafeSetSpec) -> np.ndarray:
+    """Sound test that every (p, v) in the box [plo, phi] x [vlo, vhi] is in phi_safe (planar).
+
+    Every braking segment [p, p + s(v)] lies in P + conv({0} u S) with S the box hull of the stop
+    offsets s(v) over the velocity box (s_i is monotone in v_i and in |v_j| for fixed sign of
+    v_i, so the hull is attained at the corners of (v_i, |v_j|)). It misses an obstacle inflated by
+    the TEB iff no t in [0, 1] has t S meeting [o_lo - p_hi - TEB, o_hi - p_lo + TEB].
+    """
+    a = spec.a_brake_xy
+    teb = spec.teb_xy
+    absmin = np.where((vlo <= 0) & (vhi >= 0), 0.0, np.minimum(np.abs(vlo), np.abs(vhi)))
+    absmax = np.maximum(np.abs(vlo), np.abs(vhi))
+    s_lo = np.empty_like(vlo)
+    s_hi = np.empty_like(vlo)
+    for i in range(2):
+        j = 1 - i
+        cands = []
+        for vi in (vlo[:, i], vhi[:, i]):
+            for vj in (absmin[:, j], absmax[:, j]):
+                cands.append(vi * np.maximum(np.abs(vi), vj) / (2 * a))
+        c = np.stack(cands, -1)
+        s_lo[:, i], s_hi[:, i] = c.min(-1), c.max(-1)
+    ok = np.max(absmax, axis=-1) <= spec.v_max_xy
+    mlo, mhi = np.asarray(wmap.lo[:2]) + teb, np.asarray(wmap.hi[:2]) - teb
+    ok &= np.all(plo + np.minimum(s_lo, 0.0) >= mlo, axis=-1)
+    ok &= np.all(phi + np.maximum(s_hi, 0.0) <= mhi, axis=-1)
+    for box in wmap.boxes_xy:
+        olo = box[0] - phi - teb
+        ohi = box[1] - plo + teb
+        # conditions per axis: t s_lo_i <= ohi_i and t s_hi_i >= olo_i, t in [0, 1]
+        tmin = np.zeros(plo.shape[0])
+        tmax = np.ones(plo.shape[0])
+        for i in range(2):
+            for coef, rhs, le in ((s_lo[:, i], ohi[:, i], True), (s_hi[:, i], olo[:, i], False)):
+                # le: coef t <= rhs ; else coef t >= rhs
+                with np.errstate(divide="ignore", invalid="ignore"):
+                    r = rhs / coef
+                pos, neg = coef > 0, coef < 0
+                if le:
+                    tmax = np.where(pos, np.minimum(tmax, r), tmax)
+                    tmin = np.where(neg, np.maximum(tmin, r), tmin)
+                    tmax = np.where((coef == 0) & (rhs < 0), -1.0, tmax)
+                else:
+                    tmin = np.where(pos, np.maximum(tmin, r), tmin)
+                    tmax = np.where(neg, np.minimum(tmax, r), tmax)
+                    tmax = np.where((coef == 0) & (rhs > 0), -1.0, tmax)
+        hits = tmin <= tmax
+        ok &= ~hits
+    return ok
+
+
+def planar_reach_box(plo, phi, vlo, vhi, t0: float, t1: float, inputs: PlanarInputs):
+    """Box hull of the states reachable at times in [t0, t1] from the box, any admissible input."""
+    A = inputs.a_max + inputs.d_v_max
+    dp = inputs.d_p_max
+
+    def lower(t):
+        return plo + vlo * t - 0.5 * A * t**2 - dp * t
+
+    def upper(t):
+        return phi + vhi * t + 0.5 * A * t**2 + dp * t
+
+    # lower(t) is concave in t: its min over [t0, t1] is at an endpoint; upper(t) convex: max at one.
+    rp_lo = np.minimum(lower(t0), lower(t1))
+    rp_hi = np.maximum(upper(t0), upper(t1))
+    return rp_lo, rp_hi, vlo - A * t1, vhi + A * t1
+
+
+def planar_cell_bound(cells_lo: np.ndarray, cells_hi: np.ndarray, wmap: WorkspaceMap, spec: SafeSetSpec,
+                      inputs: PlanarInputs, *, horizon: float, windows: int = 20) -> np.ndarray:
+    """True where every state of the cell provably stays in phi_safe for [0, horizon] (any input)."""
+    ok = np.ones(cells_lo.shape[0], bool)
+    edges = np.linspace(0.0, horizon, windows + 1)
+    plo, phi, vlo, vhi = cells_lo[:, :2], cells_hi[:, :2], cells_lo[:, 2:], cells_hi[:, 2:]
+    for t0, t1 in zip(edges[:-1], edges[1:]):
+        rp_lo, rp_hi, rv_lo, rv_hi = planar_reach_box(plo, phi, vlo, vhi, t0, t1, inputs)
+        ok &= _planar_box_in_phi_safe(rp_lo, rp_hi, rv_lo, rv_hi, wmap, spec)
+    return ok
+
+
+def _quad_extreme(z, v, a, t0, t1, pick):
+    """min (pick=np.minimum) or max of z + v t + a t^2/2 over t in [t0, t1] (endpoints and vertex)."""
+    vals = [z + v * t0 + 0.5 * a * t0**2, z + v * t1 + 0.5 * a * t1**2]
+    if a != 0:
+        tv = np.clip(-v / a, t0, t1)
+        vals.append(z + v * tv + 0.5 * a * tv**2)
+    return pick.reduce(vals)
+
+
+def vertical_cell_bound(cells_lo: np.ndarray, cells_hi: np.ndarray, wmap: WorkspaceMap, spec: SafeSetSpec,
+                        a_range: tuple[float, float], d_p_max: float, d_v_max: float, *, horizon: float,
+                        windows: int = 20) -> np.ndarray:
+    """Vertical analogue of `planar_cell_bound` (stop point z + v|v|/(2a) is monotone in z and v)."""
+    lo_a, hi_a = a_range[0] - d_v_max, a_range[1] + d_v_max
+    ok = np.ones(cells_lo.shape[0], bool)
+    edges = np.linspace(0.0, horizon, windows + 1)
+    z0, z1, v0, v1 = cells_lo[:, 0], cells_hi[:, 0], cells_lo[:, 1], cells_hi[:, 1]
+    ground, ceiling = wmap.lo[2] + spec.teb_z, wmap.hi[2] - spec.teb_z
+    for t0, t1 in zip(edges[:-1], edges[1:]):
+        zl = _quad_extreme(z0, v0 - d_p_max, lo_a, t0, t1, np.minimum)
+        zh = _quad_extreme(z1, v1 + d_p_max, hi_a, t0, t1, np.maximum)
+        vl = np.minimum(v0 + lo_a * t0, v0 + lo_a * t1)
+        vh = np.maximum(v1 + hi_a * t0, v1 + hi_a * t1)
+        # the stop point z + v|v|/(2a) is increasing in z and v
+        sl = zl + vl * np.abs(vl) / (2 * spec.a_brake_z)
+        sh = zh + vh * np.abs(vh) / (2 * spec.a_brake_z)
+        ok &= (np.minimum(zl, sl) >= ground) & (np.maximum(zh, sh) <= ceiling)
+        ok &= np.maximum(np.abs(vl), np.abs(vh)) <= spec.v_max_z
+    return ok
+
+
+__all__ = ["NpGrid", "TrackerParams", "TrackerZParams", "PlanarInputs", "tracker_rollouts_x",
+           "tracker_rollouts_z", "planar_worst_case_rollouts", "vertical_worst_case_rollouts",
+           "planar_cell_bound", "vertical_cell_bound", "stop_offset_planar"]

@@ -1,0 +1,301 @@
+"""Replay of SOTER's semantics (§3.3, Figures 4, 5) on small systems with known answers."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from hjreach.errors import SafeControllerError, WellFormednessError
+from hjreach.rta import (AC, SC, ContinuousPlant, Executor, NodeError, RTASystem, Topic,
+                         UnsafeStartError, node, rta, simulate)
+from hjreach.rta.node import to_ns
+from hjreach.sets import Ball, Box
+
+import test_rta_di as di
+
+State = Topic("State", default=[0.0, 0.0])
+Accel = Topic("Accel", default=[0.0], assumes=Box([-di.A], [di.A]))
+
+
+def di_module(delta=0.1, ac_period=0.01, sc_period=0.01, ac_law=lambda s: di.A, k=3.0, **kw):
+    @node(period=ac_period, subscribes=[State], publishes=[Accel], init=0, name="AC")
+    def ac(n, inputs):
+        return n + 1, {"Accel": [ac_law(inputs["State"])]}
+
+    @node(period=sc_period, subscribes=[State], publishes=[Accel], init=0, name="SC")
+    def sc(n, inputs):
+        return n + 1, {"Accel": [di.sc_command(inputs["State"][1])]}
+
+    return rta("M", ac, sc, delta, di.make_phi_safer(delta, k), di.make_ttf2d(delta),
+               phi_safe=di.phi_safe, **kw)
+
+
+def di_plant(x0, substep=2e-3):
+    return ContinuousPlant(x0, ["Accel"], ["State"], derivative=di.derivative, substep=substep)
+
+
+# --------------------------------------------------------------------------- Figure 4 / 5
+def test_starts_in_sc_and_switches_to_ac_only_inside_phi_safer():
+    m = di_module()
+    # far from the wall at rest: in φ_safer, so the first DM step (t = 0) hands over
+    tr = simulate(RTASystem([m]), 20.0, plant=di_plant([0.0, 0.0]))
+    sw = tr.switches("M")
+    assert sw and sw[0].data["from"] == SC and sw[0].time_ns == 0
+    assert len(sw) >= 3, "AC (accelerating to the wall) must be taken over and handed back"
+    for e in sw:
+        assert e.time_ns % m.delta_ns == 0, "the DM only decides at its calendar times"
+        if e.data["to"] == AC:
+            assert e.data["reason"] == "phi_safer" and m.phi_safer(np.array(e.state))
+        else:
+            assert e.data["reason"] == "ttf2d" and m.ttf2d(np.array(e.state))
+    assert not tr.violations
+    s = tr.summary()["modules"]["M"]
+    assert 0 < s["time_in_ac_s"] < 20.0 and s["to_ac"] == s["to_sc"] + (tr.final_states["M.DM"] == AC)
+
+
+def test_stays_in_sc_when_never_in_phi_safer_and_ac_still_steps():
+    m = di_module(ac_law=lambda s: 0.7)
+    # at rest 0.05 m from the wall: T = sqrt(0.05) ~ 0.22 s < 3Δ; the SC backs away at VB and
+    # hands over after T > 0.3; forbid that by a φ_safer that never holds
+    m = rta("M", m.ac, m.sc, 0.1, lambda s: False, m.ttf2d, phi_safe=di.phi_safe)
+    tr = simulate(RTASystem([m]), 2.0, plant=di_plant([di.P - 0.05, 0.0]))
+    assert not tr.switches()
+    assert tr.final_states["M.DM"] == SC
+    # AC local state advanced at every one of its 200 calendar steps although disabled
+    assert tr.final_states["AC"] == 200 and tr.steps["AC"] == 200
+    assert tr.ignored_publishes["AC"] == 200
+    assert all(v != (0.7,) for t, name, v in tr.samples if name == "Accel")
+    assert tr.final_topics["Accel"][0] in (0.0, -di.A)
+
+
+def test_switches_to_sc_when_ttf2d_holds():
+    delta = 0.1
+    m = di_module(delta)
+    x0 = di.state_at_ttf(0.55, 1.0)     # T = 0.55 > 3Δ: handed over at t = 0
+    tr = simulate(RTASystem([m]), 1.0, plant=di_plant(x0))
+    sw = tr.switches()
+    assert [e.data["to"] for e in sw[:2]] == [AC, SC]
+    # T decreases at rate 1 under +A: T(0.3) = 0.25 > 0.2 stays, T(0.4) = 0.15 <= 2Δ switches
+    assert sw[1].time_ns == to_ns(0.4)
+    assert abs(di.ttf(sw[1].state) - 0.15) < 1e-9
+
+
+def test_exact_calendar_periods_coincide():
+    m = di_module(delta=0.1, ac_period=0.01, sc_period=0.03)
+    tr = simulate(RTASystem([m]), 10.0, plant=di_plant([0.0, 0.0], substep=0.01), record_topics=False)
+    assert tr.steps["AC"] == 1000 and tr.steps["M.DM"] == 100 and tr.steps["SC"] == 334
+
+
+# --------------------------------------------------------------------------- contracts
+def _sensor_system(values):
+    Out = Topic("Out", default=[0.0], assumes=Box([-1.0], [1.0]))
+    seq = list(values)
+
+    @node(period=0.1, publishes=[Out], init=0, role="sensor")
+    def src(k, inputs):
+        return k + 1, ({"Out": [seq[k]]} if k < len(seq) else {})
+
+    return RTASystem([], nodes=[src])
+
+
+def test_contract_drops_bad_publish_and_old_value_stays():
+    tr = simulate(_sensor_system([0.5, 3.0, float("nan"), -0.25, 1.5]), 1.0)
+    dropped = tr.of("dropped_publish")
+    assert [round(e.time, 9) for e in dropped] == [0.1, 0.2, 0.4]
+    assert "outside the declared set" in dropped[0].data["reason"]
+    assert "non-finite" in dropped[1].data["reason"]
+    vals = [(round(t / 1e9, 9), v[0]) for t, name, v in tr.samples if name == "Out"]
+    assert vals == [(0.0, 0.5), (0.3, -0.25)]
+    assert tr.final_topics["Out"][0] == -0.25
+
+
+def test_predicate_contract_and_environment_inputs():
+    Goal = Topic("Goal", default=[0.0], assumes=Ball([0.0], 5.0), predicate=lambda v: v[0] >= 0)
+    Echo = Topic("Echo", default=[0.0])
+
+    @node(period=0.1, subscribes=[Goal], publishes=[Echo])
+    def echo(_, inputs):
+        return None, {"Echo": inputs["Goal"]}
+
+    sysm = RTASystem([], nodes=[echo])
+    assert sysm.inputs == {"Goal"}
+    tr = simulate(sysm, 1.0, inputs=[(0.25, "Goal", [2.0]), (0.45, "Goal", [-1.0]),
+                                     (0.55, "Goal", [7.0]), (0.65, "Goal", [float("nan")])])
+    refused = tr.of("refused_input")
+    assert [round(e.time, 9) for e in refused] == [0.45, 0.55, 0.65]
+    assert "predicate" in refused[0].data["reason"]
+    assert tr.final_topics["Echo"][0] == 2.0
+    with pytest.raises(Exception, match="not an environment input"):
+        simulate(sysm, 1.0, inputs=[(0.1, "Echo", [1.0])])
+
+
+def test_nan_publish_by_ac_is_contained_and_sc_takes_over_at_that_event():
+    calls = {"n": 0}
+
+    def law(s):
+        calls["n"] += 1
+        return float("nan") if calls["n"] == 25 else 0.0
+
+    m = di_module(ac_law=law)
+    tr = simulate(RTASystem([m]), 1.0, plant=di_plant([0.0, 0.0]))
+    faults = tr.of("contained_fault")
+    assert len(faults) == 1 and faults[0].time_ns == to_ns(0.24)
+    sw = tr.switches()
+    assert sw[1].data == {"from": AC, "to": SC, "reason": "ac_fault"} and sw[1].time_ns == to_ns(0.24)
+    assert sw[2].data["to"] == AC and sw[2].time_ns == to_ns(0.3)  # handed back at the next DM step
+    assert np.all(np.isfinite(tr.final_topics["Accel"]))
+    assert not any(np.isnan(v[0]) for t, n, v in tr.samples if n == "Accel")
+
+
+def test_ac_exception_contained_sc_takes_over():
+    def law(s):
+        if s[0] > 1.0:
+            raise RuntimeError("policy crashed")
+        return di.A
+
+    m = di_module(ac_law=law)
+    tr = simulate(RTASystem([m]), 3.0, plant=di_plant([0.0, 0.0]))
+    faults = tr.of("contained_fault")
+    assert faults and "RuntimeError: policy crashed" in faults[0].detail
+    first = faults[0]
+    sw = [e for e in tr.switches() if e.data["reason"] == "ac_fault"]
+    assert sw and sw[0].time_ns == first.time_ns
+    assert not tr.violations
+
+
+def test_sc_exception_stops_the_run_loudly():
+    @node(period=0.01, subscribes=[State], publishes=[Accel], name="AC")
+    def ac(_, inputs):
+        return None, {"Accel": [0.0]}
+
+    @node(period=0.01, subscribes=[State], publishes=[Accel], init=0, name="SC")
+    def sc(n, inputs):
+        if n == 7:
+            raise ZeroDivisionError("bad gain")
+        return n + 1, {"Accel": [0.0]}
+
+    m = rta("M", ac, sc, 0.1, lambda s: False, lambda s: True, phi_safe=di.phi_safe)
+    with pytest.raises(SafeControllerError, match="SC.*bad gain") as ei:
+        simulate(RTASystem([m]), 1.0, plant=di_plant([0.0, 0.0]))
+    tr = ei.value.trace
+    assert tr.of("sc_fault")[0].time_ns == to_ns(0.07) and tr.end_ns == to_ns(0.07)
+
+
+def test_plain_node_exception_is_an_error_with_trace():
+    @node(period=0.1, publishes=["X"], init=0)
+    def boom(k, inputs):
+        if k == 3:
+            raise ValueError("sensor unplugged")
+        return k + 1, {"X": [1.0]}
+
+    with pytest.raises(NodeError, match="sensor unplugged") as ei:
+        simulate(RTASystem([], nodes=[boom], topics=[Topic("X", [0.0])]), 1.0)
+    assert ei.value.trace.end_ns == to_ns(0.3)
+
+
+def test_refuses_start_outside_phi_safe():
+    m = di_module()
+    with pytest.raises(UnsafeStartError, match="outside φ_safe"):
+        simulate(RTASystem([m]), 1.0, plant=di_plant([di.P - 0.1, 1.0]))   # f = P + 0.4
+    simulate(RTASystem([m]), 0.05, plant=di_plant([di.P - 0.5, 1.0]))     # f = P: allowed
+
+
+# --------------------------------------------------------------------------- well-formedness
+def _pair(ac_period=0.01, sc_period=0.01, ac_pub=("Accel",), sc_pub=("Accel",)):
+    ac = node(period=ac_period, subscribes=["State"], publishes=list(ac_pub), name="AC")(lambda s, i: (s, {}))
+    sc = node(period=sc_period, subscribes=["State"], publishes=list(sc_pub), name="SC")(lambda s, i: (s, {}))
+    return ac, sc
+
+
+def test_p1a_and_p1b_violations_refused():
+    f = lambda s: True  # noqa: E731
+    with pytest.raises(WellFormednessError, match="'Mod' violates P1a.*AC"):
+        rta("Mod", *_pair(ac_period=0.2), 0.1, f, f)
+    with pytest.raises(WellFormednessError, match="'Mod' violates P1a.*SC"):
+        rta("Mod", *_pair(sc_period=0.11), 0.1, f, f)
+    with pytest.raises(WellFormednessError, match="'Mod' violates P1b"):
+        rta("Mod", *_pair(sc_pub=("Accel", "Other")), 0.1, f, f)
+    rta("Mod", *_pair(ac_period=0.1, sc_period=0.05), 0.1, f, f)  # δ = Δ is allowed
+
+
+def test_node_inputs_outputs_disjoint():
+    with pytest.raises(NodeError, match="disjoint"):
+        node(period=0.1, subscribes=["A"], publishes=["A"])(lambda s, i: (s, {}))
+
+
+class FakeArtifact:
+    """Duck-typed LoadedArtifact (the fields rta() checks)."""
+
+    def __init__(self, delta=0.1, ac_period=0.01, sc_period=0.01, input_set=Box([-1.0], [1.0])):
+        self.delta, self.ac_period, self.sc_period, self.input_set = delta, ac_period, sc_period, input_set
+        self.phi_safer = self.ttf2d = self.phi_safe = lambda s: True
+
+
+def test_artifact_consistency_checked():
+    ac = node(period=0.01, subscribes=[State], publishes=[Accel], name="AC")(lambda s, i: (s, {}))
+    sc = node(period=0.02, subscribes=[State], publishes=[Accel], name="SC")(lambda s, i: (s, {}))
+    ok = rta.from_artifact("Mod", ac, sc, FakeArtifact(sc_period=0.02))
+    assert ok.delta == 0.1
+    with pytest.raises(WellFormednessError, match="artifact Δ"):
+        rta("Mod", ac, sc, 0.3, artifact=FakeArtifact())   # run with a larger Δ than synthesized
+    with pytest.raises(WellFormednessError, match="artifact SC period"):
+        rta.from_artifact("Mod", ac, sc, FakeArtifact(sc_period=0.01))
+    with pytest.raises(WellFormednessError, match="not inside the artifact's input set"):
+        rta.from_artifact("Mod", ac, sc, FakeArtifact(sc_period=0.02, input_set=Box([-0.5], [0.5])))
+    # names only: the set check waits for the system, which knows the Topic
+    ac2, sc2 = _pair(sc_period=0.02)
+    m = rta.from_artifact("Mod", ac2, sc2, FakeArtifact(sc_period=0.02, input_set=Ball([0.0], 0.5)))
+    with pytest.raises(WellFormednessError, match="not inside"):
+        RTASystem([m], topics=[State, Accel])
+
+
+# --------------------------------------------------------------------------- composition
+def test_composition_refuses_overlapping_outputs_and_shared_nodes():
+    f = lambda s: False  # noqa: E731
+    ac, sc = _pair()
+    m1 = rta("M1", ac, sc, 0.1, f, f)
+    ac2 = node(period=0.01, subscribes=["State"], publishes=["Accel"], name="AC2")(lambda s, i: (s, {}))
+    sc2 = node(period=0.01, subscribes=["State"], publishes=["Accel"], name="SC2")(lambda s, i: (s, {}))
+    m2 = rta("M2", ac2, sc2, 0.1, f, f)
+    with pytest.raises(WellFormednessError, match="disjoint outputs"):
+        RTASystem([m1, m2], topics=[State, Accel])
+    m3 = rta("M3", ac, node(period=0.01, subscribes=["State"], publishes=["Accel"], name="SC3")(
+        lambda s, i: (s, {})), 0.1, f, f)
+    with pytest.raises(WellFormednessError, match="disjoint nodes"):
+        RTASystem([m1, m3], topics=[State, Accel])
+    pl = node(period=0.1, publishes=["Accel"], name="Other")(lambda s, i: (s, {}))
+    with pytest.raises(WellFormednessError, match="disjoint outputs"):
+        RTASystem([m1], nodes=[pl], topics=[State, Accel])
+    # disjoint modules compose, and IS/OS follow §3.3
+    B = Topic("B", [0.0])
+    ac4 = node(period=0.01, subscribes=["State"], publishes=[B], name="AC4")(lambda s, i: (s, {}))
+    sc4 = node(period=0.01, subscribes=["State"], publishes=[B], name="SC4")(lambda s, i: (s, {}))
+    both = RTASystem([m1], topics=[State, Accel]).compose(RTASystem([rta("M4", ac4, sc4, 0.1, f, f)],
+                                                                    topics=[State]))
+    assert both.outputs == {"Accel", "B"} and both.inputs == {"State"}
+
+
+def test_random_same_instant_orders_are_reproducible_and_safe():
+    m = di_module()
+    sysm = RTASystem([m])
+    a = simulate(sysm, 5.0, plant=di_plant([0.0, 0.0]), rng=np.random.default_rng(3))
+    b = simulate(sysm, 5.0, plant=di_plant([0.0, 0.0]), rng=np.random.default_rng(3))
+    assert [e.to_dict() for e in a.events] == [e.to_dict() for e in b.events]
+    assert not a.violations and a.switches()
+
+
+def test_trajectory_check_finds_breach_between_events():
+    """A plain controller (no RTA) drives into the wall; the violation is found on a sub-step
+    before the next event, at the closed-form time T(x0)."""
+    @node(period=0.5, subscribes=[State], publishes=[Accel], role="app")
+    def push(_, inputs):
+        return None, {"Accel": [di.A]}
+
+    dummy_sc = node(period=0.5, subscribes=[State], publishes=["Dummy"], name="dsc")(lambda s, i: (s, {}))
+    dummy_ac = node(period=0.5, subscribes=[State], publishes=["Dummy"], name="dac")(lambda s, i: (s, {}))
+    m = rta("W", dummy_ac, dummy_sc, 0.5, lambda s: False, lambda s: True, phi_safe=di.phi_safe)
+    x0 = di.state_at_ttf(0.73, 0.5)
+    tr = simulate(RTASystem([m], nodes=[push], topics=[Topic("Dummy", [0.0])]), 2.0,
+                  plant=di_plant(x0, substep=1e-3))
+    v = tr.violations[0]
+    assert v.data["where"] == "trajectory" and abs(v.time - 0.73) <= 1.5e-3

@@ -1,0 +1,140 @@
+"""Trace export (MCAP read back with mcap's reader, CSV, rows), metrics, wall-clock mode, gym plant."""
+
+from __future__ import annotations
+
+import csv
+import json
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+from hjreach.rta import AC, SC, RTASystem, Topic, gym_node, node, rta, simulate
+from hjreach.rta.node import to_ns
+from hjreach.sets import Box
+
+import test_rta_di as di
+from test_rta_semantics import di_module, di_plant
+
+
+@pytest.fixture(scope="module")
+def run():
+    m = di_module()
+    return simulate(RTASystem([m]), 12.0, plant=di_plant([0.0, 0.0], substep=5e-3))
+
+
+def test_summary_time_in_ac_matches_switch_times(run):
+    sw = run.switches("M")
+    assert len(sw) >= 4
+    t_ac, on = 0.0, None
+    for e in sw:
+        if e.data["to"] == AC:
+            on = e.time
+        else:
+            t_ac += e.time - on
+            on = None
+    if on is not None:
+        t_ac += 12.0 - on
+    s = run.summary()
+    assert s["modules"]["M"]["time_in_ac_s"] == pytest.approx(t_ac, abs=1e-12)
+    assert s["modules"]["M"]["switches"] == len(sw) and s["violations"] == 0
+    assert s["duration_s"] == 12.0
+
+
+def test_mcap_export_reads_back(run, tmp_path):
+    from mcap.reader import make_reader
+
+    path = run.to_mcap(tmp_path / "run.mcap")
+    with open(path, "rb") as fh:
+        reader = make_reader(fh)
+        summary = reader.get_summary()
+        schemas = {s.name: s.encoding for s in summary.schemas.values()}
+        assert schemas == {"hjreach.rta.Event": "jsonschema", "hjreach.rta.Mode": "jsonschema",
+                           "hjreach.rta.TopicValue": "jsonschema"}
+        for s in summary.schemas.values():
+            json.loads(s.data)  # valid JSON schema text
+        msgs = {}
+        last = -1
+        for schema, channel, message in reader.iter_messages(log_time_order=True):
+            assert channel.message_encoding == "json" and message.log_time >= last
+            last = message.log_time
+            msgs.setdefault(channel.topic, []).append((message.log_time, json.loads(message.data)))
+    switches = msgs["/rta/switch"]
+    assert [(t, d["data"]["to"]) for t, d in switches] == [(e.time_ns, e.data["to"]) for e in run.switches()]
+    modes = msgs["/rta/mode/M"]
+    assert modes[0][1]["mode"] == SC and len(modes) == len(switches) + 1
+    n_state = sum(1 for _, n, _ in run.samples if n == "State")
+    assert len(msgs["/topics/State"]) == n_state and len(msgs["/topics/Accel"]) > 0
+    t, v = msgs["/topics/State"][5]
+    assert len(v["value"]) == 2
+
+
+def test_csv_and_rows(run, tmp_path):
+    rows = run.to_rows()
+    assert len(rows) == len(run.events) and rows[0]["kind"] == "switch"
+    path = run.to_csv(tmp_path / "events.csv")
+    with open(path) as fh:
+        back = list(csv.DictReader(fh))
+    assert len(back) == len(rows)
+    assert json.loads(back[0]["data"])["to"] == AC and float(back[1]["time"]) == rows[1]["time"]
+    assert "switch" in run.format()
+
+
+def test_runtime_imports_without_jax():
+    code = "import sys, hjreach.rta, hjreach.rta.executor, hjreach.rta.mcap_export; " \
+           "print('jax' in sys.modules, 'mcap' in sys.modules)"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.split() == ["False", "False"]
+
+
+def test_wall_clock_keeps_periods_and_forces_sc_on_dm_deadline_miss():
+    delta = 0.05
+    slow = {"on": False}
+
+    def phi_safer(s):
+        if slow["on"]:
+            time.sleep(0.07)  # the DM step overruns its period
+        return di.ttf(s) > 3 * delta
+
+    m0 = di_module(delta=delta, ac_period=0.01, sc_period=0.01, ac_law=lambda s: 0.0)
+    m = rta("M", m0.ac, m0.sc, delta, phi_safer, m0.ttf2d, phi_safe=di.phi_safe)
+    t0 = time.monotonic()
+    tr = simulate(RTASystem([m]), 0.3, plant=di_plant([0.0, 0.0], substep=0.01), wall_clock=True)
+    wall = time.monotonic() - t0
+    assert 0.28 <= wall < 0.6, f"wall-clock run took {wall} s"
+    assert tr.switches()[0].data["to"] == AC and not tr.of("deadline_miss")
+    # now make the DM overrun: the decision it took (AC) is overridden to SC and the miss traced
+    slow["on"] = True
+    tr = simulate(RTASystem([m]), 0.12, plant=di_plant([0.0, 0.0], substep=0.01), wall_clock=True)
+    misses = [e for e in tr.of("deadline_miss") if e.source == "M.DM"]
+    assert misses and misses[0].time_ns == 0 and misses[0].data["lateness_s"] > 0.01
+    sw = tr.switches()
+    assert [e.data["reason"] for e in sw[:2]] == ["phi_safer", "dm_deadline_miss"]
+    assert sw[1].time_ns == 0
+
+
+def test_gym_env_as_discrete_plant_node():
+    gym = pytest.importorskip("gymnasium")
+    env = gym.make("MountainCarContinuous-v0")
+    Obs = Topic("Obs", default=[-0.5, 0.0])
+    Act = Topic("Act", default=[0.0], assumes=Box([-1.0], [1.0]))
+    Done = Topic("Done", default=False, dtype=bool)
+
+    @node(period=1, subscribes=[Obs], publishes=[Act])
+    def ac(_, inputs):
+        return None, {"Act": [1.0 if inputs["Obs"][1] >= 0 else -1.0]}   # energy pumping
+
+    @node(period=1, subscribes=[Obs], publishes=[Act])
+    def sc(_, inputs):
+        return None, {"Act": [0.0]}
+
+    m = rta("car", ac, sc, 1, lambda s: True, lambda s: False)
+    plant = gym_node(env, action_topic="Act", obs_topic="Obs", seed=0, terminated_topic="Done")
+    tr = simulate(RTASystem([m], nodes=[plant], topics=[Done]), 500, stop_when=lambda t: bool(t["Done"]))
+    steps = tr.final_states["env"]["steps"]
+    assert tr.final_topics["Done"] and tr.final_topics["Obs"][0] >= 0.45
+    assert tr.end_ns == to_ns(steps) and steps < 499
+    assert tr.switches()[0].time_ns == 0 and tr.summary()["modules"]["car"]["fraction_ac"] == 1.0
+    env.close()
