@@ -26,9 +26,12 @@ class MountainCar:
     ## Description
     A car on the 1-D track y = 0.45·sin(3x) + 0.55 between two hills must reach the flag on the
     right hill; its engine is too weak to climb straight up, so it must swing back and forth.
-    Left of `cliff` (default x = -1.0, inside the left slope and 0.2 right of gymnasium's wall
+    Left of `cliff` (default x = -0.95, inside the left slope and 0.25 right of gymnasium's wall
     at -1.2) the track ends: a state with x < cliff has *fallen*, which is failure. A careless
-    swing to the left (the usual learned policy reaches x ≈ -1.1) goes over the edge.
+    swing to the left goes over the edge: the project's learned AC (examples/mountaincar, trained
+    on gymnasium's env, which has a wall instead) swung to x ≈ -0.74 ... -0.98 from gymnasium's
+    start region x ∈ [-0.6, -0.4], v = 0 when this was written (falls from 7 of 41 evenly spaced
+    starts), while all of that region is in φ_safe (tests/test_mountaincar_synth.py).
 
     ## State (one plant step is the time unit)
     | index | name | unit           | bounds            |
@@ -57,7 +60,7 @@ class MountainCar:
     Other fields are gymnasium's constants and should not normally change.
     """
 
-    cliff: float = -1.0
+    cliff: float = -0.95
     power: float = 0.0015
     gravity: float = 0.0025
     max_speed: float = 0.07

@@ -85,21 +85,20 @@ class VerticalWorkspace(AffineDynamics):
     Dynamics::
 
         d/dt z   = v_z + d_z
-        d/dt v_z = a_z + d_vz,   a_z = kT u_T - g in [kT u_T_min - g, kT u_T_max - g]
+        d/dt v_z = a_z + d_vz,   a_z = kT u_T - g in [a_z_min, a_z_max]
 
     | index | name | unit | meaning          |
     |-------|------|------|------------------|
     | 0     | z    | m    | altitude         |
     | 1     | v_z  | m/s  | vertical speed   |
 
-    Input ("min"): a_z (m/s^2); with fastrack's thrust range [0, 1.5 g] and kT = 0.91 this is
-    [-9.81, 3.58] (free fall to full thrust). Disturbance ("min"): (d_z, d_vz).
+    Input ("min"): a_z (m/s^2), the AC's thrust contract u_T in [(g + a_z_min)/kT, (g + a_z_max)/kT]
+    (default +-2 m/s^2 around hover; the full fastrack range [0, 1.5 g] would allow free fall, which
+    leaves every state of a 6 m high map within 0.3 s). Disturbance ("min"): (d_z, d_vz).
     """
 
-    g: float = G
-    kT: float = 0.91
-    u_T_min: float = 0.0
-    u_T_max: float = 1.5 * G
+    a_z_min: float = -2.0
+    a_z_max: float = 2.0
     d_p_max: float = 0.1
     d_v_max: float = 0.1
 
@@ -111,12 +110,11 @@ class VerticalWorkspace(AffineDynamics):
     @property
     def a_range(self) -> tuple[float, float]:
         """(lowest, highest) vertical acceleration the AC can command (m/s^2)."""
-        return (self.kT * self.u_T_min - self.g, self.kT * self.u_T_max - self.g)
+        return (self.a_z_min, self.a_z_max)
 
     @property
     def control_set(self) -> Box:
-        lo, hi = self.a_range
-        return Box([lo], [hi])
+        return Box([self.a_z_min], [self.a_z_max])
 
     @property
     def disturbance_set(self) -> Box:

@@ -17,16 +17,13 @@ imported on first use so that importing the runtime stays fast.
 
 from __future__ import annotations
 
-import datetime as _dt
-import hashlib
 import json
 import math
 import os
-import subprocess
-import tempfile
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any
 
 import numpy as np
 
@@ -87,21 +84,33 @@ def _normalise_json(field_name: str, obj: Any, *, want: type = dict) -> Any:
     """JSON round trip (tuples -> lists, numpy scalars -> Python) so that read == written."""
     out = json.loads(_to_json(field_name, obj))
     if not isinstance(out, want):
-        raise _Invalid("bad attribute", field_name, f"expected a JSON {want.__name__}, got {type(out).__name__}")
+        raise _Invalid(
+            "bad attribute",
+            field_name,
+            f"expected a JSON {want.__name__}, got {type(out).__name__}",
+        )
     return out
 
 
 def _str_tuple(field_name: str, v: Any) -> tuple[str, ...]:
     if isinstance(v, str):
-        raise _Invalid("bad grid", field_name, f"expected a sequence of names, got the string {v!r}")
+        raise _Invalid(
+            "bad grid", field_name, f"expected a sequence of names, got the string {v!r}"
+        )
     out = tuple(v)
     if not all(isinstance(s, str) for s in out):
         raise _Invalid("bad grid", field_name, f"entries must be strings, got {list(out)!r}")
     return out
 
 
-def _float(field_name: str, v: Any, *, check: str = "bad attribute", positive: bool = False,
-           finite: bool = True) -> float:
+def _float(
+    field_name: str,
+    v: Any,
+    *,
+    check: str = "bad attribute",
+    positive: bool = False,
+    finite: bool = True,
+) -> float:
     try:
         f = float(v)
     except (TypeError, ValueError):
@@ -115,6 +124,8 @@ def _float(field_name: str, v: Any, *, check: str = "bad attribute", positive: b
 
 def _checksum(values: np.ndarray) -> str:
     """SHA-256 (hex) of the values as little-endian float32 bytes in C order."""
+    import hashlib  # imported on use: ~10 ms of the runtime's import budget
+
     return hashlib.sha256(np.ascontiguousarray(values, dtype="<f4").tobytes()).hexdigest()
 
 
@@ -149,28 +160,57 @@ class GridSpec:
         if d == 0:
             raise _Invalid("bad grid", "GridSpec.axes", "a grid needs at least one axis")
         if len(set(axes)) != d or any(not a for a in axes):
-            raise _Invalid("bad grid", "GridSpec.axes", f"axis names must be unique and non-empty, got {list(axes)}")
-        lo = tuple(_float("GridSpec.lo", v, check="bad grid") for v in np.atleast_1d(np.asarray(self.lo, dtype=object)))
-        hi = tuple(_float("GridSpec.hi", v, check="bad grid") for v in np.atleast_1d(np.asarray(self.hi, dtype=object)))
+            raise _Invalid(
+                "bad grid",
+                "GridSpec.axes",
+                f"axis names must be unique and non-empty, got {list(axes)}",
+            )
+        lo = tuple(
+            _float("GridSpec.lo", v, check="bad grid")
+            for v in np.atleast_1d(np.asarray(self.lo, dtype=object))
+        )
+        hi = tuple(
+            _float("GridSpec.hi", v, check="bad grid")
+            for v in np.atleast_1d(np.asarray(self.hi, dtype=object))
+        )
         shape_raw = tuple(np.atleast_1d(np.asarray(self.shape, dtype=object)))
         shape = []
         for s in shape_raw:
             if isinstance(s, (bool, np.bool_)) or int(s) != s:
-                raise _Invalid("bad grid", "GridSpec.shape", f"point counts must be integers, got {list(shape_raw)}")
+                raise _Invalid(
+                    "bad grid",
+                    "GridSpec.shape",
+                    f"point counts must be integers, got {list(shape_raw)}",
+                )
             shape.append(int(s))
         periodic_raw = (False,) * d if self.periodic is None else tuple(self.periodic)
         periodic = tuple(bool(p) for p in periodic_raw)
-        for name, seq in (("units", units), ("lo", lo), ("hi", hi), ("shape", shape), ("periodic", periodic)):
+        for name, seq in (
+            ("units", units),
+            ("lo", lo),
+            ("hi", hi),
+            ("shape", shape),
+            ("periodic", periodic),
+        ):
             if len(seq) != d:
-                raise _Invalid("bad grid", f"GridSpec.{name}",
-                               f"has {len(seq)} entries but there are {d} axes {list(axes)}")
+                raise _Invalid(
+                    "bad grid",
+                    f"GridSpec.{name}",
+                    f"has {len(seq)} entries but there are {d} axes {list(axes)}",
+                )
         for i in range(d):
             if not lo[i] < hi[i]:
-                raise _Invalid("bad grid", "GridSpec.lo/hi",
-                               f"axis '{axes[i]}' needs lo < hi, got lo={lo[i]}, hi={hi[i]}")
+                raise _Invalid(
+                    "bad grid",
+                    "GridSpec.lo/hi",
+                    f"axis '{axes[i]}' needs lo < hi, got lo={lo[i]}, hi={hi[i]}",
+                )
             if shape[i] < 2:
-                raise _Invalid("bad grid", "GridSpec.shape",
-                               f"axis '{axes[i]}' needs at least 2 points, got {shape[i]}")
+                raise _Invalid(
+                    "bad grid",
+                    "GridSpec.shape",
+                    f"axis '{axes[i]}' needs at least 2 points, got {shape[i]}",
+                )
         object.__setattr__(self, "axes", axes)
         object.__setattr__(self, "units", units)
         object.__setattr__(self, "lo", lo)
@@ -185,8 +225,10 @@ class GridSpec:
     @property
     def spacing(self) -> tuple[float, ...]:
         """dx per axis: (hi-lo)/(n-1), or (hi-lo)/n for a periodic axis."""
-        return tuple((h - l) / (n if p else n - 1)
-                     for l, h, n, p in zip(self.lo, self.hi, self.shape, self.periodic))
+        return tuple(
+            (h - l) / (n if p else n - 1)
+            for l, h, n, p in zip(self.lo, self.hi, self.shape, self.periodic)
+        )
 
     @property
     def coordinates(self) -> tuple[np.ndarray, ...]:
@@ -199,8 +241,14 @@ class GridSpec:
         return np.stack(np.meshgrid(*self.coordinates, indexing="ij"), axis=-1)
 
     def to_dict(self) -> dict:
-        return {"axes": list(self.axes), "units": list(self.units), "lo": list(self.lo),
-                "hi": list(self.hi), "shape": list(self.shape), "periodic": list(self.periodic)}
+        return {
+            "axes": list(self.axes),
+            "units": list(self.units),
+            "lo": list(self.lo),
+            "hi": list(self.hi),
+            "shape": list(self.shape),
+            "periodic": list(self.periodic),
+        }
 
     def write(self, group: Any) -> None:
         a = group.attrs
@@ -212,7 +260,7 @@ class GridSpec:
         a["periodic"] = np.asarray(self.periodic, dtype="u1")
 
     @classmethod
-    def read(cls, group: Any, path: str | Path) -> "GridSpec":
+    def read(cls, group: Any, path: str | Path) -> GridSpec:
         where = f"table '{group.name}'"
         axes = _read_json(group, "axes", path, where, want=list)
         units = _read_json(group, "units", path, where, want=list)
@@ -221,8 +269,14 @@ class GridSpec:
         shape = _read_array(group, "shape", path, where)
         periodic = _read_array(group, "periodic", path, where)
         try:
-            return cls(tuple(axes), tuple(units), tuple(lo.tolist()), tuple(hi.tolist()),
-                       tuple(shape.tolist()), tuple(bool(p) for p in periodic.tolist()))
+            return cls(
+                tuple(axes),
+                tuple(units),
+                tuple(lo.tolist()),
+                tuple(hi.tolist()),
+                tuple(shape.tolist()),
+                tuple(bool(p) for p in periodic.tolist()),
+            )
         except _Invalid as e:
             raise ArtifactError(path, e.check, f"{where}: {e}") from None
 
@@ -248,18 +302,28 @@ class SetSpec:
         if self.holds not in ("le", "gt"):
             raise _Invalid("bad set", "SetSpec.holds", f"must be 'le' or 'gt', got {self.holds!r}")
         if not isinstance(self.description, str):
-            raise _Invalid("bad set", "SetSpec.description", f"must be a string, got {self.description!r}")
+            raise _Invalid(
+                "bad set", "SetSpec.description", f"must be a string, got {self.description!r}"
+            )
         if self.when_unsure is not None and not isinstance(self.when_unsure, (bool, np.bool_)):
-            raise _Invalid("bad set", "SetSpec.when_unsure", f"must be true, false or null, got {self.when_unsure!r}")
+            raise _Invalid(
+                "bad set",
+                "SetSpec.when_unsure",
+                f"must be true, false or null, got {self.when_unsure!r}",
+            )
         if self.when_unsure is not None:
             object.__setattr__(self, "when_unsure", bool(self.when_unsure))
 
     def to_dict(self) -> dict:
-        return {"level": self.level, "holds": self.holds, "description": self.description,
-                "when_unsure": self.when_unsure}
+        return {
+            "level": self.level,
+            "holds": self.holds,
+            "description": self.description,
+            "when_unsure": self.when_unsure,
+        }
 
     @classmethod
-    def from_dict(cls, d: Any) -> "SetSpec":
+    def from_dict(cls, d: Any) -> SetSpec:
         if not isinstance(d, dict) or not {"level", "holds"} <= set(d):
             raise _Invalid("bad set", "sets", f"each set needs 'level' and 'holds', got {d!r}")
         unknown = set(d) - {"level", "holds", "description", "when_unsure"}
@@ -293,45 +357,75 @@ class Table:
 
     def __post_init__(self) -> None:
         where = f"Table '{self.name}'"
-        if not isinstance(self.name, str) or not self.name or "/" in self.name or self.name.startswith("."):
-            raise _Invalid("bad table", "Table.name", f"must be a non-empty name without '/', got {self.name!r}")
+        if (
+            not isinstance(self.name, str)
+            or not self.name
+            or "/" in self.name
+            or self.name.startswith(".")
+        ):
+            raise _Invalid(
+                "bad table",
+                "Table.name",
+                f"must be a non-empty name without '/', got {self.name!r}",
+            )
         if not isinstance(self.grid, GridSpec):
-            raise _Invalid("bad table", f"{where}.grid", f"must be a GridSpec, got {type(self.grid).__name__}")
+            raise _Invalid(
+                "bad table", f"{where}.grid", f"must be a GridSpec, got {type(self.grid).__name__}"
+            )
         if not isinstance(self.kind, str) or not self.kind.isidentifier():
-            raise _Invalid("bad table", f"{where}.kind", f"must be an identifier, got {self.kind!r}")
+            raise _Invalid(
+                "bad table", f"{where}.kind", f"must be an identifier, got {self.kind!r}"
+            )
         if self.interpolation not in INTERPOLATIONS:
-            raise _Invalid("bad table", f"{where}.interpolation",
-                           f"must be one of {INTERPOLATIONS}, got {self.interpolation!r}")
+            raise _Invalid(
+                "bad table",
+                f"{where}.interpolation",
+                f"must be one of {INTERPOLATIONS}, got {self.interpolation!r}",
+            )
         channels = _str_tuple(f"{where}.channels", self.channels)
         if self.kind == "control" and not channels:
-            raise _Invalid("bad table", f"{where}.channels", "a control table needs channel names (one per input)")
+            raise _Invalid(
+                "bad table",
+                f"{where}.channels",
+                "a control table needs channel names (one per input)",
+            )
         try:
             values = np.array(self.values, dtype=np.float32, order="C", copy=True)
         except (TypeError, ValueError) as e:
             raise _Invalid("bad values", f"{where}.values", f"not a numeric array: {e}") from None
         expect = self.grid.shape + ((len(channels),) if channels else ())
         if values.shape != expect:
-            raise _Invalid("shape mismatch", f"{where}.values",
-                           f"shape {values.shape} does not match the grid {self.grid.shape}"
-                           + (f" with {len(channels)} channels {list(channels)}" if channels else "")
-                           + f" (expected {expect})")
+            raise _Invalid(
+                "shape mismatch",
+                f"{where}.values",
+                f"shape {values.shape} does not match the grid {self.grid.shape}"
+                + (f" with {len(channels)} channels {list(channels)}" if channels else "")
+                + f" (expected {expect})",
+            )
         bad = np.isnan(values) if self.kind in _INF_ALLOWED_KINDS else ~np.isfinite(values)
         if self.kind in _INF_ALLOWED_KINDS:
             bad |= np.isneginf(values)
         if bad.any():
             first = tuple(int(i) for i in np.argwhere(bad)[0])
-            raise _Invalid("non-finite values", f"{where}.values",
-                           f"{int(bad.sum())} entries are NaN or infinite (first at index {first}: "
-                           f"{values[first]}); a {self.kind!r} table must be "
-                           + ("NaN-free (+inf allowed)" if self.kind in _INF_ALLOWED_KINDS else "finite"))
+            raise _Invalid(
+                "non-finite values",
+                f"{where}.values",
+                f"{int(bad.sum())} entries are NaN or infinite (first at index {first}: "
+                f"{values[first]}); a {self.kind!r} table must be "
+                + ("NaN-free (+inf allowed)" if self.kind in _INF_ALLOWED_KINDS else "finite"),
+            )
         sets = {}
         for k, s in dict(self.sets).items():
             if not isinstance(k, str) or not k.isidentifier():
-                raise _Invalid("bad set", f"{where}.sets", f"set names must be identifiers, got {k!r}")
+                raise _Invalid(
+                    "bad set", f"{where}.sets", f"set names must be identifiers, got {k!r}"
+                )
             if isinstance(s, dict):
                 s = SetSpec.from_dict(s)
             if not isinstance(s, SetSpec):
-                raise _Invalid("bad set", f"{where}.sets['{k}']", f"must be a SetSpec, got {type(s).__name__}")
+                raise _Invalid(
+                    "bad set", f"{where}.sets['{k}']", f"must be a SetSpec, got {type(s).__name__}"
+                )
             if s.when_unsure is None and k in DEFAULT_WHEN_UNSURE:
                 s = SetSpec(s.level, s.holds, s.description, DEFAULT_WHEN_UNSURE[k])
             sets[k] = s
@@ -356,18 +450,29 @@ class Table:
     def __eq__(self, other: object) -> bool:
         if not isinstance(other, Table):
             return NotImplemented
-        return (self.name == other.name and self.grid == other.grid and self.kind == other.kind
-                and self.sets == other.sets and self.margin == other.margin
-                and self.margin_source == other.margin_source and self.attrs == other.attrs
-                and self.channels == other.channels and self.interpolation == other.interpolation
-                and self.values.shape == other.values.shape
-                and np.array_equal(self.values, other.values))
+        return (
+            self.name == other.name
+            and self.grid == other.grid
+            and self.kind == other.kind
+            and self.sets == other.sets
+            and self.margin == other.margin
+            and self.margin_source == other.margin_source
+            and self.attrs == other.attrs
+            and self.channels == other.channels
+            and self.interpolation == other.interpolation
+            and self.values.shape == other.values.shape
+            and np.array_equal(self.values, other.values)
+        )
 
     __hash__ = None  # type: ignore[assignment]
 
     def write(self, parent: Any, *, compress: bool = True) -> None:
         g = parent.create_group(self.name)
-        opts = {"compression": "gzip", "compression_opts": 4, "shuffle": True} if compress and self.values.size > 1024 else {}
+        opts = (
+            {"compression": "gzip", "compression_opts": 4, "shuffle": True}
+            if compress and self.values.size > 1024
+            else {}
+        )
         g.create_dataset("values", data=self.values.astype("<f4"), **opts)
         self.grid.write(g)
         a = g.attrs
@@ -381,7 +486,7 @@ class Table:
         a["sha256"] = self.checksum
 
     @classmethod
-    def read(cls, group: Any, path: str | Path) -> "Table":
+    def read(cls, group: Any, path: str | Path) -> Table:
         name = group.name.rsplit("/", 1)[-1]
         where = f"table '{name}'"
         grid = GridSpec.read(group, path)
@@ -397,38 +502,78 @@ class Table:
             raise ArtifactError(path, "missing dataset", f"{where} has no 'values' dataset")
         ds = group["values"]
         if not hasattr(ds, "dtype") or ds.dtype != np.dtype("<f4"):
-            raise ArtifactError(path, "bad values", f"{where}: 'values' must be a little-endian float32 "
-                                f"dataset, got {getattr(ds, 'dtype', type(ds).__name__)}")
+            raise ArtifactError(
+                path,
+                "bad values",
+                f"{where}: 'values' must be a little-endian float32 "
+                f"dataset, got {getattr(ds, 'dtype', type(ds).__name__)}",
+            )
         try:
             values = np.empty(ds.shape, dtype="<f4")
             if values.size:
                 ds.read_direct(values)
         except (OSError, ValueError, RuntimeError) as e:
-            raise ArtifactError(path, "read table data", f"{where}: cannot read 'values' ({e}); the file "
-                                "is truncated or corrupt") from None
+            raise ArtifactError(
+                path,
+                "read table data",
+                f"{where}: cannot read 'values' ({e}); the file is truncated or corrupt",
+            ) from None
         got = _checksum(values)
+        if (
+            got != sha
+        ):  # integrity first: a damaged dataset is reported as such, not by its symptoms
+            raise ArtifactError(
+                path,
+                "checksum mismatch",
+                f"{where}: SHA-256 of 'values' is {got}, the file records {sha}; "
+                "the data were altered after writing",
+            )
         try:
             sets = {k: SetSpec.from_dict(v) for k, v in sets_raw.items()}
             expect = grid.shape + ((len(channels),) if channels else ())
             if values.shape != expect:  # checked before Table() so the message names the dataset
-                raise _Invalid("shape mismatch", where,
-                               f"'values' has shape {values.shape} but the grid {list(grid.axes)} is "
-                               f"{grid.shape}" + (f" with {len(channels)} channels" if channels else "")
-                               + f" (expected {expect})")
-            table = cls(name, grid, values, kind, sets, margin, margin_source, attrs, tuple(channels),
-                        interpolation)
+                raise _Invalid(
+                    "shape mismatch",
+                    where,
+                    f"'values' has shape {values.shape} but the grid {list(grid.axes)} is "
+                    f"{grid.shape}"
+                    + (f" with {len(channels)} channels" if channels else "")
+                    + f" (expected {expect})",
+                )
+            table = cls(
+                name,
+                grid,
+                values,
+                kind,
+                sets,
+                margin,
+                margin_source,
+                attrs,
+                tuple(channels),
+                interpolation,
+            )
         except _Invalid as e:
             raise ArtifactError(path, e.check, f"{where}: {e}") from None
-        if got != sha:
-            raise ArtifactError(path, "checksum mismatch",
-                                f"{where}: SHA-256 of 'values' is {got}, the file records {sha}; "
-                                "the data were altered after writing")
         return table
 
 
-_REQUIRED_ROOT = ("format", "format_version", "model", "delta", "created", "hjreach_version",
-                  "git_revision", "params", "command", "input_set", "ac_period", "sc_period",
-                  "state_axes", "tables", "meta")
+_REQUIRED_ROOT = (
+    "format",
+    "format_version",
+    "model",
+    "delta",
+    "created",
+    "hjreach_version",
+    "git_revision",
+    "params",
+    "command",
+    "input_set",
+    "ac_period",
+    "sc_period",
+    "state_axes",
+    "tables",
+    "meta",
+)
 
 
 @dataclass(frozen=True, eq=False)
@@ -458,10 +603,16 @@ class Artifact:
 
     def __post_init__(self) -> None:
         if not isinstance(self.model, str) or not self.model:
-            raise _Invalid("bad attribute", "Artifact.model", f"must be a non-empty string, got {self.model!r}")
+            raise _Invalid(
+                "bad attribute", "Artifact.model", f"must be a non-empty string, got {self.model!r}"
+            )
         object.__setattr__(self, "delta", _float("Artifact.delta", self.delta, positive=True))
-        object.__setattr__(self, "ac_period", _float("Artifact.ac_period", self.ac_period, positive=True))
-        object.__setattr__(self, "sc_period", _float("Artifact.sc_period", self.sc_period, positive=True))
+        object.__setattr__(
+            self, "ac_period", _float("Artifact.ac_period", self.ac_period, positive=True)
+        )
+        object.__setattr__(
+            self, "sc_period", _float("Artifact.sc_period", self.sc_period, positive=True)
+        )
         if not isinstance(self.command, str):
             raise _Invalid("bad attribute", "Artifact.command", "must be a string")
         object.__setattr__(self, "params", _normalise_json("Artifact.params", dict(self.params)))
@@ -471,36 +622,59 @@ class Artifact:
         try:
             set_from_dict({k: v for k, v in inp.items() if k != "topic"})
         except (ConfigError, KeyError, TypeError) as e:
-            raise _Invalid("bad attribute", "Artifact.input_set",
-                           f"must be a Box/Ball to_dict() plus 'topic', got {inp!r} ({e})") from None
+            raise _Invalid(
+                "bad attribute",
+                "Artifact.input_set",
+                f"must be a Box/Ball to_dict() plus 'topic', got {inp!r} ({e})",
+            ) from None
         object.__setattr__(self, "input_set", inp)
         tables = dict(self.tables)
         for k, t in tables.items():
             if not isinstance(t, Table):
-                raise _Invalid("bad table", f"Artifact.tables['{k}']", f"must be a Table, got {type(t).__name__}")
+                raise _Invalid(
+                    "bad table",
+                    f"Artifact.tables['{k}']",
+                    f"must be a Table, got {type(t).__name__}",
+                )
             if t.name != k:
-                raise _Invalid("bad table", f"Artifact.tables['{k}']", f"key does not match the table's name {t.name!r}")
+                raise _Invalid(
+                    "bad table",
+                    f"Artifact.tables['{k}']",
+                    f"key does not match the table's name {t.name!r}",
+                )
         object.__setattr__(self, "tables", tables)
         unsure: dict[str, tuple[str, bool | None]] = {}
         for t in tables.values():
             for sname, spec in t.sets.items():
                 first = unsure.setdefault(sname, (t.name, spec.when_unsure))
                 if first[1] != spec.when_unsure:
-                    raise _Invalid("bad set", f"Artifact.tables['{t.name}'].sets['{sname}']",
-                                   f"when_unsure={spec.when_unsure} disagrees with table "
-                                   f"'{first[0]}' (when_unsure={first[1]}) for the same set")
+                    raise _Invalid(
+                        "bad set",
+                        f"Artifact.tables['{t.name}'].sets['{sname}']",
+                        f"when_unsure={spec.when_unsure} disagrees with table "
+                        f"'{first[0]}' (when_unsure={first[1]}) for the same set",
+                    )
         scalars = {}
         for k, v in dict(self.scalars).items():
             if not isinstance(k, str) or not k:
-                raise _Invalid("bad attribute", "Artifact.scalars", f"names must be non-empty strings, got {k!r}")
+                raise _Invalid(
+                    "bad attribute",
+                    "Artifact.scalars",
+                    f"names must be non-empty strings, got {k!r}",
+                )
             scalars[k] = _float(f"Artifact.scalars['{k}']", v, finite=False)
         object.__setattr__(self, "scalars", scalars)
         object.__setattr__(self, "meta", _normalise_json("Artifact.meta", dict(self.meta)))
-        axes = tuple(self.state_axes) if self.state_axes else tuple(
-            dict.fromkeys(a for t in tables.values() for a in t.grid.axes))
+        axes = (
+            tuple(self.state_axes)
+            if self.state_axes
+            else tuple(dict.fromkeys(a for t in tables.values() for a in t.grid.axes))
+        )
         axes = _str_tuple("Artifact.state_axes", axes)
         if len(set(axes)) != len(axes):
-            raise _Invalid("bad attribute", "Artifact.state_axes", f"names must be unique, got {list(axes)}")
+            raise _Invalid(
+                "bad attribute", "Artifact.state_axes", f"names must be unique, got {list(axes)}"
+            )
         object.__setattr__(self, "state_axes", axes)
 
     def __eq__(self, other: object) -> bool:
@@ -510,27 +684,42 @@ class Artifact:
 
     __hash__ = None  # type: ignore[assignment]
 
-    def same_content(self, other: "Artifact") -> bool:
+    def same_content(self, other: Artifact) -> bool:
         """Equal in everything except the writer-filled meta keys (format, created, versions)."""
         skip = {"format", "format_version", *WRITER_META_KEYS}
         mine = {k: v for k, v in self.meta.items() if k not in skip}
         theirs = {k: v for k, v in other.meta.items() if k not in skip}
-        return (self.model == other.model and self.delta == other.delta and self.params == other.params
-                and self.command == other.command and self.input_set == other.input_set
-                and self.ac_period == other.ac_period and self.sc_period == other.sc_period
-                and self.scalars == other.scalars and self.state_axes == other.state_axes
-                and list(self.tables) == list(other.tables)
-                and all(self.tables[k] == other.tables[k] for k in self.tables) and mine == theirs)
+        return (
+            self.model == other.model
+            and self.delta == other.delta
+            and self.params == other.params
+            and self.command == other.command
+            and self.input_set == other.input_set
+            and self.ac_period == other.ac_period
+            and self.sc_period == other.sc_period
+            and self.scalars == other.scalars
+            and self.state_axes == other.state_axes
+            and list(self.tables) == list(other.tables)
+            and all(self.tables[k] == other.tables[k] for k in self.tables)
+            and mine == theirs
+        )
 
     def write(self, f: Any, *, compress: bool = True) -> None:
         a = f.attrs
-        user_meta = {k: v for k, v in self.meta.items()
-                     if k not in ("format", "format_version", *WRITER_META_KEYS)}
+        user_meta = {
+            k: v
+            for k, v in self.meta.items()
+            if k not in ("format", "format_version", *WRITER_META_KEYS)
+        }
         a["format"] = FORMAT_NAME
         a["format_version"] = np.int64(FORMAT_VERSION)
         a["model"] = self.model
         a["delta"] = np.float64(self.delta)
-        a["created"] = _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds").replace("+00:00", "Z")
+        import datetime as _dt
+
+        a["created"] = (
+            _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds").replace("+00:00", "Z")
+        )
         a["hjreach_version"] = _hjreach_version()
         a["git_revision"] = _git_revision()
         a["params"] = _to_json("params", self.params)
@@ -549,37 +738,62 @@ class Artifact:
             t.write(tg, compress=compress)
 
     @classmethod
-    def read(cls, f: Any, path: str | Path, required_tables: tuple[str, ...] = ()) -> "Artifact":
+    def read(cls, f: Any, path: str | Path, required_tables: tuple[str, ...] = ()) -> Artifact:
         where = "root"
         for k in _REQUIRED_ROOT[:2]:
             if k not in f.attrs:
-                raise ArtifactError(path, "missing attribute",
-                                    f"root attribute '{k}' is absent: not an hjreach artifact")
+                raise ArtifactError(
+                    path,
+                    "missing attribute",
+                    f"root attribute '{k}' is absent: not an hjreach artifact",
+                )
         fmt = _read_str(f, "format", path, where)
         if fmt != FORMAT_NAME:
-            raise ArtifactError(path, "wrong format", f"root attribute 'format' is {fmt!r}, expected {FORMAT_NAME!r}")
+            raise ArtifactError(
+                path,
+                "wrong format",
+                f"root attribute 'format' is {fmt!r}, expected {FORMAT_NAME!r}",
+            )
         ver = f.attrs["format_version"]
         if not isinstance(ver, (int, np.integer)) or isinstance(ver, (bool, np.bool_)):
-            raise ArtifactError(path, "unsupported version", f"'format_version' must be an integer, got {ver!r}")
+            raise ArtifactError(
+                path, "unsupported version", f"'format_version' must be an integer, got {ver!r}"
+            )
         if int(ver) not in SUPPORTED_VERSIONS:
-            raise ArtifactError(path, "unsupported version",
-                                f"format_version {int(ver)} is not supported by this hjreach "
-                                f"(reads {sorted(SUPPORTED_VERSIONS)}); re-synthesize or upgrade")
+            raise ArtifactError(
+                path,
+                "unsupported version",
+                f"format_version {int(ver)} is not supported by this hjreach "
+                f"(reads {sorted(SUPPORTED_VERSIONS)}); re-synthesize or upgrade",
+            )
         for k in _REQUIRED_ROOT:
             if k not in f.attrs:
-                raise ArtifactError(path, "missing attribute", f"required root attribute '{k}' is absent")
+                raise ArtifactError(
+                    path, "missing attribute", f"required root attribute '{k}' is absent"
+                )
         names = _read_json(f, "tables", path, where, want=list)
         for g in ("tables", "scalars"):
             if g not in f:
                 raise ArtifactError(path, "missing group", f"the file has no '/{g}' group")
         for n in list(names) + [n for n in required_tables if n not in names]:
             if n not in f["tables"]:
-                listed = "listed in the root attribute 'tables' but" if n in names else "required by the reader but"
-                raise ArtifactError(path, "missing table", f"table '{n}' is {listed} absent from /tables "
-                                    f"(present: {sorted(f['tables'])})")
+                listed = (
+                    "listed in the root attribute 'tables' but"
+                    if n in names
+                    else "required by the reader but"
+                )
+                raise ArtifactError(
+                    path,
+                    "missing table",
+                    f"table '{n}' is {listed} absent from /tables (present: {sorted(f['tables'])})",
+                )
         extra = sorted(set(f["tables"]) - set(names))
         if extra:
-            raise ArtifactError(path, "unlisted table", f"/tables holds {extra} not listed in the root attribute 'tables'")
+            raise ArtifactError(
+                path,
+                "unlisted table",
+                f"/tables holds {extra} not listed in the root attribute 'tables'",
+            )
         tables = {n: Table.read(f["tables"][n], path) for n in names}
         scalars = {}
         for k in f["scalars"].attrs:
@@ -589,14 +803,19 @@ class Artifact:
         for k in WRITER_META_KEYS:
             meta[k] = _read_str(f, k, path, where)
         try:
-            return cls(model=_read_str(f, "model", path, where), delta=_read_scalar(f, "delta", path, where),
-                       params=_read_json(f, "params", path, where, want=dict),
-                       command=_read_str(f, "command", path, where),
-                       input_set=_read_json(f, "input_set", path, where, want=dict),
-                       ac_period=_read_scalar(f, "ac_period", path, where),
-                       sc_period=_read_scalar(f, "sc_period", path, where),
-                       tables=tables, scalars=scalars, meta=meta,
-                       state_axes=tuple(_read_json(f, "state_axes", path, where, want=list)))
+            return cls(
+                model=_read_str(f, "model", path, where),
+                delta=_read_scalar(f, "delta", path, where),
+                params=_read_json(f, "params", path, where, want=dict),
+                command=_read_str(f, "command", path, where),
+                input_set=_read_json(f, "input_set", path, where, want=dict),
+                ac_period=_read_scalar(f, "ac_period", path, where),
+                sc_period=_read_scalar(f, "sc_period", path, where),
+                tables=tables,
+                scalars=scalars,
+                meta=meta,
+                state_axes=tuple(_read_json(f, "state_axes", path, where, want=list)),
+            )
         except _Invalid as e:
             raise ArtifactError(path, e.check, str(e)) from None
 
@@ -608,11 +827,15 @@ class Artifact:
 
 def _attr(obj: Any, key: str, path: str | Path, where: str) -> Any:
     if key not in obj.attrs:
-        raise ArtifactError(path, "missing attribute", f"{where}: required attribute '{key}' is absent")
+        raise ArtifactError(
+            path, "missing attribute", f"{where}: required attribute '{key}' is absent"
+        )
     try:
         return obj.attrs[key]
     except (OSError, ValueError, TypeError) as e:
-        raise ArtifactError(path, "bad attribute", f"{where}: attribute '{key}' cannot be read ({e})") from None
+        raise ArtifactError(
+            path, "bad attribute", f"{where}: attribute '{key}' cannot be read ({e})"
+        ) from None
 
 
 def _read_str(obj: Any, key: str, path: str | Path, where: str) -> str:
@@ -620,7 +843,9 @@ def _read_str(obj: Any, key: str, path: str | Path, where: str) -> str:
     if isinstance(v, bytes):
         v = v.decode("utf-8", "replace")
     if not isinstance(v, str):
-        raise ArtifactError(path, "bad attribute", f"{where}: attribute '{key}' must be a string, got {v!r}")
+        raise ArtifactError(
+            path, "bad attribute", f"{where}: attribute '{key}' must be a string, got {v!r}"
+        )
     return v
 
 
@@ -629,9 +854,15 @@ def _read_json(obj: Any, key: str, path: str | Path, where: str, *, want: type) 
     try:
         v = json.loads(s)
     except json.JSONDecodeError as e:
-        raise ArtifactError(path, "bad JSON", f"{where}: attribute '{key}' is not valid JSON ({e}): {s[:80]!r}") from None
+        raise ArtifactError(
+            path, "bad JSON", f"{where}: attribute '{key}' is not valid JSON ({e}): {s[:80]!r}"
+        ) from None
     if not isinstance(v, want):
-        raise ArtifactError(path, "bad JSON", f"{where}: attribute '{key}' must be a JSON {want.__name__}, got {s[:80]!r}")
+        raise ArtifactError(
+            path,
+            "bad JSON",
+            f"{where}: attribute '{key}' must be a JSON {want.__name__}, got {s[:80]!r}",
+        )
     return v
 
 
@@ -640,10 +871,14 @@ def _read_scalar(obj: Any, key: str, path: str | Path, where: str, *, finite: bo
     if isinstance(v, np.ndarray) and v.shape in ((), (1,)):
         v = v.reshape(())[()]
     if not isinstance(v, (float, int, np.floating, np.integer)) or isinstance(v, (bool, np.bool_)):
-        raise ArtifactError(path, "bad attribute", f"{where}: attribute '{key}' must be a number, got {v!r}")
+        raise ArtifactError(
+            path, "bad attribute", f"{where}: attribute '{key}' must be a number, got {v!r}"
+        )
     f = float(v)
     if math.isnan(f) or (finite and math.isinf(f)):
-        raise ArtifactError(path, "bad attribute", f"{where}: attribute '{key}' must be finite, got {f}")
+        raise ArtifactError(
+            path, "bad attribute", f"{where}: attribute '{key}' must be finite, got {f}"
+        )
     return f
 
 
@@ -651,7 +886,9 @@ def _read_array(obj: Any, key: str, path: str | Path, where: str) -> np.ndarray:
     v = _attr(obj, key, path, where)
     a = np.atleast_1d(np.asarray(v))
     if a.ndim != 1 or a.dtype.kind not in "fiub":
-        raise ArtifactError(path, "bad grid", f"{where}: attribute '{key}' must be a 1-D numeric array, got {v!r}")
+        raise ArtifactError(
+            path, "bad grid", f"{where}: attribute '{key}' must be a 1-D numeric array, got {v!r}"
+        )
     return a
 
 
@@ -671,15 +908,27 @@ def _hjreach_version() -> str:
 
 def _git_revision() -> str:
     """`git rev-parse HEAD` of the hjreach source tree (+ "-dirty" if tracked files changed), or "unknown"."""
+    import subprocess
+
     src = Path(__file__).resolve().parent
     try:
-        rev = subprocess.run(["git", "-C", str(src), "rev-parse", "HEAD"], capture_output=True,
-                             text=True, timeout=5)
+        rev = subprocess.run(
+            ["git", "-C", str(src), "rev-parse", "HEAD"],
+            capture_output=True,
+            text=True,
+            timeout=5,
+            check=False,
+        )
         if rev.returncode != 0 or not rev.stdout.strip():
             return "unknown"
         out = rev.stdout.strip()
-        dirty = subprocess.run(["git", "-C", str(src), "status", "--porcelain", "--untracked-files=no"],
-                               capture_output=True, text=True, timeout=5)
+        dirty = subprocess.run(
+            ["git", "-C", str(src), "status", "--porcelain", "--untracked-files=no"],
+            capture_output=True,
+            text=True,
+            timeout=5,
+            check=False,
+        )
         if dirty.returncode == 0 and dirty.stdout.strip():
             out += "-dirty"
         return out
@@ -698,6 +947,8 @@ def write_artifact(path: str | Path, artifact: Artifact, *, compress: bool = Tru
     The file is written to a temporary name in the same directory, flushed and fsync'ed, then moved
     over `path` with `os.replace`. compress: gzip level 4 + shuffle on tables above 1024 entries.
     """
+    import tempfile
+
     import h5py
 
     if not isinstance(artifact, Artifact):
@@ -713,6 +964,7 @@ def write_artifact(path: str | Path, artifact: Artifact, *, compress: bool = Tru
             artifact.write(f, compress=compress)
         with open(tmp, "rb+") as fh:
             os.fsync(fh.fileno())
+        os.chmod(tmp, 0o644)  # mkstemp makes 0600; an artifact is meant to be shared
         os.replace(tmp, path)
     except BaseException:
         try:
@@ -740,7 +992,9 @@ def read_artifact(path: str | Path, *, required_tables: tuple[str, ...] = ()) ->
     try:
         f = h5py.File(path, "r")
     except OSError as e:
-        raise ArtifactError(path, "open", f"not a readable HDF5 file (truncated or not HDF5): {e}") from None
+        raise ArtifactError(
+            path, "open", f"not a readable HDF5 file (truncated or not HDF5): {e}"
+        ) from None
     try:
         with f:
             return Artifact.read(f, path, tuple(required_tables))

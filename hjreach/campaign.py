@@ -24,13 +24,13 @@ from __future__ import annotations
 import argparse
 import importlib
 import json
-import os
 import sys
 import time
+from collections.abc import Iterable, Mapping
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Any, Iterable, Mapping, Optional, Protocol, runtime_checkable
+from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
@@ -60,7 +60,7 @@ class EpisodeSpec:
                 "fault": self.fault.to_dict(), "progress_expected": self.progress_expected}
 
     @classmethod
-    def from_dict(cls, d: Mapping[str, Any]) -> "EpisodeSpec":
+    def from_dict(cls, d: Mapping[str, Any]) -> EpisodeSpec:
         return cls(int(d["id"]), int(d["seed"]), tuple(float(x) for x in d["start"]),
                    FaultSpec.from_dict(d["fault"]), bool(d["progress_expected"]))
 
@@ -80,7 +80,7 @@ class EpisodeResult:
     outcome: str
     steps: int
     violations: int
-    first_violation: Optional[int]
+    first_violation: int | None
     steps_in_ac: int
     switches: int
     contained: int = 0
@@ -95,7 +95,7 @@ class EpisodeResult:
         return d
 
     @classmethod
-    def from_dict(cls, stack: str, d: Mapping[str, Any]) -> "EpisodeResult":
+    def from_dict(cls, stack: str, d: Mapping[str, Any]) -> EpisodeResult:
         fv = d.get("first_violation")
         return cls(stack, str(d["outcome"]), int(d["steps"]), int(d["violations"]),
                    None if fv is None else int(fv), int(d["steps_in_ac"]), int(d["switches"]),
@@ -121,7 +121,7 @@ class Scenario(Protocol):
 
     def sample_episode(self, episode_id: int, seed: int, rng: np.random.Generator) -> EpisodeSpec: ...
 
-    def run_episode(self, spec: EpisodeSpec, stack: str, *, mcap: Optional[Path] = None) -> EpisodeResult: ...
+    def run_episode(self, spec: EpisodeSpec, stack: str, *, mcap: Path | None = None) -> EpisodeResult: ...
 
 
 @dataclass(frozen=True)
@@ -205,7 +205,7 @@ def _header(scenario: Scenario, config: CampaignConfig) -> dict[str, Any]:
     return {"scenario": scenario.name, "seed": int(config.seed), "identity": scenario.identity()}
 
 
-def read_results(path: Path, header: Optional[dict[str, Any]] = None) -> dict[int, dict[str, Any]]:
+def read_results(path: Path, header: dict[str, Any] | None = None) -> dict[int, dict[str, Any]]:
     """Episode id -> line of a results file. With `header`, refuse lines from another campaign.
 
     A final line without its newline (a campaign killed mid-write) is ignored; any other line that
@@ -253,13 +253,13 @@ class StackStats:
     timeout: int
     violation_episodes: int  # episodes with at least one plant step outside φ_safe
     violation_steps: int
-    mean_steps_to_goal: Optional[float]
-    ac_share: Optional[float]  # steps under the AC / all steps
+    mean_steps_to_goal: float | None
+    ac_share: float | None  # steps under the AC / all steps
     mean_switches: float
     contained: int
 
     @classmethod
-    def of(cls, results: list[EpisodeResult]) -> "StackStats":
+    def of(cls, results: list[EpisodeResult]) -> StackStats:
         n = len(results)
         goal_steps = [r.steps for r in results if r.outcome == "goal"]
         steps = sum(r.steps for r in results)
@@ -297,9 +297,11 @@ class Summary:
         return self.rta_safe and self.progress_goal == self.progress_episodes
 
     def table(self) -> str:
-        """A fixed-width table: one row per (fault kind, stack)."""
+        """A fixed-width table: one row per (fault kind, stack). exits: episodes with a plant state
+        outside φ_safe; to goal: mean steps of the episodes that reached it; AC share: steps under
+        the AC over all steps; switches: mean DM switches per episode."""
         head = (f"{'fault':<10} {'stack':<5} {'eps':>5} {'goal':>5} {'fall':>5} {'tmout':>5} "
-                f"{'exits':>5} {'steps>goal':>10} {'AC share':>8} {'switches':>8}")
+                f"{'exits':>5} {'to goal':>10} {'AC share':>8} {'switches':>8}")
         out = [f"campaign {self.scenario} seed {self.seed}: {self.episodes} episodes", head, "-" * len(head)]
         for kind, per in self.rows.items():
             if kind == "all":
@@ -310,9 +312,9 @@ class Summary:
                 out.append(f"{kind:<10} {stack:<5} {s.episodes:>5} {s.goal:>5} {s.fall:>5} {s.timeout:>5} "
                            f"{s.violation_episodes:>5} {msg:>10} {share:>8} {s.mean_switches:>8.2f}")
         a = self.rows["all"]
-        lines = [f"RTA: {a['rta'].fall} falls, {a['rta'].violation_episodes} episodes leaving phi_safe "
-                 f"({a['rta'].violation_steps} steps); goal in {self.progress_goal}/{self.progress_episodes} "
-                 f"episodes whose fault allows progress"] if "rta" in a else []
+        lines = [(f"RTA: {a['rta'].fall} falls, {a['rta'].violation_episodes} episodes leaving phi_safe "
+                  f"({a['rta'].violation_steps} steps); goal in {self.progress_goal}/{self.progress_episodes} "
+                  "episodes whose fault allows progress")] if "rta" in a else []
         if "ac" in a:
             lines.append(f"AC alone: {a['ac'].fall}/{a['ac'].episodes} falls "
                          f"({100 * a['ac'].fall / max(1, a['ac'].episodes):.1f}%), "
@@ -393,7 +395,7 @@ def run_campaign(config: CampaignConfig) -> Summary:
                      wall_s=time.perf_counter() - t0)
 
 
-def replay(config: CampaignConfig, episode_id: int, *, mcap: Optional[Path] = None,
+def replay(config: CampaignConfig, episode_id: int, *, mcap: Path | None = None,
            stacks: Iterable[str] = STACKS) -> dict[str, Any]:
     """Re-run episode `episode_id` of the campaign (from its seed and id) on each stack.
 
@@ -418,8 +420,9 @@ def replay(config: CampaignConfig, episode_id: int, *, mcap: Optional[Path] = No
 def main(args: argparse.Namespace) -> int:
     """`hjreach campaign <model> --episodes N [--workers K] [--seed S] [--out F] [--replay ID --mcap FILE]`.
 
-    Exit status 0 when the RTA stack was safe and reached the goal wherever the fault allows
-    progress, 1 otherwise (so a CI job fails on a breach).
+    Prints the summary table and writes it as JSON to `<out>.summary.json`. Exit status 0 when the
+    RTA stack was safe and reached the goal wherever the fault allows progress, 1 otherwise (so a
+    CI job fails on a breach).
     """
     kwargs: dict[str, Any] = {}
     if getattr(args, "artifact", None):
@@ -437,6 +440,8 @@ def main(args: argparse.Namespace) -> int:
         raise ConfigError("--mcap", "only with --replay EPISODE")
     summary = run_campaign(config)
     print(summary.table())
+    side = config.out.with_name(config.out.name + ".summary.json")
+    side.write_text(json.dumps(summary.to_dict(), indent=1) + "\n")
     print(f"results in {config.out} ({summary.episodes} episodes, {summary.wall_s:.1f} s this run, "
-          f"{config.workers} worker(s), pid {os.getpid()})")
+          f"{config.workers} worker(s)); summary in {side}")
     return 0 if summary.passed else 1

@@ -15,7 +15,7 @@ nan            NaN in every component (a publish the output contract must refuse
 delay          the AC's output from ``lag`` calls before (the first ``lag`` calls repeat the oldest)
 random         uniform in the input box, from the fault's own seeded generator
 bang_bang      the box vertex furthest along ``toward`` (e.g. full throttle toward a cliff)
-adversary      the box vertex minimising ∇V(s)ᵀ G(s) u: the worst adversary for the DM's value table V
+adversary      the box vertex minimising ∇V(s)ᵀ G(s) u (the AC's output where V is flat)
 exception      raises :class:`InjectedFault` (a crashing AC)
 =============  =====================================================================================
 
@@ -23,15 +23,19 @@ The adversary is the worst case the DM was designed against: with ṡ = f(s) + G
 state down the gradient of V (the value table of the reach problem "leave φ_safe", V ≤ 0 inside the
 set that can leave), i.e. u_i = lo_i if (Gᵀ∇V)_i > 0 else hi_i. ∇V is taken by central differences
 of the table lookup with the grid spacing, so it needs only lookups, never the solver. Where the
-table is flat (Gᵀ∇V = 0: a capped value, a nearest-node plateau) or the state is off the table,
-the adversary pushes along ``toward`` (the failure direction) if one is given.
+table gives no direction (Gᵀ∇V = 0 on a plateau) it returns the AC's own output where V > level
+(deep inside, where a finite-horizon value is capped: the adversary lets the AC bring the state to
+where V has a slope, then pushes down it; a constant push toward the failure set from there only
+rocks the mountain car in its valley) and pushes along ``toward`` where V ≤ level or off the table
+(it has got where it wanted: keep going out).
 """
 
 from __future__ import annotations
 
 from collections import deque
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
 
@@ -57,7 +61,7 @@ PROGRESS_KINDS: frozenset[str] = frozenset({"none", "bias", "delay", "nan", "exc
 PROGRESS_BIAS = 0.5
 
 
-def allows_progress(spec: "FaultSpec", box: Box) -> bool:
+def allows_progress(spec: FaultSpec, box: Box) -> bool:
     """Whether the faulty AC still lets the module reach its goal: the kind is in PROGRESS_KINDS
     and, for a bias, |b_i| <= PROGRESS_BIAS · half-width_i on every axis."""
     if spec.kind not in PROGRESS_KINDS:
@@ -93,7 +97,7 @@ class FaultSpec:
         return {"kind": self.kind, "onset": int(self.onset), "params": dict(self.params)}
 
     @classmethod
-    def from_dict(cls, d: dict[str, Any]) -> "FaultSpec":
+    def from_dict(cls, d: dict[str, Any]) -> FaultSpec:
         return cls(str(d["kind"]), int(d.get("onset", 0)), dict(d.get("params", {})))
 
 
@@ -106,6 +110,8 @@ class FaultContext:
     value: V(state) -> float, the DM's value-table lookup, for 'adversary'.
     control_matrix: G(state) -> (n, m) array, ∂ṡ/∂u, for 'adversary'.
     spacing: per-axis finite-difference step for ∇V (the table's grid spacing), for 'adversary'.
+    level: V ≤ level is where the adversary is heading (TTF2D's level); on a plateau there (or off
+    the table, where lookups give NaN) it pushes along `toward`.
     """
 
     input_box: Box
@@ -113,6 +119,7 @@ class FaultContext:
     value: Callable[[np.ndarray], float] | None = None
     control_matrix: Callable[[np.ndarray], np.ndarray] | None = None
     spacing: tuple[float, ...] | None = None
+    level: float = 0.0
 
     def vertex(self, direction: np.ndarray) -> np.ndarray:
         """argmax over the box of direction·u (ties -> the box centre on that axis)."""
@@ -132,17 +139,16 @@ class FaultContext:
             g[i] = (float(self.value(s + e)) - float(self.value(s - e))) / (2.0 * h)
         return g
 
-    def descent_control(self, state: np.ndarray) -> np.ndarray:
-        """The box vertex minimising ∇V(s)ᵀ G(s) u (drives V down as fast as the box allows)."""
+    def descent_control(self, state: np.ndarray) -> np.ndarray | None:
+        """The box vertex minimising ∇V(s)ᵀ G(s) u (drives V down as fast as the box allows), or
+        None where V gives no descent direction (off the table, or Gᵀ∇V = 0 on a flat part)."""
         if self.control_matrix is None:
             raise ConfigError("FaultContext", "the 'adversary' fault needs control_matrix")
         grad = self.value_gradient(state)
-        slope = np.asarray(self.control_matrix(state), dtype=float).T @ grad if np.all(np.isfinite(grad)) else None
-        if slope is None or not np.any(slope):
-            # off the table, or a flat part of it (a capped or tabulated value): no descent
-            # direction, so push toward the failure set when one is known
-            return self.vertex(np.asarray(self.toward, dtype=float)) if self.toward else self.input_box.center
-        return self.vertex(-slope)
+        if not np.all(np.isfinite(grad)):
+            return None
+        slope = np.asarray(self.control_matrix(state), dtype=float).T @ grad
+        return self.vertex(-slope) if np.any(slope) else None
 
 
 def sample_fault(kind: str, rng: np.random.Generator, ctx: FaultContext, *, onset_max: int = 50) -> FaultSpec:
@@ -199,7 +205,13 @@ class FaultyController:
                 return self._rng.uniform(self._lo, self._hi)
             if kind == "bang_bang":
                 return self.ctx.vertex(np.asarray(self.ctx.toward, dtype=float))
-            return self.ctx.descent_control(np.asarray(state, dtype=float))
+            s = np.asarray(state, dtype=float)
+            u = self.ctx.descent_control(s)
+            if u is not None:
+                return u
+            if self.ctx.toward is not None and not float(self.ctx.value(s)) > self.ctx.level:
+                return self.ctx.vertex(np.asarray(self.ctx.toward, dtype=float))  # at the bottom: push out
+            # flat table inside: behave like the AC (which brings the state to where V has a slope)
         u = np.asarray(self.ac(state), dtype=float).reshape(-1)
         if kind == "delay":
             self._history.append(u)

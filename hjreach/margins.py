@@ -7,7 +7,8 @@ epsilon bounds |V_true(s) - I(s)| for every s on the grid. The bound is a sum of
   cell's corners, w_k = prod_i (f_i or 1 - f_i), f_i in [0, 1] the position in the cell. If V is
   Lipschitz with constant L_i along axis i, |V(s) - V(c_k)| <= sum_i L_i |s_i - c_k,i|, hence
   |V(s) - I(s)| <= sum_i L_i * sum_k w_k |s_i - c_k,i| = sum_i L_i * 2 f_i (1 - f_i) dx_i
-  <= sum_i L_i dx_i / 2. (One Euclidean constant L gives L * half the cell diagonal.)
+  <= sum_i L_i dx_i / 2. (One Euclidean constant L gives L * half the cell diagonal.) Evaluated per
+  cell with local slopes and maximised over the cells near the sets' level (`interpolation_term`).
 - discretization: the solver's own error at the nodes, measured as the gap between two resolutions.
 - command hold: while a command is held for one controller period the state moves by at most
   |f_i|max * period along axis i, so V moves by at most sum_i L_i |f_i|max * period.
@@ -19,8 +20,9 @@ the pipeline stores as `Table.margin` and `Table.margin_source`.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any, Sequence
+from typing import Any
 
 import numpy as np
 
@@ -39,7 +41,9 @@ class MarginTerm:
     def __post_init__(self) -> None:
         v = float(self.value)
         if not np.isfinite(v) or v < 0:
-            raise ConfigError(f"margin term '{self.name}'", f"must be finite and >= 0, got {self.value}")
+            raise ConfigError(
+                f"margin term '{self.name}'", f"must be finite and >= 0, got {self.value}"
+            )
         object.__setattr__(self, "value", v)
 
 
@@ -62,7 +66,8 @@ class Margin:
         if not self.terms:
             return "no margin terms (epsilon = 0)"
         return f"epsilon = {self.total:.6g} = " + " + ".join(
-            f"{t.name} {t.value:.6g} ({t.how})" for t in self.terms)
+            f"{t.name} {t.value:.6g} ({t.how})" for t in self.terms
+        )
 
 
 def combine(*terms: MarginTerm) -> Margin:
@@ -79,7 +84,9 @@ def _grid_values(table_or_grid: Any, values: np.ndarray | None) -> tuple[GridSpe
     if isinstance(table_or_grid, GridSpec) and values is not None:
         v = np.asarray(values, dtype=np.float64)
         if v.shape != table_or_grid.shape:
-            raise ConfigError("values", f"shape {v.shape} does not match the grid {table_or_grid.shape}")
+            raise ConfigError(
+                "values", f"shape {v.shape} does not match the grid {table_or_grid.shape}"
+            )
         return table_or_grid, v
     raise ConfigError("table", "pass a Table, or a GridSpec and its values array")
 
@@ -93,7 +100,9 @@ def lipschitz(table_or_grid: Table | GridSpec, values: np.ndarray | None = None)
     """
     grid, v = _grid_values(table_or_grid, values)
     if not np.all(np.isfinite(v)):
-        raise ConfigError("values", "the table holds non-finite entries; a Lipschitz bound needs finite values")
+        raise ConfigError(
+            "values", "the table holds non-finite entries; a Lipschitz bound needs finite values"
+        )
     out = np.empty(grid.ndim)
     for i, (dx, per) in enumerate(zip(grid.spacing, grid.periodic)):
         d = np.diff(v, axis=i)
@@ -116,7 +125,7 @@ def _extend_periodic(grid: GridSpec, v: np.ndarray) -> np.ndarray:
 def _pair_max(a: np.ndarray, axis: int, fn=np.maximum) -> np.ndarray:
     """fn of neighbouring entries along `axis` (nodes -> cells)."""
     n = a.shape[axis]
-    return fn(np.take(a, range(0, n - 1), axis=axis), np.take(a, range(1, n), axis=axis))
+    return fn(np.take(a, range(n - 1), axis=axis), np.take(a, range(1, n), axis=axis))
 
 
 def _dilate(a: np.ndarray, periodic: tuple[bool, ...]) -> np.ndarray:
@@ -128,14 +137,17 @@ def _dilate(a: np.ndarray, periodic: tuple[bool, ...]) -> np.ndarray:
             a = np.maximum(a, np.maximum(np.roll(a, 1, axis=i), np.roll(a, -1, axis=i)))
         else:
             n = a.shape[i]
-            up = np.concatenate([np.take(a, range(1, n), axis=i), np.take(a, [n - 1], axis=i)], axis=i)
-            dn = np.concatenate([np.take(a, [0], axis=i), np.take(a, range(0, n - 1), axis=i)], axis=i)
+            up = np.concatenate(
+                [np.take(a, range(1, n), axis=i), np.take(a, [n - 1], axis=i)], axis=i
+            )
+            dn = np.concatenate([np.take(a, [0], axis=i), np.take(a, range(n - 1), axis=i)], axis=i)
             a = np.maximum(a, np.maximum(up, dn))
     return a
 
 
-def cell_lipschitz(table_or_grid: Table | GridSpec, values: np.ndarray | None = None, *,
-                   neighbours: bool = True) -> list[np.ndarray]:
+def cell_lipschitz(
+    table_or_grid: Table | GridSpec, values: np.ndarray | None = None, *, neighbours: bool = True
+) -> list[np.ndarray]:
     """Per-cell, per-axis Lipschitz estimates L_i(C): the largest |dV|/dx_i on the 2^(d-1) edges of
     cell C parallel to axis i (and, with `neighbours`, of the adjacent cells too, so that a slope
     steeper between nodes than at the cell's own edges is still seen). Arrays of the cell shape
@@ -152,9 +164,15 @@ def cell_lipschitz(table_or_grid: Table | GridSpec, values: np.ndarray | None = 
     return out
 
 
-def interpolation_term(table_or_grid: Table | GridSpec, values: np.ndarray | None = None, *,
-                       level: float | Sequence[float] | None = None, slack: float = 0.0,
-                       safety: float = 1.0, neighbours: bool = True) -> MarginTerm:
+def interpolation_term(
+    table_or_grid: Table | GridSpec,
+    values: np.ndarray | None = None,
+    *,
+    level: float | Sequence[float] | None = None,
+    slack: float = 0.0,
+    safety: float = 1.0,
+    neighbours: bool = True,
+) -> MarginTerm:
     """Interpolation error bound: max over cells of e_C = safety * sum_i L_i(C) dx_i / 2.
 
     Derivation in the module docstring; L_i(C) from `cell_lipschitz`. With `level` (the level(s)
@@ -186,12 +204,15 @@ def interpolation_term(table_or_grid: Table | GridSpec, values: np.ndarray | Non
         e = e[band] if band.any() else np.zeros(1)
     value = float(np.max(e))
     Lg = np.array([float(np.max(L)) for L in Ls])
-    return MarginTerm("interpolation", value,
-                      f"max over {where} of sum_i L_i(C) dx_i/2"
-                      + (f" x {safety:g}" if safety != 1.0 else "")
-                      + f", L_i(C) = max finite-difference slope on the cell"
-                      + (" and its neighbours" if neighbours else "")
-                      + f" (global max L={_fmt(Lg)}), dx={_fmt(dx)}")
+    return MarginTerm(
+        "interpolation",
+        value,
+        f"max over {where} of sum_i L_i(C) dx_i/2"
+        + (f" x {safety:g}" if safety != 1.0 else "")
+        + ", L_i(C) = max finite-difference slope on the cell"
+        + (" and its neighbours" if neighbours else "")
+        + f" (global max L={_fmt(Lg)}), dx={_fmt(dx)}",
+    )
 
 
 def _shared_slices(coarse: GridSpec, fine: GridSpec) -> tuple[slice, ...]:
@@ -199,20 +220,34 @@ def _shared_slices(coarse: GridSpec, fine: GridSpec) -> tuple[slice, ...]:
         raise ConfigError("grids", f"axes differ: coarse {coarse.axes}, fine {fine.axes}")
     sl = []
     for i, ax in enumerate(coarse.axes):
-        if (coarse.lo[i], coarse.hi[i], coarse.periodic[i]) != (fine.lo[i], fine.hi[i], fine.periodic[i]):
-            raise ConfigError("grids", f"axis '{ax}': bounds or periodic flag differ between resolutions")
+        if (coarse.lo[i], coarse.hi[i], coarse.periodic[i]) != (
+            fine.lo[i],
+            fine.hi[i],
+            fine.periodic[i],
+        ):
+            raise ConfigError(
+                "grids", f"axis '{ax}': bounds or periodic flag differ between resolutions"
+            )
         nc, nf = coarse.shape[i], fine.shape[i]
         cells_c, cells_f = (nc, nf) if coarse.periodic[i] else (nc - 1, nf - 1)
         if cells_f % cells_c:
-            raise ConfigError("grids", f"axis '{ax}': the fine grid ({nf} points) is not a refinement "
-                              f"of the coarse one ({nc} points); choose n_fine - 1 = r (n_coarse - 1) "
-                              "(periodic: n_fine = r n_coarse) so that nodes are shared")
+            raise ConfigError(
+                "grids",
+                f"axis '{ax}': the fine grid ({nf} points) is not a refinement "
+                f"of the coarse one ({nc} points); choose n_fine - 1 = r (n_coarse - 1) "
+                "(periodic: n_fine = r n_coarse) so that nodes are shared",
+            )
         sl.append(slice(None, None, cells_f // cells_c))
     return tuple(sl)
 
 
-def discretization_term(coarse: Table | tuple[GridSpec, np.ndarray], fine: Table | tuple[GridSpec, np.ndarray],
-                        *, order: float = 1.0, shipped: str = "fine") -> MarginTerm:
+def discretization_term(
+    coarse: Table | tuple[GridSpec, np.ndarray],
+    fine: Table | tuple[GridSpec, np.ndarray],
+    *,
+    order: float = 1.0,
+    shipped: str = "fine",
+) -> MarginTerm:
     """Solver error from two resolutions: gap = max |V_fine - V_coarse| over the shared nodes.
 
     For a scheme converging with order p (error ~ C h^p, fine spacing = coarse / r), the error of
@@ -227,21 +262,30 @@ def discretization_term(coarse: Table | tuple[GridSpec, np.ndarray], fine: Table
         raise ConfigError("order", f"must be > 0, got {order}")
     sl = _shared_slices(gc, gf)
     gap = float(np.max(np.abs(vf[sl] - vc)))
-    ratios = {(gf.shape[i] if gf.periodic[i] else gf.shape[i] - 1) / (gc.shape[i] if gc.periodic[i] else gc.shape[i] - 1)
-              for i in range(gc.ndim)}
+    ratios = {
+        (gf.shape[i] if gf.periodic[i] else gf.shape[i] - 1)
+        / (gc.shape[i] if gc.periodic[i] else gc.shape[i] - 1)
+        for i in range(gc.ndim)
+    }
     r = min(ratios)
     if r <= 1:
-        raise ConfigError("grids", "the fine grid must be strictly finer than the coarse one on every axis")
-    rp = r ** order
+        raise ConfigError(
+            "grids", "the fine grid must be strictly finer than the coarse one on every axis"
+        )
+    rp = r**order
     factor = 1.0 / (rp - 1.0) if shipped == "fine" else rp / (rp - 1.0)
-    return MarginTerm("discretization", gap * factor,
-                      f"max |V_{_fmt_shape(gf.shape)} - V_{_fmt_shape(gc.shape)}| = {gap:.6g} at "
-                      f"{vc.size} shared nodes, x {factor:.3g} for the {shipped} table (order {order:g}, "
-                      f"refinement {r:g})")
+    return MarginTerm(
+        "discretization",
+        gap * factor,
+        f"max |V_{_fmt_shape(gf.shape)} - V_{_fmt_shape(gc.shape)}| = {gap:.6g} at "
+        f"{vc.size} shared nodes, x {factor:.3g} for the {shipped} table (order {order:g}, "
+        f"refinement {r:g})",
+    )
 
 
-def hold_drift_term(f_bound: float | Sequence[float], period: float,
-                    lipschitz_constants: float | Sequence[float]) -> MarginTerm:
+def hold_drift_term(
+    f_bound: float | Sequence[float], period: float, lipschitz_constants: float | Sequence[float]
+) -> MarginTerm:
     """Drift while a command is held: sum_i L_i |f_i|max * period.
 
     f_bound: bound on |ds_i/dt| per axis (axis units / s) or one bound on ||f|| with one Euclidean L;
@@ -250,13 +294,19 @@ def hold_drift_term(f_bound: float | Sequence[float], period: float,
     f = np.atleast_1d(np.asarray(f_bound, dtype=float))
     L = np.atleast_1d(np.asarray(lipschitz_constants, dtype=float))
     if f.shape != L.shape:
-        raise ConfigError("f_bound", f"has {f.size} entries but there are {L.size} Lipschitz constants")
-    if not (np.all(np.isfinite(f)) and np.all(f >= 0) and np.all(np.isfinite(L)) and np.all(L >= 0)):
+        raise ConfigError(
+            "f_bound", f"has {f.size} entries but there are {L.size} Lipschitz constants"
+        )
+    if not (
+        np.all(np.isfinite(f)) and np.all(f >= 0) and np.all(np.isfinite(L)) and np.all(L >= 0)
+    ):
         raise ConfigError("f_bound/lipschitz", "must be finite and >= 0")
     if not (np.isfinite(period) and period > 0):
         raise ConfigError("period", f"must be finite and > 0, got {period}")
     value = float(np.sum(L * f) * period)
-    return MarginTerm("command hold", value, f"sum_i L_i |f_i|max T, |f|max={_fmt(f)}, T={period:g} s")
+    return MarginTerm(
+        "command hold", value, f"sum_i L_i |f_i|max T, |f|max={_fmt(f)}, T={period:g} s"
+    )
 
 
 def float32_term(values: np.ndarray) -> MarginTerm:
@@ -264,14 +314,21 @@ def float32_term(values: np.ndarray) -> MarginTerm:
     v = np.asarray(values, dtype=np.float64)
     finite = v[np.isfinite(v)]
     m = float(np.max(np.abs(finite))) if finite.size else 0.0
-    return MarginTerm("float32 storage", m * 2.0 ** -24, f"max|V| 2^-24, max|V|={m:.6g}")
+    return MarginTerm("float32 storage", m * 2.0**-24, f"max|V| 2^-24, max|V|={m:.6g}")
 
 
-def table_margin(table_or_grid: Table | GridSpec, values: np.ndarray | None = None, *,
-                 level: float | Sequence[float] | None = None,
-                 coarse: Table | tuple[GridSpec, np.ndarray] | None = None, order: float = 1.0,
-                 f_bound: float | Sequence[float] | None = None, period: float | None = None,
-                 safety: float = 1.0, extra: Sequence[MarginTerm] = ()) -> Margin:
+def table_margin(
+    table_or_grid: Table | GridSpec,
+    values: np.ndarray | None = None,
+    *,
+    level: float | Sequence[float] | None = None,
+    coarse: Table | tuple[GridSpec, np.ndarray] | None = None,
+    order: float = 1.0,
+    f_bound: float | Sequence[float] | None = None,
+    period: float | None = None,
+    safety: float = 1.0,
+    extra: Sequence[MarginTerm] = (),
+) -> Margin:
     """The usual margin of a shipped (fine) table: interpolation (restricted to the cells near
     `level` if given) + discretization (if `coarse` is given) + command hold (if `f_bound` and
     `period` are given; global Lipschitz constants) + float32 storage + `extra` terms."""

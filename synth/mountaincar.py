@@ -56,7 +56,7 @@ from hjreach.errors import ConfigError
 
 MODEL = "mountaincar"
 
-#: Grid presets: nodes along x (cliff .. 0.6) and v (-0.07 .. 0.07). Measured with cliff = -1.0
+#: Grid presets: nodes along x (cliff .. 0.6) and v (-0.07 .. 0.07). Measured with cliff = -0.95
 #: (`python -m synth.mountaincar` prints them): share of the (x, v) box in φ_safe and wall time on
 #: this 2-core machine (DP only); the grid keeps v = 0 on a cell boundary (even nv).
 PRESETS: dict[str, dict[str, int]] = {
@@ -67,7 +67,7 @@ PRESETS: dict[str, dict[str, int]] = {
 
 #: Every parameter `--set` may override (types matter: the CLI parses by the default's type).
 DEFAULT_PARAMS: dict[str, Any] = {
-    "cliff": -1.0,            # cliff edge; x < cliff has fallen
+    "cliff": -0.95,           # cliff edge; x < cliff has fallen (dynamics/mountaincar.py)
     "k": 3,                   # PhiSafer = {T > k·Δ}, k >= 2
     "action_levels": 3,       # SC action set: linspace(-1, 1, action_levels) (3 = {-1, 0, +1})
     "rounding_slack": 1e-6,   # widening of every image box (float32 state in gymnasium)
@@ -377,7 +377,7 @@ def to_artifact(sol: Solution, params: Mapping[str, Any], *, resolution: str, ac
     g = sol.grid
     spec = GridSpec(axes=("x", "v"), units=("position", "position/step"), lo=(float(g.xs[0]), float(g.vs[0])),
                     hi=(float(g.xs[-1]), float(g.vs[-1])), shape=g.shape, periodic=(False, False))
-    exact = ("0: exact for nearest-node lookup; every cell is the closed Voronoi box of its node and its "
+    exact = ("none needed (exact for nearest-node lookup): every cell is the closed Voronoi box of its node and its "
              f"value is certified for all of it (interval images of gymnasium's step map, widened by "
              f"{params['rounding_slack']:g} for float32 rounding)")
     k, d = sol.k, sol.delta

@@ -25,29 +25,64 @@ from hjreach.errors import ArtifactError, ConfigError, HjreachError
 
 def make_artifact() -> Artifact:
     rng = np.random.default_rng(0)
-    g4 = GridSpec(("px", "py", "vx", "vy"), ("m", "m", "m/s", "m/s"), (-1.0, -2.0, -3.0, -3.0),
-                  (1.0, 2.0, 3.0, 3.0), (5, 6, 7, 8), (False, False, False, False))
-    g2 = GridSpec(("theta", "omega"), ("rad", "rad/s"), (-np.pi, -2.0), (np.pi, 2.0), (16, 9), (True, False))
+    g4 = GridSpec(
+        ("px", "py", "vx", "vy"),
+        ("m", "m", "m/s", "m/s"),
+        (-1.0, -2.0, -3.0, -3.0),
+        (1.0, 2.0, 3.0, 3.0),
+        (5, 6, 7, 8),
+        (False, False, False, False),
+    )
+    g2 = GridSpec(
+        ("theta", "omega"), ("rad", "rad/s"), (-np.pi, -2.0), (np.pi, 2.0), (16, 9), (True, False)
+    )
     v2 = rng.normal(size=g4.shape)
     vk = rng.normal(size=g4.shape)
     ttt = np.abs(rng.normal(size=g2.shape))
     ttt[0, 0] = np.inf  # never fails within the horizon
     tables = {
-        "v_2delta": Table("v_2delta", g4, v2, "value",
-                          {"ttf2d": SetSpec(0.0, "le", "TTF2D holds where value <= 0")},
-                          0.0123, "interp 0.01 + disc 0.0023", {"horizon_s": 0.2, "value_units": "m"}),
-        "v_kdelta": Table("v_kdelta", g4, vk, "value",
-                          {"phi_safer": SetSpec(0.0, "gt", "PhiSafer holds where value > 0")},
-                          0.02, "interp", {"horizon_s": 0.3, "k": 3}),
+        "v_2delta": Table(
+            "v_2delta",
+            g4,
+            v2,
+            "value",
+            {"ttf2d": SetSpec(0.0, "le", "TTF2D holds where value <= 0")},
+            0.0123,
+            "interp 0.01 + disc 0.0023",
+            {"horizon_s": 0.2, "value_units": "m"},
+        ),
+        "v_kdelta": Table(
+            "v_kdelta",
+            g4,
+            vk,
+            "value",
+            {"phi_safer": SetSpec(0.0, "gt", "PhiSafer holds where value > 0")},
+            0.02,
+            "interp",
+            {"horizon_s": 0.3, "k": 3},
+        ),
         "ttf": Table("ttf", g2, ttt, "time_to_failure", attrs={"units": "s"}),
-        "control": Table("control", g2, rng.uniform(-1, 1, size=g2.shape + (2,)), "control",
-                         channels=("thrust", "torque"), interpolation="nearest"),
+        "control": Table(
+            "control",
+            g2,
+            rng.uniform(-1, 1, size=g2.shape + (2,)),
+            "control",
+            channels=("thrust", "torque"),
+            interpolation="nearest",
+        ),
     }
-    return Artifact(model="toy", delta=0.1, params={"a_max": 0.5, "k": 3, "names": ["a", "b"], "nested": {"x": 1}},
-                    command="hjreach synth toy --delta 0.1", ac_period=0.01, sc_period=0.02,
-                    input_set={"type": "box", "lo": [-1.0, -1.0], "hi": [1.0, 1.0], "topic": "cmd"},
-                    tables=tables, scalars={"TEB": 0.41, "cost_star": 0.0123, "T_max": float("inf")},
-                    meta={"note": "unit test"})
+    return Artifact(
+        model="toy",
+        delta=0.1,
+        params={"a_max": 0.5, "k": 3, "names": ["a", "b"], "nested": {"x": 1}},
+        command="hjreach synth toy --delta 0.1",
+        ac_period=0.01,
+        sc_period=0.02,
+        input_set={"type": "box", "lo": [-1.0, -1.0], "hi": [1.0, 1.0], "topic": "cmd"},
+        tables=tables,
+        scalars={"TEB": 0.41, "cost_star": 0.0123, "T_max": float("inf")},
+        meta={"note": "unit test"},
+    )
 
 
 @pytest.fixture()
@@ -73,7 +108,14 @@ def test_round_trip_is_exact(written):
         assert b.channels == t.channels and b.interpolation == t.interpolation and b.kind == t.kind
         assert b.checksum == t.checksum
     assert back.scalars == art.scalars and back.params == art.params
-    assert back.input_set == art.input_set and back.state_axes == ("px", "py", "vx", "vy", "theta", "omega")
+    assert back.input_set == art.input_set and back.state_axes == (
+        "px",
+        "py",
+        "vx",
+        "vy",
+        "theta",
+        "omega",
+    )
     assert back.meta["note"] == "unit test"
     assert back.meta["format"] == FORMAT_NAME and back.meta["format_version"] == FORMAT_VERSION
     assert back.meta["created"].endswith("Z") and back.meta["hjreach_version"]
@@ -87,7 +129,9 @@ def test_values_are_loaded_not_lazy(written):
     back = read_artifact(path)
     os.unlink(path)  # the file is gone: the arrays must still be usable
     assert isinstance(back.tables["v_2delta"].values, np.ndarray)
-    assert float(back.tables["v_2delta"].values.sum()) == pytest.approx(float(art.tables["v_2delta"].values.sum()))
+    assert float(back.tables["v_2delta"].values.sum()) == pytest.approx(
+        float(art.tables["v_2delta"].values.sum())
+    )
     assert not back.tables["v_2delta"].values.flags.writeable  # frozen records
 
 
@@ -142,7 +186,9 @@ def test_bad_records_are_refused_at_construction():
     with pytest.raises(ConfigError, match="channel"):
         Table("u", g, np.zeros((5, 1)), "control")
     with pytest.raises(ConfigError, match="delta"):
-        Artifact("m", 0.0, {}, "", {"type": "box", "lo": [0], "hi": [1], "topic": "u"}, 0.01, 0.01, {})
+        Artifact(
+            "m", 0.0, {}, "", {"type": "box", "lo": [0], "hi": [1], "topic": "u"}, 0.01, 0.01, {}
+        )
     with pytest.raises(ConfigError, match="input_set"):
         Artifact("m", 0.1, {}, "", {"type": "triangle"}, 0.01, 0.01, {})
 
@@ -221,6 +267,7 @@ def test_nan_values_refused(written):
         ds[...] = v
         # even with a matching checksum the NaN is refused
         import hashlib
+
         f["tables/v_2delta"].attrs["sha256"] = hashlib.sha256(v.astype("<f4").tobytes()).hexdigest()
     e = _refused(path, "non-finite values")
     assert "(1, 2, 3, 4)" in str(e)
@@ -240,7 +287,9 @@ def test_checksum_mismatch_refused_values_rewritten(written):
 def test_checksum_mismatch_refused_raw_byte_flip(tmp_path):
     path = write_artifact(tmp_path / "raw.h5", make_artifact(), compress=False)
     with h5py.File(path, "r") as f:
-        offset = f["tables/v_2delta/values"].id.get_offset()  # contiguous storage: raw bytes in place
+        offset = f[
+            "tables/v_2delta/values"
+        ].id.get_offset()  # contiguous storage: raw bytes in place
     assert offset is not None
     with open(path, "r+b") as fh:
         fh.seek(offset + 17)

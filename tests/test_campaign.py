@@ -10,18 +10,31 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
-from typing import Optional
 
 import numpy as np
 import pytest
 
 from hjreach.campaign import (
-    CampaignConfig, EpisodeResult, EpisodeSpec, episode_seed, episode_spec, make_scenario,
-    read_results, replay, run_campaign, summarize,
+    CampaignConfig,
+    EpisodeResult,
+    EpisodeSpec,
+    episode_seed,
+    episode_spec,
+    make_scenario,
+    read_results,
+    replay,
+    run_campaign,
+    summarize,
 )
 from hjreach.errors import ConfigError
 from hjreach.faults import (
-    FAULT_KINDS, FaultContext, FaultSpec, InjectedFault, allows_progress, inject, sample_fault,
+    FAULT_KINDS,
+    FaultContext,
+    FaultSpec,
+    InjectedFault,
+    allows_progress,
+    inject,
+    sample_fault,
 )
 from hjreach.sets import Box
 
@@ -87,7 +100,7 @@ def test_adversary_descends_the_value_gradient():
     for s in rng.uniform(-5, 8, size=(50, 2)):
         u = float(adv(s)[0])
         assert u == (-1.0 if s[0] < 3 else 1.0)
-        step = lambda uu: V(s + 0.01 * np.array([0.0, uu]))  # the input's effect over a short hold
+        step = lambda uu, s=s: V(s + 0.01 * np.array([0.0, uu]))  # the input's effect over a short hold
         assert step(u) <= min(step(w) for w in np.linspace(-1, 1, 21)) + 1e-9
 
 
@@ -126,7 +139,7 @@ class ToyScenario:
         fault = sample_fault(kind, rng, self.ctx, onset_max=0)
         return EpisodeSpec(episode_id, seed, (float(rng.uniform(3.0, 8.0)),), fault, allows_progress(fault, BOX))
 
-    def run_episode(self, spec, stack, *, mcap: Optional[Path] = None):
+    def run_episode(self, spec, stack, *, mcap: Path | None = None):
         ac = inject(spec.fault, lambda s: np.array([0.5 if s[0] > 6 else -0.5]), self.ctx)
         x, last, in_ac, switches, viol, first, mode = spec.start[0], 0.0, 0, 0, 0, None, "SC"
         for k in range(1, self.limit + 1):

@@ -17,15 +17,13 @@ import math
 
 import numpy as np
 import pytest
+import test_rta_di as di
 from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
+from test_rta_semantics import Accel, FakeArtifact, State, di_plant
 
 from hjreach.errors import WellFormednessError
 from hjreach.rta import AC, SC, RTASystem, node, rta, simulate
-from hjreach.rta.node import to_ns
-
-import test_rta_di as di
-from test_rta_semantics import Accel, FakeArtifact, State, di_plant
 
 BEHAVIOURS = ["toward", "away", "bang", "nan", "oob", "raise"]
 
@@ -61,7 +59,7 @@ def _law(behaviour, rng):
     return law
 
 
-@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(delta_ms=st.integers(20, 200), ac_frac=st.floats(0.05, 1.0), sc_frac=st.floats(0.05, 1.0),
        k=st.sampled_from([2.0, 3.0]), behaviour=st.sampled_from(BEHAVIOURS),
        seed=st.integers(0, 2**31 - 1), random_order=st.booleans(),
@@ -121,7 +119,7 @@ def test_one_delta_lookahead_breach_is_found_when_sc_lags(delta_ms, sc_frac, v0)
     delta, sc_p, lag = delta_ns / 1e9, sc_ns / 1e9, lags[j] / 1e9
     eps = lag / 2
     x0 = di.state_at_ttf((j + 1) * delta + eps, v0)
-    bad_ttf = lambda s: di.ttf(s) <= delta   # noqa: E731  only 1Δ of look-ahead
+    bad_ttf = lambda s: di.ttf(s) <= delta
     t_star = (j + 1) * delta + eps
     mod = _module(delta, delta, sc_p, bad_ttf, di.make_phi_safer(delta, 3.0), _law("toward", None))
     tr = simulate(RTASystem([mod]), t_star + delta, plant=di_plant(x0, substep=1e-3), record_topics=False)

@@ -4,14 +4,23 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+import test_rta_di as di
 
 from hjreach.errors import SafeControllerError, WellFormednessError
-from hjreach.rta import (AC, SC, ContinuousPlant, Executor, NodeError, RTASystem, Topic,
-                         UnsafeStartError, node, rta, simulate)
+from hjreach.rta import (
+    AC,
+    SC,
+    ContinuousPlant,
+    NodeError,
+    RTASystem,
+    Topic,
+    UnsafeStartError,
+    node,
+    rta,
+    simulate,
+)
 from hjreach.rta.node import to_ns
 from hjreach.sets import Ball, Box
-
-import test_rta_di as di
 
 State = Topic("State", default=[0.0, 0.0])
 Accel = Topic("Accel", default=[0.0], assumes=Box([-di.A], [di.A]))
@@ -208,7 +217,7 @@ def _pair(ac_period=0.01, sc_period=0.01, ac_pub=("Accel",), sc_pub=("Accel",)):
 
 
 def test_p1a_and_p1b_violations_refused():
-    f = lambda s: True  # noqa: E731
+    f = lambda s: True
     with pytest.raises(WellFormednessError, match="'Mod' violates P1a.*AC"):
         rta("Mod", *_pair(ac_period=0.2), 0.1, f, f)
     with pytest.raises(WellFormednessError, match="'Mod' violates P1a.*SC"):
@@ -226,7 +235,8 @@ def test_node_inputs_outputs_disjoint():
 class FakeArtifact:
     """Duck-typed LoadedArtifact (the fields rta() checks)."""
 
-    def __init__(self, delta=0.1, ac_period=0.01, sc_period=0.01, input_set=Box([-1.0], [1.0])):
+    def __init__(self, delta=0.1, ac_period=0.01, sc_period=0.01, input_set=None):
+        input_set = Box([-1.0], [1.0]) if input_set is None else input_set
         self.delta, self.ac_period, self.sc_period, self.input_set = delta, ac_period, sc_period, input_set
         self.phi_safer = self.ttf2d = self.phi_safe = lambda s: True
 
@@ -251,7 +261,7 @@ def test_artifact_consistency_checked():
 
 # --------------------------------------------------------------------------- composition
 def test_composition_refuses_overlapping_outputs_and_shared_nodes():
-    f = lambda s: False  # noqa: E731
+    f = lambda s: False
     ac, sc = _pair()
     m1 = rta("M1", ac, sc, 0.1, f, f)
     ac2 = node(period=0.01, subscribes=["State"], publishes=["Accel"], name="AC2")(lambda s, i: (s, {}))
@@ -299,3 +309,30 @@ def test_trajectory_check_finds_breach_between_events():
                   plant=di_plant(x0, substep=1e-3))
     v = tr.violations[0]
     assert v.data["where"] == "trajectory" and abs(v.time - 0.73) <= 1.5e-3
+
+
+def test_class_node_and_closed_form_advance_plant():
+    """A node declared as a small class; a plant given by its exact flow map instead of f."""
+    class Counter:
+        def init(self):
+            return 0
+
+        def step(self, n, inputs):
+            return n + 1, {"Accel": [di.A if inputs["State"][0] < 5 else 0.0]}
+
+    ac = node(period=0.05, subscribes=[State], publishes=[Accel], name="AC")(Counter())
+    assert ac.initial_state() == 0 and ac.period_ns == 50_000_000
+    sc = node(period=0.05, subscribes=[State], publishes=[Accel], name="SC")(
+        lambda s, i: (s, {"Accel": [di.sc_command(i["State"][1])]}))
+    m = rta("M", ac, sc, 0.1, di.make_phi_safer(0.1), di.make_ttf2d(0.1), phi_safe=di.phi_safe)
+
+    def flow(x, u, dt):
+        a = u["Accel"][0]
+        return [x[0] + x[1] * dt + a * dt * dt / 2, x[1] + a * dt]
+
+    plant = ContinuousPlant([0.0, 0.0], ["Accel"], ["State"], advance=flow, substep=0.05)
+    tr = simulate(RTASystem([m]), 2.0, plant=plant)
+    assert tr.final_states["AC"] == 40
+    # accelerating at A from rest while p < 5: exact p(t) = t^2/2 at the event times (AC in control)
+    p1 = next(v[0] for t, n, v in tr.samples if n == "State" and t == to_ns(1.0))
+    assert p1 == pytest.approx(0.5, abs=1e-12)

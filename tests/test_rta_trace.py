@@ -8,15 +8,13 @@ import subprocess
 import sys
 import time
 
-import numpy as np
 import pytest
+import test_rta_di as di
+from test_rta_semantics import di_module, di_plant
 
 from hjreach.rta import AC, SC, RTASystem, Topic, gym_node, node, rta, simulate
 from hjreach.rta.node import to_ns
 from hjreach.sets import Box
-
-import test_rta_di as di
-from test_rta_semantics import di_module, di_plant
 
 
 @pytest.fixture(scope="module")
@@ -67,7 +65,7 @@ def test_mcap_export_reads_back(run, tmp_path):
     assert modes[0][1]["mode"] == SC and len(modes) == len(switches) + 1
     n_state = sum(1 for _, n, _ in run.samples if n == "State")
     assert len(msgs["/topics/State"]) == n_state and len(msgs["/topics/Accel"]) > 0
-    t, v = msgs["/topics/State"][5]
+    _, v = msgs["/topics/State"][5]
     assert len(v["value"]) == 2
 
 

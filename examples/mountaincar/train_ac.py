@@ -50,14 +50,14 @@ class TrainConfig:
 
 def episode_return(env: gym.Env, weights: tuple[float, ...], seed: int, max_steps: int) -> tuple[float, int, bool]:
     """Run one episode of gymnasium's env from reset(seed); returns (return, steps, reached goal)."""
-    obs, _ = env.reset(seed=seed)
+    env.reset(seed=seed)
     base = env.unwrapped
     total = 0.0
     action = np.zeros(1, dtype=np.float32)
     for k in range(1, max_steps + 1):
         p, v = (float(x) for x in base.state)
         action[0] = policy_action(weights, p, v)
-        obs, reward, terminated, truncated, _ = env.step(action)
+        _, reward, terminated, truncated, _ = env.step(action)
         total += float(reward)
         if terminated:
             return total, k, True

@@ -29,17 +29,24 @@ from __future__ import annotations
 
 import argparse
 import hashlib
-import json
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Optional, Sequence
+from typing import Any
 
 import numpy as np
 
 from hjreach.campaign import EpisodeResult, EpisodeSpec
 from hjreach.demos.mountaincar_policy import DEFAULT_WEIGHTS, MountainCarPolicy
 from hjreach.errors import ConfigError
-from hjreach.faults import FAULT_KINDS, FaultContext, FaultSpec, allows_progress, inject, sample_fault
+from hjreach.faults import (
+    FAULT_KINDS,
+    FaultContext,
+    FaultSpec,
+    allows_progress,
+    inject,
+    sample_fault,
+)
 from hjreach.sets import Box
 
 REPO = Path(__file__).resolve().parents[2]
@@ -113,7 +120,7 @@ class _StartedEnv:
         self.start = np.array(start, dtype=np.float32)
         self.states: list[np.ndarray] = []
 
-    def reset(self, *, seed: Optional[int] = None, options: Any = None):
+    def reset(self, *, seed: int | None = None, options: Any = None):
         _, info = self.env.reset(seed=seed)
         self.env.unwrapped.state = self.start.copy()
         obs = np.array(self.env.unwrapped.state, dtype=np.float32)
@@ -137,7 +144,7 @@ class Rollout:
     switch_steps: list[tuple[int, str, str]]  # (step, to-mode, reason)
     outcome: str
     violations: int
-    first_violation: Optional[int]
+    first_violation: int | None
     contained: int
     trace: Any = field(default=None, repr=False)
 
@@ -158,7 +165,7 @@ def _ac_node(policy: Any, action: str, topics: dict, *, plain: bool):
         if plain:  # the AC alone: a crash publishes nothing (the actuator holds the last command)
             try:
                 return k + 1, {action: policy(inputs[STATE])}
-            except Exception:
+            except Exception:  # noqa: BLE001 - any crash of an unprotected AC, injected or not
                 return k + 1, {}
         return k + 1, {action: policy(inputs[STATE])}
 
@@ -179,7 +186,8 @@ def _sc_node(setup: Setup, topics: dict):
 
 
 def fault_context(setup: Setup) -> FaultContext:
-    """Faults for the mountain car: bang-bang toward the cliff (u = lo), the adversary on V_2Δ.
+    """Faults for the mountain car: bang-bang toward the cliff (u = lo), the adversary on V_2Δ
+    (the DM's TTF2D table: it heads for {V_2Δ ≤ 0}).
 
     G = ∂(x', v')/∂u = (power, power): gymnasium's semi-implicit step adds power·u to v and then
     v to x.
@@ -188,11 +196,12 @@ def fault_context(setup: Setup) -> FaultContext:
     G = np.array([[setup.power], [setup.power]])
     return FaultContext(setup.input_box, toward=(-1.0,),
                         value=lambda s: float(np.asarray(art.value(table, s)).reshape(-1)[0]),
-                        control_matrix=lambda s: G, spacing=setup.ttf2d_spacing)
+                        control_matrix=lambda s: G, spacing=setup.ttf2d_spacing,
+                        level=float(art.tables[table].sets["ttf2d"].level))
 
 
 def rollout(setup: Setup, policy: Any, start: Sequence[float], stack: str, *,
-            fault: Optional[FaultSpec] = None, max_steps: int = MAX_STEPS,
+            fault: FaultSpec | None = None, max_steps: int = MAX_STEPS,
             record: bool = False) -> Rollout:
     """Run one episode of `stack` ("ac" | "sc" | "rta") from `start` with the executor.
 
@@ -267,7 +276,8 @@ def comparison_starts(setup: Setup) -> list[tuple[float, float]]:
 
 @dataclass(frozen=True)
 class ComparisonRow:
-    """AC alone / SC alone / RTA over the same starts."""
+    """AC alone / SC alone / RTA over the same starts ("to goal": mean plant steps of the runs that
+    reached it; "left safe": runs with a plant state outside φ_safe; AC share: steps under the AC)."""
 
     stack: str
     starts: int
@@ -275,7 +285,7 @@ class ComparisonRow:
     falls: int
     timeouts: int
     violation_runs: int
-    mean_steps_to_goal: Optional[float]
+    mean_steps_to_goal: float | None
     ac_share: float
     switches: int
 
@@ -286,7 +296,7 @@ class ComparisonRow:
 
 
 TABLE_HEAD = (f"{'stack':<9} {'starts':>6} {'goals':>6} {'falls':>6} {'timeouts':>8} "
-              f"{'left safe':>10} {'steps>goal':>10} {'AC share':>9} {'switches':>8}")
+              f"{'left safe':>10} {'to goal':>10} {'AC share':>9} {'switches':>8}")
 
 
 def compare(setup: Setup, policy: Any, starts: Sequence[tuple[float, float]],
@@ -330,15 +340,15 @@ def pick_s0(setup: Setup, policy: Any, candidates: Sequence[tuple[float, float]]
 
 
 def figure10(setup: Setup, unprotected: Rollout, protected: Rollout, out_png: str | Path,
-             masks: Optional[dict[str, np.ndarray]] = None) -> Path:
+             masks: dict[str, np.ndarray] | None = None) -> Path:
     """Figure 10: regions in (x, v) with the unprotected and the RTA trajectories; and x(t)."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     from matplotlib.colors import ListedColormap
-    from matplotlib.patches import Patch
     from matplotlib.lines import Line2D
+    from matplotlib.patches import Patch
 
     masks = masks or region_masks(setup)
     xs, vs = masks["x"], masks["v"]
@@ -481,7 +491,7 @@ class MountainCarScenario:
         fault = sample_fault(kind, rng, self.ctx, onset_max=self.onset_max)
         return EpisodeSpec(episode_id, seed, start, fault, allows_progress(fault, self.setup.input_box))
 
-    def run_episode(self, spec: EpisodeSpec, stack: str, *, mcap: Optional[Path] = None) -> EpisodeResult:
+    def run_episode(self, spec: EpisodeSpec, stack: str, *, mcap: Path | None = None) -> EpisodeResult:
         if stack not in ("rta", "ac"):
             raise ConfigError("stack", f"campaign stacks are 'rta' and 'ac', got {stack!r}")
         r = rollout(self.setup, self.policy, spec.start, stack, fault=spec.fault,

@@ -61,7 +61,7 @@ class MountainCarPolicy:
         return np.array([policy_action(self.weights, float(s[0]), float(s[1]))])
 
     @classmethod
-    def load(cls, path: str | Path = DEFAULT_WEIGHTS) -> "MountainCarPolicy":
+    def load(cls, path: str | Path = DEFAULT_WEIGHTS) -> MountainCarPolicy:
         """Read a weights file written by train_ac.py; a clear error names the file and the problem."""
         path = Path(path)
         if not path.is_file():

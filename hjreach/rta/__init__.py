@@ -46,9 +46,28 @@ from hjreach.rta.topics import topic as topic
 from hjreach.rta.trace import Event as Event
 from hjreach.rta.trace import Trace as Trace
 
-__all__ = ["AC", "SC", "Contract", "ContinuousPlant", "Event", "Executor", "Node", "NodeError",
-           "RTAModule", "RTASystem", "Topic", "Trace", "UnsafeStartError", "gym_node",
-           "load_artifact", "node", "rta", "rta_from_artifact", "simulate", "topic"]
+__all__ = [
+    "AC",
+    "SC",
+    "ContinuousPlant",
+    "Contract",
+    "Event",
+    "Executor",
+    "Node",
+    "NodeError",
+    "RTAModule",
+    "RTASystem",
+    "Topic",
+    "Trace",
+    "UnsafeStartError",
+    "gym_node",
+    "load_artifact",
+    "node",
+    "rta",
+    "rta_from_artifact",
+    "simulate",
+    "topic",
+]
 
 
 def __getattr__(name: str):

@@ -49,8 +49,9 @@ Usage::
 from __future__ import annotations
 
 import time as _time
+from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass
-from typing import Any, Callable, Iterable, Mapping, Optional
+from typing import Any
 
 import numpy as np
 
@@ -59,8 +60,17 @@ from hjreach.rta.module import AC, SC, RTAModule, truth
 from hjreach.rta.node import Node, NodeError, to_ns
 from hjreach.rta.plant import ContinuousPlant
 from hjreach.rta.system import RTASystem
-from hjreach.rta.trace import (CONTAINED_FAULT, DEADLINE_MISS, DROPPED_PUBLISH, REFUSED_INPUT,
-                               SC_FAULT, SWITCH, VIOLATION, VIOLATION_END, Trace)
+from hjreach.rta.trace import (
+    CONTAINED_FAULT,
+    DEADLINE_MISS,
+    DROPPED_PUBLISH,
+    REFUSED_INPUT,
+    SC_FAULT,
+    SWITCH,
+    VIOLATION,
+    VIOLATION_END,
+    Trace,
+)
 
 
 class UnsafeStartError(HjreachError):
@@ -76,7 +86,7 @@ class UnsafeStartError(HjreachError):
 class _Entry:
     node: Node
     kind: str                      # "plain" | "dm" | "ac" | "sc"
-    module: Optional[RTAModule]
+    module: RTAModule | None
     group: int                     # same-instant order group
 
 
@@ -90,8 +100,8 @@ class Executor:
         record_topics: keep every accepted topic value in the trace (for MCAP export / plots).
     """
 
-    def __init__(self, system: RTASystem, *, plant: Optional[ContinuousPlant] = None,
-                 rng: Optional[np.random.Generator] = None, record_topics: bool = True):
+    def __init__(self, system: RTASystem, *, plant: ContinuousPlant | None = None,
+                 rng: np.random.Generator | None = None, record_topics: bool = True):
         if not isinstance(system, RTASystem):
             raise ConfigError("Executor.system", "expected an RTASystem")
         self.system, self.plant, self.rng, self.record_topics = system, plant, rng, record_topics
@@ -115,8 +125,8 @@ class Executor:
 
     # ----------------------------------------------------------------------------------- run
     def run(self, until: float, *, inputs: Iterable[tuple[float, str, Any]] = (),
-            initial_topics: Optional[Mapping[str, Any]] = None, wall_clock: bool = False,
-            stop_when: Optional[Callable[[Mapping[str, np.ndarray]], bool]] = None,
+            initial_topics: Mapping[str, Any] | None = None, wall_clock: bool = False,
+            stop_when: Callable[[Mapping[str, np.ndarray]], bool] | None = None,
             stop_on_violation: bool = False) -> Trace:
         """Run from t = 0 to `until` seconds (events at t < until) and return the trace.
 
@@ -132,8 +142,8 @@ class Executor:
                     stop_when, stop_on_violation).execute()
 
 
-def simulate(system: RTASystem, until: float, *, plant: Optional[ContinuousPlant] = None,
-             rng: Optional[np.random.Generator] = None, record_topics: bool = True,
+def simulate(system: RTASystem, until: float, *, plant: ContinuousPlant | None = None,
+             rng: np.random.Generator | None = None, record_topics: bool = True,
              **run_kwargs: Any) -> Trace:
     """`Executor(system, plant=plant, rng=rng).run(until, **run_kwargs)` in simulated time."""
     return Executor(system, plant=plant, rng=rng, record_topics=record_topics).run(until, **run_kwargs)
@@ -211,18 +221,19 @@ class _Run:
         self.trace.add(self.ct, SWITCH, m.name, f"{old} -> {new} ({reason})", state,
                        **{"from": old, "to": new, "reason": reason})
 
-    def _check_safe(self, where: str, view: Mapping[str, np.ndarray], x: Optional[np.ndarray],
+    def _check_safe(self, where: str, view: Mapping[str, np.ndarray], x: np.ndarray | None,
                     t_ns: int) -> None:
         for m in self.sys.modules:
             if m.phi_safe is None:
                 continue
+            why = where
             try:
-                ok = m.is_safe(view)
                 st = m.state(view)
-            except Exception as exc:
+                ok = bool(np.all(np.isfinite(st))) and truth(m.phi_safe(st), f"{m.name}.phi_safe")
+            except Exception as exc:  # noqa: BLE001 (fault containment: any error counts as unsafe)
                 ok, st = False, None
-                where = f"{where}; phi_safe raised {type(exc).__name__}: {exc}"
-            self._flag(m.name, bool(ok), st, where, t_ns, module=m.name)
+                why = f"{where}; phi_safe raised {type(exc).__name__}: {exc}"
+            self._flag(m.name, ok, st, why, t_ns, module=m.name)
         p = self.ex.plant
         if p is not None and p.phi_safe is not None and x is not None:
             self._flag(p.name, truth(p.phi_safe(x), "plant.phi_safe") and bool(np.all(np.isfinite(x))),
@@ -252,7 +263,7 @@ class _Run:
             if has_checks:
                 view = dict(self.topics)
                 view.update(self._observation(x, coerce=True))
-                t_ns = min(t_to, self.ct + int(round(elapsed * 1e9)))
+                t_ns = min(t_to, self.ct + round(elapsed * 1e9))
                 self._check_safe("trajectory", view, x, t_ns)
                 if self.stopped:
                     self.ct = t_ns
@@ -288,7 +299,7 @@ class _Run:
             extra = set(outputs) - set(e.node.publishes)
             if extra:
                 raise NodeError(name, f"returned undeclared topics {sorted(extra)}")
-        except Exception as exc:
+        except Exception as exc:  # noqa: BLE001 (fault containment: any error counts as unsafe)
             self._node_raised(e, exc)
             return
         self.L[name] = new_state
@@ -296,7 +307,7 @@ class _Run:
             for t, v in outputs.items():
                 self._publish(name, t, v)
             return
-        if False and not self.OE[name]:
+        if not self.OE[name]:
             if outputs:
                 self.trace.ignored_publishes[name] = self.trace.ignored_publishes.get(name, 0) + 1
             return
@@ -308,9 +319,10 @@ class _Run:
             else:
                 admitted[t] = arr
         if refused:
+            st = _try_state(e.module, self.topics)
             for t, v, why in refused:
                 self.trace.add(self.ct, DROPPED_PUBLISH, name, f"'{name}' -> '{t}' dropped: {why}",
-                               node=name, topic=t, value=_safe_list(v), reason=why)
+                               st, node=name, topic=t, value=_safe_list(v), reason=why)
             self._controller_fault(e, f"published out of contract on {[r[0] for r in refused]}")
             return
         for t, arr in admitted.items():
@@ -325,7 +337,7 @@ class _Run:
             raise err from exc
         self._controller_fault(e, detail, exc)
 
-    def _controller_fault(self, e: _Entry, detail: str, exc: Optional[Exception] = None) -> None:
+    def _controller_fault(self, e: _Entry, detail: str, exc: Exception | None = None) -> None:
         m = e.module
         st = _try_state(m, self.topics)
         if e.kind == "sc":
@@ -387,7 +399,7 @@ class _Run:
                 ok = False
                 try:
                     ok = bool(m.is_safe(self.topics))
-                except Exception:
+                except Exception:  # noqa: BLE001 (fault containment: any error counts as unsafe)
                     ok = False
                 if not ok:
                     raise UnsafeStartError(m.name, _try_state(m, self.topics))
@@ -404,6 +416,8 @@ class _Run:
         self.t0_wall = _time.monotonic()
         self.trace.start_ns = 0
         first = True
+        if not self.ex._entries:
+            raise ConfigError("Executor", "the system has no nodes to run")
         while not self.stopped:
             t_next = min(self.next_ns)
             if self.inputs:
@@ -452,8 +466,8 @@ def _safe_list(v: Any) -> Any:
         return repr(v)
 
 
-def _try_state(m: RTAModule, topics: Mapping[str, np.ndarray]) -> Optional[np.ndarray]:
+def _try_state(m: RTAModule, topics: Mapping[str, np.ndarray]) -> np.ndarray | None:
     try:
         return m.state(topics)
-    except Exception:
+    except Exception:  # noqa: BLE001 (fault containment: any error counts as unsafe)
         return None

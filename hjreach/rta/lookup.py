@@ -19,8 +19,9 @@ order, so a batch gives bit-for-bit the loop of singles.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any
 
 import numpy as np
 
@@ -38,8 +39,26 @@ class _Interp:
     f = (x - x_j) / dx in [0, 1]. Both paths do exactly these float64 operations in this order.
     """
 
-    __slots__ = ("name", "d", "m", "lo", "hi", "n", "inv_dx", "span", "periodic", "strides", "flat",
-                 "mv", "nearest", "has_inf", "offsets", "wrap_shift", "_bits", "_axes")
+    __slots__ = (
+        "_axes",
+        "_bits",
+        "d",
+        "flat",
+        "has_inf",
+        "hi",
+        "inv_dx",
+        "lo",
+        "m",
+        "mv",
+        "n",
+        "name",
+        "nearest",
+        "offsets",
+        "periodic",
+        "span",
+        "strides",
+        "wrap_shift",
+    )
 
     def __init__(self, table: Table):
         g = table.grid
@@ -63,12 +82,18 @@ class _Interp:
         self.nearest = table.interpolation == "nearest"
         self.has_inf = bool(np.isinf(self.flat).any())
         corners = range(1 << self.d)
-        self._bits = np.array([[(c >> i) & 1 for i in range(self.d)] for c in corners], dtype=np.intp)
+        self._bits = np.array(
+            [[(c >> i) & 1 for i in range(self.d)] for c in corners], dtype=np.intp
+        )
         # flat offset of each corner from the cell's lower node, and the correction where the cell
         # wraps on a periodic axis (upper node index n -> 0)
-        self.offsets = tuple(sum(((c >> i) & 1) * self.strides[i] for i in range(self.d)) for c in corners)
+        self.offsets = tuple(
+            sum(((c >> i) & 1) * self.strides[i] for i in range(self.d)) for c in corners
+        )
         self.wrap_shift = tuple(-n * st for n, st in zip(self.n, self.strides))
-        self._axes = tuple(zip(self.lo, self.hi, self.n, self.strides, self.inv_dx, self.periodic, self.span))
+        self._axes = tuple(
+            zip(self.lo, self.hi, self.n, self.strides, self.inv_dx, self.periodic, self.span)
+        )
 
     # ------------------------------------------------------------------ one state (pure Python)
 
@@ -78,27 +103,24 @@ class _Interp:
         base = 0
         fs = []
         wrap = 0
-        i = 0
-        for xi, lo, hi, n, st, inv, per, span in self._axes:
+        for i, (xi, (lo, hi, n, st, inv, per, span)) in enumerate(zip(x, self._axes)):
             if per:
-                if not (xi - xi == 0.0):  # NaN or inf
+                if xi - xi != 0.0:  # NaN or inf
                     return None
                 t = ((xi - lo) % span) * inv
                 j = int(t)
-                if j >= n - 1:
-                    if j > n - 1:
-                        j = n - 1
+                if j >= n - 1:  # the last cell wraps to node 0 (t == n only by rounding)
+                    j = n - 1
                     wrap |= 1 << i
             else:
                 if not (lo <= xi <= hi):  # NaN compares False
                     return None
                 t = (xi - lo) * inv
                 j = int(t)
-                if j > n - 2:
+                if j > n - 2:  # noqa: PLR1730  (x == hi: last cell, f = 1; an `if` beats min() here)
                     j = n - 2
             base += j * st
             fs.append(t - j)
-            i += 1
         return base, fs, wrap
 
     def _corner_index(self, base: int, wrap: int) -> list[int]:
@@ -119,7 +141,10 @@ class _Interp:
             for f in reversed(fs):
                 g = 1.0 - f
                 h >>= 1
-                v = [a if f == 0.0 else (b if f == 1.0 else a * g + b * f) for a, b in zip(v[:h], v[h:])]
+                v = [
+                    a if f == 0.0 else (b if f == 1.0 else a * g + b * f)
+                    for a, b in zip(v[:h], v[h:])
+                ]
             return v[0]
         for f in reversed(fs):
             g = 1.0 - f
@@ -130,16 +155,16 @@ class _Interp:
     def _node(self, x: Sequence[float]) -> int | None:
         """Flat offset of the nearest node, or None outside the grid / NaN."""
         off = 0
-        for xi, lo, hi, n, st, inv, per, span in self._axes:
+        for xi, (lo, hi, n, st, inv, per, span) in zip(x, self._axes):
             if per:
-                if not (xi - xi == 0.0):
+                if xi - xi != 0.0:
                     return None
                 j = int(((xi - lo) % span) * inv + 0.5) % n
             else:
                 if not (lo <= xi <= hi):
                     return None
                 j = int((xi - lo) * inv + 0.5)
-                if j > n - 1:
+                if j > n - 1:  # noqa: PLR1730
                     j = n - 1
             off += j * st
         return off
@@ -158,7 +183,14 @@ class _Interp:
             v = [mv[k] for k in self._corner_index(base, wrap)]
         else:
             v = [mv[base + o] for o in self.offsets]
-        return self._reduce(v, fs)
+        if self.has_inf:
+            return self._reduce(v, fs)
+        h = len(v)
+        for f in reversed(fs):  # = _reduce, inlined for the DM's hot path
+            g = 1.0 - f
+            h >>= 1
+            v = [a * g + b * f for a, b in zip(v[:h], v[h:])]
+        return v[0]
 
     def one_channels(self, x: Sequence[float]) -> list[float]:
         """Interpolated channel values at one point (table axis order); NaNs outside the grid."""
@@ -203,7 +235,9 @@ class _Interp:
             fr.append(t - j)
         chan = np.arange(self.m) if self.m else None
         if self.nearest:
-            out = (self.flat[base[:, None] + chan] if self.m else self.flat[base]).astype(np.float64)
+            out = (self.flat[base[:, None] + chan] if self.m else self.flat[base]).astype(
+                np.float64
+            )
         else:
             idx = base[:, None] + np.asarray(self.offsets, dtype=np.intp)[None, :]  # (N, 2^d)
             for i, w in wrapped:
@@ -215,7 +249,9 @@ class _Interp:
                 for f in reversed(fr):
                     g = 1.0 - f
                     h >>= 1
-                    fb, gb = (f[:, None, None], g[:, None, None]) if self.m else (f[:, None], g[:, None])
+                    fb, gb = (
+                        (f[:, None, None], g[:, None, None]) if self.m else (f[:, None], g[:, None])
+                    )
                     a, b = V[:, :h], V[:, h:]
                     lerp = a * gb + b * fb
                     if self.has_inf:
@@ -229,7 +265,7 @@ class _Interp:
 class _Part:
     """One table's share of a predicate: `ok` = v <= thr (op "le") or v > thr (op "gt")."""
 
-    __slots__ = ("interp", "idx", "identity", "le", "thr")
+    __slots__ = ("identity", "idx", "interp", "le", "thr")
 
     def __init__(self, interp: _Interp, idx: tuple[int, ...], identity: bool, le: bool, thr: float):
         self.interp, self.idx, self.identity, self.le, self.thr = interp, idx, identity, le, thr
@@ -280,11 +316,14 @@ class LoadedArtifact:
         self.params = dict(artifact.params)
         self.scalars = dict(artifact.scalars)
         self.input_topic = artifact.input_set.get("topic")
-        self.input_set = set_from_dict({k: v for k, v in artifact.input_set.items() if k != "topic"})
+        self.input_set = set_from_dict(
+            {k: v for k, v in artifact.input_set.items() if k != "topic"}
+        )
         self.axes = tuple(artifact.state_axes)
         self.tables = dict(artifact.tables)
         self._interp = {name: _Interp(t) for name, t in self.tables.items()}
         self._n = len(self.axes)
+        self._shape1 = (self._n,)
         pos = {a: i for i, a in enumerate(self.axes)}
         parts: dict[str, list[_Part]] = {}
         side: dict[str, bool] = {}
@@ -294,9 +333,12 @@ class LoadedArtifact:
                     continue  # informational set: no direction, not a predicate
                 missing = [a for a in t.grid.axes if a not in pos]
                 if missing:
-                    raise ArtifactError(self.path, "bad set",
-                                        f"table '{t.name}' encodes set '{sname}' over axes {missing} that are "
-                                        f"not state axes {list(self.axes)}")
+                    raise ArtifactError(
+                        self.path,
+                        "bad set",
+                        f"table '{t.name}' encodes set '{sname}' over axes {missing} that are "
+                        f"not state axes {list(self.axes)}",
+                    )
                 idx = tuple(pos[a] for a in t.grid.axes)
                 identity = idx == tuple(range(self._n))
                 safe_side = not spec.when_unsure
@@ -314,8 +356,10 @@ class LoadedArtifact:
         self.sets = tuple(self._pred)
 
     def __repr__(self) -> str:
-        return (f"LoadedArtifact({str(self.path)!r}, model={self.model!r}, delta={self.delta}, "
-                f"axes={self.axes}, tables={list(self.tables)}, sets={list(self.sets)})")
+        return (
+            f"LoadedArtifact({str(self.path)!r}, model={self.model!r}, delta={self.delta}, "
+            f"axes={self.axes}, tables={list(self.tables)}, sets={list(self.sets)})"
+        )
 
     # ------------------------------------------------------------------ state handling
 
@@ -328,12 +372,16 @@ class LoadedArtifact:
         else:
             arr = np.asarray(state, dtype=np.float64)
             if arr.ndim == 0:
-                raise ConfigError("state", f"expected a vector of {n} entries or a batch (..., {n}), got a scalar")
+                raise ConfigError(
+                    "state", f"expected a vector of {n} entries or a batch (..., {n}), got a scalar"
+                )
             if arr.ndim == 1:
                 xs = arr.tolist()
             else:
                 if arr.shape[-1] != n:
-                    raise ConfigError("state", f"expected batches of shape (..., {n}), got {arr.shape}")
+                    raise ConfigError(
+                        "state", f"expected batches of shape (..., {n}), got {arr.shape}"
+                    )
                 lead = arr.shape[:-1]
                 return None, arr.reshape(-1, n), lead
         if len(xs) != n:
@@ -344,12 +392,17 @@ class LoadedArtifact:
         try:
             return self._pred[name]
         except KeyError:
-            raise ArtifactError(self.path, "missing set",
-                                f"the artifact defines no predicate set '{name}' (sets: {list(self.sets)})") from None
+            raise ArtifactError(
+                self.path,
+                "missing set",
+                f"the artifact defines no predicate set '{name}' (sets: {list(self.sets)})",
+            ) from None
 
     def holds(self, name: str, state: Any) -> bool | np.ndarray:
         """Sound membership of `state` (axes `self.axes`) in the named set (FORMAT.md "Sets")."""
-        pred = self._predicate(name)
+        pred = self._pred.get(name) or self._predicate(name)
+        if type(state) is np.ndarray and state.shape == self._shape1:  # the DM's hot path
+            return pred.one(state.tolist())
         xs, X, lead = self._split(state, self._n)
         if xs is not None:
             return pred.one(xs)
@@ -373,8 +426,9 @@ class LoadedArtifact:
         try:
             return self._interp[table]
         except KeyError:
-            raise ArtifactError(self.path, "missing table",
-                                f"no table '{table}' (tables: {list(self.tables)})") from None
+            raise ArtifactError(
+                self.path, "missing table", f"no table '{table}' (tables: {list(self.tables)})"
+            ) from None
 
     def value(self, table: str, x: Any) -> float | np.ndarray:
         """Interpolated value of `table` at x (in that table's own axis order); NaN off the grid.
@@ -383,7 +437,9 @@ class LoadedArtifact:
         """
         it = self._table(table)
         if it.m:
-            raise ConfigError("table", f"'{table}' has channels {self.tables[table].channels}; use control()")
+            raise ConfigError(
+                "table", f"'{table}' has channels {self.tables[table].channels}; use control()"
+            )
         xs, X, lead = self._split(x, it.d)
         if xs is not None:
             return it.one(xs)
@@ -399,7 +455,9 @@ class LoadedArtifact:
         if table is None:
             ctl = [n for n, t in self.tables.items() if t.kind == "control"]
             if len(ctl) != 1:
-                raise ConfigError("table", f"name the control table: the artifact has control tables {ctl}")
+                raise ConfigError(
+                    "table", f"name the control table: the artifact has control tables {ctl}"
+                )
             table = ctl[0]
         it = self._table(table)
         if not it.m:
@@ -409,7 +467,10 @@ class LoadedArtifact:
         xs, X, lead = self._split(x, it.d)
         if xs is not None:
             if outside == "clamp":
-                xs = [v if p else min(max(v, l), h) for v, l, h, p in zip(xs, it.lo, it.hi, it.periodic)]
+                xs = [
+                    v if p else min(max(v, l), h)
+                    for v, l, h, p in zip(xs, it.lo, it.hi, it.periodic)
+                ]
             return np.array(it.one_channels(xs))
         if outside == "clamp":
             X = X.copy()

@@ -35,7 +35,7 @@ TOPIC_SCHEMA = {"type": "object", "title": "hjreach.rta.TopicValue",
                 "properties": {"value": {"type": "array", "items": {"type": "number"}}}}
 
 
-def export_mcap(trace: "Trace", path: str | Path) -> Path:
+def export_mcap(trace: Trace, path: str | Path) -> Path:
     """Write `trace` to `path` as MCAP; returns the path."""
     try:
         from mcap.writer import Writer

@@ -24,12 +24,23 @@ assumed at most that long a hold); and the declared set of the output topic lies
 set the artifact's Reach(s, *, t) ranged over (checked once the output `Topic` is known: at
 construction when the nodes were declared with Topic objects, else when the system is built).
 P2 and P3 are properties of the SC and the tables: `hjreach check` verifies them, not the runtime.
+
+What TTF2D has to cover (with T(s) the worst-case time to leave φ_safe under any command the
+output contract admits): TTF2D ⊇ {T <= 2Δ}. The last DM step that kept the AC saw T > 2Δ; the
+next, Δ later, sees T > Δ and switches; the plant holds the last admitted command (inside the
+worst case) until the SC's first publish, at most δ(SC) <= Δ later (0 with the default order
+when the SC's calendar meets the DM's instant), when T > Δ - δ(SC) >= 0. So no extra margin is
+needed for the hand-over itself, but φ_safe must be invariant under the SC *with its command held
+for δ(SC)* (P2a at the SC's period), and a TTF2D table's margin must cover interpolation and
+solver error. A TTF2D with 1Δ look-ahead, or one built for a smaller Δ, is unsafe
+(tests/test_rta_property.py finds the breach).
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass, field
-from typing import Any, Callable, Iterable, Mapping, Optional, Union
+from typing import Any
 
 import numpy as np
 
@@ -56,8 +67,8 @@ class Decision:
     """One DM step: the new mode, why it changed (None when unchanged) and the state it saw."""
 
     mode: str
-    reason: Optional[str]
-    state: Optional[np.ndarray]
+    reason: str | None
+    state: np.ndarray | None
 
 
 @dataclass(frozen=True)
@@ -70,7 +81,7 @@ class RTAModule:
     delta: float
     phi_safer: StatePredicate
     ttf2d: StatePredicate
-    phi_safe: Optional[StatePredicate]
+    phi_safe: StatePredicate | None
     state_of: StateOf
     subscribes: tuple[str, ...]
     artifact: Any = field(default=None, repr=False)
@@ -91,10 +102,11 @@ class RTAModule:
         return (self.ac.name, self.sc.name, self.dm_name)
 
     def state(self, topics: Mapping[str, np.ndarray]) -> np.ndarray:
-        """The DM's state vector s = state_of(topics) as a float 1-D array."""
-        return np.asarray(self.state_of(topics), dtype=float).ravel()
+        """The DM's state vector s = state_of(Topics[I(N_dm)]) as a float 1-D array."""
+        view = {t: topics[t] for t in self.subscribes}
+        return np.asarray(self.state_of(view), dtype=float).ravel()
 
-    def is_safe(self, topics: Mapping[str, np.ndarray]) -> Optional[bool]:
+    def is_safe(self, topics: Mapping[str, np.ndarray]) -> bool | None:
         """φ_safe(state_of(topics)); None when the module has no φ_safe. Non-finite -> False."""
         if self.phi_safe is None:
             return None
@@ -107,7 +119,7 @@ class RTAModule:
         """Figure 4 on s = state_of(topics). Errors and non-finite states count as unsafe."""
         try:
             s = self.state(topics)
-        except Exception as exc:
+        except Exception as exc:  # noqa: BLE001 (fault containment: any error counts as unsafe)
             return Decision(SC, None if mode == SC else f"state_of raised {type(exc).__name__}: {exc}",
                             None)
         if not np.all(np.isfinite(s)):
@@ -120,7 +132,7 @@ class RTAModule:
             if truth(self.ttf2d(s), f"{self.name}.ttf2d"):
                 return Decision(SC, "ttf2d", s)
             return Decision(AC, None, s)
-        except Exception as exc:
+        except Exception as exc:  # noqa: BLE001 (fault containment: any error counts as unsafe)
             return Decision(SC, None if mode == SC else f"DM predicate raised "
                             f"{type(exc).__name__}: {exc}", s)
 
@@ -174,10 +186,10 @@ def _check_artifact(name: str, art: Any, delta_ns: int, ac: Node, sc: Node) -> N
                                       f"margins assume a command is held at most {rec} s")
 
 
-def rta(name: str, ac: Node, sc: Node, delta: Optional[float] = None,
-        phi_safer: Optional[StatePredicate] = None, ttf2d: Optional[StatePredicate] = None, *,
-        phi_safe: Optional[StatePredicate] = None, state_of: Optional[StateOf] = None,
-        subscribes: Iterable[Union[str, Topic]] = (), artifact: Any = None) -> RTAModule:
+def rta(name: str, ac: Node, sc: Node, delta: float | None = None,
+        phi_safer: StatePredicate | None = None, ttf2d: StatePredicate | None = None, *,
+        phi_safe: StatePredicate | None = None, state_of: StateOf | None = None,
+        subscribes: Iterable[str | Topic] = (), artifact: Any = None) -> RTAModule:
     """Declare an RTA module (Figure 7: `rta M = {AC, SC, Δ, PhiSafer, TTF2D}`).
 
     Args:

@@ -29,8 +29,9 @@ nearest ns), so 0.01 s and Δ = 0.1 s coincide exactly every tenth step.
 
 from __future__ import annotations
 
+from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass, field
-from typing import Any, Callable, Iterable, Mapping, Optional, Union
+from typing import Any
 
 import numpy as np
 
@@ -50,7 +51,7 @@ def to_ns(seconds: float, what: str = "time") -> int:
         raise ConfigError(what, f"expected a number of seconds, got {seconds!r}") from None
     if not np.isfinite(x):
         raise ConfigError(what, f"must be finite, got {seconds!r}")
-    return int(round(x))
+    return round(x)
 
 
 def to_s(ns: int) -> float:
@@ -65,7 +66,7 @@ class NodeError(HjreachError):
         super().__init__(f"node '{node}': {detail}")
 
 
-def _names(items: Iterable[Union[str, Topic]], what: str, node: str) -> tuple[tuple[str, ...], dict]:
+def _names(items: Iterable[str | Topic], what: str, node: str) -> tuple[tuple[str, ...], dict]:
     names: list[str] = []
     decls: dict[str, Topic] = {}
     for it in items:
@@ -127,8 +128,8 @@ class Node:
         return self.init() if callable(self.init) else self.init
 
 
-def node(*, period: float, subscribes: Iterable[Union[str, Topic]] = (),
-         publishes: Iterable[Union[str, Topic]] = (), init: Any = None, name: Optional[str] = None,
+def node(*, period: float, subscribes: Iterable[str | Topic] = (),
+         publishes: Iterable[str | Topic] = (), init: Any = None, name: str | None = None,
          role: str = "app") -> Callable[[Any], Node]:
     """Decorator: turn `step(state, inputs) -> (state, outputs)` (or an object with `init()` and
     `step(state, inputs)`) into a `Node`. The node's name defaults to the function's/class's name."""

@@ -21,8 +21,9 @@ nothing more; use `stop_when` in the executor to end the run.
 
 from __future__ import annotations
 
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
-from typing import Any, Callable, Iterator, Mapping, Optional, Sequence
+from typing import Any
 
 import numpy as np
 
@@ -50,10 +51,10 @@ class ContinuousPlant:
     x0: Any
     subscribes: Sequence[str]
     publishes: Sequence[str]
-    derivative: Optional[Callable[[np.ndarray, Inputs], Any]] = None
-    advance: Optional[Callable[[np.ndarray, Inputs, float], Any]] = None
-    observe: Optional[Callable[[np.ndarray], Mapping[str, Any]]] = None
-    phi_safe: Optional[Callable[[np.ndarray], Any]] = None
+    derivative: Callable[[np.ndarray, Inputs], Any] | None = None
+    advance: Callable[[np.ndarray, Inputs, float], Any] | None = None
+    observe: Callable[[np.ndarray], Mapping[str, Any]] | None = None
+    phi_safe: Callable[[np.ndarray], Any] | None = None
     substep: float = 1e-3
     name: str = "plant"
 
@@ -94,8 +95,8 @@ class ContinuousPlant:
 
 
 def gym_node(env: Any, *, action_topic: str, obs_topic: str, name: str = "env", period: float = 1.0,
-             seed: Optional[int] = None, reward_topic: Optional[str] = None,
-             terminated_topic: Optional[str] = None) -> Node:
+             seed: int | None = None, reward_topic: str | None = None,
+             terminated_topic: str | None = None) -> Node:
     """A Gymnasium-style env as a discrete-step plant node (role "plant"). See the module docstring.
 
     Local state: {"env", "obs", "started", "done", "reward", "steps"}; `env.reset(seed=seed)` is

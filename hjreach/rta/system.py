@@ -12,8 +12,8 @@ nobody publishes, i.e. environment inputs).
 
 from __future__ import annotations
 
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Iterable, Mapping, Sequence
 
 import numpy as np
 
@@ -46,35 +46,36 @@ class RTASystem:
             if not isinstance(n, Node):
                 raise ConfigError("RTASystem.nodes", f"expected Node objects (use @node), got {n!r}")
         # composability 1: nodes disjoint (by name: names are identities in the semantics)
-        owner: dict[str, str] = {}
+        owner: dict[str, str] = {}          # node name -> module name ("" for a plain node)
         for m in mods:
-            if m.name in {o.name for o in mods if o is not m}:
+            if sum(o.name == m.name for o in mods) > 1:
                 raise WellFormednessError(m.name, "composition", "two modules share this name")
             for nm in m.nodes:
                 if nm in owner:
                     raise WellFormednessError(m.name, "composition (disjoint nodes)",
-                                              f"node '{nm}' also belongs to {owner[nm]}")
-                owner[nm] = f"module '{m.name}'"
+                                              f"node '{nm}' also belongs to module '{owner[nm]}'")
+                owner[nm] = m.name
         for n in plain:
             if n.name in owner:
-                raise WellFormednessError(owner[n.name].split("'")[1] if "module" in owner[n.name]
-                                          else n.name, "composition (disjoint nodes)",
-                                          f"plain node '{n.name}' also belongs to {owner[n.name]}")
-            owner[n.name] = f"plain node '{n.name}'"
+                mod = owner[n.name] or n.name
+                raise WellFormednessError(mod, "composition (disjoint nodes)",
+                                          f"plain node '{n.name}' is also a node of "
+                                          f"{'module ' + repr(owner[n.name]) if owner[n.name] else 'the system'}")
+            owner[n.name] = ""
         # composability 2: outputs disjoint (a module is one publisher: AC and SC share O(M))
-        publisher: dict[str, str] = {}
+        publisher: dict[str, str] = {}      # topic -> module name, or "node '<name>'"
         for m in mods:
             for t in m.outputs:
                 if t in publisher:
                     raise WellFormednessError(m.name, "composition (disjoint outputs)",
-                                              f"topic '{t}' is also published by {publisher[t]}")
-                publisher[t] = f"module '{m.name}'"
+                                              f"topic '{t}' is also published by module '{publisher[t]}'")
+                publisher[t] = m.name
         for n in plain:
             for t in n.publishes:
                 if t in publisher:
-                    raise WellFormednessError(publisher[t].split("'")[1], "composition (disjoint outputs)",
+                    raise WellFormednessError(publisher[t], "composition (disjoint outputs)",
                                               f"topic '{t}' is also published by plain node '{n.name}'")
-                publisher[t] = f"plain node '{n.name}'"
+                publisher[t] = f"node '{n.name}'"
         # topic declarations
         decl: dict[str, Topic] = {}
 
@@ -135,7 +136,7 @@ class RTASystem:
                 return m
         raise KeyError(f"no module named '{name}' (have {[m.name for m in self.modules]})")
 
-    def compose(self, other: "RTASystem") -> "RTASystem":
+    def compose(self, other: RTASystem) -> RTASystem:
         """S1 ∪ S2 (§4.1), refused unless all modules are composable."""
         return RTASystem([*self.modules, *other.modules], nodes=[*self.nodes, *other.nodes],
                          topics=[*self.topics.values(), *other.topics.values()])

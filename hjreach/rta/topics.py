@@ -22,15 +22,16 @@ Example (Figure 3, line 2)::
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any, Callable, Optional, Union
+from typing import Any
 
 import numpy as np
 
 from hjreach.errors import ConfigError
 from hjreach.sets import Ball, Box
 
-SetLike = Union[Box, Ball]
+SetLike = Box | Ball
 Predicate = Callable[[np.ndarray], bool]
 
 
@@ -38,10 +39,10 @@ Predicate = Callable[[np.ndarray], bool]
 class Contract:
     """An `assumes` contract: v ∈ set (Box or Ball, may be None) and predicate(v) (may be None)."""
 
-    set: Optional[SetLike] = None
-    predicate: Optional[Predicate] = None
+    set: SetLike | None = None
+    predicate: Predicate | None = None
 
-    def violation(self, value: np.ndarray) -> Optional[str]:
+    def violation(self, value: np.ndarray) -> str | None:
         """None if the contract admits `value`, else a short reason (for the trace)."""
         flat = np.ravel(value)
         if self.set is not None:
@@ -52,7 +53,7 @@ class Contract:
         if self.predicate is not None:
             try:
                 ok = bool(self.predicate(value))
-            except Exception as exc:  # a predicate that raises refuses the value
+            except Exception as exc:  # noqa: BLE001 (fault containment: any error counts as unsafe)
                 return f"predicate raised {type(exc).__name__}: {exc}"
             if not ok:
                 return f"value {flat.tolist()} fails the contract predicate"
@@ -75,11 +76,11 @@ class Topic:
     name: str
     default: np.ndarray
     dtype: np.dtype = field(default=np.dtype(np.float64))
-    contract: Optional[Contract] = None
+    contract: Contract | None = None
 
     def __init__(self, name: str, default: Any, *, dtype: Any = np.float64,
-                 assumes: Union[SetLike, Contract, None] = None,
-                 predicate: Optional[Predicate] = None):
+                 assumes: SetLike | Contract | None = None,
+                 predicate: Predicate | None = None):
         if not isinstance(name, str) or not name:
             raise ConfigError("Topic.name", f"must be a non-empty string, got {name!r}")
         dt = np.dtype(dtype)
@@ -109,10 +110,10 @@ class Topic:
         return self.default.shape
 
     @property
-    def declared_set(self) -> Optional[SetLike]:
+    def declared_set(self) -> SetLike | None:
         return None if self.contract is None else self.contract.set
 
-    def coerce(self, value: Any) -> tuple[Optional[np.ndarray], Optional[str]]:
+    def coerce(self, value: Any) -> tuple[np.ndarray | None, str | None]:
         """(read-only array, None) if `value` has this topic's type, else (None, reason)."""
         try:
             arr = np.array(value, dtype=self.dtype)
@@ -126,7 +127,7 @@ class Topic:
         arr.setflags(write=False)
         return arr, None
 
-    def violation(self, value: np.ndarray) -> Optional[str]:
+    def violation(self, value: np.ndarray) -> str | None:
         """None if `value` (already coerced) is admitted, else why not. Non-finite is never admitted."""
         if value.dtype.kind == "f" and not np.all(np.isfinite(value)):
             return f"non-finite value {np.ravel(value).tolist()}"
@@ -134,7 +135,7 @@ class Topic:
             return self.contract.violation(value)
         return None
 
-    def admit(self, value: Any) -> tuple[Optional[np.ndarray], Optional[str]]:
+    def admit(self, value: Any) -> tuple[np.ndarray | None, str | None]:
         """Coerce and check: (value, None) when admitted, (None, reason) when refused."""
         arr, why = self.coerce(value)
         if arr is None:

@@ -25,9 +25,10 @@ from __future__ import annotations
 
 import csv
 import json
+from collections.abc import Iterator, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Iterator, Mapping, Optional
+from typing import Any
 
 import numpy as np
 
@@ -69,7 +70,7 @@ class Event:
     kind: str
     source: str
     detail: str
-    state: Optional[tuple[float, ...]] = None
+    state: tuple[float, ...] | None = None
     data: Mapping[str, Any] = field(default_factory=dict)
 
     @property
@@ -103,11 +104,11 @@ class Trace:
         self.events.append(ev)
         return ev
 
-    def of(self, kind: str, source: Optional[str] = None) -> list[Event]:
+    def of(self, kind: str, source: str | None = None) -> list[Event]:
         """Events of one kind (optionally of one source)."""
         return [e for e in self.events if e.kind == kind and (source is None or e.source == source)]
 
-    def switches(self, module: Optional[str] = None) -> list[Event]:
+    def switches(self, module: str | None = None) -> list[Event]:
         return self.of(SWITCH, module)
 
     @property

@@ -1,0 +1,297 @@
+"""Closed-form checks of the level-set solver: every tolerance is tied to the grid spacing.
+
+Systems whose answers are known exactly:
+
+* translation xdot = u (+ d): the set grows (control "min") or erodes (control "max") at the
+  support function of the input set: |u| <= 1 moves the boundary by tau;
+* advection on a periodic axis: V(x, tau) = l(x + c tau) (wraps);
+* double integrator x' = v, v' = u, |u| <= 1, target {x <= 0}: T(x, v) = v + sqrt(v^2 + 2x);
+* contraction xdot = -k x + u, |u| <= b (the input maximizes), cost |x|^2 (max_cost): the
+  steady state is V = max(|x|^2, (b/k)^2).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from hjreach.errors import ConfigError, SolverError
+from hjreach.grid import Grid
+from hjreach.sets import Ball, Box
+from hjreach.solver import SolverSettings, solve, solve_to_convergence, time_to_reach
+from hjreach.system import AffineDynamics, Dynamics
+
+F64 = SolverSettings(dtype="float64")
+
+
+@dataclass(frozen=True)
+class Translation(AffineDynamics):
+    """xdot = u + d in R^n, u in a box or ball of radius 1, |d| <= d_max (box)."""
+
+    n: int = 1
+    ball: bool = False
+    d_max: float = 0.0
+    control_mode: str = "min"
+    disturbance_mode: str = "max"
+
+    @property
+    def control_set(self):
+        return Ball([0.0] * self.n, 1.0) if self.ball else Box([-1.0] * self.n, [1.0] * self.n)
+
+    @property
+    def disturbance_set(self):
+        return Box([-self.d_max] * self.n, [self.d_max] * self.n) if self.d_max else None
+
+    def drift(self, x):
+        return jnp.zeros_like(x)
+
+    def control_matrix(self, x):
+        return jnp.eye(self.n, dtype=x.dtype)
+
+    def disturbance_matrix(self, x):
+        return jnp.eye(self.n, dtype=x.dtype)
+
+
+@dataclass(frozen=True)
+class Advection(AffineDynamics):
+    """xdot = c (no input: the control box is the single point {0})."""
+
+    c: float = 1.0
+    control_mode = "min"
+    disturbance_mode = "max"
+    control_set = Box([0.0], [0.0])
+
+    def drift(self, x):
+        return jnp.array([self.c]) + 0 * x
+
+    def control_matrix(self, x):
+        return jnp.zeros((1, 1), dtype=x.dtype)
+
+
+@dataclass(frozen=True)
+class DoubleIntegrator(AffineDynamics):
+    control_mode = "min"
+    disturbance_mode = "max"
+    control_set = Box([-1.0], [1.0])
+
+    def drift(self, x):
+        return jnp.array([x[1], 0 * x[0]])
+
+    def control_matrix(self, x):
+        return jnp.array([[0.0], [1.0]], dtype=x.dtype)
+
+
+@dataclass(frozen=True)
+class Contraction(AffineDynamics):
+    """xdot = -k x + u, |u| <= b (ball), the input maximizes the cost."""
+
+    n: int = 2
+    k: float = 1.0
+    b: float = 0.5
+    control_mode = "max"
+    disturbance_mode = "min"
+
+    @property
+    def control_set(self):
+        return Ball([0.0] * self.n, self.b)
+
+    def drift(self, x):
+        return -self.k * x
+
+    def control_matrix(self, x):
+        return jnp.eye(self.n, dtype=x.dtype)
+
+
+def _zero_crossings(x, v):
+    """Locations where v changes sign along a 1-D line (linear interpolation)."""
+    s = np.flatnonzero(np.sign(v[:-1]) != np.sign(v[1:]))
+    return np.array([x[i] - v[i] * (x[i + 1] - x[i]) / (v[i + 1] - v[i]) for i in s])
+
+
+# ------------------------------------------------------------------------------------------------
+@pytest.mark.parametrize("kind", ["brs", "brt"])
+@pytest.mark.parametrize("mode,radius,sign", [("min", 0.53, 1.0), ("max", 1.53, -1.0)])
+def test_1d_translation_grows_or_erodes_by_tau(kind, mode, radius, sign):
+    g = Grid((-3.0,), (3.0,), (121,))
+    x = g.coordinates[0]
+    l = np.abs(x) - radius
+    sol = solve(Translation(control_mode=mode), g, l, [0.4, 1.0], kind=kind, settings=F64)
+    dx = g.spacing[0]
+    for tau, v in zip(sol.times, sol.values):
+        r = radius + sign * tau if not (kind == "brt" and sign < 0) else radius
+        np.testing.assert_allclose(np.sort(np.abs(_zero_crossings(x, v))), [r, r], atol=0.2 * dx)
+    assert sol.values.shape == (2, 121) and sol.status == "ok"
+
+
+def test_1d_disturbance_opposes_the_control():
+    g = Grid((-3.0,), (3.0,), (121,))
+    x = g.coordinates[0]
+    sol = solve(Translation(d_max=0.5), g, np.abs(x) - 0.5, [1.0], kind="brt", settings=F64)
+    r = np.abs(_zero_crossings(x, sol.final))
+    np.testing.assert_allclose(r, [1.0, 1.0], atol=0.2 * g.spacing[0])  # grows by (1 - 0.5) tau
+
+
+@pytest.mark.parametrize("ball", [False, True])
+def test_2d_translation_ball_and_box_inputs(ball):
+    g = Grid((-2.0, -2.0), (2.0, 2.0), (61, 61))
+    X = g.states
+    if ball:  # |u| <= 1: a disk of radius r grows into a disk of radius r + tau
+        l, exact = np.linalg.norm(X, axis=-1) - 0.5, np.linalg.norm(X, axis=-1) - 1.2
+    else:     # |u_i| <= 1: a square grows into a square (L-infinity distance)
+        l, exact = np.max(np.abs(X), -1) - 0.5, np.max(np.abs(X), -1) - 1.2
+    sol = solve(Translation(n=2, ball=ball), g, l, [0.7], kind="brt", settings=F64)
+    band = np.abs(exact) < 0.3
+    assert np.abs(sol.final - exact)[band].max() < 1.5 * g.spacing[0]
+    # local Lax-Friedrichs dissipation agrees with the closed form as well
+    sol_l = solve(Translation(n=2, ball=ball), g, l, [0.7], kind="brt",
+                  settings=SolverSettings(dtype="float64", dissipation="local"))
+    assert np.abs(sol_l.final - exact)[band].max() < 1.5 * g.spacing[0]
+
+
+def test_periodic_advection_wraps_and_converges_under_refinement():
+    errs = []
+    for n in (32, 64):
+        g = Grid((0.0,), (2 * math.pi,), (n,), (True,))
+        x = g.coordinates[0]
+        tau = 2.0  # travels about a third of the domain, through the periodic seam
+        sol = solve(Advection(c=1.0), g, np.sin(x), [tau], kind="brs", settings=F64)
+        errs.append(np.abs(sol.final - np.sin(x + tau)).max())
+    assert errs[0] < g.spacing[0] ** 2 * 4    # WENO5 + RK3: far below the O(dx) level
+    assert errs[1] < errs[0] / 4, errs        # at least second-order convergence
+
+
+def _di_exact(X):
+    x, v = X[..., 0], X[..., 1]
+    return np.where(x <= 0, 0.0, v + np.sqrt(np.maximum(v * v + 2 * x, 0.0)))
+
+
+def test_double_integrator_time_to_reach_matches_bang_bang_closed_form_and_refines():
+    errs = []
+    for n in (41, 81):
+        g = Grid((-1.0, -2.0), (2.0, 2.0), (n, n))
+        X = g.states
+        T = time_to_reach(DoubleIntegrator(), g, X[..., 0], 2.0, settings=F64)
+        exact = _di_exact(X)
+        # compare where the optimal path stays inside the domain and T is well inside the horizon
+        ok = (X[..., 1] ** 2 + 2 * np.maximum(X[..., 0], 0) <= 3.0) & (exact <= 1.7)
+        assert np.all(np.isfinite(T[ok]))
+        assert np.all(np.isinf(T[exact > 2.2]))
+        err = np.abs(T - exact)[ok]
+        assert err.max() < 0.5 * g.spacing[0], (n, err.max())
+        errs.append(err.mean())
+    assert errs[1] < errs[0] / 1.5, errs  # the mean error falls under refinement
+
+
+def test_time_to_reach_2d_ball_and_consistency_with_the_tube():
+    g = Grid((-2.0, -2.0), (2.0, 2.0), (51, 51))
+    X = g.states
+    l = np.linalg.norm(X, axis=-1) - 0.5
+    T, sol = time_to_reach(Translation(n=2, ball=True), g, l, 1.0, settings=F64, return_solution=True)
+    exact = np.maximum(np.linalg.norm(X, axis=-1) - 0.5, 0.0)
+    inside = exact < 0.9
+    assert np.abs(T - exact)[inside].max() < 0.5 * g.spacing[0]
+    assert np.all(np.isinf(T[exact > 1.1]))
+    assert np.all(T[l <= 0] == 0.0)
+    # T <= tau  <=>  V(x, tau) <= 0 (the tube at the horizon)
+    assert np.array_equal(T <= 1.0, sol.final <= 0)
+
+
+def test_reach_avoid_1d_blocked_by_an_obstacle():
+    g = Grid((-2.0,), (2.0,), (161,))
+    x = g.coordinates[0]
+    l = np.abs(x) - 0.25
+    o = np.abs(x - 0.875) - 0.125  # obstacle [0.75, 1.0]
+    sol = solve(Translation(), g, l, [1.2], kind="reach_avoid", obstacle=o, settings=F64)
+    v, dx = sol.final, g.spacing[0]
+    assert np.all(v[(x > -1.45 + dx) & (x < 0.75 - dx)] <= 0)   # reachable, left of the obstacle
+    assert np.all(v[x < -1.45 - dx] > 0)                          # too far within 1.2 s
+    assert np.all(v[x > 0.75] > 0)                                # inside or behind the obstacle
+
+
+def test_infinite_horizon_converges_to_the_steady_state():
+    g = Grid((-2.0, -2.0), (2.0, 2.0), (41, 41))
+    X = g.states
+    r2 = np.sum(X**2, axis=-1)
+    sol = solve_to_convergence(Contraction(), g, r2, kind="max_cost", tol=1e-3, max_time=20.0,
+                               interior_margin=3, settings=F64)
+    assert sol.converged is True and sol.status == "ok" and sol.residual < 1e-3
+    assert 2.0 < sol.times[-1] < 20.0
+    exact = np.maximum(r2, 0.25)  # (b/k)^2
+    inner = np.max(np.abs(X), -1) <= 1.5
+    assert np.abs(sol.final - exact)[inner].max() < 2 * g.spacing[0]
+    # the same problem stopped early does not claim convergence
+    short = solve_to_convergence(Contraction(), g, r2, kind="max_cost", tol=1e-6, max_time=0.5,
+                                 settings=F64)
+    assert short.converged is False and short.status == "not_converged"
+    assert short.times[-1] == pytest.approx(0.5)
+
+
+def test_outputs_hit_the_requested_times_and_dtypes():
+    g = Grid((-2.0,), (2.0,), (41,))
+    x = g.coordinates[0]
+    sol = solve(Translation(), g, np.abs(x) - 0.5, [0.0, 0.013, 0.5, 0.5, 0.77])
+    assert sol.values.dtype == np.float32
+    np.testing.assert_array_equal(sol.times, [0.0, 0.013, 0.5, 0.5, 0.77])
+    np.testing.assert_allclose(sol.values[0], np.abs(x) - 0.5, atol=1e-7)
+    np.testing.assert_array_equal(sol.values[2], sol.values[3])
+    for tau, v in zip(sol.times[1:], sol.values[1:]):
+        np.testing.assert_allclose(np.abs(_zero_crossings(x, v)), 0.5 + tau, atol=0.2 * g.spacing[0])
+    assert solve(Translation(), g, np.abs(x) - 0.5, [0.5], settings=F64).values.dtype == np.float64
+
+
+def test_escape_hatch_dynamics_with_its_own_hamiltonian():
+    @dataclass(frozen=True)
+    class Eikonal(Dynamics):
+        speed: float = 1.0
+
+        def hamiltonian(self, x, p):  # min_{|u|<=s} p.u
+            return -self.speed * jnp.sqrt(jnp.sum(p * p))
+
+        def partial_bounds(self, x):
+            return jnp.full(x.shape, self.speed)
+
+    g = Grid((-2.0, -2.0), (2.0, 2.0), (51, 51))
+    r = np.linalg.norm(g.states, axis=-1)
+    sol = solve(Eikonal(speed=0.5), g, r - 0.5, [1.0], kind="brt", settings=F64)
+    band = np.abs(r - 1.0) < 0.3
+    assert np.abs(sol.final - (r - 1.0))[band].max() < g.spacing[0]
+
+
+def test_bad_inputs_are_refused_with_clear_errors():
+    g = Grid((-1.0,), (1.0,), (21,))
+    l = g.coordinates[0]
+    with pytest.raises(ConfigError, match="kind"):
+        solve(Translation(), g, l, [1.0], kind="tube")
+    with pytest.raises(ConfigError, match="grid's shape"):
+        solve(Translation(), g, np.zeros(5), [1.0])
+    with pytest.raises(ConfigError, match="non-decreasing"):
+        solve(Translation(), g, l, [1.0, 0.5])
+    with pytest.raises(ConfigError, match="obstacle"):
+        solve(Translation(), g, l, [1.0], kind="reach_avoid")
+    with pytest.raises(ConfigError, match="scheme"):
+        SolverSettings(scheme="weno7")
+
+    @dataclass(frozen=True)
+    class NoRole(AffineDynamics):
+        control_set = Box([-1.0], [1.0])
+
+        def drift(self, x):
+            return 0 * x
+
+        def control_matrix(self, x):
+            return jnp.ones((1, 1))
+
+    with pytest.raises(ConfigError, match="control_mode"):
+        solve(NoRole(), g, l, [1.0])
+
+    @dataclass(frozen=True)
+    class Blows(Translation):
+        def drift(self, x):
+            return 1.0 / (x - x)  # NaN at every node
+
+    with pytest.raises(SolverError):
+        solve(Blows(), g, l, [0.1])

@@ -1,0 +1,86 @@
+"""One-sided derivative schemes and boundary ghost cells: exactness and order of accuracy."""
+
+from __future__ import annotations
+
+import math
+
+import jax
+import numpy as np
+import pytest
+
+from hjreach import boundary as bc
+from hjreach.upwind import SCHEMES
+
+
+def _derivs(scheme, values, dx, pad, axis=0):
+    fn, width = SCHEMES[scheme]
+    with jax.enable_x64(True):
+        v = jax.numpy.asarray(values, dtype=jax.numpy.float64)
+        left, right = fn(pad(v, axis, width), axis, dx)
+        return np.asarray(left), np.asarray(right)
+
+
+@pytest.mark.parametrize("scheme", ["upwind1", "eno2", "weno5"])
+def test_linear_functions_are_exact_up_to_the_extrapolated_boundary(scheme):
+    x = np.linspace(-1, 1, 21)
+    left, right = _derivs(scheme, 3.0 * x + 1.0, x[1] - x[0], bc.extrapolate)
+    np.testing.assert_allclose(left, 3.0, atol=1e-10)
+    np.testing.assert_allclose(right, 3.0, atol=1e-10)
+
+
+@pytest.mark.parametrize("scheme", ["eno2", "weno5"])
+def test_quadratics_are_exact_in_the_interior(scheme):
+    x = np.linspace(-1, 1, 41)
+    left, right = _derivs(scheme, x**2 - x, x[1] - x[0], bc.extrapolate)
+    k = 3
+    np.testing.assert_allclose(left[k:-k], 2 * x[k:-k] - 1, atol=1e-9)
+    np.testing.assert_allclose(right[k:-k], 2 * x[k:-k] - 1, atol=1e-9)
+
+
+@pytest.mark.parametrize("scheme,order", [("upwind1", 1), ("eno2", 2), ("weno5", 5)])
+def test_order_of_accuracy_on_a_periodic_smooth_function(scheme, order):
+    errs = []
+    for n in (32, 64):
+        x = np.arange(n) * 2 * math.pi / n
+        left, right = _derivs(scheme, np.sin(x), 2 * math.pi / n, bc.periodic)
+        errs.append(max(np.abs(left - np.cos(x)).max(), np.abs(right - np.cos(x)).max()))
+    observed = math.log2(errs[0] / errs[1])
+    assert observed > order - 0.5, (errs, observed)
+
+
+def test_one_sided_derivatives_at_a_kink():
+    x = np.linspace(-1, 1, 21)  # node 10 is x = 0
+    left, right = _derivs("upwind1", np.abs(x), x[1] - x[0], bc.extrapolate)
+    assert left[10] == pytest.approx(-1.0) and right[10] == pytest.approx(1.0)
+    for scheme in ("eno2", "weno5"):  # the non-oscillatory schemes pick the smooth side
+        left, right = _derivs(scheme, np.abs(x), x[1] - x[0], bc.extrapolate)
+        assert left[10] == pytest.approx(-1.0, abs=1e-3) and right[10] == pytest.approx(1.0, abs=1e-3)
+
+
+def test_ghost_cells():
+    v = np.array([2.0, 1.0, 1.5, 3.0, -1.0])
+    with jax.enable_x64(True):
+        p = np.asarray(bc.periodic(jax.numpy.asarray(v), 0, 2))
+        e = np.asarray(bc.extrapolate(jax.numpy.asarray(v), 0, 2))
+        a = np.asarray(bc.extrapolate_away(jax.numpy.asarray(v), 0, 2))
+    np.testing.assert_allclose(p, [3.0, -1.0, *v, 2.0, 1.0])
+    np.testing.assert_allclose(e, [4.0, 3.0, *v, -5.0, -9.0])
+    # away from zero: |slope| in the direction of sign(boundary value)
+    np.testing.assert_allclose(a, [4.0, 3.0, *v, -5.0, -9.0])
+    v2 = np.array([1.0, 2.0, 3.0])  # positive, slope towards zero at the left end
+    with jax.enable_x64(True):
+        a2 = np.asarray(bc.extrapolate_away(jax.numpy.asarray(v2), 0, 2))
+    np.testing.assert_allclose(a2[:2], [3.0, 2.0])   # never crosses zero
+    np.testing.assert_allclose(a2[-2:], [4.0, 5.0])
+
+
+def test_multidimensional_axis_handling():
+    x = np.linspace(0, 1, 11)
+    y = np.linspace(0, 2, 21)
+    X, Y = np.meshgrid(x, y, indexing="ij")
+    f = 2 * X + 3 * Y
+    lx, rx = _derivs("weno5", f, 0.1, bc.extrapolate, axis=0)
+    ly, ry = _derivs("weno5", f, 0.1, bc.extrapolate, axis=1)
+    assert lx.shape == f.shape and ly.shape == f.shape
+    np.testing.assert_allclose(lx, 2, atol=1e-9)
+    np.testing.assert_allclose(ry, 3, atol=1e-9)
