@@ -55,7 +55,7 @@ def _peak_mb() -> float:
 
 
 # ---------------------------------------------------------------------------------------------
-def run_hjreach(problem: str, shape, out: str, convergence: bool = False) -> dict:
+def run_hjreach(problem: str, shape, out: str, convergence: bool = False, dtype: str = "float32") -> dict:
     from dataclasses import dataclass
 
     import jax.numpy as jnp
@@ -69,7 +69,7 @@ def run_hjreach(problem: str, shape, out: str, convergence: bool = False) -> dic
     lo, hi, per = DOMAIN[problem]
     grid = Grid(lo, hi, shape, per)
     settings = SolverSettings(scheme="weno5", integrator="rk3", cfl=0.75, dissipation="global",
-                              boundary="extrapolate_away", dtype="float32")
+                              boundary="extrapolate_away", dtype=dtype)
     if problem == "air3d":
         @dataclass(frozen=True)
         class Air3D(AffineDynamics):

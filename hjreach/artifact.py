@@ -426,8 +426,18 @@ class Table:
                 raise _Invalid(
                     "bad set", f"{where}.sets['{k}']", f"must be a SetSpec, got {type(s).__name__}"
                 )
-            if s.when_unsure is None and k in DEFAULT_WHEN_UNSURE:
-                s = SetSpec(s.level, s.holds, s.description, DEFAULT_WHEN_UNSURE[k])
+            if k in DEFAULT_WHEN_UNSURE:
+                # the well-known names have a fixed safe side: a file may not flip it (a ttf2d with
+                # when_unsure = false would answer "no need to switch" off the grid and for NaN)
+                if s.when_unsure is None:
+                    s = SetSpec(s.level, s.holds, s.description, DEFAULT_WHEN_UNSURE[k])
+                elif s.when_unsure != DEFAULT_WHEN_UNSURE[k]:
+                    raise _Invalid(
+                        "bad set",
+                        f"{where}.sets['{k}']",
+                        f"when_unsure must be {DEFAULT_WHEN_UNSURE[k]} for '{k}' "
+                        f"(its conservative answer), got {s.when_unsure}",
+                    )
             sets[k] = s
         if sets and channels:
             raise _Invalid("bad set", f"{where}.sets", "a table with channels cannot encode sets")
@@ -675,6 +685,15 @@ class Artifact:
             raise _Invalid(
                 "bad attribute", "Artifact.state_axes", f"names must be unique, got {list(axes)}"
             )
+        for t in tables.values():  # a predicate takes its coordinates from the state by axis name
+            missing = [a for a in t.grid.axes if a not in axes]
+            used = [k for k, sp in t.sets.items() if sp.when_unsure is not None]
+            if used and missing:
+                raise _Invalid(
+                    "bad set",
+                    f"Artifact.tables['{t.name}']",
+                    f"encodes set(s) {used} over axes {missing} that are not state axes {list(axes)}",
+                )
         object.__setattr__(self, "state_axes", axes)
 
     def __eq__(self, other: object) -> bool:
@@ -739,6 +758,8 @@ class Artifact:
 
     @classmethod
     def read(cls, f: Any, path: str | Path, required_tables: tuple[str, ...] = ()) -> Artifact:
+        import h5py
+
         where = "root"
         for k in _REQUIRED_ROOT[:2]:
             if k not in f.attrs:
@@ -773,7 +794,7 @@ class Artifact:
                 )
         names = _read_json(f, "tables", path, where, want=list)
         for g in ("tables", "scalars"):
-            if g not in f:
+            if not isinstance(f.get(g), h5py.Group):
                 raise ArtifactError(path, "missing group", f"the file has no '/{g}' group")
         for n in list(names) + [n for n in required_tables if n not in names]:
             if n not in f["tables"]:
@@ -1000,5 +1021,5 @@ def read_artifact(path: str | Path, *, required_tables: tuple[str, ...] = ()) ->
             return Artifact.read(f, path, tuple(required_tables))
     except ArtifactError:
         raise
-    except (OSError, KeyError, RuntimeError) as e:  # h5py errors on a damaged file
+    except Exception as e:  # noqa: BLE001  (h5py's errors on a damaged or odd file vary: refuse them all)
         raise ArtifactError(path, "read", f"the file is damaged: {type(e).__name__}: {e}") from None

@@ -1,9 +1,10 @@
 """Fault-injection campaigns: randomized, seeded, resumable, parallel episodes of an RTA scenario.
 
 A campaign runs N episodes of a :class:`Scenario` (mountain car, later the quadrotor studies). Each
-episode is drawn from its own generator, ``default_rng(SeedSequence([campaign seed, episode id]))``:
-a start state in φ_safe and one fault (kind by ``id mod len(fault_kinds)``, so the kinds are
-balanced; parameters drawn by :func:`hjreach.faults.sample_fault`). The same episode is run twice,
+episode is drawn by the scenario from its own generator,
+``default_rng(SeedSequence([campaign seed, episode id]))``: a start state in φ_safe and one fault
+(the mountain car cycles the kinds by ``id mod len(fault_kinds)``, so they are balanced, and draws
+the parameters with :func:`hjreach.faults.sample_fault`). The same episode is run twice,
 once with the RTA stack (AC + SC + DM) and once with the AC alone, so the two are compared on the
 same starts and the same faults. Per run the scenario reports the outcome (goal / fall / timeout),
 the number of plant steps outside φ_safe (checked at every plant step), the steps under the AC and
@@ -373,23 +374,36 @@ def run_campaign(config: CampaignConfig) -> Summary:
             done[int(line["id"])] = rec
             bar.update(1)
 
-        if config.workers == 1 or len(todo) <= 1:
-            for i in todo:
-                emit(run_one(scenario, config.seed, i))
-        else:
-            with ProcessPoolExecutor(max_workers=config.workers, initializer=_init_worker,
-                                     initargs=(config.scenario, dict(config.scenario_kwargs), config.seed)) as pool:
-                futures = {pool.submit(_worker_run, i): i for i in todo}
-                for fut in as_completed(futures):
+        def failed(i: int, exc: BaseException) -> HjreachError:
+            return HjreachError(f"episode {i} of campaign {header['scenario']} seed {config.seed} failed: "
+                                f"{type(exc).__name__}: {exc} (finished episodes are in {out}; re-run "
+                                f"this one alone with --replay {i})")
+
+        try:
+            if config.workers == 1 or len(todo) <= 1:
+                for i in todo:
                     try:
-                        emit(fut.result())
+                        line = run_one(scenario, config.seed, i)
                     except Exception as exc:
-                        for f in futures:
-                            f.cancel()
-                        raise HjreachError(f"episode {futures[fut]} of campaign {header['scenario']} seed "
-                                           f"{config.seed} failed: {type(exc).__name__}: {exc} (re-run it "
-                                           f"alone with --replay {futures[fut]})") from exc
-    bar.close()
+                        raise failed(i, exc) from exc
+                    emit(line)
+            else:
+                with ProcessPoolExecutor(max_workers=config.workers, initializer=_init_worker,
+                                         initargs=(config.scenario, dict(config.scenario_kwargs),
+                                                   config.seed)) as pool:
+                    futures = {pool.submit(_worker_run, i): i for i in todo}
+                    try:
+                        for fut in as_completed(futures):
+                            try:
+                                line = fut.result()
+                            except Exception as exc:
+                                raise failed(futures[fut], exc) from exc
+                            emit(line)
+                    except BaseException:  # an episode failed or Ctrl-C: drop what has not started
+                        pool.shutdown(wait=True, cancel_futures=True)
+                        raise
+        finally:
+            bar.close()
     sel = [done[i] for i in range(config.episodes) if i in done]
     return summarize(sel, scenario=scenario.name, seed=config.seed, kinds=scenario.fault_kinds,
                      wall_s=time.perf_counter() - t0)

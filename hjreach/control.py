@@ -61,12 +61,18 @@ def optimal_control_at(dynamics: Dynamics, grid: Grid, values: Array, xs: Array)
         xs = jnp.asarray(xs, dtype)
         if xs.shape[-1:] != (grid.ndim,):
             raise ConfigError("xs", f"expected states of shape (..., {grid.ndim}), got {xs.shape}")
-        p = grid.interpolate_gradient(jnp.asarray(v, dtype), xs)
-        flat_x, flat_p = xs.reshape(-1, grid.ndim), p.reshape(-1, grid.ndim)
-        u = jax.vmap(dynamics.optimal_control)(flat_x, flat_p)
-        bad = jnp.any(jnp.isnan(flat_p), axis=-1, keepdims=True)
-        u = jnp.where(bad, jnp.nan, u)
+        u = _at(dynamics, grid, jnp.asarray(v, dtype), xs.reshape(-1, grid.ndim))
         return np.asarray(u.reshape(*xs.shape[:-1], u.shape[-1]))
+
+
+def _at_impl(dynamics, grid, v, flat_x):
+    flat_p = grid.interpolate_gradient(v, flat_x)
+    u = jax.vmap(dynamics.optimal_control)(flat_x, flat_p)
+    bad = jnp.any(jnp.isnan(flat_p), axis=-1, keepdims=True)
+    return jnp.where(bad, jnp.nan, u)
+
+
+_at = jax.jit(_at_impl, static_argnums=(0, 1))
 
 
 def value_at(grid: Grid, values: Array, xs: Array) -> np.ndarray:

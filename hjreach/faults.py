@@ -51,25 +51,8 @@ FAULT_KINDS: tuple[str, ...] = (
 #: Kinds after which the AC still drives toward its goal (or stops publishing, so the SC drives):
 #: with runtime assurance the goal must be reached in these. The others (a frozen or random output,
 #: pushing toward the failure set) may keep the module alternating between AC and SC forever.
-#: A bias counts only up to PROGRESS_BIAS (see allows_progress).
+#: A bias counts only up to the scenario's `FaultContext.progress_bias` (see allows_progress).
 PROGRESS_KINDS: frozenset[str] = frozenset({"none", "bias", "delay", "nan", "exception"})
-
-#: Largest bias, as a fraction of the box's half-width per axis, after which the AC keeps at least
-#: half its authority in each direction, so a fault "allows progress". (Mountain car, measured over
-#: 60 starts in φ_safe with RTA: bias -0.5 reaches the goal from all, -0.6 from only 19: the AC can
-#: no longer push right hard enough and the module alternates between AC and SC until time-out.)
-PROGRESS_BIAS = 0.5
-
-
-def allows_progress(spec: FaultSpec, box: Box) -> bool:
-    """Whether the faulty AC still lets the module reach its goal: the kind is in PROGRESS_KINDS
-    and, for a bias, |b_i| <= PROGRESS_BIAS · half-width_i on every axis."""
-    if spec.kind not in PROGRESS_KINDS:
-        return False
-    if spec.kind == "bias":
-        half = 0.5 * (np.asarray(box.hi) - np.asarray(box.lo))
-        return bool(np.all(np.abs(np.asarray(spec.params["bias"], dtype=float)) <= PROGRESS_BIAS * half + 1e-12))
-    return True
 
 
 class InjectedFault(RuntimeError):
@@ -112,6 +95,8 @@ class FaultContext:
     spacing: per-axis finite-difference step for ∇V (the table's grid spacing), for 'adversary'.
     level: V ≤ level is where the adversary is heading (TTF2D's level); on a plateau there (or off
     the table, where lookups give NaN) it pushes along `toward`.
+    progress_bias: the largest bias (fraction of the half-width) that still "allows progress"; a
+    property of the scenario, measured there (see allows_progress).
     """
 
     input_box: Box
@@ -120,6 +105,7 @@ class FaultContext:
     control_matrix: Callable[[np.ndarray], np.ndarray] | None = None
     spacing: tuple[float, ...] | None = None
     level: float = 0.0
+    progress_bias: float = 0.5
 
     def vertex(self, direction: np.ndarray) -> np.ndarray:
         """argmax over the box of direction·u (ties -> the box centre on that axis)."""
@@ -149,6 +135,20 @@ class FaultContext:
             return None
         slope = np.asarray(self.control_matrix(state), dtype=float).T @ grad
         return self.vertex(-slope) if np.any(slope) else None
+
+
+def allows_progress(spec: FaultSpec, ctx: FaultContext) -> bool:
+    """Whether the faulty AC still lets the module reach its goal: the kind is in PROGRESS_KINDS
+    and, for a bias, |b_i| <= ctx.progress_bias · half-width_i on every axis (a larger bias can
+    leave the AC too weak in one direction to make progress between the SC's interventions)."""
+    if spec.kind not in PROGRESS_KINDS:
+        return False
+    if spec.kind == "bias":
+        box = ctx.input_box
+        half = 0.5 * (np.asarray(box.hi) - np.asarray(box.lo))
+        b = np.abs(np.asarray(spec.params["bias"], dtype=float))
+        return bool(np.all(b <= ctx.progress_bias * half + 1e-12))
+    return True
 
 
 def sample_fault(kind: str, rng: np.random.Generator, ctx: FaultContext, *, onset_max: int = 50) -> FaultSpec:

@@ -221,24 +221,30 @@ def _make_rhs(dynamics: Dynamics, grid: Grid, prog: _Program, alpha):
 
 
 def _advance_impl(dynamics, grid, prog, v, ttr, tau0, tau1, dt_max, aux):
-    """Step from tau0 to tau1 exactly in n = ceil((tau1 - tau0)/dt_max) equal steps."""
+    """Step from tau0 to tau1 exactly: full CFL steps dt_max, then one shorter step to land on tau1
+    (the schedule of ToolboxLS and hj_reachability)."""
     dtype = jnp.dtype(prog.dtype)
     alpha = _alpha_grid(dynamics, grid, dtype) if prog.dissipation == "global" else None
     rhs = _make_rhs(dynamics, grid, prog, alpha)
     integrate = INTEGRATORS[prog.integrator]
-    span = tau1 - tau0
-    n = jnp.where(span > 0, jnp.maximum(jnp.ceil(span / dt_max * (1 - 1e-6)), 1), 0).astype(jnp.int32)
-    dt = jnp.where(n > 0, span / jnp.maximum(n, 1), 0).astype(dtype)
+    span = jnp.maximum(tau1 - tau0, 0)
+    n_full = jnp.floor(span / dt_max).astype(jnp.int32)
+    rest = (span - n_full.astype(dtype) * dt_max).astype(dtype)
+    has_rest = (rest > dt_max * 1e-4) | ((n_full == 0) & (span > 0))
+    # a remainder below 1e-4 dt_max (round-off of tau1 - tau0) is merged into the last full step
+    n = n_full + has_rest.astype(jnp.int32)
+    last = jnp.where(has_rest, rest, dt_max + rest).astype(dtype)
 
     def body(k, carry):
         v, ttr = carry
+        dt = jnp.where(k == n - 1, last, dt_max).astype(dtype)
         v_new = integrate(rhs, v, dt)
         if prog.obstacle:
             v_new = jnp.maximum(v_new, aux["neg_obstacle"])
         if prog.cost:
             v_new = jnp.maximum(v_new, aux["cost"])
         if prog.track_ttr:
-            tau = tau0 + k.astype(dtype) * dt
+            tau = tau0 + k.astype(dtype) * dt_max
             denom = v - v_new
             frac = jnp.clip(jnp.where(denom > 0, v / jnp.where(denom > 0, denom, 1), 1), 0, 1)
             ttr = jnp.where(jnp.isinf(ttr) & (v_new <= 0), tau + frac * dt, ttr)
@@ -268,7 +274,7 @@ def _converge_impl(dynamics, grid, prog, v, step0, dt, n_total, check_every, tol
         k = jnp.minimum(check_every, n_total - step)
         tau0 = step.astype(dtype) * dt
         v1, _, _ = _advance_impl(dynamics, grid, prog, v, dummy, tau0, tau0 + k.astype(dtype) * dt,
-                                 dt * (1 + 1e-5), aux)
+                                 dt, aux)
         rate = jnp.max(jnp.abs(v1[sl] - v[sl])) / (k.astype(dtype) * dt)
         return v1, step + k, rate, checks + 1
 

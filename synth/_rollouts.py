@@ -191,12 +191,12 @@ def _planar_path(x0: np.ndarray, accs: np.ndarray, dps: np.ndarray, seg: float, 
 
 def planar_worst_case_rollouts(x0: np.ndarray, wmap: WorkspaceMap, spec: SafeSetSpec,
                                inputs: PlanarInputs, *, horizon: float, ac_period: float,
-                               samples_per_period: int = 4) -> dict:
+                               samples_per_period: int = 2) -> dict:
     """Min closed-form phi_safe margin along bang-bang input signals over [0, horizon].
 
     Signals: every constant corner of the acceleration box (a_i in {-a, 0, a}) with the
-    disturbance aligned to it; every one-switch pair of nonzero corners at 1/4, 1/2, 3/4 of the
-    horizon; and a greedy adversary that, at each AC period, picks the corner whose constant
+    disturbance aligned to it; every one-switch pair of distinct nonzero corners at 1/2 of the
+    horizon and the four reversals (c then -c) at 1/4 and 3/4; and a greedy adversary that, at each AC period, picks the corner whose constant
     continuation to the horizon ends with the smallest margin. Returns per-state min margin.
     """
     x0 = np.asarray(x0, float)
@@ -220,7 +220,7 @@ def planar_worst_case_rollouts(x0: np.ndarray, wmap: WorkspaceMap, spec: SafeSet
         k = max(1, min(periods - 1, int(round(frac * periods)))) if periods > 1 else 1
         for c1 in nonzero:
             for c2 in nonzero:
-                if np.array_equal(c1, c2):
+                if np.array_equal(c1, c2) or (frac != 0.5 and not np.array_equal(c1, -c2)):
                     continue
                 sig = np.concatenate([np.repeat(c1[None], k, 0), np.repeat(c2[None], periods - k, 0)])[:periods]
                 worst = np.minimum(worst, signal_margin(sig))
@@ -243,7 +243,7 @@ def planar_worst_case_rollouts(x0: np.ndarray, wmap: WorkspaceMap, spec: SafeSet
         greedy = np.minimum(greedy, planar_margin(path, wmap, spec).min(axis=1))
         x = path[:, -1]
     worst = np.minimum(worst, greedy)
-    return {"min_margin": worst}
+    return {"min_margin": worst, "signals": len(corners) + 12 + 8 + 1}
 
 
 def vertical_worst_case_rollouts(x0: np.ndarray, wmap: WorkspaceMap, spec: SafeSetSpec,

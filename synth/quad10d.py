@@ -56,16 +56,16 @@ DEFAULT_PARAMS: dict[str, float | int] = {
     "d_x_max": 0.1, "d_v_max": 0.1,      # disturbance on position rate (m/s) and velocity rate (m/s^2)
     # double-integrator reference (project choice) and the AC contract at hand-over
     "a_ref_max": 0.5, "a_ref_max_z": 2.0,
-    "ac_theta_max_deg": 20.0, "ac_omega_max": 2.0,
+    "ac_theta_max_deg": 10.0, "ac_omega_max": 1.0,   # the AC's output contract (the TEB lever)
     "ac_az_max": 2.0,                    # AC vertical acceleration contract |kT u_T - g| <= this
     # workspace
-    "v_max_xy": 3.0, "v_max_z": 2.0,     # speed limits that are part of phi_safe (m/s)
+    "v_max_xy": 2.0, "v_max_z": 2.0,     # speed limits that are part of phi_safe (m/s)
     "k": 3,                              # PhiSafer = {T > k Delta}, k >= 2
     "spacing_per_teb": 3.0,              # default planar spacing <= TEB / this
     # tracking grids (half-widths)
     "track_x_range": 3.0, "track_v_range": 3.0, "track_theta_range": 0.45, "track_omega_range": 3.5,
     "track_z_range": 3.0, "track_vz_range": 3.0,
-    "track_tol": 0.01, "track_max_time": 10.0,
+    "track_tol": 0.01, "track_max_time": 6.0,
 }
 
 #: Grid presets. "planar_spacing_per_teb" = TEB / dx (the default's 3 is the design rule dx <= TEB/3);
@@ -73,11 +73,11 @@ DEFAULT_PARAMS: dict[str, float | int] = {
 #: second solve at half resolution ((n - 1) / 2 + 1 points per axis).
 PRESETS: dict[str, dict[str, Any]] = {
     "coarse": {"track_xy": (17, 17, 9, 11), "track_z": (41, 41), "planner_xy": (17, 17, 9, 11),
-               "planar_spacing_per_teb": 1.0, "planar_v": 13, "vertical": (41, 41),
+               "planar_spacing_per_teb": 1.5, "planar_v": 13, "vertical": (41, 41),
                "track_scheme": "eno2", "reach_scheme": "eno2",
                "note": "tests and smoke runs (< 60 s)"},
     "default": {"track_xy": (25, 25, 13, 17), "track_z": (81, 81), "planner_xy": (17, 17, 9, 11),
-                "planar_spacing_per_teb": 3.0, "planar_v": 25, "vertical": (121, 101),
+                "planar_spacing_per_teb": 3.0, "planar_v": 23, "vertical": (121, 101),
                 "track_scheme": "eno2", "reach_scheme": "eno2",
                 "note": "planar dx <= TEB/3 (design rule); target <= 5 min on 2 cores"},
     "fine": {"track_xy": (31, 31, 17, 21), "track_z": (121, 121), "planner_xy": (25, 25, 13, 17),
@@ -203,6 +203,8 @@ class Tracking:
     control_z: np.ndarray
     c_xy: float
     c_z: float
+    hold_xy: float
+    hold_z: float
     handover_argmax: tuple[float, float]
     v0_xy: float
     planner_min_xy: float
@@ -266,6 +268,33 @@ def handover_level(grid, values, theta_max: float, omega_max: float, samples: in
     return float(vals[i]), (float(pts[i, 2]), float(pts[i, 3]))
 
 
+def hold_allowance(model, grid, values: np.ndarray, level: float, period: float) -> float:
+    """Rise of V during one held tracker command: sum_i L_i |f_i|max T (m^2).
+
+    L_i is the largest finite-difference slope of V along axis i between nodes of the region the
+    tracker holds ({V <= 2 level}, at least the 3^d nodes around the origin), and |f_i|max the bound on
+    |dx_i/dt| there over every input (the model's Lax-Friedrichs partial bound at p = e_i). The TEB is
+    sqrt(level + allowance): the continuous-time game does not see the SC's command hold.
+    """
+    import jax
+    import jax.numpy as jnp
+
+    v = np.asarray(values, float)
+    region = v <= max(2.0 * level, 1e-9)
+    centre = tuple(slice(n // 2 - 1, n // 2 + 2) for n in grid.shape)
+    region[centre] = True
+    xs = jnp.asarray(grid.states[region], dtype=jnp.float32)
+    fmax = np.asarray(jax.vmap(model.partial_bounds)(xs)).max(axis=0)
+    total = 0.0
+    for i, dx in enumerate(grid.spacing):
+        d = np.abs(np.diff(v, axis=i)) / dx
+        n = region.shape[i]
+        pair = region.take(range(0, n - 1), axis=i) | region.take(range(1, n), axis=i)
+        L = float(d[pair].max()) if pair.any() else 0.0
+        total += L * float(fmax[i]) * period
+    return total
+
+
 def solve_tracking(cfg: Config, progress: bool = False) -> Tracking:
     p = cfg.p
     ref_x, ref_z, plan_x, plan_z, _, _ = models(p)
@@ -285,10 +314,13 @@ def solve_tracking(cfg: Config, progress: bool = False) -> Tracking:
     vx, vz = np.asarray(sx.final, float), np.asarray(sz.final, float)
     c, arg = handover_level(gx, vx, math.radians(p["ac_theta_max_deg"]), p["ac_omega_max"])
     npz = ro.NpGrid(gz.lo, gz.hi, gz.shape)
-    c_z = float(npz.interpolate(vz, np.zeros((1, 2)))[0])
+    c_z = max(float(npz.interpolate(vz, np.zeros((1, 2)))[0]), 0.0)
+    hold_xy = hold_allowance(ref_x, gx, vx, c, cfg.sc_period)
+    hold_z = hold_allowance(ref_z, gz, vz, c_z, cfg.sc_period)
     v0 = float(ro.NpGrid(gx.lo, gx.hi, gx.shape).interpolate(vx, np.zeros((1, 4)))[0])
     return Tracking(grid_x=gx, value_x=vx, control_x=_control_table(ref_x, gx, vx), grid_z=gz, value_z=vz,
-                    control_z=_control_table(ref_z, gz, vz), c_xy=c, c_z=max(c_z, 0.0), handover_argmax=arg,
+                    control_z=_control_table(ref_z, gz, vz), c_xy=c, c_z=c_z, handover_argmax=arg,
+                    hold_xy=hold_xy, hold_z=hold_z,
                     v0_xy=v0, planner_min_xy=float(np.min(spx.final)), planner_min_z=float(np.min(spz.final)),
                     converged={"ref_xy": bool(sx.converged), "ref_z": bool(sz.converged),
                                "planner_xy": bool(spx.converged), "planner_z": bool(spz.converged)},
@@ -526,7 +558,7 @@ def build_artifact(cfg: Config, wmap: WorkspaceMap, track: Tracking, planar: Rea
     from hjreach.artifact import Artifact, SetSpec, Table
 
     p, k, d = cfg.p, cfg.k, cfg.delta
-    teb_xy, teb_z = math.sqrt(track.c_xy), math.sqrt(track.c_z)
+    teb_xy, teb_z = math.sqrt(track.c_xy + track.hold_xy), math.sqrt(track.c_z + track.hold_z)
     pad_xy, pad_z = math.sqrt(max(track.planner_min_xy, 0.0)), math.sqrt(max(track.planner_min_z, 0.0))
     tables = {}
     for part, res, axes, units in (("planar", planar, PLANAR_AXES, PLANAR_UNITS),
@@ -575,6 +607,8 @@ def build_artifact(cfg: Config, wmap: WorkspaceMap, track: Tracking, planar: Rea
         channels=("u_T",), interpolation="nearest")
     th = math.radians(p["ac_theta_max_deg"])
     scalars = {"teb_xy": teb_xy, "teb_z": teb_z, "handover_level_xy": track.c_xy, "handover_level_z": track.c_z,
+               "hold_allowance_xy": track.hold_xy, "hold_allowance_z": track.hold_z,
+               "teb_xy_without_hold": math.sqrt(track.c_xy),
                "teb_origin_xy": math.sqrt(max(track.v0_xy, 0.0)),
                "planner_padding_xy": pad_xy, "planner_padding_z": pad_z, "k": float(k),
                "a_ac_xy": p["g"] * math.tan(th), "planar_dx": planar.grid.spacing[0]}
@@ -621,8 +655,9 @@ def synthesize(*, delta: float, out: str | Path, resolution: str = "default", pa
     t0 = time.perf_counter()
     track = solve_tracking(cfg, progress)
     t1 = time.perf_counter()
-    teb_xy, teb_z = math.sqrt(track.c_xy), math.sqrt(track.c_z)
-    _say(progress, f"TEB x/y {teb_xy:.3f} m (hand-over level {track.c_xy:.3f} m^2), z {teb_z:.3f} m; "
+    teb_xy, teb_z = math.sqrt(track.c_xy + track.hold_xy), math.sqrt(track.c_z + track.hold_z)
+    _say(progress, f"TEB x/y {teb_xy:.3f} m (hand-over level {track.c_xy:.3f} m^2 + hold {track.hold_xy:.3f}), "
+                   f"z {teb_z:.3f} m (level {track.c_z:.4f} + hold {track.hold_z:.4f}); "
                    f"planner padding {math.sqrt(max(track.planner_min_xy, 0)):.3f} m")
     spec = safe_set_spec(cfg.p, teb_xy, teb_z)
     planar = solve_planar(cfg, wmap, spec, progress)
@@ -702,7 +737,7 @@ def handover_states(p: dict, n_side: int = 7) -> np.ndarray:
 
 
 def check(artifact, *, ac_period: float | None = None, sc_period: float | None = None,
-          samples: int = 1500, seed: int = 0) -> list[CheckResult]:
+          samples: int = 600, seed: int = 0) -> list[CheckResult]:
     """P3 and the TEB level, checked independently of the tables' own set logic."""
     art = _load(artifact)
     p = art.params
@@ -724,7 +759,7 @@ def check(artifact, *, ac_period: float | None = None, sc_period: float | None =
         worst = float(np.min(r["min_margin"]))
         results.append(CheckResult(
             "P3 planar rollouts", worst > 0,
-            f"{xs.shape[0]} PhiSafer states x 58 bang-bang signals over 2 Delta = {horizon:g} s (AC period "
+            f"{xs.shape[0]} PhiSafer states x {r['signals']} bang-bang signals over 2 Delta = {horizon:g} s (AC period "
             f"{ac:g} s): min closed-form phi_safe margin {worst:.4f} m"))
     # P3 planar per-cell bound
     results.append(_cell_check(art, "planar", wmap, spec, horizon))

@@ -320,3 +320,34 @@ def test_unparsable_json_refused(written):
         f.attrs["params"] = "{not json"
     e = _refused(path, "bad JSON")
     assert "params" in str(e)
+
+
+def test_flipped_safe_side_of_a_well_known_set_refused(written):
+    """A file that says ttf2d is `when_unsure = false` would answer "no need to switch" off the grid
+    and for NaN states: the safe side of phi_safe / phi_safer / ttf2d is fixed, not the file's to flip."""
+    path, _ = written
+    with h5py.File(path, "r+") as f:
+        sets = json.loads(f["tables/v_2delta"].attrs["sets"])
+        sets["ttf2d"]["when_unsure"] = False
+        f["tables/v_2delta"].attrs["sets"] = json.dumps(sets)
+    e = _refused(path, "bad set")
+    assert "when_unsure must be True for 'ttf2d'" in str(e)
+    with pytest.raises(ConfigError, match="when_unsure must be False for 'phi_safer'"):
+        Table("v", GridSpec(("x",), ("m",), (0.0,), (1.0,), (2,)), [0.0, 1.0],
+              sets={"phi_safer": SetSpec(0.0, "gt", "", True)})
+
+
+def test_set_over_axes_outside_state_axes_refused(written):
+    path, _ = written
+    with h5py.File(path, "r+") as f:
+        f.attrs["state_axes"] = json.dumps(["px", "py", "vx"])  # v_2delta also needs vy
+    e = _refused(path, "bad set")
+    assert "'vy'" in str(e) and "v_2delta" in str(e)
+
+
+def test_scalars_must_be_a_group(written):
+    path, _ = written
+    with h5py.File(path, "r+") as f:
+        del f["scalars"]
+        f.create_dataset("scalars", data=[1.0])
+    _refused(path, "missing group")

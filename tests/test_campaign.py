@@ -26,7 +26,7 @@ from hjreach.campaign import (
     run_campaign,
     summarize,
 )
-from hjreach.errors import ConfigError
+from hjreach.errors import ConfigError, HjreachError
 from hjreach.faults import (
     FAULT_KINDS,
     FaultContext,
@@ -127,8 +127,8 @@ class ToyScenario:
     name = "toy"
     fault_kinds = ("none", "bang_bang", "nan")
 
-    def __init__(self, limit: int = 60):
-        self.limit = limit
+    def __init__(self, limit: int = 60, crash_on: int = -1):
+        self.limit, self.crash_on = limit, crash_on
         self.ctx = FaultContext(BOX, toward=(-1.0,))
 
     def identity(self):
@@ -137,9 +137,11 @@ class ToyScenario:
     def sample_episode(self, episode_id, seed, rng):
         kind = self.fault_kinds[episode_id % len(self.fault_kinds)]
         fault = sample_fault(kind, rng, self.ctx, onset_max=0)
-        return EpisodeSpec(episode_id, seed, (float(rng.uniform(3.0, 8.0)),), fault, allows_progress(fault, BOX))
+        return EpisodeSpec(episode_id, seed, (float(rng.uniform(3.0, 8.0)),), fault, allows_progress(fault, self.ctx))
 
     def run_episode(self, spec, stack, *, mcap: Path | None = None):
+        if spec.episode_id == self.crash_on:
+            raise RuntimeError("scenario bug")
         ac = inject(spec.fault, lambda s: np.array([0.5 if s[0] > 6 else -0.5]), self.ctx)
         x, last, in_ac, switches, viol, first, mode = spec.start[0], 0.0, 0, 0, 0, None, "SC"
         for k in range(1, self.limit + 1):
@@ -166,8 +168,8 @@ class ToyScenario:
         return EpisodeResult(stack, "timeout", self.limit, viol, first, in_ac, switches)
 
 
-def make_toy(limit: int = 60) -> ToyScenario:
-    return ToyScenario(limit)
+def make_toy(limit: int = 60, crash_on: int = -1) -> ToyScenario:
+    return ToyScenario(limit, crash_on)
 
 
 REF = f"{__name__}:make_toy"
@@ -252,9 +254,30 @@ def test_summarize_mean_steps_and_share():
 
 
 def test_allows_progress_by_kind_and_bias_size():
-    box = Box([-2.0], [2.0])  # half-width 2: a bias counts as progress-allowing up to |b| = 1
+    box = FaultContext(Box([-2.0], [2.0]), progress_bias=0.5)  # progress-allowing up to |b| = 1
     assert allows_progress(FaultSpec("bias", params={"bias": [-1.0]}), box)
     assert not allows_progress(FaultSpec("bias", params={"bias": [-1.1]}), box)
     assert all(allows_progress(FaultSpec(k), box) for k in ("none", "nan", "exception"))
     assert allows_progress(FaultSpec("delay", params={"lag": 5}), box)
     assert not any(allows_progress(FaultSpec(k), box) for k in ("frozen", "random", "bang_bang", "adversary"))
+
+
+@pytest.mark.parametrize("workers", [1, 2])
+def test_a_failing_episode_stops_the_campaign_naming_it_and_keeps_finished_ones(tmp_path, workers):
+    cfg = CampaignConfig(REF, episodes=8, workers=workers, out=tmp_path / "r.jsonl", progress=False,
+                         scenario_kwargs={"crash_on": 5})
+    with pytest.raises(HjreachError, match=r"episode 5 .*RuntimeError: scenario bug.*--replay 5"):
+        run_campaign(cfg)
+    ids = _ids(tmp_path / "r.jsonl")
+    assert 5 not in ids and len(ids) == len(set(ids)) and (workers == 2 or ids == [0, 1, 2, 3, 4])
+
+
+def test_adversary_on_a_plateau_follows_the_ac_inside_and_pushes_out_at_the_level():
+    G = lambda s: np.array([[0.0], [1.0]])
+    inside = FaultContext(BOX, toward=(-1.0,), value=lambda s: 5.0, control_matrix=G, spacing=(0.1, 0.1))
+    at_level = FaultContext(BOX, toward=(-1.0,), value=lambda s: -0.5, control_matrix=G, spacing=(0.1, 0.1))
+    off_table = FaultContext(BOX, toward=(-1.0,), value=lambda s: float("nan"), control_matrix=G, spacing=(0.1, 0.1))
+    ac = lambda s: np.array([0.25])
+    assert float(inject(FaultSpec("adversary"), ac, inside)(np.zeros(2))[0]) == 0.25
+    assert float(inject(FaultSpec("adversary"), ac, at_level)(np.zeros(2))[0]) == -1.0
+    assert float(inject(FaultSpec("adversary"), ac, off_table)(np.zeros(2))[0]) == -1.0

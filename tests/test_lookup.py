@@ -299,8 +299,9 @@ def test_refused_file_is_refused_by_load(tmp_path):
 def test_runtime_import_leaves_jax_out(tmp_path):
     code = (
         "import sys, time; t = time.perf_counter(); import hjreach.rta, hjreach.rta.lookup, "
-        "hjreach.artifact; dt = time.perf_counter() - t; "
-        "bad = [m for m in sys.modules if m == 'jax' or m.startswith(('jax.', 'dynamics', 'synth'))]; "
+        "hjreach.rta.executor, hjreach.rta.mcap_export, hjreach.artifact; dt = time.perf_counter() - t; "
+        "bad = [m for m in sys.modules if m in ('jax', 'mcap') "
+        "or m.startswith(('jax.', 'mcap.', 'dynamics', 'synth'))]; "
         "print(dt); sys.exit(1 if bad else 0)"
     )
     r = subprocess.run(
@@ -518,32 +519,38 @@ def test_soundness_of_solver_tables_against_closed_form(tmp_path, capsys):
     rng = np.random.default_rng(11)
     S = rng.uniform(lo, hi, size=(200_000, 2))
     truth = finite_horizon_safe(S[:, 0], S[:, 1], tau)
+    sets = {
+        "phi_safer": SetSpec(0.0, "gt", "safe for tau where V > 0"),
+        "ttf2d": SetSpec(0.0, "le", "may fail within tau where V <= 0"),
+    }
     out = {}
-    for label, eps in (("margin", margin.total), ("no margin", 0.0)):
-        la = loaded(
-            tmp_path,
-            [
-                Table(
-                    "v_tau",
-                    gf,
-                    vf,
-                    "value",
-                    {"phi_safer": SetSpec(0.0, "gt", "safe for tau where V > 0")},
-                    eps,
-                )
-            ],
+    # "wrong side": the margin added to the values instead of required of them, i.e. the lookup
+    # erring by epsilon in the unsafe direction. The sampling must catch that (so the check can fail).
+    for label, shift, eps in (
+        ("margin", 0.0, margin.total),
+        ("no margin", 0.0, 0.0),
+        ("wrong side", margin.total, 0.0),
+    ):
+        la = loaded(tmp_path, [Table("v_tau", gf, vf + shift, "value", sets, eps)])
+        safe, stay = la.phi_safer(S), ~la.ttf2d(S)
+        out[label] = (
+            int(np.sum(safe & ~truth)),
+            int(np.sum(stay & ~truth)),
+            float(np.sum(truth & ~safe) / np.sum(truth)),
         )
-        safe = la.phi_safer(S)
-        out[label] = (int(np.sum(safe & ~truth)), float(np.sum(truth & ~safe) / np.sum(truth)))
     with capsys.disabled():
         print(
-            f"\n[soundness/solver] 41x61 BRT, tau = {tau} s: {margin.source}\n[soundness/solver]   margin "
-            f"{margin.total:.4f}: {out['margin'][0]} false-safe of {len(S)}, gives up "
-            f"{100 * out['margin'][1]:.1f}% of the true set | no margin: {out['no margin'][0]} false-safe, "
-            f"gives up {100 * out['no margin'][1]:.1f}%"
+            f"\n[soundness/solver] 41x61 BRT (hjreach.solver, coarse 21x31 for the discretization "
+            f"term), tau = {tau} s: {margin.source}"
+            + "".join(
+                f"\n[soundness/solver]   {k}: {v[0]} false-safe (phi_safer), {v[1]} false-stay "
+                f"(not ttf2d) of {len(S)}; gives up {100 * v[2]:.1f}% of the true set"
+                for k, v in out.items()
+            )
         )
-    assert out["margin"][0] == 0
-    assert out["margin"][1] < 0.5
+    assert out["margin"][:2] == (0, 0)  # sound: nothing called safe lies outside the true set
+    assert out["margin"][2] < 0.5  # and not vacuous
+    assert out["wrong side"][0] > 0 and out["wrong side"][1] > 0  # the sampling detects an epsilon error
 
 
 def test_time_to_failure_table_with_inf(tmp_path):

@@ -49,7 +49,22 @@ def test_from_artifact_checks_and_runs(art):
     env = gym.make("MountainCarContinuous-v0")
     plant = gym_node(env, action_topic=Act.name, obs_topic="State", seed=1)
     tr = simulate(RTASystem([m], nodes=[plant]), 60, record_topics=False)
+    assert len(tr.switches()) >= 2, "the cliff-bound AC must be handed control and taken over"
+    assert not tr.violations  # φ_safe (the artifact's, margin applied) held at every plant step
     for e in tr.switches():
         s = np.array(e.state)
         assert (art.phi_safer(s) if e.data["to"] == AC else art.ttf2d(s))
     env.close()
+
+
+def test_minimal_example_runs_and_prints_its_switch_trace():
+    """examples/minimal_rta.py (the README's example): 10 s simulated, switches printed, no breach."""
+    import subprocess
+    import sys
+
+    ex = Path(__file__).resolve().parents[1] / "examples" / "minimal_rta.py"
+    out = subprocess.run([sys.executable, str(ex)], capture_output=True, text=True, timeout=120,
+                         check=True).stdout
+    lines = out.strip().splitlines()
+    assert "SC -> AC (phi_safer)" in lines[0] and any("AC -> SC (ttf2d)" in x for x in lines)
+    assert lines[-1].endswith("0 φ_safe violations") and "of 10 s" in lines[-1]

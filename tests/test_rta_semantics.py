@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import test_rta_di as di
 
-from hjreach.errors import SafeControllerError, WellFormednessError
+from hjreach.errors import ConfigError, SafeControllerError, WellFormednessError
 from hjreach.rta import (
     AC,
     SC,
@@ -58,6 +58,12 @@ def test_starts_in_sc_and_switches_to_ac_only_inside_phi_safer():
         else:
             assert e.data["reason"] == "ttf2d" and m.ttf2d(np.array(e.state))
     assert not tr.violations
+    # OE: while the AC is in control the SC's publishes (always -A here) never reach the topic
+    ac_on = [(a, b) for a, b, mode in tr.mode_intervals("M") if mode == AC]
+    assert ac_on and tr.ignored_publishes["SC"] > 0
+    for t, name, v in tr.samples:
+        if name == "Accel" and any(a <= t < b for a, b in ac_on):
+            assert v == (di.A,), (t, v)
     s = tr.summary()["modules"]["M"]
     assert 0 < s["time_in_ac_s"] < 20.0 and s["to_ac"] == s["to_sc"] + (tr.final_states["M.DM"] == AC)
 
@@ -250,6 +256,21 @@ def test_artifact_consistency_checked():
         rta("Mod", ac, sc, 0.3, artifact=FakeArtifact())   # run with a larger Δ than synthesized
     with pytest.raises(WellFormednessError, match="artifact SC period"):
         rta.from_artifact("Mod", ac, sc, FakeArtifact(sc_period=0.01))
+    with pytest.raises(WellFormednessError, match="artifact AC period"):
+        rta.from_artifact("Mod", ac, sc, FakeArtifact(ac_period=0.005, sc_period=0.02))
+    with pytest.raises(WellFormednessError, match="artifact Δ"):
+        rta("Mod", ac, sc, 0.1 + 1e-6, artifact=FakeArtifact(sc_period=0.02))  # equal means equal
+    # a raw record's input set (to_dict() plus "topic") is understood too
+    raw = FakeArtifact(sc_period=0.02, input_set={"type": "box", "lo": [-0.5], "hi": [0.5],
+                                                  "topic": "Accel"})
+    with pytest.raises(WellFormednessError, match="not inside"):
+        rta.from_artifact("Mod", ac, sc, raw)
+    # an artifact that encodes no phi_safe set gives the module none (instead of a predicate that
+    # raises and so refuses every start)
+    no_safe = FakeArtifact(sc_period=0.02)
+    no_safe.sets = ("phi_safer", "ttf2d")
+    assert rta.from_artifact("Mod", ac, sc, no_safe).phi_safe is None
+    assert ok.phi_safe is not None
     with pytest.raises(WellFormednessError, match="not inside the artifact's input set"):
         rta.from_artifact("Mod", ac, sc, FakeArtifact(sc_period=0.02, input_set=Box([-0.5], [0.5])))
     # names only: the set check waits for the system, which knows the Topic
@@ -336,3 +357,90 @@ def test_class_node_and_closed_form_advance_plant():
     # accelerating at A from rest while p < 5: exact p(t) = t^2/2 at the event times (AC in control)
     p1 = next(v[0] for t, n, v in tr.samples if n == "State" and t == to_ns(1.0))
     assert p1 == pytest.approx(0.5, abs=1e-12)
+
+
+# --------------------------------------------------------------------------- unsound corners
+def test_same_instant_order_plant_then_dm_then_controllers():
+    """Default order at a shared instant: the plant's observation is written, the DM decides on it,
+    then the controllers act: the AC's first command is published at the very instant of hand-over."""
+    m = di_module()
+    tr = simulate(RTASystem([m]), 0.05, plant=di_plant([0.0, 0.0]))
+    assert tr.switches()[0].time_ns == 0
+    first = [(t, v) for t, n, v in tr.samples if n == "Accel"]
+    assert first[0] == (0, (di.A,))  # AC (enabled at t = 0 by the DM) published at t = 0
+    assert tr.samples[0][:2] == (0, "State")  # the plant wrote first
+
+
+@pytest.mark.parametrize("bad", [float("nan"), 0.5, np.array([True, True])])
+def test_predicate_answers_that_are_not_one_bool_count_as_unsafe(bad):
+    """bool(nan) is True: a predicate returning a float (or several values) must not hand over, and
+    a ttf2d returning one must take over. Each refusal is traced as a contained fault."""
+    m = di_module()
+    never = rta("M", m.ac, m.sc, 0.1, lambda s: bad, m.ttf2d, phi_safe=di.phi_safe)
+    tr = simulate(RTASystem([never]), 0.35, plant=di_plant([0.0, 0.0]))
+    assert not tr.switches() and tr.final_states["M.DM"] == SC
+    faults = tr.of("contained_fault", "M.DM")
+    assert len(faults) == 4
+    assert ("not a bool" in faults[0].detail) or ("2 values" in faults[0].detail)
+    takeover = rta("M", m.ac, m.sc, 0.1, m.phi_safer, lambda s: bad, phi_safe=di.phi_safe)
+    tr = simulate(RTASystem([takeover]), 0.15, plant=di_plant([0.0, 0.0]))
+    assert [(e.time_ns, e.data["to"]) for e in tr.switches()] == [(0, AC), (to_ns(0.1), SC)]
+
+
+def test_dm_predicate_exception_in_sc_mode_is_traced():
+    m = di_module()
+
+    def boom(s):
+        raise KeyError("table missing")
+
+    mod = rta("M", m.ac, m.sc, 0.1, boom, m.ttf2d, phi_safe=di.phi_safe)
+    tr = simulate(RTASystem([mod]), 0.25, plant=di_plant([0.0, 0.0]))
+    assert not tr.switches()
+    faults = tr.of("contained_fault", "M.DM")
+    assert [e.time_ns for e in faults] == [0, to_ns(0.1), to_ns(0.2)]
+    assert "KeyError" in faults[0].detail and faults[0].state == (0.0, 0.0)
+
+
+def test_refuses_start_when_plant_observation_is_refused_or_nan():
+    Bounded = Topic("State", default=[0.0, 0.0], assumes=Box([-20.0, -2.0], [20.0, 2.0]))
+
+    @node(period=0.01, subscribes=[Bounded], publishes=[Accel], name="AC")
+    def ac(_, inputs):
+        return None, {"Accel": [0.0]}
+
+    @node(period=0.01, subscribes=[Bounded], publishes=[Accel], name="SC")
+    def sc(_, inputs):
+        return None, {"Accel": [-di.A]}
+
+    m = rta("M", ac, sc, 0.1, lambda s: False, lambda s: True, phi_safe=di.phi_safe)
+    # v0 = -3 violates the topic contract: the DM would otherwise decide on the default (0, 0)
+    with pytest.raises(UnsafeStartError, match="initial observation that the topic contract refuses"):
+        simulate(RTASystem([m]), 0.1, plant=di_plant([0.0, -3.0]))
+    m2 = di_module()
+    with pytest.raises(UnsafeStartError, match="initial observation that the topic contract refuses"):
+        simulate(RTASystem([m2]), 0.1, plant=di_plant([float("nan"), 0.0]))
+    nan_phi = ContinuousPlant([0.0, 0.0], ["Accel"], ["State"], derivative=di.derivative,
+                              phi_safe=lambda x: float("nan"))
+    with pytest.raises(UnsafeStartError, match="plant"):
+        simulate(RTASystem([m2]), 0.1, plant=nan_phi)
+
+
+def test_ac_returning_undeclared_topic_is_contained_and_its_state_advances():
+    @node(period=0.01, subscribes=[State], publishes=[Accel], init=0, name="AC")
+    def ac(n, inputs):
+        return n + 1, {"Accel": [0.0], "Steer": [1.0]}
+
+    m0 = di_module()
+    m = rta("M", ac, m0.sc, 0.1, m0.phi_safer, m0.ttf2d, phi_safe=di.phi_safe)
+    tr = simulate(RTASystem([m]), 0.05, plant=di_plant([0.0, 0.0]))
+    assert tr.final_states["AC"] == 5
+    assert "undeclared topics ['Steer']" in tr.of("contained_fault", "AC")[0].detail
+    assert [e.data["reason"] for e in tr.switches()] == ["phi_safer", "ac_fault"]
+
+
+def test_environment_input_before_start_refused():
+    Goal = Topic("Goal", default=[0.0])
+    Echo = Topic("Echo", default=[0.0])
+    echo = node(period=0.1, subscribes=[Goal], publishes=[Echo])(lambda s, i: (s, {"Echo": i["Goal"]}))
+    with pytest.raises(ConfigError, match="before the run starts"):
+        simulate(RTASystem([], nodes=[echo]), 1.0, inputs=[(-0.1, "Goal", [1.0])])

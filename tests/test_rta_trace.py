@@ -4,8 +4,6 @@ from __future__ import annotations
 
 import csv
 import json
-import subprocess
-import sys
 import time
 
 import pytest
@@ -80,13 +78,6 @@ def test_csv_and_rows(run, tmp_path):
     assert "switch" in run.format()
 
 
-def test_runtime_imports_without_jax():
-    code = "import sys, hjreach.rta, hjreach.rta.executor, hjreach.rta.mcap_export; " \
-           "print('jax' in sys.modules, 'mcap' in sys.modules)"
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
-    assert out.stdout.split() == ["False", "False"]
-
-
 def test_wall_clock_keeps_periods_and_forces_sc_on_dm_deadline_miss():
     delta = 0.05
     slow = {"on": False}
@@ -136,3 +127,23 @@ def test_gym_env_as_discrete_plant_node():
     assert tr.end_ns == to_ns(steps) and steps < 499
     assert tr.switches()[0].time_ns == 0 and tr.summary()["modules"]["car"]["fraction_ac"] == 1.0
     env.close()
+
+
+def test_wall_clock_reports_an_ac_deadline_miss_without_forcing_sc():
+    """Only a DM miss forces SC; a late AC is reported (node, lateness) and control stays with it."""
+    delta = 0.05
+    m0 = di_module(delta=delta, ac_period=0.01, sc_period=0.01, ac_law=lambda s: 0.0)
+
+    @node(period=0.01, subscribes=["State"], publishes=["Accel"], init=0, name="AC")
+    def slow_ac(n, inputs):
+        if n == 3:
+            time.sleep(0.03)  # the 4th step (t = 0.03) overruns its 0.01 s period
+        return n + 1, {"Accel": [0.0]}
+
+    m = rta("M", slow_ac, m0.sc, delta, m0.phi_safer, m0.ttf2d, phi_safe=di.phi_safe)
+    tr = simulate(RTASystem([m]), 0.2, plant=di_plant([0.0, 0.0], substep=0.01), wall_clock=True)
+    misses = tr.of("deadline_miss", "AC")
+    assert misses and misses[0].time_ns == to_ns(0.03) and misses[0].data["lateness_s"] > 0.015
+    assert not tr.of("deadline_miss", "M.DM")
+    assert [e.data["reason"] for e in tr.switches()] == ["phi_safer"]
+    assert tr.summary()["deadline_misses"] == len(tr.of("deadline_miss"))

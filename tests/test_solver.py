@@ -6,8 +6,8 @@ Systems whose answers are known exactly:
   support function of the input set: |u| <= 1 moves the boundary by tau;
 * advection on a periodic axis: V(x, tau) = l(x + c tau) (wraps);
 * double integrator x' = v, v' = u, |u| <= 1, target {x <= 0}: T(x, v) = v + sqrt(v^2 + 2x);
-* contraction xdot = -k x + u, |u| <= b (the input maximizes), cost |x|^2 (max_cost): the
-  steady state is V = max(|x|^2, (b/k)^2).
+* reach-avoid with |u| <= 1 inside a disk obstacle boundary: the steady state
+  V = max(-r_target, |x| - r_free) (infinite horizon).
 """
 
 from __future__ import annotations
@@ -83,27 +83,6 @@ class DoubleIntegrator(AffineDynamics):
 
     def control_matrix(self, x):
         return jnp.array([[0.0], [1.0]], dtype=x.dtype)
-
-
-@dataclass(frozen=True)
-class Contraction(AffineDynamics):
-    """xdot = -k x + u, |u| <= b (ball), the input maximizes the cost."""
-
-    n: int = 2
-    k: float = 1.0
-    b: float = 0.5
-    control_mode = "max"
-    disturbance_mode = "min"
-
-    @property
-    def control_set(self):
-        return Ball([0.0] * self.n, self.b)
-
-    def drift(self, x):
-        return -self.k * x
-
-    def control_matrix(self, x):
-        return jnp.eye(self.n, dtype=x.dtype)
 
 
 def _zero_crossings(x, v):
@@ -213,19 +192,21 @@ def test_reach_avoid_1d_blocked_by_an_obstacle():
 
 
 def test_infinite_horizon_converges_to_the_steady_state():
+    # reach a disk of radius 0.25 while staying inside the disk of radius 1.5 (obstacle outside):
+    # every free state reaches the target (|u| <= 1), so the tube settles at
+    # V_inf(x) = max(-0.25, |x| - 1.5) once tau > 1.25 (the farthest free state's reach time).
     g = Grid((-2.0, -2.0), (2.0, 2.0), (41, 41))
-    X = g.states
-    r2 = np.sum(X**2, axis=-1)
-    sol = solve_to_convergence(Contraction(), g, r2, kind="max_cost", tol=1e-3, max_time=20.0,
-                               interior_margin=3, settings=F64)
+    r = np.linalg.norm(g.states, axis=-1)
+    sol = solve_to_convergence(Translation(n=2, ball=True), g, r - 0.25, kind="reach_avoid",
+                               obstacle=1.5 - r, tol=1e-3, max_time=10.0, interior_margin=3,
+                               settings=F64)
     assert sol.converged is True and sol.status == "ok" and sol.residual < 1e-3
-    assert 2.0 < sol.times[-1] < 20.0
-    exact = np.maximum(r2, 0.25)  # (b/k)^2
-    inner = np.max(np.abs(X), -1) <= 1.5
-    assert np.abs(sol.final - exact)[inner].max() < 2 * g.spacing[0]
+    assert 1.25 <= sol.times[-1] < 3.0
+    exact = np.maximum(-0.25, r - 1.5)
+    assert np.abs(sol.final - exact).max() < 0.5 * g.spacing[0]
     # the same problem stopped early does not claim convergence
-    short = solve_to_convergence(Contraction(), g, r2, kind="max_cost", tol=1e-6, max_time=0.5,
-                                 settings=F64)
+    short = solve_to_convergence(Translation(n=2, ball=True), g, r - 0.25, kind="reach_avoid",
+                                 obstacle=1.5 - r, tol=1e-3, max_time=0.5, settings=F64)
     assert short.converged is False and short.status == "not_converged"
     assert short.times[-1] == pytest.approx(0.5)
 

@@ -58,6 +58,12 @@ NS = 1_000_000_000
 GOAL_X, GOAL_V = 0.45, 0.0
 STACKS = ("ac", "sc", "rta")
 
+#: A bias of at most 0.4 (of the half-range 1) still lets the RTA reach the goal. Measured with the
+#: cliff at -0.95, Δ = 1 (RTA, 150 starts drawn in φ_safe, onsets 0..50): bias -0.40 -> goal from
+#: 150/150 on both the 301×300 and the 601×600 grid; -0.45 -> 149/150 and 98/150; -0.50 -> 81/150
+#: and 85/150 (time-outs: the AC cannot push right hard enough and the module alternates).
+PROGRESS_BIAS = 0.4
+
 
 # ---- artifact ---------------------------------------------------------------------------------
 
@@ -153,7 +159,7 @@ class Rollout:
         return len(self.states) - 1
 
     def result(self) -> EpisodeResult:
-        return EpisodeResult("rta" if self.stack == "rta" else self.stack, self.outcome, self.steps,
+        return EpisodeResult(self.stack, self.outcome, self.steps,
                              self.violations, self.first_violation, int(self.in_ac.sum()),
                              len(self.switch_steps), self.contained)
 
@@ -197,7 +203,7 @@ def fault_context(setup: Setup) -> FaultContext:
     return FaultContext(setup.input_box, toward=(-1.0,),
                         value=lambda s: float(np.asarray(art.value(table, s)).reshape(-1)[0]),
                         control_matrix=lambda s: G, spacing=setup.ttf2d_spacing,
-                        level=float(art.tables[table].sets["ttf2d"].level))
+                        level=float(art.tables[table].sets["ttf2d"].level), progress_bias=PROGRESS_BIAS)
 
 
 def rollout(setup: Setup, policy: Any, start: Sequence[float], stack: str, *,
@@ -332,11 +338,16 @@ def region_masks(setup: Setup, nx: int = 361, nv: int = 201) -> dict[str, np.nda
 
 
 def pick_s0(setup: Setup, policy: Any, candidates: Sequence[tuple[float, float]]) -> tuple[float, float]:
-    """The first candidate from which the AC alone falls and the RTA switches at least twice."""
+    """Figure 10's start: the first candidate from which the AC alone falls while the RTA reaches
+    the goal with at least two switches (hand-back at t = 0 and one take-over)."""
     for s in candidates:
-        if rollout(setup, policy, s, "ac").outcome == "fall" and len(rollout(setup, policy, s, "rta").switch_steps) >= 2:
+        if rollout(setup, policy, s, "ac").outcome != "fall":
+            continue
+        r = rollout(setup, policy, s, "rta")
+        if r.outcome == "goal" and len(r.switch_steps) >= 2:
             return s
-    raise ConfigError("s0", "no candidate start where the AC alone falls and the RTA switches")
+    raise ConfigError("figure", "no start where the AC alone falls and the RTA reaches the goal with "
+                      "switches: nothing to show", source=setup.path)
 
 
 def figure10(setup: Setup, unprotected: Rollout, protected: Rollout, out_png: str | Path,
@@ -425,15 +436,8 @@ def run_demo(artifact: str | Path | None = None, out_png: str | Path = "mountain
     setup = load_setup(artifact)
     policy = MountainCarPolicy.load(weights or DEFAULT_WEIGHTS)
     starts = comparison_starts(setup)
-    rows, runs = compare(setup, policy, starts, max_steps)
-    s0 = None
-    for s, ra, rr in zip(starts, runs["ac"], runs["rta"]):
-        if ra.outcome == "fall" and rr.outcome == "goal" and len(rr.switch_steps) >= 2:
-            s0 = s
-            break
-    if s0 is None:
-        raise ConfigError("figure", "no comparison start where the AC alone falls and the RTA "
-                          "reaches the goal with switches: nothing to show")
+    rows, _ = compare(setup, policy, starts, max_steps)
+    s0 = pick_s0(setup, policy, starts)
     unprot = rollout(setup, policy, s0, "ac", max_steps=max_steps)
     prot = rollout(setup, policy, s0, "rta", max_steps=max_steps)
     fig = figure10(setup, unprot, prot, out_png)
@@ -489,7 +493,7 @@ class MountainCarScenario:
         kind = self.fault_kinds[episode_id % len(self.fault_kinds)]
         start = self.sample_start(rng)
         fault = sample_fault(kind, rng, self.ctx, onset_max=self.onset_max)
-        return EpisodeSpec(episode_id, seed, start, fault, allows_progress(fault, self.setup.input_box))
+        return EpisodeSpec(episode_id, seed, start, fault, allows_progress(fault, self.ctx))
 
     def run_episode(self, spec: EpisodeSpec, stack: str, *, mcap: Path | None = None) -> EpisodeResult:
         if stack not in ("rta", "ac"):

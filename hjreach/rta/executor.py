@@ -19,7 +19,9 @@ then controllers (AC, SC) and "app" nodes, each group in declaration order, so t
 the state the controllers act on. `Executor(..., rng=np.random.default_rng(seed))` instead draws a
 uniformly random order of FN at every instant (for tests). At t = 0 plant/sensor nodes always fire
 first, then the start check: the run refuses to start (`UnsafeStartError`) if a module's φ_safe
-(or the plant's) does not hold.
+(or the plant's) does not hold, or if the plant's first observation is refused by its topic's
+contract (the DMs would decide on topic defaults). φ_safe is always judged on the plant's true
+observation, never on a stale topic value left by a refused one.
 
 Faults (design choices, documented):
 - AC raises, returns an undeclared topic, or (while enabled) publishes out of contract: nothing of
@@ -29,7 +31,8 @@ Faults (design choices, documented):
   reached the plant, which holds the last admitted command, and the invariant of Theorem 4.1 in AC
   mode gives at least Δ ≥ δ(SC) before φ_safe can be left). The DM may hand back at its next step
   if the state is in φ_safer. The AC's local state is not advanced by a step that raised.
-- A DM predicate that raises, or a non-finite DM state: treated as unsafe (mode SC).
+- A DM predicate that raises or answers anything but one bool, or a non-finite DM state: treated
+  as unsafe (mode SC) and traced as "contained_fault" (source the DM), also when SC stays SC.
 - SC raises or publishes out of contract: traced as "sc_fault", then `SafeControllerError`.
 - A plain node raises: `NodeError`. Every error raised mid-run carries the partial trace as
   `.trace`.
@@ -76,10 +79,10 @@ from hjreach.rta.trace import (
 class UnsafeStartError(HjreachError):
     """The run would start outside φ_safe (Theorem 4.1 needs the initial state to satisfy φ_Inv)."""
 
-    def __init__(self, source: str, state: Any):
+    def __init__(self, source: str, state: Any, why: str = "is outside φ_safe"):
         self.source, self.state = source, state
-        super().__init__(f"refusing to start: '{source}' is outside φ_safe at t = 0 "
-                         f"(state {np.asarray(state).tolist()})")
+        shown = None if state is None else np.asarray(state).tolist()
+        super().__init__(f"refusing to start: '{source}' {why} at t = 0 (state {shown})")
 
 
 @dataclass(frozen=True)
@@ -176,7 +179,10 @@ class _Run:
             if name not in env_ok:
                 raise ConfigError("inputs", f"entry {k}: topic '{name}' is not an environment input "
                                   f"(IS = {sorted(env_ok)})")
-            sched.append((to_ns(t, f"inputs[{k}].time"), k, name, v))
+            t_ns = to_ns(t, f"inputs[{k}].time")
+            if t_ns < 0:
+                raise ConfigError("inputs", f"entry {k}: time {t} s is before the run starts (t = 0)")
+            sched.append((t_ns, k, name, v))
         self.inputs = sorted(sched)
         self.L: dict[str, Any] = {}
         self.OE: dict[str, bool] = {}
@@ -236,8 +242,8 @@ class _Run:
             self._flag(m.name, ok, st, why, t_ns, module=m.name)
         p = self.ex.plant
         if p is not None and p.phi_safe is not None and x is not None:
-            self._flag(p.name, truth(p.phi_safe(x), "plant.phi_safe") and bool(np.all(np.isfinite(x))),
-                       x, where, t_ns, module=p.name)
+            ok, why = _plant_safe(p, x)
+            self._flag(p.name, ok, x, where if why is None else f"{where}; {why}", t_ns, module=p.name)
 
     def _flag(self, source: str, ok: bool, state: Any, where: str, t_ns: int, **data: Any) -> None:
         was_out = self.outside.get(source, False)
@@ -261,13 +267,20 @@ class _Run:
         for elapsed, x in p.substeps(self.x, u, dt):
             self.x = x
             if has_checks:
-                view = dict(self.topics)
-                view.update(self._observation(x, coerce=True))
                 t_ns = min(t_to, self.ct + round(elapsed * 1e9))
-                self._check_safe("trajectory", view, x, t_ns)
+                self._check_safe("trajectory", self._true_view(), x, t_ns)
                 if self.stopped:
                     self.ct = t_ns
                     return
+
+    def _true_view(self) -> dict[str, np.ndarray]:
+        """The topics with the plant's current observation written in unchecked (NaN where it
+        cannot be coerced): what φ_safe is judged on, so a refused or stale observation cannot hide
+        a violation."""
+        view = dict(self.topics)
+        if self.ex.plant is not None:
+            view.update(self._observation(self.x, coerce=True))
+        return view
 
     def _observation(self, x: np.ndarray, coerce: bool = False) -> dict:
         obs = self.ex.plant.observation(x)
@@ -288,13 +301,18 @@ class _Run:
             d = m.decide(self.mode[m.name], self.topics)
             if d.reason is not None:
                 self._set_mode(m, d.mode, d.reason, d.state)
-                if d.mode == SC and d.reason not in ("ttf2d",):
-                    self.trace.add(self.ct, CONTAINED_FAULT, m.dm_name, d.reason, d.state,
-                                   node=m.dm_name)
+            if d.fault is not None:
+                self.trace.add(self.ct, CONTAINED_FAULT, m.dm_name, d.fault, d.state,
+                               node=m.dm_name, module=m.name, in_control=False)
             return
         inputs = {t: self.topics[t] for t in e.node.subscribes}
         try:
             new_state, outputs = e.node.step(self.L[name], inputs)
+        except Exception as exc:  # noqa: BLE001 (fault containment: any error counts as unsafe)
+            self._node_raised(e, exc)
+            return
+        self.L[name] = new_state  # Figure 5: the local state advances whatever OE says
+        try:
             outputs = dict(outputs or {})
             extra = set(outputs) - set(e.node.publishes)
             if extra:
@@ -302,7 +320,6 @@ class _Run:
         except Exception as exc:  # noqa: BLE001 (fault containment: any error counts as unsafe)
             self._node_raised(e, exc)
             return
-        self.L[name] = new_state
         if e.kind == "plain":
             for t, v in outputs.items():
                 self._publish(name, t, v)
@@ -394,17 +411,23 @@ class _Run:
             self._late(ents[i], self.ct)
 
     def _start_check(self) -> None:
+        """Theorem 4.1 needs φ_Inv at t = 0: every module's φ_safe (judged on the plant's true
+        observation) and the plant's own φ_safe must hold, and the plant's first observation must
+        have been admitted (else the DMs would decide on topic defaults, not on the plant)."""
+        p = self.ex.plant
+        if p is not None and self.trace.of(DROPPED_PUBLISH, p.name):
+            raise UnsafeStartError(p.name, self.x, "has an initial observation that the topic "
+                                   "contract refuses")
+        view = self._true_view()
         for m in self.sys.modules:
             if m.phi_safe is not None:
-                ok = False
                 try:
-                    ok = bool(m.is_safe(self.topics))
+                    ok = bool(m.is_safe(view))
                 except Exception:  # noqa: BLE001 (fault containment: any error counts as unsafe)
                     ok = False
                 if not ok:
-                    raise UnsafeStartError(m.name, _try_state(m, self.topics))
-        p = self.ex.plant
-        if p is not None and p.phi_safe is not None and not truth(p.phi_safe(self.x), "plant.phi_safe"):
+                    raise UnsafeStartError(m.name, _try_state(m, view))
+        if p is not None and p.phi_safe is not None and not _plant_safe(p, self.x)[0]:
             raise UnsafeStartError(p.name, self.x)
 
     def _write_plant(self) -> None:
@@ -442,12 +465,13 @@ class _Run:
             if min(self.next_ns) == self.ct:
                 self._instant(first and self.ct == 0)
                 first = False
-            self._check_safe("event", self.topics, self.x, self.ct)
+            self._check_safe("event", self._true_view(), self.x, self.ct)
             if self.stop_when is not None and self.stop_when(self.topics):
                 self.stopped = True
         if not self.stopped:
             self._advance_plant(self.until_ns)
-            self.ct = max(self.ct, self.until_ns) if not self.stopped else self.ct
+            if not self.stopped:
+                self.ct = max(self.ct, self.until_ns)
         return self._finish()
 
     def _finish(self) -> Trace:
@@ -464,6 +488,16 @@ def _safe_list(v: Any) -> Any:
         return np.asarray(v, dtype=float).ravel().tolist()
     except (TypeError, ValueError):
         return repr(v)
+
+
+def _plant_safe(p: ContinuousPlant, x: np.ndarray) -> tuple[bool, str | None]:
+    """(plant.phi_safe(x), None), or (False, why) for a non-finite x or a predicate that fails."""
+    if not np.all(np.isfinite(x)):
+        return False, "non-finite plant state"
+    try:
+        return truth(p.phi_safe(x), "plant.phi_safe"), None
+    except Exception as exc:  # noqa: BLE001 (fault containment: any error counts as unsafe)
+        return False, f"plant.phi_safe raised {type(exc).__name__}: {exc}"
 
 
 def _try_state(m: RTAModule, topics: Mapping[str, np.ndarray]) -> np.ndarray | None:

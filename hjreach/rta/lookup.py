@@ -331,14 +331,6 @@ class LoadedArtifact:
             for sname, spec in t.sets.items():
                 if spec.when_unsure is None:
                     continue  # informational set: no direction, not a predicate
-                missing = [a for a in t.grid.axes if a not in pos]
-                if missing:
-                    raise ArtifactError(
-                        self.path,
-                        "bad set",
-                        f"table '{t.name}' encodes set '{sname}' over axes {missing} that are "
-                        f"not state axes {list(self.axes)}",
-                    )
                 idx = tuple(pos[a] for a in t.grid.axes)
                 identity = idx == tuple(range(self._n))
                 safe_side = not spec.when_unsure

@@ -13,8 +13,9 @@ s = state_of(inputs)::
 
 `phi_safer` and `ttf2d` are plain callables `state -> bool`: write them by hand (appendix B.2) or
 take `LoadedArtifact.phi_safer` / `.ttf2d` from `hjreach.rta.load_artifact`. A state with a
-non-finite entry, or a predicate that raises or returns a non-scalar, counts as unsafe: the DM
-stays in / switches to SC.
+non-finite entry, a `state_of` or predicate that raises, or a predicate answer that is not one
+bool (several values, or a float: `bool(nan)` is True) counts as unsafe: the DM stays in /
+switches to SC, and the executor traces the fault either way.
 
 Well-formedness checked at construction (a violation raises `WellFormednessError` naming the
 module): P1a  δ(N_ac) ≤ Δ and δ(N_sc) ≤ Δ (Δ = δ(N_dm)); P1b  O(N_ac) = O(N_sc) (non-empty).
@@ -47,6 +48,7 @@ import numpy as np
 from hjreach.errors import ConfigError, WellFormednessError
 from hjreach.rta.node import Node, to_ns
 from hjreach.rta.topics import Topic
+from hjreach.sets import Ball, Box, set_from_dict
 
 AC = "AC"
 SC = "SC"
@@ -55,20 +57,32 @@ StateOf = Callable[[Mapping[str, np.ndarray]], Any]
 
 
 def truth(value: Any, what: str) -> bool:
-    """bool(value) for a scalar predicate result; raises ValueError for anything else."""
+    """A predicate's answer as a bool; raises ValueError unless it is one boolean.
+
+    Accepted: a bool / numpy bool, or an integer 0 or 1, possibly wrapped in a one-element array.
+    Refused (so the caller treats the state as unsafe): several values, and floats, because
+    `bool(nan)` is True and a predicate that returns a NaN "score" must not count as "safe".
+    """
     arr = np.asarray(value)
     if arr.size != 1:
         raise ValueError(f"{what} returned {arr.size} values for one state (expected one bool)")
-    return bool(arr.reshape(()))
+    if arr.dtype.kind == "b":
+        return bool(arr.reshape(()))
+    if arr.dtype.kind in "iu" and int(arr.reshape(())) in (0, 1):
+        return bool(arr.reshape(()))
+    raise ValueError(f"{what} returned {value!r} ({arr.dtype}), not a bool")
 
 
 @dataclass(frozen=True)
 class Decision:
-    """One DM step: the new mode, why it changed (None when unchanged) and the state it saw."""
+    """One DM step: the new mode, why it changed (None when unchanged), the state it saw, and the
+    contained fault behind it (state_of or a predicate raised, non-finite state; None if none).
+    A fault is reported even when the mode does not change (SC stays SC)."""
 
     mode: str
     reason: str | None
     state: np.ndarray | None
+    fault: str | None = None
 
 
 @dataclass(frozen=True)
@@ -116,14 +130,13 @@ class RTAModule:
         return truth(self.phi_safe(s), f"{self.name}.phi_safe")
 
     def decide(self, mode: str, topics: Mapping[str, np.ndarray]) -> Decision:
-        """Figure 4 on s = state_of(topics). Errors and non-finite states count as unsafe."""
+        """Figure 4 on s = state_of(topics). Errors and non-finite states count as unsafe (SC)."""
         try:
             s = self.state(topics)
         except Exception as exc:  # noqa: BLE001 (fault containment: any error counts as unsafe)
-            return Decision(SC, None if mode == SC else f"state_of raised {type(exc).__name__}: {exc}",
-                            None)
+            return _unsafe(mode, None, f"state_of raised {type(exc).__name__}: {exc}")
         if not np.all(np.isfinite(s)):
-            return Decision(SC, None if mode == SC else "non-finite state", s)
+            return _unsafe(mode, s, "non-finite state")
         try:
             if mode == SC:
                 if truth(self.phi_safer(s), f"{self.name}.phi_safer"):
@@ -133,8 +146,7 @@ class RTAModule:
                 return Decision(SC, "ttf2d", s)
             return Decision(AC, None, s)
         except Exception as exc:  # noqa: BLE001 (fault containment: any error counts as unsafe)
-            return Decision(SC, None if mode == SC else f"DM predicate raised "
-                            f"{type(exc).__name__}: {exc}", s)
+            return _unsafe(mode, s, f"DM predicate raised {type(exc).__name__}: {exc}")
 
     def dm_node(self) -> Node:
         """N_dm as a plain Node (local state = mode, no outputs): Figure 4 as a transition."""
@@ -147,10 +159,14 @@ class RTAModule:
         if art is None:
             return
         input_set = getattr(art, "input_set", None)
-        if input_set is None:
-            raise WellFormednessError(self.name, "artifact input set",
-                                      "the artifact records no input set to check the output against")
         wanted = getattr(art, "input_topic", None)
+        if isinstance(input_set, Mapping):  # a raw Artifact record: to_dict() form plus "topic"
+            wanted = input_set.get("topic", wanted)
+            input_set = set_from_dict({k: v for k, v in input_set.items() if k != "topic"})
+        if not isinstance(input_set, (Box, Ball)):
+            raise WellFormednessError(self.name, "artifact input set",
+                                      "the artifact records no input set (Box/Ball) to check the "
+                                      f"output against, got {input_set!r}")
         outs = [wanted] if wanted in self.outputs else list(self.outputs)
         if len(outs) != 1:
             raise WellFormednessError(self.name, "artifact input set",
@@ -170,6 +186,11 @@ class RTAModule:
                                       f"output topic '{outs[0]}' admits {declared.to_dict()}, which is "
                                       f"not inside the artifact's input set {input_set.to_dict()}: "
                                       "Reach(s, *, t) did not range over every admissible command")
+
+
+def _unsafe(mode: str, state: np.ndarray | None, fault: str) -> Decision:
+    """The DM's answer when it cannot decide: SC (a switch if the AC was in control)."""
+    return Decision(SC, None if mode == SC else fault, state, fault)
 
 
 def _check_artifact(name: str, art: Any, delta_ns: int, ac: Node, sc: Node) -> None:
@@ -216,7 +237,8 @@ def rta(name: str, ac: Node, sc: Node, delta: float | None = None,
         delta = artifact.delta if delta is None else delta
         phi_safer = artifact.phi_safer if phi_safer is None else phi_safer
         ttf2d = artifact.ttf2d if ttf2d is None else ttf2d
-        phi_safe = getattr(artifact, "phi_safe", None) if phi_safe is None else phi_safe
+        if phi_safe is None and "phi_safe" in getattr(artifact, "sets", ("phi_safe",)):
+            phi_safe = getattr(artifact, "phi_safe", None)  # only if the artifact encodes it
     if delta is None or phi_safer is None or ttf2d is None:
         raise ConfigError(f"rta '{name}'", "needs delta, phi_safer and ttf2d (or an artifact)")
     for what, f in (("phi_safer", phi_safer), ("ttf2d", ttf2d), ("phi_safe", phi_safe),

@@ -114,6 +114,11 @@ class Node:
         if ns <= 0:
             raise NodeError(self.name, f"period must be > 0 s, got {self.period!r}")
         object.__setattr__(self, "period_ns", ns)
+        for what in ("subscribes", "publishes"):  # built directly with lists: store tuples
+            names = tuple(getattr(self, what))
+            if not all(isinstance(t, str) and t for t in names) or len(set(names)) != len(names):
+                raise NodeError(self.name, f"{what} must be distinct topic names, got {list(names)}")
+            object.__setattr__(self, what, names)
         if self.role not in ROLES:
             raise NodeError(self.name, f"role must be one of {ROLES}, got {self.role!r}")
         both = set(self.subscribes) & set(self.publishes)

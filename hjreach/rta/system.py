@@ -15,17 +15,10 @@ from __future__ import annotations
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 
-import numpy as np
-
 from hjreach.errors import ConfigError, WellFormednessError
 from hjreach.rta.module import RTAModule
 from hjreach.rta.node import Node
 from hjreach.rta.topics import Topic
-
-
-def _same_topic(a: Topic, b: Topic) -> bool:
-    return a is b or (a.dtype == b.dtype and a.shape == b.shape
-                      and np.array_equal(a.default, b.default) and a.contract == b.contract)
 
 
 @dataclass(frozen=True)
@@ -45,42 +38,32 @@ class RTASystem:
         for n in plain:
             if not isinstance(n, Node):
                 raise ConfigError("RTASystem.nodes", f"expected Node objects (use @node), got {n!r}")
-        # composability 1: nodes disjoint (by name: names are identities in the semantics)
-        owner: dict[str, str] = {}          # node name -> module name ("" for a plain node)
-        for m in mods:
-            if sum(o.name == m.name for o in mods) > 1:
-                raise WellFormednessError(m.name, "composition", "two modules share this name")
-            for nm in m.nodes:
+        # composability (§3.3): nodes disjoint and outputs disjoint, by name (names are identities
+        # in the semantics). A module is one publisher (AC and SC share O(M)); a plain node is another.
+        if len({m.name for m in mods}) != len(mods):
+            dup = sorted({m.name for m in mods if sum(o.name == m.name for o in mods) > 1})
+            raise WellFormednessError(dup[0], "composition", "two modules share this name")
+        units = [(m.name, f"module '{m.name}'", m.nodes, m.outputs) for m in mods]
+        units += [(n.name, f"plain node '{n.name}'", (n.name,), n.publishes) for n in plain]
+        owner: dict[str, tuple[str, str]] = {}      # node name -> (unit name, unit label)
+        publisher: dict[str, tuple[str, str]] = {}  # topic -> (unit name, unit label)
+        for name, label, node_names, outs in units:
+            for nm in node_names:
                 if nm in owner:
-                    raise WellFormednessError(m.name, "composition (disjoint nodes)",
-                                              f"node '{nm}' also belongs to module '{owner[nm]}'")
-                owner[nm] = m.name
-        for n in plain:
-            if n.name in owner:
-                mod = owner[n.name] or n.name
-                raise WellFormednessError(mod, "composition (disjoint nodes)",
-                                          f"plain node '{n.name}' is also a node of "
-                                          f"{'module ' + repr(owner[n.name]) if owner[n.name] else 'the system'}")
-            owner[n.name] = ""
-        # composability 2: outputs disjoint (a module is one publisher: AC and SC share O(M))
-        publisher: dict[str, str] = {}      # topic -> module name, or "node '<name>'"
-        for m in mods:
-            for t in m.outputs:
+                    raise WellFormednessError(owner[nm][0], "composition (disjoint nodes)",
+                                              f"node '{nm}' of {owner[nm][1]} is also a node of {label}")
+                owner[nm] = (name, label)
+            for t in outs:
                 if t in publisher:
-                    raise WellFormednessError(m.name, "composition (disjoint outputs)",
-                                              f"topic '{t}' is also published by module '{publisher[t]}'")
-                publisher[t] = m.name
-        for n in plain:
-            for t in n.publishes:
-                if t in publisher:
-                    raise WellFormednessError(publisher[t], "composition (disjoint outputs)",
-                                              f"topic '{t}' is also published by plain node '{n.name}'")
-                publisher[t] = f"node '{n.name}'"
+                    raise WellFormednessError(publisher[t][0], "composition (disjoint outputs)",
+                                              f"topic '{t}' is published by {publisher[t][1]} and "
+                                              f"also by {label}")
+                publisher[t] = (name, label)
         # topic declarations
         decl: dict[str, Topic] = {}
 
         def add(t: Topic, where: str) -> None:
-            if t.name in decl and not _same_topic(decl[t.name], t):
+            if t.name in decl and decl[t.name] != t:
                 raise ConfigError(f"topic '{t.name}'", f"declared twice with different types or "
                                   f"contracts (second time by {where})")
             decl.setdefault(t.name, t)
@@ -110,25 +93,20 @@ class RTASystem:
         object.__setattr__(self, "nodes", plain)
         object.__setattr__(self, "topics", dict(decl))
 
+    def _publishers(self) -> tuple[tuple[tuple[str, ...], tuple[str, ...]], ...]:
+        """(inputs, outputs) of every publisher: each module (its DM's inputs, O(M)) and plain node."""
+        return (*((m.subscribes, m.outputs) for m in self.modules),
+                *((n.subscribes, n.publishes) for n in self.nodes))
+
     @property
     def outputs(self) -> frozenset[str]:
         """OS: every topic some node of the system publishes."""
-        out: set[str] = set()
-        for m in self.modules:
-            out |= set(m.outputs)
-        for n in self.nodes:
-            out |= set(n.publishes)
-        return frozenset(out)
+        return frozenset(t for _, outs in self._publishers() for t in outs)
 
     @property
     def inputs(self) -> frozenset[str]:
         """IS: topics read by some node (or DM) and published by none (environment inputs)."""
-        read: set[str] = set()
-        for m in self.modules:
-            read |= set(m.subscribes)
-        for n in self.nodes:
-            read |= set(n.subscribes)
-        return frozenset(read - self.outputs)
+        return frozenset(t for ins, _ in self._publishers() for t in ins) - self.outputs
 
     def module(self, name: str) -> RTAModule:
         for m in self.modules:

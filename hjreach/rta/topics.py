@@ -60,7 +60,7 @@ class Contract:
         return None
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class Topic:
     """A typed topic: `name`, `default` value, numpy `dtype`, optional `assumes` contract.
 
@@ -104,6 +104,18 @@ class Topic:
         why = self.violation(d)
         if why is not None:
             raise ConfigError(f"Topic '{name}'.default", f"is not admitted by its own contract: {why}")
+
+    def __eq__(self, other: object) -> bool:
+        """Same name, dtype, shape, default and contract (two declarations of one topic agree)."""
+        if not isinstance(other, Topic):
+            return NotImplemented
+        return self is other or (self.name == other.name and self.dtype == other.dtype
+                                 and self.shape == other.shape
+                                 and np.array_equal(self.default, other.default)
+                                 and self.contract == other.contract)
+
+    def __hash__(self) -> int:
+        return hash((self.name, self.dtype.str, self.shape))
 
     @property
     def shape(self) -> tuple[int, ...]:

@@ -10,7 +10,8 @@ Event kinds (`Event.kind`):
 "refused_input"     an environment input refused by the topic contract; data: topic, value, reason
 "deadline_miss"     wall-clock mode: a step finished after its deadline (scheduled time + period);
                     data: node, scheduled_s, lateness_s
-"contained_fault"   an AC (or a DM predicate) raised or published out of contract; SC took over
+"contained_fault"   an AC raised or published out of contract, or a DM could not decide (its
+                    state_of / predicate raised or gave no bool, non-finite state); SC in control
 "sc_fault"          the SC raised or published out of contract: the run stopped
 "violation"         φ_safe left (recorded on entry; data: module, where = "trajectory"|"event")
 "violation_end"     back inside φ_safe

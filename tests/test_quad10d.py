@@ -1,0 +1,228 @@
+"""The quadrotor pipeline end to end at coarse resolution, with optimal (value-gradient) adversaries."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from hjreach.errors import ConfigError
+from synth import _rollouts as ro
+from synth import quad10d as q
+from synth.workspace import braking_state_planar, planar_margin
+
+
+@pytest.fixture(scope="module")
+def artifact_path(tmp_path_factory):
+    from hjreach.solver import enable_compilation_cache
+
+    enable_compilation_cache()
+    out = tmp_path_factory.mktemp("quad") / "quad_coarse.h5"
+    return q.synthesize(delta=0.1, out=out, resolution="coarse", progress=False, command="pytest")
+
+
+@pytest.fixture(scope="module")
+def art(artifact_path):
+    from hjreach.artifact import read_artifact
+
+    return read_artifact(artifact_path)
+
+
+def test_artifact_contents(art, artifact_path):
+    from hjreach.rta.lookup import load_artifact
+
+    assert art.model == "quad10d" and art.delta == 0.1 and art.params["k"] == 3
+    for part in ("planar", "vertical"):
+        assert set(art.tables[f"v_2delta_{part}"].sets) == {"ttf2d"}
+        assert set(art.tables[f"v_kdelta_{part}"].sets) == {"phi_safer"}
+        assert set(art.tables[f"phi_safe_{part}"].sets) == {"phi_safe"}
+    assert art.tables["tracking_control_xy"].channels == ("u",)
+    s = art.scalars
+    assert s["teb_xy"] >= s["teb_xy_without_hold"] > s["teb_origin_xy"] > 0
+    # the design rule at this preset: planar spacing <= TEB / 1.5
+    assert s["planar_dx"] <= s["teb_xy"] / 1.5 + 1e-12
+    lo = load_artifact(artifact_path)
+    rng = np.random.default_rng(0)
+    X = np.concatenate([rng.uniform([0, 0, 0], [20, 20, 6], (20000, 3)), rng.uniform(-2, 2, (20000, 3))], 1)
+    safer, ttf, safe = lo.phi_safer(X), lo.ttf2d(X), lo.phi_safe(X)
+    assert safer.sum() > 20                       # PhiSafer is not empty at this resolution
+    assert not np.any(safer & ttf)                 # k = 3 > 2: PhiSafer lies outside TTF2D
+    assert not np.any(safer & ~safe)               # PhiSafer inside (the table's) phi_safe
+    # zero false-safe points against the closed form
+    wmap, spec = q.spec_from_artifact(art)
+    exact = (planar_margin(X[:, [0, 1, 3, 4]], wmap, spec) > 0) & \
+        (q.vertical_margin(X[:, [2, 5]], wmap, spec) > 0)
+    assert not np.any(safe & ~exact)
+
+
+def test_check_passes(art):
+    results = q.check(art, samples=200)
+    assert all(r.passed for r in results), "\n".join(r.line() for r in results)
+    names = {r.name for r in results}
+    assert {"P3 planar rollouts", "P3 planar per-cell bound", "TEB x/y level", "TEB z level"} <= names
+
+
+def test_check_fails_when_the_teb_is_understated(art):
+    from hjreach.artifact import Artifact
+
+    scalars = dict(art.scalars)
+    scalars["teb_xy"] = 0.5 * scalars["teb_xy_without_hold"]
+    bad = Artifact(art.model, art.delta, art.params, art.command, art.input_set, art.ac_period, art.sc_period,
+                   art.tables, scalars, art.meta, art.state_axes)
+    res = {r.name: r for r in q.check(bad, samples=50)}
+    assert not res["TEB x/y level"].passed
+
+
+def test_worst_case_planner_keeps_error_within_teb_from_every_handover_state(art):
+    """Reference acceleration and disturbance play the value gradient's worst case; the tracker's
+    bang-bang command is held for the SC period. Every hand-over state on a 9 x 9 lattice of the
+    contract box (corners included) stays within the TEB for 6 s."""
+    tv = art.tables["tracking_value_xy"]
+    grid = q._np_grid(tv)
+    x0 = q.handover_states(art.params, n_side=9)
+    for dist in ("worst", "push"):
+        r = ro.tracker_rollouts_x(grid, np.asarray(tv.values, float), x0, q.tracker_params(art.params),
+                                  horizon=6.0, sc_period=art.sc_period, dt=2e-3, disturbance=dist)
+        assert not r["left_grid"].any()
+        assert r["max_err"].max() <= art.scalars["teb_xy"], dist
+    # the bound is not vacuous: the worst hand-over state really drifts
+    assert r["max_err"].max() > 0.3 * art.scalars["teb_xy"]
+
+
+def _simulate_ac_then_sc(art, lo_art, x0, rng):
+    """AC pushes down grad V_2Delta (held per AC period) until the DM (every Delta, runtime lookup)
+    sees TTF2D; then the SC brakes a reset reference and the drone tracks it per axis from the worst
+    hand-over attitude. Returns (min phi_safe margin during the AC phase, min reference margin and min
+    drone clearance during the SC phase)."""
+    p = art.params
+    wmap, spec = q.spec_from_artifact(art)
+    t2 = art.tables["v_2delta_planar"]
+    g2 = q._np_grid(t2)
+    grad = g2.gradient_table(np.asarray(t2.values, float))
+    A = p["g"] * math.tan(math.radians(p["ac_theta_max_deg"]))
+    dvm, dpm = p["d_v_max"], p["d_x_max"]
+    dt = 0.005
+    n = x0.shape[0]
+    x = x0.copy()
+    in_ac = np.ones(n, bool)
+    ac_min = planar_margin(x, wmap, spec)
+    steps_per_ac = int(round(art.ac_period / dt))
+    steps_per_dm = int(round(art.delta / dt))
+    a = np.zeros((n, 2))
+    for k in range(int(1.0 / dt)):
+        if k % steps_per_dm == 0 and k > 0:
+            full = np.concatenate([x[:, :2], np.full((n, 1), 3.0), x[:, 2:], np.zeros((n, 1))], 1)
+            in_ac &= ~lo_art.ttf2d(full)
+        if not in_ac.any():
+            break
+        if k % steps_per_ac == 0:
+            gk = g2.interpolate(grad, np.clip(x, g2.lo, g2.hi))
+            a = -A * np.sign(gk[:, 2:])
+        dv = np.sign(a) * dvm
+        dp = np.sign(x[:, 2:]) * dpm
+        acc = np.where(in_ac[:, None], a + dv, 0.0)
+        step = np.concatenate([x[:, :2] + (x[:, 2:] + dp) * dt + 0.5 * acc * dt**2, x[:, 2:] + acc * dt], 1)
+        x = np.where(in_ac[:, None], step, x)
+        ac_min = np.minimum(ac_min, planar_margin(x, wmap, spec))
+    # SC phase from the switch states: per axis, hand-over attitude at the contract's corner that
+    # keeps accelerating along the velocity (the worst sign)
+    tv = art.tables["tracking_value_xy"]
+    tg = q._np_grid(tv)
+    tgrad = tg.gradient_table(np.asarray(tv.values, float))
+    tp = q.tracker_params(p)
+    th, om = math.radians(p["ac_theta_max_deg"]), p["ac_omega_max"]
+    p_ref, v_ref = x[:, :2].copy(), x[:, 2:].copy()
+    rel = []
+    for axis in range(2):
+        s = np.where(v_ref[:, axis] >= 0, 1.0, -1.0)
+        rel.append(np.stack([np.zeros(n), np.zeros(n), s * th, s * om], 1))
+    ref_min = planar_margin(np.concatenate([p_ref, v_ref], 1), wmap, spec)
+    clear = np.full(n, np.inf)
+    boxes = wmap.boxes_xy
+    hold = int(round(art.sc_period / 1e-3))
+    u = [np.zeros(n), np.zeros(n)]
+    h = 1e-3
+    for k in range(int(8.0 / h)):
+        t = k * h
+        pr, vr = braking_state_planar(p_ref, v_ref, spec.a_brake_xy, t)
+        _, vr_next = braking_state_planar(p_ref, v_ref, spec.a_brake_xy, t + h)
+        a_ref = (vr_next - vr) / h
+        drone = np.empty((n, 2))
+        for axis in range(2):
+            r = rel[axis]
+            gk = tg.interpolate(tgrad, np.clip(r, tg.lo, tg.hi))
+            if k % hold == 0:
+                u[axis] = np.where(gk[:, 3] > 0, -tp.u_max, tp.u_max)
+            dist = np.stack([a_ref[:, axis], np.where(gk[:, 0] > 0, tp.d_x_max, -tp.d_x_max),
+                             np.where(gk[:, 1] > 0, tp.d_v_max, -tp.d_v_max)], 1)
+            k1 = ro.track_x_rhs(r, u[axis], dist, tp)
+            k2 = ro.track_x_rhs(r + h / 2 * k1, u[axis], dist, tp)
+            k3 = ro.track_x_rhs(r + h / 2 * k2, u[axis], dist, tp)
+            k4 = ro.track_x_rhs(r + h * k3, u[axis], dist, tp)
+            rel[axis] = r + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+            drone[:, axis] = pr[:, axis] + rel[axis][:, 0]
+        if k % 20 == 0:
+            ref_min = np.minimum(ref_min, planar_margin(np.concatenate([pr, vr], 1), wmap, spec))
+        for b in boxes:  # L-inf distance of the drone from each column, and from the map edge
+            d = np.max(np.maximum(np.maximum(b[0] - drone, drone - b[1]), 0), axis=1)
+            clear = np.minimum(clear, d)
+        edge = np.min(np.minimum(drone - np.asarray(wmap.lo[:2]), np.asarray(wmap.hi[:2]) - drone), axis=1)
+        clear = np.minimum(clear, np.maximum(edge, 0) + (edge < 0) * -1.0)
+    return ac_min, ref_min, clear
+
+
+def test_ac_descending_v2delta_from_the_ttf2d_boundary_never_leaves_phi_safe(art, artifact_path):
+    from hjreach.rta.lookup import load_artifact
+
+    lo_art = load_artifact(artifact_path)
+    t2 = art.tables["v_2delta_planar"]
+    g2 = q._np_grid(t2)
+    rng = np.random.default_rng(5)
+    X = rng.uniform(g2.lo, g2.hi, (200000, 4))
+    v = g2.interpolate(np.asarray(t2.values, float), X)
+    x0 = X[(v > t2.margin) & (v < t2.margin + 0.05)][:60]   # just outside TTF2D: the DM lets the AC go
+    assert x0.shape[0] >= 20
+    ac_min, ref_min, clear = _simulate_ac_then_sc(art, lo_art, x0, rng)
+    assert np.all(ac_min > 0), "the state left phi_safe while the AC was in control"
+    assert np.all(ref_min > 0), "the braking reference left phi_safe"
+    assert np.all(clear > 0), "the drone touched an obstacle or the map edge under the SC"
+
+
+def test_teb_shrinks_as_the_reference_acceleration_bound_shrinks():
+    from dynamics.quad10d import ReferenceTrackingX
+
+    grid = q._track_grid((15, 15, 9, 11), (3.0, 3.0, 0.45, 3.5))
+    levels = []
+    for a in (0.25, 0.5, 1.0):
+        sol = q._max_cost(ReferenceTrackingX(a_ref_max=a), grid, dict(q.DEFAULT_PARAMS, track_max_time=4.0),
+                          "eno2", False)
+        c, _ = q.handover_level(grid, np.asarray(sol.final, float), math.radians(10), 1.0)
+        levels.append(c)
+    assert levels[0] < levels[1] < levels[2], levels
+
+
+@pytest.mark.parametrize("kwargs, field", [
+    ({"delta": 0.0}, "delta"), ({"delta": 0.1, "params": {"nope": 1.0}}, "nope"),
+    ({"delta": 0.1, "params": {"k": 1}}, "k"), ({"delta": 0.1, "resolution": "ultra"}, "resolution"),
+    ({"delta": 0.1, "ac_period": 0.2}, "ac_period"), ({"delta": 0.1, "params": {"a_ref_max": 5.0}}, "a_ref_max"),
+])
+def test_bad_configuration_is_refused_before_solving(tmp_path, kwargs, field):
+    args = dict(out=tmp_path / "x.h5", progress=False)
+    args.update(kwargs)
+    with pytest.raises(ConfigError, match=field):
+        q.synthesize(**args)
+    assert not (tmp_path / "x.h5").exists()
+
+
+def test_bad_map_file_is_refused_naming_it(tmp_path):
+    bad = tmp_path / "broken_map.json"
+    bad.write_text(json.dumps({"bounds": {"min": [0, 0, 0], "max": [1, 1]}}))
+    with pytest.raises(ConfigError, match="broken_map.json"):
+        q.synthesize(delta=0.1, out=tmp_path / "x.h5", map_file=str(bad), progress=False)
+
+
+def test_summary_mentions_the_tebs(art):
+    text = q.summary(art)
+    assert "TEB x/y" in text and "planner padding" in text
