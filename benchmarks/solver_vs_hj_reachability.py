@@ -126,16 +126,15 @@ def run_hjreach(problem: str, shape, out: str, convergence: bool = False, dtype:
                    converged=sol.converged, residual=sol.residual, conv_steps=sol.steps,
                    v_origin=float(grid.interpolate(sol.final, np.zeros(grid.ndim))))
         return res
-    times = [HORIZON[problem]]
+    # compile: a solve over one tiny step traces and compiles the same program (same shapes)
     t0 = time.perf_counter()
-    sol = solve(dyn, grid, l, times, settings=settings, **kw)
-    first = time.perf_counter() - t0
+    solve(dyn, grid, l, [1e-6], settings=settings, **kw)
+    compile_s = time.perf_counter() - t0
     t0 = time.perf_counter()
-    sol = solve(dyn, grid, l, times, settings=settings, **kw)
+    sol = solve(dyn, grid, l, [HORIZON[problem]], settings=settings, **kw)
     run = time.perf_counter() - t0
     np.save(out, sol.final.astype(np.float32))
-    res.update(run_s=run, compile_s=max(first - run, 0.0), steps=sol.steps, dt=sol.dt,
-               peak_mb=_peak_mb())
+    res.update(run_s=run, compile_s=compile_s, steps=sol.steps, dt=sol.dt, peak_mb=_peak_mb())
     return res
 
 
@@ -196,8 +195,9 @@ def run_peer(problem: str, shape, out: str) -> dict:
 
 # ---------------------------------------------------------------------------------------------
 def _child(args) -> None:
-    if args.child == "hjreach":
-        res = run_hjreach(args.problem, tuple(args.shape), args.out, convergence=args.convergence)
+    if args.child in ("hjreach", "hjreach64"):
+        res = run_hjreach(args.problem, tuple(args.shape), args.out, convergence=args.convergence,
+                          dtype="float64" if args.child == "hjreach64" else "float32")
     else:
         res = run_peer(args.problem, tuple(args.shape), args.out)
     print("RESULT " + json.dumps(res), flush=True)
@@ -218,7 +218,8 @@ def main() -> None:
     ap.add_argument("--quick", action="store_true", help="51^3 and 21^4 instead of 101^3 and 31^4")
     ap.add_argument("--problems", nargs="+", default=["air3d", "quad"], choices=["air3d", "quad"])
     ap.add_argument("--no-convergence", action="store_true", help="skip the convergence run")
-    ap.add_argument("--child", choices=["hjreach", "peer"], help=argparse.SUPPRESS)
+    ap.add_argument("--no-reference", action="store_true", help="skip the float64 reference solve")
+    ap.add_argument("--child", choices=["hjreach", "hjreach64", "peer"], help=argparse.SUPPRESS)
     ap.add_argument("--problem", help=argparse.SUPPRESS)
     ap.add_argument("--shape", nargs="+", type=int, help=argparse.SUPPRESS)
     ap.add_argument("--out", help=argparse.SUPPRESS)
@@ -238,11 +239,15 @@ def main() -> None:
         for problem in args.problems:
             shape = SIZES[size][problem]
             a_out, b_out = str(Path(tmp) / f"{problem}_hjreach.npy"), str(Path(tmp) / f"{problem}_peer.npy")
+            r_out = str(Path(tmp) / f"{problem}_ref64.npy")
             a = _spawn("hjreach", problem, shape, a_out)
             b = _spawn("peer", problem, shape, b_out)
             va, vb = np.load(a_out), np.load(b_out)
             diff = float(np.max(np.abs(va - vb)))
             vrange = float(vb.max() - vb.min())
+            per = DOMAIN[problem][2]
+            inner = tuple(slice(None) if p else slice(3, n - 3) for p, n in zip(per, shape))
+            diff_in = float(np.max(np.abs(va - vb)[inner]))
             ratio = b["run_s"] / a["run_s"]
             ratios.append(ratio)
             grid_s = "x".join(map(str, shape))
@@ -253,7 +258,14 @@ def main() -> None:
                   f"peak RSS {b['peak_mb']:7.0f} MB")
             print(f"  ratio (hj_reachability / hjreach run time): {ratio:.2f}x")
             print(f"  max |V_hjreach - V_hj_reachability| = {diff:.3e}  "
-                  f"(value range {vrange:.3g}; relative {diff / vrange:.2e})")
+                  f"(value range {vrange:.3g}; relative {diff / vrange:.2e}); "
+                  f">= 3 cells from non-periodic edges: {diff_in:.3e} (relative {diff_in / vrange:.2e})")
+            if not args.no_reference:
+                _spawn("hjreach64", problem, shape, r_out)
+                ref = np.load(r_out)
+                ea, eb = float(np.max(np.abs(va - ref))), float(np.max(np.abs(vb - ref)))
+                print(f"  against hjreach float64 (same scheme): hjreach float32 {ea:.3e}, "
+                      f"hj_reachability float32 {eb:.3e} (relative {ea / vrange:.2e}, {eb / vrange:.2e})")
         if "quad" in args.problems and not args.no_convergence:
             shape = SIZES[size]["quad"]
             c = _spawn("hjreach", "quad", shape, str(Path(tmp) / "conv.npy"), convergence=True)

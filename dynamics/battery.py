@@ -95,9 +95,9 @@ class BatteryQuad:
     def __post_init__(self) -> None:
         for f in fields(self):
             v = getattr(self, f.name)
-            if isinstance(v, (int, float)) and not isinstance(v, bool):
-                if not math.isfinite(v) or (v <= 0 and f.name != "avionics_power") or v < 0:
-                    raise ConfigError(f"battery.{f.name}", f"must be finite and > 0, got {v}")
+            if isinstance(v, (int, float)) and not isinstance(v, bool) and (
+                    not math.isfinite(v) or v < 0 or (v == 0 and f.name != "avionics_power")):
+                raise ConfigError(f"battery.{f.name}", f"must be finite and > 0 (avionics_power >= 0), got {v}")
         if self.efficiency > 1:
             raise ConfigError("battery.efficiency", f"must be in (0, 1], got {self.efficiency}")
         if not self.landing_thrust_min < 1 < self.landing_thrust_max <= self.thrust_to_weight:

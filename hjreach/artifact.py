@@ -314,6 +314,20 @@ class SetSpec:
         if self.when_unsure is not None:
             object.__setattr__(self, "when_unsure", bool(self.when_unsure))
 
+    def sure_test(self, margin: float) -> tuple[bool, float]:
+        """The comparison behind the answer that claims safety, with the margin applied on the
+        conservative side: (le, thr) such that the lookup may claim safety iff
+        `value <= thr` (le) or `value > thr` (not le). FORMAT.md "Sets":
+
+        - when_unsure False ("surely in"): holds "gt": V > c + eps; holds "le": V <= c - eps.
+        - when_unsure True ("surely out"): holds "le": V > c + eps; holds "gt": V <= c - eps.
+        """
+        if self.when_unsure is None:
+            raise _Invalid("bad set", "SetSpec.when_unsure", "is null: the set has no safe side")
+        inside_le = self.holds == "le"
+        le = inside_le if not self.when_unsure else not inside_le
+        return le, (self.level - margin if le else self.level + margin)
+
     def to_dict(self) -> dict:
         return {
             "level": self.level,
@@ -390,7 +404,8 @@ class Table:
                 "a control table needs channel names (one per input)",
             )
         try:
-            values = np.array(self.values, dtype=np.float32, order="C", copy=True)
+            given = np.asarray(self.values)
+            values = np.array(given, dtype=np.float32, order="C", copy=True)
         except (TypeError, ValueError) as e:
             raise _Invalid("bad values", f"{where}.values", f"not a numeric array: {e}") from None
         expect = self.grid.shape + ((len(channels),) if channels else ())
@@ -446,6 +461,8 @@ class Table:
             raise _Invalid("bad margin", f"{where}.margin", f"must be >= 0, got {margin}")
         if not isinstance(self.margin_source, str):
             raise _Invalid("bad margin", f"{where}.margin_source", "must be a string")
+        if given.dtype != np.float32 and given.dtype.kind in "fiu":
+            _check_float32_rounding(where, given, values, sets, margin)
         object.__setattr__(self, "values", _readonly(values))
         object.__setattr__(self, "sets", sets)
         object.__setattr__(self, "margin", margin)
@@ -565,6 +582,34 @@ class Table:
         except _Invalid as e:
             raise ArtifactError(path, e.check, f"{where}: {e}") from None
         return table
+
+
+def _check_float32_rounding(
+    where: str, given: np.ndarray, stored: np.ndarray, sets: Mapping[str, SetSpec], margin: float
+) -> None:
+    """Refuse a table whose float32 storage turns a node's answer to the side that claims safety.
+
+    Rounding to float32 moves a value by up to |V| 2^-24; near a non-zero level, with a margin that
+    does not cover it (`hjreach.margins.float32_term`), a node just outside a set can be stored
+    inside it. (A check at the nodes: the margin still has to bound the rounding between them.)
+    """
+    g = given.astype(np.float64)
+    for name, spec in sets.items():
+        if spec.when_unsure is None:
+            continue
+        le, thr = spec.sure_test(margin)
+        claim64 = g <= thr if le else g > thr
+        claim32 = stored <= thr if le else stored > thr
+        flipped = claim32 & ~claim64
+        if flipped.any():
+            first = tuple(int(i) for i in np.argwhere(flipped)[0])
+            raise _Invalid(
+                "bad margin",
+                f"{where}.margin",
+                f"storing the values as float32 moves {int(flipped.sum())} node(s) of set '{name}' "
+                f"to its safe side (first at {first}: {g[first]!r} -> {float(stored[first])!r}, "
+                f"threshold {thr!r}); add hjreach.margins.float32_term(values) to the margin",
+            )
 
 
 _REQUIRED_ROOT = (

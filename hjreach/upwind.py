@@ -64,36 +64,10 @@ def _weno5_side(v1, v2, v3, v4, v5):
     s2 = (13 / 12) * (v2 - 2 * v3 + v4) ** 2 + 0.25 * (v2 - v4) ** 2
     s3 = (13 / 12) * (v3 - 2 * v4 + v5) ** 2 + 0.25 * (3 * v3 - 4 * v4 + v5) ** 2
     r1, r2, r3 = s1 + WENO_EPS, s2 + WENO_EPS, s3 + WENO_EPS
-    if _PRODUCT_FORM:
-        # a_k = c_k / r_k^2 normalised; multiplying all three by (r1 r2 r3)^2 leaves one division:
-        # a_1 ∝ c_1 (r2 r3)^2 etc. Scaled first by a power of two near 1/max(r) so that the
-        # products cannot overflow (exact: scaling by 2^k changes no mantissa bit).
-        m = jnp.maximum(jnp.maximum(r1, r2), r3)
-        scale = _inv_pow2(m)
-        r1, r2, r3 = r1 * scale, r2 * scale, r3 * scale
-        q12, q13, q23 = r1 * r2, r1 * r3, r2 * r3
-        a1 = 0.1 * (q23 * q23)
-        a2 = 0.6 * (q13 * q13)
-        a3 = 0.3 * (q12 * q12)
-    else:
-        a1 = 0.1 / (r1 * r1)
-        a2 = 0.6 / (r2 * r2)
-        a3 = 0.3 / (r3 * r3)
+    a1 = 0.1 / (r1 * r1)
+    a2 = 0.6 / (r2 * r2)
+    a3 = 0.3 / (r3 * r3)
     return (a1 * p1 + a2 * p2 + a3 * p3) / (a1 + a2 + a3)
-
-
-_PRODUCT_FORM = True
-
-
-def _inv_pow2(m):
-    """2^-e with e = exponent of m (m > 0 finite), by bit manipulation: no division."""
-    if m.dtype == jnp.float32:
-        bits = lax.bitcast_convert_type(m, jnp.int32)
-        e = lax.shift_right_logical(bits, jnp.int32(23)) & 0xFF
-        return lax.bitcast_convert_type(lax.shift_left(jnp.int32(254) - e, jnp.int32(23)), jnp.float32)
-    bits = lax.bitcast_convert_type(m, jnp.int64)
-    e = lax.shift_right_logical(bits, jnp.int64(52)) & 0x7FF
-    return lax.bitcast_convert_type(lax.shift_left(jnp.int64(2046) - e, jnp.int64(52)), jnp.float64)
 
 
 def weno5(padded: Array, axis: int, dx: float) -> tuple[Array, Array]:

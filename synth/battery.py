@@ -40,9 +40,10 @@ from __future__ import annotations
 import functools
 import math
 import time
+from collections.abc import Mapping
 from dataclasses import dataclass, fields
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any
 
 import numpy as np
 
@@ -57,6 +58,9 @@ MODEL = "battery"
 #: hj_nb charge nodes × (2 n_h - 1) altitude nodes over [0, h_max] (+ 2 below and above): its
 #: error is first order in the altitude spacing (measured: 1.1e-4 charge at dh = 0.25 m, 2.2e-4 at
 #: 0.5 m, against the quasi-steady closed form P(mg)·h/(E·min_descent_rate)).
+#: Measured (`hjreach synth battery --delta 0.1 --resolution R`, shared 2-core machine, load ~5):
+#: coarse 8.5 s (T_max(6 m) = 0.009390), default 17.8 s (0.009375), fine 63 s (0.0093686); the
+#: closed-form nominal landing is 0.0093679 and the chord bound 0.0097245; HJ solve 2.7 / 2.6 / 6.0 s.
 PRESETS: dict[str, dict[str, int]] = {
     "coarse": {"n_h": 13, "ocp_intervals": 60, "hj_nb": 161},
     "default": {"n_h": 25, "ocp_intervals": 120, "hj_nb": 321},
@@ -213,7 +217,7 @@ def t_max_profile(model: BatteryQuad, altitudes: np.ndarray, intervals: int,
             continue
         if bar is not None:
             bar.update(1)
-        n = max(40, int(math.ceil(intervals * float(model.slowest_landing_time(h)) / t_top)))
+        n = max(40, math.ceil(intervals * float(model.slowest_landing_time(h)) / t_top))
         starts = ("nominal", "oscillate:0.5", "oscillate:2.0") if i == altitudes.size - 1 else ("nominal",)
         fine = landing_ocp(model, float(h), n, starts=starts).charge
         half = landing_ocp(model, float(h), n // 2, starts=("nominal",)).charge
@@ -244,10 +248,10 @@ def _descent_class():
         drain: float
         mid: float
         half: float
-        control_set: Box = Box([-1.0], [1.0])
-        disturbance_set: Box | None = None
-        control_mode: str = "min"      # the descent rate cooperates with emptying the battery
-        disturbance_mode: str = "min"
+        control_set = Box([-1.0], [1.0])   # class attributes (constant), not dataclass fields
+        disturbance_set = None
+        control_mode = "min"      # the descent rate cooperates with emptying the battery
+        disturbance_mode = "min"
 
         def drift(self, x):
             return jnp.array([-self.drain, -self.mid], dtype=x.dtype)
@@ -513,10 +517,10 @@ def summary(artifact) -> str:
     s = artifact.scalars
     t = artifact.tables["t_max"]
     hs = t.grid.coordinates[0]
-    lines = [f"  battery: cost* = {s['cost_star']:.4g} (P_max {s['max_power_W']:.0f} W over 2Δ), "
-             f"hover {s['hover_power_W']:.1f} W, E = {s['energy_J'] / 3600:.1f} Wh",
-             f"    paper's rule: TTF2D ⇔ b - cost* < T_max(h_max) = {s['T_max']:.4g} (h_max {s['h_max']:g} m); "
-             f"φ_safer b > {s['safer_level']:g}; P3 margin {s['P3_margin']:.4g}",
+    lines = [(f"  battery: cost* = {s['cost_star']:.4g} (P_max {s['max_power_W']:.0f} W over 2Δ), "
+              f"hover {s['hover_power_W']:.1f} W, E = {s['energy_J'] / 3600:.1f} Wh"),
+             (f"    paper's rule: TTF2D ⇔ b - cost* < T_max(h_max) = {s['T_max']:.4g} (h_max {s['h_max']:g} m); "
+              f"φ_safer b > {s['safer_level']:g}; P3 margin {s['P3_margin']:.4g}"),
              "    reserve by altitude (charge to land; the paper uses the constant T_max(h_max)):",
              "      h [m]    T_max(h) OCP   HJ reserve   paper's constant"]
     hj = artifact.tables.get("hj_reserve")

@@ -16,8 +16,11 @@
    reference at a_ref_max along a straight line; the TEB-inflated path misses every obstacle), then
    the BRT of "leave phi_safe" with the AC's input and the disturbance cooperating, on the planar
    grid (p_x, p_y, v_x, v_y) and the vertical grid (p_z, v_z): V at 2 Delta (TTF2D <=> V <= 0), at
-   k Delta (PhiSafer <=> V > 0) and T(s) up to k Delta (for plots). Each set table gets a sound margin
-   (interpolation + discretization gap between two resolutions + command hold + float32).
+   k Delta (PhiSafer <=> V > 0) and T(s) up to k Delta (for plots). Each set table is shipped as
+   V - e(x), e a per-node sound error bound (interpolation sum_i L_i dx_i/2 over the cells at the
+   node + discretization gap between two resolutions + command hold sum_i L_i |f_i| T); the table's
+   scalar margin then only covers float32 rounding. (A single scalar epsilon is dominated by the
+   steep high-speed cells, where the stop distance v^2/2a makes V steep in v, and empties PhiSafer.)
 3. One artifact (`hjreach.artifact.write_artifact`).
 
 `check` verifies P3 and the TEB level *without* the tables' set logic: worst-case bang-bang rollouts
@@ -65,7 +68,7 @@ DEFAULT_PARAMS: dict[str, float | int] = {
     # tracking grids (half-widths)
     "track_x_range": 3.0, "track_v_range": 3.0, "track_theta_range": 0.45, "track_omega_range": 3.5,
     "track_z_range": 3.0, "track_vz_range": 3.0,
-    "track_tol": 0.01, "track_max_time": 6.0,
+    "track_tol": 0.025, "track_max_time": 6.0,
 }
 
 #: Grid presets. "planar_spacing_per_teb" = TEB / dx (the default's 3 is the design rule dx <= TEB/3);
@@ -631,13 +634,14 @@ def build_artifact(cfg: Config, wmap: WorkspaceMap, track: Tracking, planar: Rea
 
 
 def estimate_memory(*, resolution: str = "default", params: dict | None = None) -> int:
-    """Rough peak bytes: the planar solve's output stack dominates (float32 and float64 copies)."""
+    """Rough peak bytes: 0.5 GiB of runtime plus the planar solve's output stack (float32 and float64
+    copies of ~14 horizons) and the error-bound arrays: measured 1.23 GB RSS at default (2.1M nodes)."""
     cfg = make_config(delta=0.1, resolution=resolution, params=params, ac_period=0.01, sc_period=0.01)
     teb_guess = 1.0
     shape = planar_grid_shape(load_map(None), teb_guess, cfg.preset["planar_spacing_per_teb"],
                               cfg.preset["planar_v"])
     n = int(np.prod(shape))
-    return int(n * (4 * 20 + 8 * 24))
+    return int(512 * 2**20 + n * 400)
 
 
 def synthesize(*, delta: float, out: str | Path, resolution: str = "default", params: dict | None = None,

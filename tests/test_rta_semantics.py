@@ -11,10 +11,12 @@ from hjreach.rta import (
     AC,
     SC,
     ContinuousPlant,
+    Contract,
     NodeError,
     RTASystem,
     Topic,
     UnsafeStartError,
+    gym_node,
     node,
     rta,
     simulate,
@@ -142,6 +144,10 @@ def test_predicate_contract_and_environment_inputs():
     assert tr.final_topics["Echo"][0] == 2.0
     with pytest.raises(Exception, match="not an environment input"):
         simulate(sysm, 1.0, inputs=[(0.1, "Echo", [1.0])])
+    # a predicate that answers with a float (bool(nan) is True) or raises admits nothing
+    for pred in (lambda v: float("nan"), lambda v: 1 / 0, lambda v: np.array([True, True])):
+        assert "predicate" in Contract(None, pred).violation(np.array([1.0]))
+    assert Contract(None, lambda v: np.True_).violation(np.array([1.0])) is None
 
 
 def test_nan_publish_by_ac_is_contained_and_sc_takes_over_at_that_event():
@@ -414,10 +420,10 @@ def test_refuses_start_when_plant_observation_is_refused_or_nan():
 
     m = rta("M", ac, sc, 0.1, lambda s: False, lambda s: True, phi_safe=di.phi_safe)
     # v0 = -3 violates the topic contract: the DM would otherwise decide on the default (0, 0)
-    with pytest.raises(UnsafeStartError, match="initial observation that the topic contract refuses"):
+    with pytest.raises(UnsafeStartError, match="initial observation on 'State' that the topic contract refuses"):
         simulate(RTASystem([m]), 0.1, plant=di_plant([0.0, -3.0]))
     m2 = di_module()
-    with pytest.raises(UnsafeStartError, match="initial observation that the topic contract refuses"):
+    with pytest.raises(UnsafeStartError, match="initial observation on 'State' that the topic contract refuses"):
         simulate(RTASystem([m2]), 0.1, plant=di_plant([float("nan"), 0.0]))
     nan_phi = ContinuousPlant([0.0, 0.0], ["Accel"], ["State"], derivative=di.derivative,
                               phi_safe=lambda x: float("nan"))
@@ -444,3 +450,32 @@ def test_environment_input_before_start_refused():
     echo = node(period=0.1, subscribes=[Goal], publishes=[Echo])(lambda s, i: (s, {"Echo": i["Goal"]}))
     with pytest.raises(ConfigError, match="before the run starts"):
         simulate(RTASystem([], nodes=[echo]), 1.0, inputs=[(-0.1, "Goal", [1.0])])
+
+
+def test_refused_plant_observation_means_unknown_state_and_sc():
+    """A discrete plant (env node) whose observation turns NaN: the publish is dropped and the topic
+    keeps its old value, but that value is stale: the DM takes over and φ_safe counts as left,
+    instead of both judging the last good state."""
+
+    class Env:
+        k = 0
+
+        def reset(self, seed=None):
+            self.k = 0
+            return np.array([0.0, 0.0]), {}
+
+        def step(self, a):
+            self.k += 1
+            obs = np.array([np.nan, 0.0]) if self.k == 3 else np.array([0.1 * self.k, 0.0])
+            return obs, 0.0, False, False, {}
+
+    m0 = di_module(delta=0.1, ac_period=0.1, sc_period=0.1, ac_law=lambda s: 0.0)
+    plant = gym_node(Env(), action_topic="Accel", obs_topic="State", period=0.1)
+    tr = simulate(RTASystem([m0], nodes=[plant]), 0.65)
+    assert [round(e.time, 9) for e in tr.of("dropped_publish", "env")] == [0.3]
+    sw = [(round(e.time, 9), e.data["to"]) for e in tr.switches()]
+    assert sw == [(0.0, AC), (0.3, SC), (0.4, AC)]
+    assert "state unknown" in tr.switches()[1].data["reason"]
+    v = tr.violations
+    assert len(v) == 1 and round(v[0].time, 9) == 0.3 and "state unknown" in v[0].data["where"]
+    assert [round(e.time, 9) for e in tr.of("violation_end")] == [0.4]

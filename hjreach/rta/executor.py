@@ -20,8 +20,11 @@ the state the controllers act on. `Executor(..., rng=np.random.default_rng(seed)
 uniformly random order of FN at every instant (for tests). At t = 0 plant/sensor nodes always fire
 first, then the start check: the run refuses to start (`UnsafeStartError`) if a module's φ_safe
 (or the plant's) does not hold, or if the plant's first observation is refused by its topic's
-contract (the DMs would decide on topic defaults). φ_safe is always judged on the plant's true
-observation, never on a stale topic value left by a refused one.
+contract (the DMs would decide on topic defaults). φ_safe is judged on the continuous plant's
+true observation, never on a stale topic value left by a refused one. An observation from a
+plant/sensor node that its contract refuses leaves the old value, but the topic counts as
+*unknown* until one is admitted again: DMs reading it take SC (traced as "contained_fault"), and a
+module reading it counts as outside φ_safe ("violation", where = "...: state unknown").
 
 Faults (design choices, documented):
 - AC raises, returns an undeclared topic, or (while enabled) publishes out of contract: nothing of
@@ -59,10 +62,11 @@ from typing import Any
 import numpy as np
 
 from hjreach.errors import ConfigError, HjreachError, SafeControllerError
-from hjreach.rta.module import AC, SC, RTAModule, truth
+from hjreach.rta.module import AC, SC, RTAModule
 from hjreach.rta.node import Node, NodeError, to_ns
 from hjreach.rta.plant import ContinuousPlant
 from hjreach.rta.system import RTASystem
+from hjreach.rta.topics import truth
 from hjreach.rta.trace import (
     CONTAINED_FAULT,
     DEADLINE_MISS,
@@ -196,6 +200,7 @@ class _Run:
         self.next_ns = [0 for _ in ex._entries]
         self.x = ex.plant.initial_state() if ex.plant else None
         self.outside: dict[str, bool] = {}
+        self.unknown: dict[str, str] = {}  # topic -> plant/sensor whose latest observation was refused
         self.ct = 0
         self.stopped = False
         self.t0_wall = 0.0
@@ -205,13 +210,20 @@ class _Run:
         if self.ex.record_topics:
             self.trace.samples.append((self.ct, name, tuple(np.ravel(value).tolist())))
 
-    def _publish(self, source: str, name: str, value: Any) -> bool:
-        """Write one value through the topic contract; False (and traced) when refused."""
+    def _publish(self, source: str, name: str, value: Any, *, observation: bool = False) -> bool:
+        """Write one value through the topic contract; False (and traced) when refused.
+
+        observation: the value is the plant's (a plant/sensor node, or the continuous plant). Its
+        topic then keeps the old value but counts as unknown until an observation is admitted
+        again: DMs reading it take SC, and φ_safe is not judged on the stale value."""
         arr, why = self.sys.topics[name].admit(value)
         if arr is None:
             self.trace.add(self.ct, DROPPED_PUBLISH, source, f"'{source}' -> '{name}' dropped: {why}",
                            node=source, topic=name, value=_safe_list(value), reason=why)
+            if observation:
+                self.unknown[name] = source
             return False
+        self.unknown.pop(name, None)
         self.topics[name] = arr
         self._record(name, arr)
         return True
@@ -229,18 +241,20 @@ class _Run:
 
     def _check_safe(self, where: str, view: Mapping[str, np.ndarray], x: np.ndarray | None,
                     t_ns: int) -> None:
+        p = self.ex.plant
+        unknown = set(self.unknown) - set(p.publishes if p is not None else ())  # `view` has the truth
         for m in self.sys.modules:
             if m.phi_safe is None:
                 continue
-            why = where
+            why, st = where, _try_state(m, view)
+            stale = [t for t in m.subscribes if t in unknown]
             try:
-                st = m.state(view)
-                ok = bool(np.all(np.isfinite(st))) and truth(m.phi_safe(st), f"{m.name}.phi_safe")
+                ok = not stale and bool(m.is_safe(view))
             except Exception as exc:  # noqa: BLE001 (fault containment: any error counts as unsafe)
-                ok, st = False, None
-                why = f"{where}; phi_safe raised {type(exc).__name__}: {exc}"
+                ok, why = False, f"{where}; phi_safe raised {type(exc).__name__}: {exc}"
+            if stale:
+                why = f"{where}; observation on {stale} refused: state unknown"
             self._flag(m.name, ok, st, why, t_ns, module=m.name)
-        p = self.ex.plant
         if p is not None and p.phi_safe is not None and x is not None:
             ok, why = _plant_safe(p, x)
             self._flag(p.name, ok, x, where if why is None else f"{where}; {why}", t_ns, module=p.name)
@@ -298,7 +312,7 @@ class _Run:
         self.trace.steps[name] = self.trace.steps.get(name, 0) + 1
         if e.kind == "dm":
             m = e.module
-            d = m.decide(self.mode[m.name], self.topics)
+            d = m.decide(self.mode[m.name], self.topics, self.unknown)
             if d.reason is not None:
                 self._set_mode(m, d.mode, d.reason, d.state)
             if d.fault is not None:
@@ -322,7 +336,7 @@ class _Run:
             return
         if e.kind == "plain":
             for t, v in outputs.items():
-                self._publish(name, t, v)
+                self._publish(name, t, v, observation=e.node.role in ("plant", "sensor"))
             return
         if not self.OE[name]:
             if outputs:
@@ -383,8 +397,9 @@ class _Run:
         now = _time.monotonic() - self.t0_wall
         deadline = (t_sched + e.node.period_ns) / 1e9
         if now > deadline:
+            st = None if e.module is None else _try_state(e.module, self.topics)
             self.trace.add(t_sched, DEADLINE_MISS, e.node.name,
-                           f"finished {now - deadline:.6f} s after its deadline",
+                           f"finished {now - deadline:.6f} s after its deadline", st,
                            node=e.node.name, scheduled_s=t_sched / 1e9, lateness_s=now - deadline)
             if e.kind == "dm" and self.mode[e.module.name] == AC:
                 self._set_mode(e.module, SC, "dm_deadline_miss", _try_state(e.module, self.topics))
@@ -415,9 +430,11 @@ class _Run:
         observation) and the plant's own φ_safe must hold, and the plant's first observation must
         have been admitted (else the DMs would decide on topic defaults, not on the plant)."""
         p = self.ex.plant
-        if p is not None and self.trace.of(DROPPED_PUBLISH, p.name):
-            raise UnsafeStartError(p.name, self.x, "has an initial observation that the topic "
-                                   "contract refuses")
+        if self.unknown:
+            t, source = next(iter(self.unknown.items()))
+            raise UnsafeStartError(source, self.x if p is not None and source == p.name else None,
+                                   f"has an initial observation on '{t}' that the topic contract "
+                                   "refuses")
         view = self._true_view()
         for m in self.sys.modules:
             if m.phi_safe is not None:
@@ -433,7 +450,7 @@ class _Run:
     def _write_plant(self) -> None:
         if self.ex.plant is not None:
             for k, v in self._observation(self.x).items():
-                self._publish(self.ex.plant.name, k, v)
+                self._publish(self.ex.plant.name, k, v, observation=True)
 
     def execute(self) -> Trace:
         self.t0_wall = _time.monotonic()

@@ -333,16 +333,9 @@ class LoadedArtifact:
                     continue  # informational set: no direction, not a predicate
                 idx = tuple(pos[a] for a in t.grid.axes)
                 identity = idx == tuple(range(self._n))
-                safe_side = not spec.when_unsure
-                le = spec.holds == "le"
-                eps = t.margin
-                if safe_side:  # ok = surely inside
-                    thr = spec.level - eps if le else spec.level + eps
-                    p = _Part(self._interp[t.name], idx, identity, le, thr)
-                else:  # ok = surely outside: le-set -> v > level + eps ; gt-set -> v <= level - eps
-                    thr = spec.level + eps if le else spec.level - eps
-                    p = _Part(self._interp[t.name], idx, identity, not le, thr)
-                parts.setdefault(sname, []).append(p)
+                safe_side = not spec.when_unsure  # ok = surely inside (else: surely outside)
+                le, thr = spec.sure_test(t.margin)
+                parts.setdefault(sname, []).append(_Part(self._interp[t.name], idx, identity, le, thr))
                 side[sname] = safe_side
         self._pred = {s: _Predicate(s, ps, side[s]) for s, ps in parts.items()}
         self.sets = tuple(self._pred)

@@ -39,7 +39,7 @@ solver error. A TTF2D with 1Δ look-ahead, or one built for a smaller Δ, is uns
 
 from __future__ import annotations
 
-from collections.abc import Callable, Iterable, Mapping
+from collections.abc import Callable, Collection, Iterable, Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -47,30 +47,13 @@ import numpy as np
 
 from hjreach.errors import ConfigError, WellFormednessError
 from hjreach.rta.node import Node, to_ns
-from hjreach.rta.topics import Topic
+from hjreach.rta.topics import Topic, truth
 from hjreach.sets import Ball, Box, set_from_dict
 
 AC = "AC"
 SC = "SC"
 StatePredicate = Callable[[np.ndarray], Any]
 StateOf = Callable[[Mapping[str, np.ndarray]], Any]
-
-
-def truth(value: Any, what: str) -> bool:
-    """A predicate's answer as a bool; raises ValueError unless it is one boolean.
-
-    Accepted: a bool / numpy bool, or an integer 0 or 1, possibly wrapped in a one-element array.
-    Refused (so the caller treats the state as unsafe): several values, and floats, because
-    `bool(nan)` is True and a predicate that returns a NaN "score" must not count as "safe".
-    """
-    arr = np.asarray(value)
-    if arr.size != 1:
-        raise ValueError(f"{what} returned {arr.size} values for one state (expected one bool)")
-    if arr.dtype.kind == "b":
-        return bool(arr.reshape(()))
-    if arr.dtype.kind in "iu" and int(arr.reshape(())) in (0, 1):
-        return bool(arr.reshape(()))
-    raise ValueError(f"{what} returned {value!r} ({arr.dtype}), not a bool")
 
 
 @dataclass(frozen=True)
@@ -113,6 +96,7 @@ class RTAModule:
 
     @property
     def nodes(self) -> tuple[str, str, str]:
+        """Names of N_ac, N_sc, N_dm (composition refuses modules that share any of them)."""
         return (self.ac.name, self.sc.name, self.dm_name)
 
     def state(self, topics: Mapping[str, np.ndarray]) -> np.ndarray:
@@ -129,12 +113,18 @@ class RTAModule:
             return False
         return truth(self.phi_safe(s), f"{self.name}.phi_safe")
 
-    def decide(self, mode: str, topics: Mapping[str, np.ndarray]) -> Decision:
-        """Figure 4 on s = state_of(topics). Errors and non-finite states count as unsafe (SC)."""
+    def decide(self, mode: str, topics: Mapping[str, np.ndarray],
+               unknown: Collection[str] = ()) -> Decision:
+        """Figure 4 on s = state_of(topics). Errors and non-finite states count as unsafe (SC), and
+        so does a state read from a topic in `unknown` (its latest observation was refused by the
+        topic's contract, so the value there is stale: the true state is not known)."""
         try:
             s = self.state(topics)
         except Exception as exc:  # noqa: BLE001 (fault containment: any error counts as unsafe)
             return _unsafe(mode, None, f"state_of raised {type(exc).__name__}: {exc}")
+        stale = [t for t in self.subscribes if t in unknown]
+        if stale:
+            return _unsafe(mode, s, f"observation on {stale} refused by its contract: state unknown")
         if not np.all(np.isfinite(s)):
             return _unsafe(mode, s, "non-finite state")
         try:

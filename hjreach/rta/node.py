@@ -55,6 +55,7 @@ def to_ns(seconds: float, what: str = "time") -> int:
 
 
 def to_s(ns: int) -> float:
+    """Integer nanoseconds -> seconds (for display; the calendar itself stays in integers)."""
     return ns / NS_PER_S
 
 

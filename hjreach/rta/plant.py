@@ -70,9 +70,11 @@ class ContinuousPlant:
         object.__setattr__(self, "publishes", tuple(self.publishes))
 
     def initial_state(self) -> np.ndarray:
+        """x(0) as a fresh float array (a run never mutates x0)."""
         return np.array(self.x0, dtype=float)
 
     def observation(self, x: np.ndarray) -> Mapping[str, Any]:
+        """Topic values the plant state x shows the nodes (`observe(x)`, or x on the one topic)."""
         return {self.publishes[0]: x} if self.observe is None else self.observe(x)
 
     def substeps(self, x: np.ndarray, inputs: Inputs, dt: float) -> Iterator[tuple[float, np.ndarray]]:

@@ -109,6 +109,7 @@ class RTASystem:
         return frozenset(t for ins, _ in self._publishers() for t in ins) - self.outputs
 
     def module(self, name: str) -> RTAModule:
+        """The module called `name` (KeyError listing the modules otherwise)."""
         for m in self.modules:
             if m.name == name:
                 return m

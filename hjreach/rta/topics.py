@@ -35,6 +35,23 @@ SetLike = Box | Ball
 Predicate = Callable[[np.ndarray], bool]
 
 
+def truth(value: Any, what: str) -> bool:
+    """A predicate's answer as a bool; raises ValueError unless it is one boolean.
+
+    Accepted: a bool / numpy bool, or an integer 0 or 1, possibly wrapped in a one-element array.
+    Refused (so the caller treats the state as unsafe): several values, and floats, because
+    `bool(nan)` is True and a predicate that returns a NaN "score" must not count as "safe".
+    """
+    arr = np.asarray(value)
+    if arr.size != 1:
+        raise ValueError(f"{what} returned {arr.size} values for one state (expected one bool)")
+    if arr.dtype.kind == "b":
+        return bool(arr.reshape(()))
+    if arr.dtype.kind in "iu" and int(arr.reshape(())) in (0, 1):
+        return bool(arr.reshape(()))
+    raise ValueError(f"{what} returned {value!r} ({arr.dtype}), not a bool")
+
+
 @dataclass(frozen=True)
 class Contract:
     """An `assumes` contract: v ∈ set (Box or Ball, may be None) and predicate(v) (may be None)."""
@@ -52,9 +69,9 @@ class Contract:
                 return f"value {flat.tolist()} outside the declared set {self.set.to_dict()}"
         if self.predicate is not None:
             try:
-                ok = bool(self.predicate(value))
+                ok = truth(self.predicate(value), "the contract predicate")
             except Exception as exc:  # noqa: BLE001 (fault containment: any error counts as unsafe)
-                return f"predicate raised {type(exc).__name__}: {exc}"
+                return f"predicate raised or gave no bool: {type(exc).__name__}: {exc}"
             if not ok:
                 return f"value {flat.tolist()} fails the contract predicate"
         return None
@@ -119,10 +136,12 @@ class Topic:
 
     @property
     def shape(self) -> tuple[int, ...]:
+        """Shape of every value (that of the default)."""
         return self.default.shape
 
     @property
     def declared_set(self) -> SetLike | None:
+        """The contract's Box/Ball (what implication checks reason with), or None."""
         return None if self.contract is None else self.contract.set
 
     def coerce(self, value: Any) -> tuple[np.ndarray | None, str | None]:

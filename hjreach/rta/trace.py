@@ -110,10 +110,12 @@ class Trace:
         return [e for e in self.events if e.kind == kind and (source is None or e.source == source)]
 
     def switches(self, module: str | None = None) -> list[Event]:
+        """Mode switches (optionally of one module), in time order."""
         return self.of(SWITCH, module)
 
     @property
     def violations(self) -> list[Event]:
+        """Every entry into the outside of φ_safe (module or plant), in time order."""
         return self.of(VIOLATION)
 
     def mode_intervals(self, module: str) -> Iterator[tuple[int, int, str]]:
