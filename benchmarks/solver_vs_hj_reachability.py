@@ -47,6 +47,7 @@ SIZES = {"full": {"air3d": (101, 101, 101), "quad": (31, 31, 31, 31)},
 HORIZON = {"air3d": 2.8, "quad": 5.0}
 DOMAIN = {"air3d": ((-6.0, -10.0, 0.0), (20.0, 10.0, 2 * math.pi), (False, False, True)),
           "quad": ((-1.0, -2.0, -0.6, -4.0), (1.0, 2.0, 0.6, 4.0), (False,) * 4)}
+CONV_TOL, CONV_MAX_TIME = 1e-2, 60.0  # max |dV/dtau| (m^2/s) over cells >= 3 from the boundary
 QUAD = dict(n0=10.0, d1=8.0, d0=10.0, g=9.81, u_max=math.pi / 9, b_max=0.5, d_max=0.1)
 
 
@@ -115,13 +116,12 @@ def run_hjreach(problem: str, shape, out: str, convergence: bool = False, dtype:
         kw = dict(kind="max_cost", cost=l)
     res = {"lib": "hjreach", "problem": problem, "shape": list(shape), "rss_setup_mb": _peak_mb()}
     if convergence:
+        ckw = dict(tol=CONV_TOL, interior_margin=3, settings=settings, check_every=20, **kw)
         t0 = time.perf_counter()
-        sol = solve_to_convergence(dyn, grid, l, tol=1e-3, max_time=100.0, interior_margin=3,
-                                   settings=settings, **kw)
-        res.update(conv_first_s=time.perf_counter() - t0)
+        solve_to_convergence(dyn, grid, l, max_time=1e-3, **ckw)  # compiles the same program
+        res.update(conv_compile_s=time.perf_counter() - t0)
         t0 = time.perf_counter()
-        sol = solve_to_convergence(dyn, grid, l, tol=1e-3, max_time=100.0, interior_margin=3,
-                                   settings=settings, **kw)
+        sol = solve_to_convergence(dyn, grid, l, max_time=CONV_MAX_TIME, **ckw)
         res.update(conv_s=time.perf_counter() - t0, conv_tau=float(sol.times[-1]),
                    converged=sol.converged, residual=sol.residual, conv_steps=sol.steps,
                    v_origin=float(grid.interpolate(sol.final, np.zeros(grid.ndim))))
@@ -269,10 +269,11 @@ def main() -> None:
         if "quad" in args.problems and not args.no_convergence:
             shape = SIZES[size]["quad"]
             c = _spawn("hjreach", "quad", shape, str(Path(tmp) / "conv.npy"), convergence=True)
-            print(f"\nquad {'x'.join(map(str, shape))} to convergence (hjreach, max |dV/dtau| < 1e-3 over cells "
-                  f">= 3 from the boundary): converged={c['converged']} at tau = {c['conv_tau']:.2f} s "
-                  f"({c['conv_steps']} steps) in {c['conv_s']:.2f} s (first call {c['conv_first_s']:.2f} s); "
-                  f"V(0) = {c['v_origin']:.4f} m^2 -> TEB sqrt = {math.sqrt(max(c['v_origin'], 0)):.3f} m")
+            print(f"\nquad {'x'.join(map(str, shape))} to convergence (hjreach; max |dV/dtau| < {CONV_TOL:g} "
+                  f"m^2/s over cells >= 3 from the boundary, checked every 20 steps, max {CONV_MAX_TIME:g} s): "
+                  f"converged={c['converged']} at tau = {c['conv_tau']:.2f} s ({c['conv_steps']} steps, "
+                  f"last rate {c['residual']:.2e}) in {c['conv_s']:.2f} s (+ compile {c['conv_compile_s']:.2f} s); "
+                  f"V(0) = {c['v_origin']:.4f} m^2 -> sqrt = {math.sqrt(max(c['v_origin'], 0)):.3f} m")
     print(f"\nspeedup vs hj_reachability: min {min(ratios):.2f}x")
 
 

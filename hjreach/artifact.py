@@ -594,12 +594,13 @@ def _check_float32_rounding(
     inside it. (A check at the nodes: the margin still has to bound the rounding between them.)
     """
     g = given.astype(np.float64)
+    st = stored.astype(np.float64)  # compare in float64: numpy would round thr to float32 otherwise
     for name, spec in sets.items():
         if spec.when_unsure is None:
             continue
         le, thr = spec.sure_test(margin)
         claim64 = g <= thr if le else g > thr
-        claim32 = stored <= thr if le else stored > thr
+        claim32 = st <= thr if le else st > thr
         flipped = claim32 & ~claim64
         if flipped.any():
             first = tuple(int(i) for i in np.argwhere(flipped)[0])
@@ -607,7 +608,7 @@ def _check_float32_rounding(
                 "bad margin",
                 f"{where}.margin",
                 f"storing the values as float32 moves {int(flipped.sum())} node(s) of set '{name}' "
-                f"to its safe side (first at {first}: {g[first]!r} -> {float(stored[first])!r}, "
+                f"to its safe side (first at {first}: {g[first]!r} -> {st[first]!r}, "
                 f"threshold {thr!r}); add hjreach.margins.float32_term(values) to the margin",
             )
 

@@ -69,6 +69,7 @@ DEFAULT_PARAMS: dict[str, float | int] = {
     "track_x_range": 3.0, "track_v_range": 3.0, "track_theta_range": 0.45, "track_omega_range": 3.5,
     "track_z_range": 3.0, "track_vz_range": 3.0,
     "track_tol": 0.025, "track_max_time": 6.0,
+    "teb_hold_factor": 1.0,              # weight of the one-hold allowance in TEB = sqrt(c + f * hold)
 }
 
 #: Grid presets. "planar_spacing_per_teb" = TEB / dx (the default's 3 is the design rule dx <= TEB/3);
@@ -83,10 +84,10 @@ PRESETS: dict[str, dict[str, Any]] = {
                 "planar_spacing_per_teb": 3.0, "planar_v": 23, "vertical": (121, 101),
                 "track_scheme": "eno2", "reach_scheme": "eno2",
                 "note": "planar dx <= TEB/3 (design rule); target <= 5 min on 2 cores"},
-    "fine": {"track_xy": (31, 31, 17, 21), "track_z": (121, 121), "planner_xy": (25, 25, 13, 17),
-             "planar_spacing_per_teb": 4.0, "planar_v": 33, "vertical": (161, 141),
-             "track_scheme": "weno5", "reach_scheme": "weno5",
-             "note": "benchmarks (tens of minutes)"},
+    "fine": {"track_xy": (25, 25, 13, 17), "track_z": (81, 81), "planner_xy": (17, 17, 9, 11),
+             "planar_spacing_per_teb": 4.0, "planar_v": 29, "vertical": (121, 101),
+             "track_scheme": "eno2", "reach_scheme": "eno2",
+             "note": "planar dx <= TEB/4 (85x85x29x29); about 2.5 min and 2.2 GB on 2 cores"},
 }
 
 INPUT_TOPIC = "quad10d/attitude_thrust_cmd"
@@ -140,10 +141,12 @@ def make_config(*, delta: float, resolution: str, params: dict | None, ac_period
         if not math.isfinite(value):
             raise ConfigError(key, f"must be finite, got {value!r}")
         merged[key] = value
-    positive = [k for k in merged if k not in ("u_T_min",)]
+    positive = [k for k in merged if k not in ("u_T_min", "teb_hold_factor")]
     for key in positive:
         if not merged[key] > 0:
             raise ConfigError(key, f"must be > 0, got {merged[key]!r}")
+    if not 0.0 <= merged["teb_hold_factor"] <= 1.0:
+        raise ConfigError("teb_hold_factor", f"must be in [0, 1], got {merged['teb_hold_factor']!r}")
     if merged["k"] < 2:
         raise ConfigError("k", f"PhiSafer = {{T > k Delta}} needs k >= 2 (P3), got {merged['k']}")
     if not merged["u_T_min"] * merged["kT"] < merged["g"] < merged["u_T_max"] * merged["kT"]:
@@ -557,11 +560,12 @@ def _gridspec(grid, axes, units):
 
 
 def build_artifact(cfg: Config, wmap: WorkspaceMap, track: Tracking, planar: ReachResult,
-                   vertical: ReachResult, *, command: str, timings: dict):
+                   vertical: ReachResult, *, command: str):
     from hjreach.artifact import Artifact, SetSpec, Table
 
     p, k, d = cfg.p, cfg.k, cfg.delta
-    teb_xy, teb_z = math.sqrt(track.c_xy + track.hold_xy), math.sqrt(track.c_z + track.hold_z)
+    f = p["teb_hold_factor"]
+    teb_xy, teb_z = math.sqrt(track.c_xy + f * track.hold_xy), math.sqrt(track.c_z + f * track.hold_z)
     pad_xy, pad_z = math.sqrt(max(track.planner_min_xy, 0.0)), math.sqrt(max(track.planner_min_z, 0.0))
     tables = {}
     for part, res, axes, units in (("planar", planar, PLANAR_AXES, PLANAR_UNITS),
@@ -615,14 +619,16 @@ def build_artifact(cfg: Config, wmap: WorkspaceMap, track: Tracking, planar: Rea
                "teb_origin_xy": math.sqrt(max(track.v0_xy, 0.0)),
                "planner_padding_xy": pad_xy, "planner_padding_z": pad_z, "k": float(k),
                "a_ac_xy": p["g"] * math.tan(th), "planar_dx": planar.grid.spacing[0]}
-    meta = {"map": wmap.to_dict(), "map_source": wmap.source,
+    from synth.workspace import DEFAULT_MAP
+
+    source = "artifacts/maps/city.json (default map)" if Path(wmap.source) == DEFAULT_MAP else wmap.source
+    meta = {"map": wmap.to_dict(), "map_source": source,
             "planner_obstacles": wmap.inflated(max(pad_xy, pad_z)),
             "phi_safe_inflated_obstacles": wmap.inflated(teb_xy),
             "resolution": cfg.resolution, "preset": {k_: list(v) if isinstance(v, tuple) else v
                                                       for k_, v in cfg.preset.items()},
             "handover_argmax": {"theta": track.handover_argmax[0], "omega": track.handover_argmax[1]},
             "tracking_converged": track.converged, "tracking_residual": track.residual,
-            "timings_s": timings,
             "conventions": "T = min(T_planar, T_vertical): phi_safe/phi_safer are the intersection of the "
                            "planar and vertical parts, ttf2d their union (FORMAT.md)."}
     input_set = {"type": "box", "lo": [-th, -th, (p["g"] - p["ac_az_max"]) / p["kT"]],
@@ -659,7 +665,8 @@ def synthesize(*, delta: float, out: str | Path, resolution: str = "default", pa
     t0 = time.perf_counter()
     track = solve_tracking(cfg, progress)
     t1 = time.perf_counter()
-    teb_xy, teb_z = math.sqrt(track.c_xy + track.hold_xy), math.sqrt(track.c_z + track.hold_z)
+    f = cfg.p["teb_hold_factor"]
+    teb_xy, teb_z = math.sqrt(track.c_xy + f * track.hold_xy), math.sqrt(track.c_z + f * track.hold_z)
     _say(progress, f"TEB x/y {teb_xy:.3f} m (hand-over level {track.c_xy:.3f} m^2 + hold {track.hold_xy:.3f}), "
                    f"z {teb_z:.3f} m (level {track.c_z:.4f} + hold {track.hold_z:.4f}); "
                    f"planner padding {math.sqrt(max(track.planner_min_xy, 0)):.3f} m")
@@ -670,9 +677,9 @@ def synthesize(*, delta: float, out: str | Path, resolution: str = "default", pa
     timings = {"tracking": round(t1 - t0, 2), "planar": round(planar.wall, 2),
                "vertical": round(vertical.wall, 2), "total_solve": round(t2 - t0, 2),
                "peak_rss_mib": round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, 1)}
-    art = build_artifact(cfg, wmap, track, planar, vertical, command=command, timings=timings)
+    art = build_artifact(cfg, wmap, track, planar, vertical, command=command)
     path = write_artifact(out, art)
-    _say(progress, f"wrote {path} in {time.perf_counter() - t0:.1f} s")
+    _say(progress, f"wrote {path} in {time.perf_counter() - t0:.1f} s; timings {json.dumps(timings)}")
     return Path(path)
 
 
@@ -858,6 +865,4 @@ def summary(artifact) -> str:
              f"z {s['planner_padding_z']:.3f} m",
              f"    map {art.meta.get('map', {}).get('name', '?')}: {len(art.meta.get('map', {}).get('obstacles', []))} "
              f"obstacles; planar dx {s['planar_dx']:.3f} m; PhiSafer = T > {int(s['k'])} Delta"]
-    if "timings_s" in art.meta:
-        lines.append(f"    synthesis timings (s): {json.dumps(art.meta['timings_s'])}")
     return "\n".join(lines)

@@ -355,12 +355,13 @@ def test_scalars_must_be_a_group(written):
 
 @pytest.mark.parametrize("holds,when_unsure", [("gt", False), ("le", True)])
 def test_float32_rounding_across_a_level_refused(holds, when_unsure):
-    """0.0999999999 is outside {V > 0.1} but its float32 is 0.10000000149 > 0.1: stored with margin 0
-    the node would be claimed safe. Refused, and accepted once the margin covers the rounding."""
+    """0.0999999999 is outside {V > 0.1} (inside {V <= 0.1}) but its float32 is 0.10000000149 > 0.1:
+    stored with margin 0 the node would be claimed safe (surely in PhiSafer / surely out of TTF2D).
+    Refused, and accepted once the margin covers the rounding."""
     from hjreach.margins import float32_term
 
     g = GridSpec(("x",), ("m",), (0.0,), (1.0,), (3,))
-    v = np.array([0.0999999999, 0.05, 0.3]) if holds == "gt" else np.array([0.1000000001, 0.3, 0.0])
+    v = np.array([0.0999999999, 0.05, 0.3]) if holds == "gt" else np.array([0.0999999999, 0.3, 0.0])
     name = "phi_safer" if not when_unsure else "ttf2d"
     spec = SetSpec(0.1, holds, "", when_unsure)
     with pytest.raises(ConfigError, match=r"float32 moves 1 node\(s\) of set"):

@@ -80,6 +80,30 @@ def test_periodic_axis_wraps(tmp_path):
     assert np.isnan(la.value("v", [0.0, 1.5]))  # the other axis still has a boundary
 
 
+def test_periodic_wrap_matches_an_independent_interpolator(tmp_path):
+    """Two periodic axes and one bounded: the lookup equals scipy's linear interpolation on the grid
+    extended by its wrap-around node (no off-by-one at the seam), for batches and single states."""
+    from scipy.interpolate import RegularGridInterpolator
+
+    g = GridSpec(("a", "b", "c"), ("rad", "m", "1"), (-np.pi, 0.0, 0.0), (np.pi, 2.0, 1.0),
+                 (7, 5, 6), (True, False, True))
+    rng = np.random.default_rng(1)
+    V = rng.normal(size=g.shape).astype(np.float32)
+    la = loaded(tmp_path, [Table("v", g, V)])
+    Ve = np.concatenate([V, V[:1]], axis=0)
+    Ve = np.concatenate([Ve, Ve[:, :, :1]], axis=2).astype(np.float64)
+    c = g.coordinates
+    ref = RegularGridInterpolator((np.append(c[0], np.pi), c[1], np.append(c[2], 1.0)), Ve)
+    S = rng.uniform([-3 * np.pi, 0.0, -2.0], [3 * np.pi, 2.0, 3.0], size=(5000, 3))
+    S[:4, 0] = [np.pi, -np.pi, 3 * np.pi, np.nextafter(np.pi, 0)]  # on and next to the seam
+    W = S.copy()
+    W[:, 0] = np.mod(S[:, 0] + np.pi, 2 * np.pi) - np.pi
+    W[:, 2] = np.mod(S[:, 2], 1.0)
+    want = ref(W)
+    assert np.max(np.abs(la.value("v", S) - want)) < 1e-12
+    assert max(abs(la.value("v", s) - w) for s, w in zip(S[:300], want[:300])) < 1e-12
+
+
 def make_4d(tmp_path, margin=0.05):
     g = GridSpec(
         ("px", "py", "vx", "vy"),
@@ -380,6 +404,18 @@ def viability_value(x: np.ndarray, v: np.ndarray) -> np.ndarray:
     return np.minimum(1.0 - np.abs(x + v * np.abs(v) / 2), 1.0 - np.abs(x))
 
 
+def _score(tmp_path, grid, values, sets, eps, S, truth):
+    """(false-safe phi_safer, false-stay not-ttf2d, fraction of the true set given up) of a lookup
+    of `values` with margin eps on samples S whose true membership is `truth`."""
+    la = loaded(tmp_path, [Table("v", grid, values, "value", sets, eps)])
+    safe, stay = la.phi_safer(S), ~la.ttf2d(S)
+    return (
+        int(np.sum(safe & ~truth)),
+        int(np.sum(stay & ~truth)),
+        float(np.sum(truth & ~safe) / np.sum(truth)),
+    )
+
+
 def test_soundness_against_closed_form(tmp_path, capsys):
     """No sampled state the lookup calls safe lies outside the true set; report what the margin costs.
 
@@ -410,20 +446,14 @@ def test_soundness_against_closed_form(tmp_path, capsys):
         margin = table_margin(gf, vf, level=0.0, coarse=(gc, vc))  # cells near the level only
         global_margin = table_margin(gf, vf, coarse=(gc, vc))  # every cell
         assert margin.total <= global_margin.total
-        results = {}
-        for label, eps in (
-            ("margin", margin.total),
-            ("global", global_margin.total),
-            ("no margin", 0.0),
-        ):
-            la = loaded(tmp_path, [Table("v", gf, vf, "value", sets, eps, margin.source)])
-            safe = la.phi_safer(S)
-            stay = ~la.ttf2d(S)
-            results[label] = (
-                int(np.sum(safe & ~truth)),
-                int(np.sum(stay & ~truth)),
-                float(np.sum(truth & ~safe) / np.sum(truth)),
+        results = {
+            label: _score(tmp_path, gf, vf, sets, eps, S, truth)
+            for label, eps in (
+                ("margin", margin.total),
+                ("global", global_margin.total),
+                ("no margin", 0.0),
             )
+        }
         with capsys.disabled():
             print(
                 f"\n[soundness] {fine_n[0]}x{fine_n[1]} table: {margin.source}\n[soundness]   band margin "
@@ -432,29 +462,12 @@ def test_soundness_against_closed_form(tmp_path, capsys):
                 f"{results['global'][0]} false-safe, gives up {100 * results['global'][2]:.1f}% | no margin: "
                 f"{results['no margin'][0]} false-safe, gives up {100 * results['no margin'][2]:.1f}%"
             )
-        assert results["margin"][:2] == (0, 0) and results["global"][:2] == (
-            0,
-            0,
-        )  # sound: zero false-safe
-        assert (
-            results["no margin"][0] > 0
-        )  # the check can fail: without the margin unsafe states pass
+        assert results["margin"][:2] == (0, 0)  # sound: zero false-safe
+        assert results["global"][:2] == (0, 0)
+        assert results["no margin"][0] > 0  # the check can fail: without the margin unsafe states pass
         given_up[fine_n] = results["margin"][2]
     # what the margin costs shrinks with resolution (the bound is O(dx))
     assert given_up[(41, 61)] < 0.75 * given_up[(21, 31)]
-
-
-def _solver():
-    """hjreach.solver if it imports and works here, else None (the closed-form test above still runs)."""
-    import os
-
-    os.environ.setdefault("JAX_PLATFORMS", "cpu")
-    try:
-        from hjreach import solver
-
-        return solver
-    except Exception:  # noqa: BLE001  (any failure to import means: no solver yet)
-        return None
 
 
 def finite_horizon_safe(x: np.ndarray, v: np.ndarray, tau: float) -> np.ndarray:
@@ -470,13 +483,14 @@ def finite_horizon_safe(x: np.ndarray, v: np.ndarray, tau: float) -> np.ndarray:
 
 def test_soundness_of_solver_tables_against_closed_form(tmp_path, capsys):
     """The same check on tables computed by hjreach.solver (BRT of |x| > 1, control avoiding)."""
-    solver = _solver()
-    if solver is None:
-        pytest.skip("hjreach.solver is not importable")
+    import os
+
+    os.environ.setdefault("JAX_PLATFORMS", "cpu")
     from dataclasses import dataclass
 
     import jax.numpy as jnp
 
+    from hjreach import solver
     from hjreach.grid import Grid
     from hjreach.sets import Box
     from hjreach.system import AffineDynamics
@@ -523,21 +537,16 @@ def test_soundness_of_solver_tables_against_closed_form(tmp_path, capsys):
         "phi_safer": SetSpec(0.0, "gt", "safe for tau where V > 0"),
         "ttf2d": SetSpec(0.0, "le", "may fail within tau where V <= 0"),
     }
-    out = {}
     # "wrong side": the margin added to the values instead of required of them, i.e. the lookup
     # erring by epsilon in the unsafe direction. The sampling must catch that (so the check can fail).
-    for label, shift, eps in (
-        ("margin", 0.0, margin.total),
-        ("no margin", 0.0, 0.0),
-        ("wrong side", margin.total, 0.0),
-    ):
-        la = loaded(tmp_path, [Table("v_tau", gf, vf + shift, "value", sets, eps)])
-        safe, stay = la.phi_safer(S), ~la.ttf2d(S)
-        out[label] = (
-            int(np.sum(safe & ~truth)),
-            int(np.sum(stay & ~truth)),
-            float(np.sum(truth & ~safe) / np.sum(truth)),
+    out = {
+        label: _score(tmp_path, gf, vf + shift, sets, eps, S, truth)
+        for label, shift, eps in (
+            ("margin", 0.0, margin.total),
+            ("no margin", 0.0, 0.0),
+            ("wrong side", margin.total, 0.0),
         )
+    }
     with capsys.disabled():
         print(
             f"\n[soundness/solver] 41x61 BRT (hjreach.solver, coarse 21x31 for the discretization "

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -73,6 +74,20 @@ def test_check_fails_when_the_teb_is_understated(art):
                    art.tables, scalars, art.meta, art.state_axes)
     res = {r.name: r for r in q.check(bad, samples=50)}
     assert not res["TEB x/y level"].passed
+
+
+def test_check_fails_when_phi_safer_is_too_large(art):
+    """A PhiSafer table shifted up by 2 m (more than its error bound) claims states that can leave phi_safe within 2 Delta."""
+    from hjreach.artifact import Artifact, Table
+
+    t = art.tables["v_kdelta_planar"]
+    grown = Table(t.name, t.grid, t.values + 2.0, t.kind, t.sets, t.margin, t.margin_source, t.attrs)
+    tables = dict(art.tables, v_kdelta_planar=grown)
+    bad = Artifact(art.model, art.delta, art.params, art.command, art.input_set, art.ac_period, art.sc_period,
+                   tables, art.scalars, art.meta, art.state_axes)
+    res = {r.name: r for r in q.check(bad, samples=300)}
+    assert not res["P3 planar rollouts"].passed
+    assert not res["P3 planar per-cell bound"].passed
 
 
 def test_worst_case_planner_keeps_error_within_teb_from_every_handover_state(art):
@@ -226,3 +241,25 @@ def test_bad_map_file_is_refused_naming_it(tmp_path):
 def test_summary_mentions_the_tebs(art):
     text = q.summary(art)
     assert "TEB x/y" in text and "planner padding" in text
+
+
+SHIPPED = Path(__file__).resolve().parents[1] / "artifacts" / "quad10d_default.h5"
+
+
+def test_resynthesis_matches_the_shipped_artifact(art):
+    """The shipped coarse artifact is what the pipeline makes (same grids, sets, scalars, values)."""
+    from hjreach.artifact import read_artifact
+
+    if not SHIPPED.exists():
+        pytest.skip(f"{SHIPPED} not shipped")
+    ship = read_artifact(SHIPPED)
+    assert ship.params == art.params and ship.delta == art.delta
+    assert set(ship.tables) == set(art.tables)
+    for name, t in art.tables.items():
+        s = ship.tables[name]
+        assert s.grid == t.grid and s.sets == t.sets and s.kind == t.kind, name
+        finite = np.isfinite(t.values)
+        assert np.array_equal(finite, np.isfinite(s.values)), name
+        assert np.allclose(s.values[finite], t.values[finite], atol=1e-4), name
+    for k, v in art.scalars.items():
+        assert ship.scalars[k] == pytest.approx(v, rel=1e-5, abs=1e-7), k

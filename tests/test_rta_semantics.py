@@ -63,6 +63,8 @@ def test_starts_in_sc_and_switches_to_ac_only_inside_phi_safer():
     # OE: while the AC is in control the SC's publishes (always -A here) never reach the topic
     ac_on = [(a, b) for a, b, mode in tr.mode_intervals("M") if mode == AC]
     assert ac_on and tr.ignored_publishes["SC"] > 0
+    # ... while both controllers' local states advanced at every one of their 2000 calendar steps
+    assert tr.final_states["SC"] == tr.final_states["AC"] == tr.steps["SC"] == 2000
     for t, name, v in tr.samples:
         if name == "Accel" and any(a <= t < b for a, b in ac_on):
             assert v == (di.A,), (t, v)
@@ -148,6 +150,13 @@ def test_predicate_contract_and_environment_inputs():
     for pred in (lambda v: float("nan"), lambda v: 1 / 0, lambda v: np.array([True, True])):
         assert "predicate" in Contract(None, pred).violation(np.array([1.0]))
     assert Contract(None, lambda v: np.True_).violation(np.array([1.0])) is None
+    # a lossy cast is a refusal, not a rounding
+    Count = Topic("Count", default=[0], dtype=np.int64)
+    Flag = Topic("Flag", default=False, dtype=bool)
+    for topic_, bad in ((Count, [0.7]), (Count, np.array([np.nan])), (Flag, 0.5)):
+        arr, why = topic_.admit(bad)
+        assert arr is None and "not exactly representable" in why, (topic_.name, bad, why)
+    assert Count.admit([3.0])[0].tolist() == [3] and Flag.admit(1.0)[0]
 
 
 def test_nan_publish_by_ac_is_contained_and_sc_takes_over_at_that_event():
@@ -479,3 +488,15 @@ def test_refused_plant_observation_means_unknown_state_and_sc():
     v = tr.violations
     assert len(v) == 1 and round(v[0].time, 9) == 0.3 and "state unknown" in v[0].data["where"]
     assert [round(e.time, 9) for e in tr.of("violation_end")] == [0.4]
+
+
+def test_plant_that_raises_stops_the_run_with_its_trace():
+    def f(x, u):
+        if x[0] > 0.5:
+            raise FloatingPointError("model blew up")
+        return di.derivative(x, u)
+
+    plant = ContinuousPlant([0.0, 0.0], ["Accel"], ["State"], derivative=f, substep=1e-2)
+    with pytest.raises(NodeError, match="plant.*dynamics raised FloatingPointError") as ei:
+        simulate(RTASystem([di_module()]), 5.0, plant=plant)
+    assert ei.value.trace.switches()[0].data["to"] == AC and ei.value.trace.end_ns > 0

@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import argparse
 import hashlib
+import json
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -82,7 +83,7 @@ class Setup:
     domain_hi: tuple[float, float]
     ttf2d_table: str  # name of the V_2Δ table (for the adversary)
     ttf2d_spacing: tuple[float, float]
-    sha256: str
+    digest: str  # content_digest(art)
 
 
 def load_setup(artifact: str | Path | None = None) -> Setup:
@@ -108,7 +109,16 @@ def load_setup(artifact: str | Path | None = None) -> Setup:
     return Setup(path, art, float(art.delta), float(art.params.get("cliff", -1.0)),
                  float(art.params.get("power", 0.0015)), art.input_set, str(art.input_topic or "action"),
                  (float(g.lo[0]), float(g.lo[1])), (float(g.hi[0]), float(g.hi[1])), ttf[0],
-                 tuple(float(d) for d in tg.spacing), hashlib.sha256(path.read_bytes()).hexdigest())
+                 tuple(float(d) for d in tg.spacing), content_digest(art))
+
+
+def content_digest(art: Any) -> str:
+    """SHA-256 over what a run depends on (Δ, periods, input set, params, each table's checksum),
+    not over the file: a re-synthesis with the same content keeps a campaign resumable."""
+    doc = {"delta": art.delta, "ac_period": art.ac_period, "sc_period": art.sc_period,
+           "input_set": art.input_set.to_dict(), "params": art.params,
+           "tables": {n: t.checksum for n, t in sorted(art.tables.items())}}
+    return hashlib.sha256(json.dumps(doc, sort_keys=True, default=str).encode()).hexdigest()
 
 
 # ---- one run ----------------------------------------------------------------------------------
@@ -475,7 +485,7 @@ class MountainCarScenario:
         self.ctx = fault_context(self.setup)
 
     def identity(self) -> dict[str, Any]:
-        return {"artifact_sha256": self.setup.sha256, "delta": self.setup.delta,
+        return {"artifact_digest": self.setup.digest, "delta": self.setup.delta,
                 "weights": list(self.policy.weights), "max_steps": self.max_steps,
                 "onset_max": self.onset_max}
 

@@ -36,9 +36,10 @@ Faults (design choices, documented):
   if the state is in φ_safer. The AC's local state is not advanced by a step that raised.
 - A DM predicate that raises or answers anything but one bool, or a non-finite DM state: treated
   as unsafe (mode SC) and traced as "contained_fault" (source the DM), also when SC stays SC.
-- SC raises or publishes out of contract: traced as "sc_fault", then `SafeControllerError`.
-- A plain node raises: `NodeError`. Every error raised mid-run carries the partial trace as
-  `.trace`.
+- SC raises (enabled or not), or publishes out of contract while enabled: traced as "sc_fault",
+  then `SafeControllerError`. (A disabled controller's outputs are ignored, as in Figure 5.)
+- A plain node, or the continuous plant's dynamics / observe, raises: `NodeError`. Every error
+  raised mid-run carries the partial trace as `.trace`.
 
 Wall-clock mode (`run(..., wall_clock=True)`): each instant starts at its time on
 `time.monotonic()`; a step finishing after its deadline (scheduled time + period) is a
@@ -278,7 +279,14 @@ class _Run:
         u = {n: self.topics[n] for n in p.subscribes}
         dt = (t_to - self.ct) / 1e9
         has_checks = p.phi_safe is not None or any(m.phi_safe is not None for m in self.sys.modules)
-        for elapsed, x in p.substeps(self.x, u, dt):
+        steps = p.substeps(self.x, u, dt)
+        while True:
+            try:
+                elapsed, x = next(steps)
+            except StopIteration:
+                break
+            except Exception as exc:  # noqa: BLE001 (the plant's own code: stop loudly, with the trace)
+                self._plant_failed("dynamics", exc)
             self.x = x
             if has_checks:
                 t_ns = min(t_to, self.ct + round(elapsed * 1e9))
@@ -296,8 +304,21 @@ class _Run:
             view.update(self._observation(self.x, coerce=True))
         return view
 
+    def _plant_failed(self, what: str, exc: Exception) -> None:
+        """The simulated world itself failed (its dynamics or observe raised): not a fault the RTA
+        can contain; raise NodeError naming the plant, with the trace so far."""
+        err = NodeError(self.ex.plant.name, f"{what} raised {type(exc).__name__}: {exc} "
+                        f"at t = {self.ct / 1e9} s")
+        err.trace = self._finish()
+        raise err from exc
+
     def _observation(self, x: np.ndarray, coerce: bool = False) -> dict:
-        obs = self.ex.plant.observation(x)
+        """The plant's observation of x; with `coerce`, typed per topic but unchecked (NaN where a
+        value cannot be coerced), for judging φ_safe on the truth."""
+        try:
+            obs = self.ex.plant.observation(x)
+        except Exception as exc:  # noqa: BLE001 (the plant's own code: stop loudly, with the trace)
+            self._plant_failed("observe", exc)
         if not coerce:
             return dict(obs)
         out = {}

@@ -145,11 +145,18 @@ class Topic:
         return None if self.contract is None else self.contract.set
 
     def coerce(self, value: Any) -> tuple[np.ndarray | None, str | None]:
-        """(read-only array, None) if `value` has this topic's type, else (None, reason)."""
+        """(read-only array, None) if `value` has this topic's type, else (None, reason).
+
+        A conversion that changes a value is refused, not rounded: 0.7 or NaN published on an
+        integer or bool topic must not arrive as 0, True or INT_MIN."""
         try:
-            arr = np.array(value, dtype=self.dtype)
-        except (TypeError, ValueError) as exc:
+            raw = np.asarray(value)
+            with np.errstate(invalid="ignore", over="ignore"):
+                arr = np.array(raw, dtype=self.dtype)
+        except (TypeError, ValueError, OverflowError) as exc:
             return None, f"cannot convert to {self.dtype}: {exc}"
+        if raw.dtype.kind in "fc" and self.dtype.kind in "biu" and not np.array_equal(arr, raw):
+            return None, f"{np.ravel(raw).tolist()} is not exactly representable as {self.dtype}"
         if arr.shape != self.shape:
             if arr.size == self.default.size:
                 arr = arr.reshape(self.shape)
