@@ -48,7 +48,7 @@ HORIZON = {"air3d": 2.8, "quad": 5.0}
 DOMAIN = {"air3d": ((-6.0, -10.0, 0.0), (20.0, 10.0, 2 * math.pi), (False, False, True)),
           "quad": ((-1.0, -2.0, -0.6, -4.0), (1.0, 2.0, 0.6, 4.0), (False,) * 4)}
 CONV_TOL, CONV_MAX_TIME = 1e-2, 60.0  # max |dV/dtau| (m^2/s) over cells >= 3 from the boundary
-QUAD = dict(n0=10.0, d1=8.0, d0=10.0, g=9.81, u_max=math.pi / 9, b_max=0.5, d_max=0.1)
+QUAD = {"n0": 10.0, "d1": 8.0, "d0": 10.0, "g": 9.81, "u_max": math.pi / 9, "b_max": 0.5, "d_max": 0.1}
 
 
 def _peak_mb() -> float:
@@ -91,7 +91,7 @@ def run_hjreach(problem: str, shape, out: str, convergence: bool = False, dtype:
         dyn = Air3D()
         states = grid.states
         l = np.linalg.norm(states[..., :2], axis=-1) - 5.0
-        kw = dict(kind="brt")
+        kw = {"kind": "brt"}
     else:
         q = QUAD
 
@@ -113,10 +113,10 @@ def run_hjreach(problem: str, shape, out: str, convergence: bool = False, dtype:
 
         dyn = QuadX()
         l = grid.states[..., 0] ** 2
-        kw = dict(kind="max_cost", cost=l)
+        kw = {"kind": "max_cost", "cost": l}
     res = {"lib": "hjreach", "problem": problem, "shape": list(shape), "rss_setup_mb": _peak_mb()}
     if convergence:
-        ckw = dict(tol=CONV_TOL, interior_margin=3, settings=settings, check_every=20, **kw)
+        ckw = {"tol": CONV_TOL, "interior_margin": 3, "settings": settings, "check_every": 20, **kw}
         t0 = time.perf_counter()
         solve_to_convergence(dyn, grid, l, max_time=1e-3, **ckw)  # compiles the same program
         res.update(conv_compile_s=time.perf_counter() - t0)
@@ -139,11 +139,10 @@ def run_hjreach(problem: str, shape, out: str, convergence: bool = False, dtype:
 
 
 def run_peer(problem: str, shape, out: str) -> dict:
+    import hj_reachability as hj
     import jax
     import jax.numpy as jnp
     import numpy as np
-
-    import hj_reachability as hj
 
     lo, hi, per = DOMAIN[problem]
     pdims = tuple(i for i, p in enumerate(per) if p) or None
@@ -206,7 +205,7 @@ def _child(args) -> None:
 def _spawn(lib: str, problem: str, shape, out: str, convergence: bool = False) -> dict:
     cmd = [sys.executable, __file__, "--child", lib, "--problem", problem, "--out", out,
            "--shape", *map(str, shape)] + (["--convergence"] if convergence else [])
-    proc = subprocess.run(cmd, capture_output=True, text=True)
+    proc = subprocess.run(cmd, capture_output=True, text=True, check=False)
     for line in proc.stdout.splitlines():
         if line.startswith("RESULT "):
             return json.loads(line[7:])

@@ -14,7 +14,8 @@ concatenations only, so XLA fuses the ghost cells into the stencil loop.
 
 from __future__ import annotations
 
-from typing import Any, Callable
+from collections.abc import Callable
+from typing import Any
 
 import jax.numpy as jnp
 from jax import lax

@@ -21,7 +21,8 @@ Monotone and stable when ``alpha_i >= max |dH/dp_i|`` over the gradients it is a
 
 from __future__ import annotations
 
-from typing import Any, Sequence
+from collections.abc import Sequence
+from typing import Any
 
 Array = Any
 

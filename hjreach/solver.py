@@ -48,9 +48,10 @@ from __future__ import annotations
 import math
 import os
 import time as _time
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any
 
 import jax
 import jax.numpy as jnp
@@ -118,7 +119,7 @@ class SolverSettings:
         object.__setattr__(self, "cfl", cfl)
 
     @classmethod
-    def with_accuracy(cls, accuracy: str, **kwargs) -> "SolverSettings":
+    def with_accuracy(cls, accuracy: str, **kwargs) -> SolverSettings:
         """Presets: ``"low"`` (upwind1 + euler), ``"medium"`` (eno2 + rk2), ``"high"`` (weno5 + rk3)."""
         presets = {"low": ("upwind1", "euler"), "medium": ("eno2", "rk2"), "high": ("weno5", "rk3")}
         if accuracy not in presets:
@@ -169,10 +170,6 @@ class _Program:
     cost: bool            # V <- max(V, cost)
     track_ttr: bool       # carry T(x)
     dtype: str
-
-
-def _flat_states(grid: Grid, dtype) -> Array:
-    return grid.states_jnp(dtype).reshape(-1, grid.ndim)
 
 
 def _alpha_grid(dynamics: Dynamics, grid: Grid, dtype) -> list:
@@ -266,7 +263,7 @@ def _converge_impl(dynamics, grid, prog, v, step0, dt, n_total, check_every, tol
                for p, n in zip(grid.periodic, grid.shape))
 
     def cond(c):
-        v, step, rate, checks = c
+        _, step, rate, checks = c
         return (rate >= tol) & (step < n_total) & (checks < max_checks)
 
     def body(c):
@@ -473,7 +470,7 @@ def solve_to_convergence(dynamics: Dynamics, grid: Grid, l: Array, *, kind: str 
     with _x64(settings):
         dtype = jnp.dtype(prog.dtype)
         dt_max = _cfl_dt(dynamics, grid, prog, settings.cfl)
-        n_total = int(math.ceil(max_time / dt_max * (1 - 1e-6)))
+        n_total = math.ceil(max_time / dt_max * (1 - 1e-6))
         dt = max_time / n_total
         aux_j = {k: jnp.asarray(a, dtype) for k, a in aux.items()}
         v = jnp.asarray(v0, dtype)

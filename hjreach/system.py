@@ -183,7 +183,7 @@ class AffineDynamics(Dynamics):
         if f.shape != (ndim,):
             raise ConfigError(f"{name}.drift", f"must return shape ({ndim},) for a {ndim}-D grid, got {f.shape}")
         g = jax.eval_shape(self.control_matrix, x)
-        m = getattr(self.control_set, "ndim")
+        m = self.control_set.ndim
         if g.shape != (ndim, m):
             raise ConfigError(f"{name}.control_matrix",
                               f"must return shape ({ndim}, {m}) (state dim, control_set dim), got {g.shape}")

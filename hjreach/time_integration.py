@@ -12,7 +12,8 @@ is applied by the solver after the whole step, as ToolboxLS and hj_reachability 
 
 from __future__ import annotations
 
-from typing import Any, Callable
+from collections.abc import Callable
+from typing import Any
 
 Array = Any
 Rhs = Callable[[Array], Array]

@@ -18,10 +18,11 @@ Everything is whole-array slicing and arithmetic, so one XLA loop fusion evaluat
 
 from __future__ import annotations
 
-from typing import Any, Callable
+from collections.abc import Callable
+from typing import Any
 
-from jax import lax
 import jax.numpy as jnp
+from jax import lax
 
 Array = Any
 WENO_EPS = 1e-6

@@ -13,8 +13,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from synth.workspace import SafeSetSpec, WorkspaceMap, planar_margin, stop_offset_planar, vertical_margin
-
+from synth.workspace import (
+    SafeSetSpec,
+    WorkspaceMap,
+    planar_margin,
+    stop_offset_planar,
+    vertical_margin,
+)
 
 # ---------------------------------------------------------------------------------------------
 # numpy multilinear interpolation on the project grid convention (non-periodic axes)
@@ -381,6 +386,16 @@ def vertical_cell_bound(cells_lo: np.ndarray, cells_hi: np.ndarray, wmap: Worksp
     return ok
 
 
-__all__ = ["NpGrid", "TrackerParams", "TrackerZParams", "PlanarInputs", "tracker_rollouts_x",
-           "tracker_rollouts_z", "planar_worst_case_rollouts", "vertical_worst_case_rollouts",
-           "planar_cell_bound", "vertical_cell_bound", "stop_offset_planar"]
+__all__ = [
+    "NpGrid",
+    "PlanarInputs",
+    "TrackerParams",
+    "TrackerZParams",
+    "planar_cell_bound",
+    "planar_worst_case_rollouts",
+    "stop_offset_planar",
+    "tracker_rollouts_x",
+    "tracker_rollouts_z",
+    "vertical_cell_bound",
+    "vertical_worst_case_rollouts",
+]

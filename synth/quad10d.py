@@ -43,8 +43,14 @@ import numpy as np
 from hjreach.checks import CheckResult
 from hjreach.errors import ConfigError
 from synth import _rollouts as ro
-from synth.workspace import (SafeSetSpec, WorkspaceMap, load_map, map_from_dict, planar_margin,
-                             vertical_margin)
+from synth.workspace import (
+    SafeSetSpec,
+    WorkspaceMap,
+    load_map,
+    map_from_dict,
+    planar_margin,
+    vertical_margin,
+)
 
 MODEL = "quad10d"
 G = 9.81
@@ -165,7 +171,12 @@ def make_config(*, delta: float, resolution: str, params: dict | None, ac_period
 
 def models(p: dict):
     """The four tracking models and two workspace models built from the parameters."""
-    from dynamics.quad10d import PlannerTrackingX, PlannerTrackingZ, ReferenceTrackingX, ReferenceTrackingZ
+    from dynamics.quad10d import (
+        PlannerTrackingX,
+        PlannerTrackingZ,
+        ReferenceTrackingX,
+        ReferenceTrackingZ,
+    )
     from dynamics.workspace import PlanarWorkspace, VerticalWorkspace
 
     u_max = math.radians(p["u_max_deg"])
@@ -295,7 +306,7 @@ def hold_allowance(model, grid, values: np.ndarray, level: float, period: float)
     for i, dx in enumerate(grid.spacing):
         d = np.abs(np.diff(v, axis=i)) / dx
         n = region.shape[i]
-        pair = region.take(range(0, n - 1), axis=i) | region.take(range(1, n), axis=i)
+        pair = region.take(range(n - 1), axis=i) | region.take(range(1, n), axis=i)
         L = float(d[pair].max()) if pair.any() else 0.0
         total += L * float(fmax[i]) * period
     return total
@@ -384,7 +395,7 @@ def _shift_max(a: np.ndarray, axis: int) -> np.ndarray:
     pad[axis] = (1, 1)
     b = np.pad(a, pad, constant_values=0.0)
     n = b.shape[axis]
-    return np.maximum(b.take(range(0, n - 1), axis=axis), b.take(range(1, n), axis=axis))
+    return np.maximum(b.take(range(n - 1), axis=axis), b.take(range(1, n), axis=axis))
 
 
 def _cells_to_nodes(cell: np.ndarray) -> np.ndarray:
@@ -404,7 +415,7 @@ def _edge_slopes_per_cell(v: np.ndarray, spacing) -> list[np.ndarray]:
         for j in range(d):
             if j != i:
                 n = s.shape[j]
-                s = np.maximum(s.take(range(0, n - 1), axis=j), s.take(range(1, n), axis=j))
+                s = np.maximum(s.take(range(n - 1), axis=j), s.take(range(1, n), axis=j))
         out.append(s)
     return out
 
@@ -448,7 +459,7 @@ def local_error_bound(values: np.ndarray, spacing, *, coarse: np.ndarray | None 
         cellmax = gap
         for j in range(gap.ndim):
             n = cellmax.shape[j]
-            cellmax = np.maximum(cellmax.take(range(0, n - 1), axis=j), cellmax.take(range(1, n), axis=j))
+            cellmax = np.maximum(cellmax.take(range(n - 1), axis=j), cellmax.take(range(1, n), axis=j))
         node_c = _cells_to_nodes(cellmax)
         disc = node_c
         for j in range(v.ndim):
@@ -820,7 +831,7 @@ def _cell_check(art, part: str, wmap: WorkspaceMap, spec: SafeSetSpec, horizon: 
     d = v.ndim
     cmax = v
     for j in range(d):
-        cmax = np.maximum(cmax.take(range(0, cmax.shape[j] - 1), axis=j), cmax.take(range(1, cmax.shape[j]), axis=j))
+        cmax = np.maximum(cmax.take(range(cmax.shape[j] - 1), axis=j), cmax.take(range(1, cmax.shape[j]), axis=j))
     idx = np.argwhere(cmax > t.margin)
     dx = npg.spacing
     lo = np.asarray(npg.lo) + idx * dx

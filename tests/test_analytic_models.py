@@ -9,7 +9,12 @@ import numpy as np
 import pytest
 
 from dynamics.analytic import Air3D, DoubleIntegrator, DubinsCar, double_integrator_min_time
-from dynamics.quad10d import PlannerTrackingX, PlannerTrackingZ, ReferenceTrackingX, ReferenceTrackingZ
+from dynamics.quad10d import (
+    PlannerTrackingX,
+    PlannerTrackingZ,
+    ReferenceTrackingX,
+    ReferenceTrackingZ,
+)
 from dynamics.workspace import PlanarWorkspace, VerticalWorkspace
 
 MODELS = [DoubleIntegrator(u_max=2.0, d_max=0.3), DubinsCar(speed=1.5, turn_rate=0.8, d_max=0.1), Air3D(),

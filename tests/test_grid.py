@@ -72,8 +72,12 @@ def test_table_values_with_extra_axes():
     np.testing.assert_allclose(out[0], np.array([1, 2]) * _bilinear(np.array([0.25, 0.75])), atol=1e-5)
 
 
-@pytest.mark.parametrize("kw", [dict(lo=(0,), hi=(0,), shape=(5,)), dict(lo=(0, 0), hi=(1,), shape=(5,)),
-                                dict(lo=(0,), hi=(1,), shape=(1,)), dict(lo=(0,), hi=(np.inf,), shape=(5,))])
+@pytest.mark.parametrize("kw", [
+    {"lo": (0,), "hi": (0,), "shape": (5,)},       # empty axis
+    {"lo": (0, 0), "hi": (1,), "shape": (5,)},     # mismatched lengths
+    {"lo": (0,), "hi": (1,), "shape": (1,)},       # too few points
+    {"lo": (0,), "hi": (np.inf,), "shape": (5,)},  # unbounded
+])
 def test_bad_grids_are_refused(kw):
     with pytest.raises(ConfigError):
         Grid(**kw)

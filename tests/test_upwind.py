@@ -79,7 +79,7 @@ def test_multidimensional_axis_handling():
     y = np.linspace(0, 2, 21)
     X, Y = np.meshgrid(x, y, indexing="ij")
     f = 2 * X + 3 * Y
-    lx, rx = _derivs("weno5", f, 0.1, bc.extrapolate, axis=0)
+    lx, _ = _derivs("weno5", f, 0.1, bc.extrapolate, axis=0)
     ly, ry = _derivs("weno5", f, 0.1, bc.extrapolate, axis=1)
     assert lx.shape == f.shape and ly.shape == f.shape
     np.testing.assert_allclose(lx, 2, atol=1e-9)

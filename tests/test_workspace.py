@@ -9,8 +9,17 @@ import pytest
 
 from hjreach.errors import ConfigError
 from synth import _rollouts as ro
-from synth.workspace import (DEFAULT_MAP, SafeSetSpec, _segment_box_linf, braking_state_planar, load_map,
-                             map_from_dict, planar_margin, stop_offset_planar, vertical_margin)
+from synth.workspace import (
+    DEFAULT_MAP,
+    SafeSetSpec,
+    _segment_box_linf,
+    braking_state_planar,
+    load_map,
+    map_from_dict,
+    planar_margin,
+    stop_offset_planar,
+    vertical_margin,
+)
 
 SPEC = SafeSetSpec(teb_xy=0.8, teb_z=0.2, a_brake_xy=0.5, a_brake_z=2.0, v_max_xy=2.0, v_max_z=2.0)
 
