@@ -25,6 +25,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import json
+import multiprocessing
 import sys
 import time
 from collections.abc import Iterable, Mapping
@@ -388,7 +389,10 @@ def run_campaign(config: CampaignConfig) -> Summary:
                         raise failed(i, exc) from exc
                     emit(line)
             else:
-                with ProcessPoolExecutor(max_workers=config.workers, initializer=_init_worker,
+                # fork is fast, but unsafe once jax (multithreaded) is loaded in this process
+                ctx = multiprocessing.get_context("spawn" if "jax" in sys.modules else "fork")
+                with ProcessPoolExecutor(max_workers=config.workers, mp_context=ctx,
+                                         initializer=_init_worker,
                                          initargs=(config.scenario, dict(config.scenario_kwargs),
                                                    config.seed)) as pool:
                     futures = {pool.submit(_worker_run, i): i for i in todo}
