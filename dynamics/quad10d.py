@@ -36,7 +36,64 @@ G = 9.81  # m/s^2
 
 
 @dataclass(frozen=True)
-class PlannerTrackingX(AffineDynamics):
+class _AttitudeAxis(AffineDynamics):
+    """The tracker half of an x (or y) subsystem: position error, velocity, pitch, pitch rate.
+
+    Shared drift and control of both x models (they differ only in their disturbance inputs)::
+
+        d/dt x_r = v,  d/dt v = g tan(theta),  d/dt theta = -d1 theta + omega,
+        d/dt omega = -d0 theta + n0 u,    |u| <= u_max (tracker, minimizes)
+
+    Parameters: n0, d1, d0 (1/s^2, 1/s, 1/s^2; helperOC defaults 10, 8, 10), g (m/s^2),
+    u_max (rad, fastrack: 20 deg).
+    """
+
+    n0: float = 10.0
+    d1: float = 8.0
+    d0: float = 10.0
+    g: float = G
+    u_max: float = math.pi / 9
+
+    control_mode = "min"
+    disturbance_mode = "max"
+
+    @property
+    def control_set(self) -> Box:
+        return Box([-self.u_max], [self.u_max])
+
+    def drift(self, x):
+        return jnp.array([x[1], self.g * jnp.tan(x[2]), -self.d1 * x[2] + x[3], -self.d0 * x[2]])
+
+    def control_matrix(self, x):
+        return jnp.array([[0.0], [0.0], [0.0], [self.n0]], dtype=x.dtype)
+
+
+@dataclass(frozen=True)
+class _ThrustAxis(AffineDynamics):
+    """The tracker half of a z subsystem: d/dt z_r = v_z, d/dt v_z = kT u_T - g, with the thrust
+    command u_T in [u_T_min, u_T_max] (tracker, minimizes; fastrack: [0, 1.5 g]), kT = 0.91."""
+
+    kT: float = 0.91
+    g: float = G
+    u_T_min: float = 0.0
+    u_T_max: float = 1.5 * G
+
+    control_mode = "min"
+    disturbance_mode = "max"
+
+    @property
+    def control_set(self) -> Box:
+        return Box([self.u_T_min], [self.u_T_max])
+
+    def drift(self, x):
+        return jnp.array([x[1], -self.g + 0.0 * x[0]])
+
+    def control_matrix(self, x):
+        return jnp.array([[0.0], [self.kT]], dtype=x.dtype)
+
+
+@dataclass(frozen=True)
+class PlannerTrackingX(_AttitudeAxis):
     """x subsystem of the 10D quadrotor relative to FaSTrack's kinematic planner.
 
     Dynamics (per point, SI units)::
@@ -57,43 +114,26 @@ class PlannerTrackingX(AffineDynamics):
     Disturbance (maximizes): (b, d_x): planner speed |b| <= b_max (m/s) and position-rate
     disturbance |d_x| <= d_x_max (m/s).
 
-    Parameters: n0, d1, d0 (1/s^2, 1/s, 1/s^2; helperOC defaults 10, 8, 10), g (m/s^2),
-    u_max (rad, fastrack: 20 deg), b_max (m/s, 0.5), d_x_max (m/s, 0.1, helperOC).
+    Parameters: those of the attitude loop (n0, d1, d0, g, u_max), b_max (m/s, 0.5),
+    d_x_max (m/s, 0.1, helperOC).
     """
 
-    n0: float = 10.0
-    d1: float = 8.0
-    d0: float = 10.0
-    g: float = G
-    u_max: float = math.pi / 9
     b_max: float = 0.5
     d_x_max: float = 0.1
 
     axes = ("x_r", "v", "theta", "omega")
     units = ("m", "m/s", "rad", "rad/s")
-    control_mode = "min"
-    disturbance_mode = "max"
-
-    @property
-    def control_set(self) -> Box:
-        return Box([-self.u_max], [self.u_max])
 
     @property
     def disturbance_set(self) -> Box:
         return Box([-self.b_max, -self.d_x_max], [self.b_max, self.d_x_max])
-
-    def drift(self, x):
-        return jnp.array([x[1], self.g * jnp.tan(x[2]), -self.d1 * x[2] + x[3], -self.d0 * x[2]])
-
-    def control_matrix(self, x):
-        return jnp.array([[0.0], [0.0], [0.0], [self.n0]], dtype=x.dtype)
 
     def disturbance_matrix(self, x):
         return jnp.array([[-1.0, 1.0], [0.0, 0.0], [0.0, 0.0], [0.0, 0.0]], dtype=x.dtype)
 
 
 @dataclass(frozen=True)
-class PlannerTrackingZ(AffineDynamics):
+class PlannerTrackingZ(_ThrustAxis):
     """z subsystem of the 10D quadrotor relative to FaSTrack's kinematic planner.
 
     Dynamics::
@@ -111,38 +151,22 @@ class PlannerTrackingZ(AffineDynamics):
     Parameters: kT = 0.91 (thrust gain), g (m/s^2).
     """
 
-    kT: float = 0.91
-    g: float = G
-    u_T_min: float = 0.0
-    u_T_max: float = 1.5 * G
     b_z_max: float = 0.5
     d_z_max: float = 0.1
 
     axes = ("z_r", "v_z")
     units = ("m", "m/s")
-    control_mode = "min"
-    disturbance_mode = "max"
-
-    @property
-    def control_set(self) -> Box:
-        return Box([self.u_T_min], [self.u_T_max])
 
     @property
     def disturbance_set(self) -> Box:
         return Box([-self.b_z_max, -self.d_z_max], [self.b_z_max, self.d_z_max])
-
-    def drift(self, x):
-        return jnp.array([x[1], -self.g + 0.0 * x[0]])
-
-    def control_matrix(self, x):
-        return jnp.array([[0.0], [self.kT]], dtype=x.dtype)
 
     def disturbance_matrix(self, x):
         return jnp.array([[-1.0, 1.0], [0.0, 0.0]], dtype=x.dtype)
 
 
 @dataclass(frozen=True)
-class ReferenceTrackingX(AffineDynamics):
+class ReferenceTrackingX(_AttitudeAxis):
     """x subsystem of the 10D quadrotor relative to a double-integrator reference (RTA hand-over).
 
     The reference is (x_ref, v_ref) with d/dt v_ref = a_ref, |a_ref| <= a_ref_max; x_r and v_r are
@@ -168,34 +192,17 @@ class ReferenceTrackingX(AffineDynamics):
     default 0.5, well below g tan 20 deg = 3.57), |d_x| <= d_x_max (m/s), |d_v| <= d_v_max (m/s^2).
     """
 
-    n0: float = 10.0
-    d1: float = 8.0
-    d0: float = 10.0
-    g: float = G
-    u_max: float = math.pi / 9
     a_ref_max: float = 0.5
     d_x_max: float = 0.1
     d_v_max: float = 0.1
 
     axes = ("x_r", "v_r", "theta", "omega")
     units = ("m", "m/s", "rad", "rad/s")
-    control_mode = "min"
-    disturbance_mode = "max"
-
-    @property
-    def control_set(self) -> Box:
-        return Box([-self.u_max], [self.u_max])
 
     @property
     def disturbance_set(self) -> Box:
         return Box([-self.a_ref_max, -self.d_x_max, -self.d_v_max],
                    [self.a_ref_max, self.d_x_max, self.d_v_max])
-
-    def drift(self, x):
-        return jnp.array([x[1], self.g * jnp.tan(x[2]), -self.d1 * x[2] + x[3], -self.d0 * x[2]])
-
-    def control_matrix(self, x):
-        return jnp.array([[0.0], [0.0], [0.0], [self.n0]], dtype=x.dtype)
 
     def disturbance_matrix(self, x):
         return jnp.array([[0.0, 1.0, 0.0], [-1.0, 0.0, 1.0], [0.0, 0.0, 0.0], [0.0, 0.0, 0.0]],
@@ -203,7 +210,7 @@ class ReferenceTrackingX(AffineDynamics):
 
 
 @dataclass(frozen=True)
-class ReferenceTrackingZ(AffineDynamics):
+class ReferenceTrackingZ(_ThrustAxis):
     """z subsystem relative to a double-integrator reference (RTA hand-over).
 
     Dynamics::
@@ -221,33 +228,17 @@ class ReferenceTrackingZ(AffineDynamics):
     |d_v| <= d_v_max. The hand-over state is (0, 0): there is no attitude lag in z.
     """
 
-    kT: float = 0.91
-    g: float = G
-    u_T_min: float = 0.0
-    u_T_max: float = 1.5 * G
     a_ref_max: float = 0.5
     d_z_max: float = 0.1
     d_v_max: float = 0.1
 
     axes = ("z_r", "v_zr")
     units = ("m", "m/s")
-    control_mode = "min"
-    disturbance_mode = "max"
-
-    @property
-    def control_set(self) -> Box:
-        return Box([self.u_T_min], [self.u_T_max])
 
     @property
     def disturbance_set(self) -> Box:
         return Box([-self.a_ref_max, -self.d_z_max, -self.d_v_max],
                    [self.a_ref_max, self.d_z_max, self.d_v_max])
-
-    def drift(self, x):
-        return jnp.array([x[1], -self.g + 0.0 * x[0]])
-
-    def control_matrix(self, x):
-        return jnp.array([[0.0], [self.kT]], dtype=x.dtype)
 
     def disturbance_matrix(self, x):
         return jnp.array([[0.0, 1.0, 0.0], [-1.0, 0.0, 1.0]], dtype=x.dtype)

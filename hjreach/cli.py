@@ -18,8 +18,8 @@ import math
 import os
 import shlex
 import sys
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Sequence
 
 from hjreach.errors import ConfigError, HjreachError
 
@@ -88,12 +88,13 @@ def cmd_synth(args: argparse.Namespace) -> int:
     if args.resolution not in pipeline.PRESETS:
         raise ConfigError("--resolution", f"unknown preset {args.resolution!r}; choose one of {', '.join(pipeline.PRESETS)}")
     params = _parse_sets(args.set or [], pipeline.DEFAULT_PARAMS)
-    estimate = getattr(pipeline, "estimate_memory", None)
-    if estimate is not None:
-        need, avail = estimate(resolution=args.resolution, params=params), _available_memory_bytes()
-        if avail is not None and need > avail:
-            raise ConfigError("--resolution", f"the {args.resolution} grids need about {need / 2**30:.1f} GiB "
-                              f"but only {avail / 2**30:.1f} GiB is available; use a coarser preset")
+    # every pipeline estimates its peak memory from the preset (and map) before anything is solved;
+    # the estimate also validates the parameters and parses the map
+    need = pipeline.estimate_memory(resolution=args.resolution, params=params, map_file=args.map)
+    avail = _available_memory_bytes()
+    if avail is not None and need > avail:
+        raise ConfigError("--resolution", f"the {args.resolution} grids need about {need / 2**30:.1f} GiB "
+                          f"but only {avail / 2**30:.1f} GiB is available; use a coarser preset")
     out = Path(args.out) if args.out else Path(f"{args.model}_delta{args.delta:g}.h5")
     if out.parent and not out.parent.exists():
         raise ConfigError("--out", f"directory {out.parent} does not exist", source=out)
@@ -176,6 +177,20 @@ def cmd_campaign(args: argparse.Namespace) -> int:
     return int(campaign.main(args) or 0)
 
 
+def _synth_epilog() -> str:
+    """Each model's presets and overridable parameters with their defaults (the pipelines import
+    without jax, so this stays cheap)."""
+    lines = []
+    for model in MODELS:
+        mod = _pipeline(model)
+        lines.append(f"{model}: presets {', '.join(mod.PRESETS)}")
+        items = [f"{k}={v:g}" if isinstance(v, float) else f"{k}={v}" for k, v in mod.DEFAULT_PARAMS.items()]
+        lines.append("  --set " + ", ".join(items))
+    lines.append("quad10d's AC contract defaults to 10 deg / 1 rad/s (the issue's 20 deg / 2 rad/s leaves "
+                 "PhiSafer empty; see synth/quad10d.py).")
+    return "\n".join(lines)
+
+
 def build_parser() -> argparse.ArgumentParser:
     from hjreach import __version__
 
@@ -188,7 +203,8 @@ def build_parser() -> argparse.ArgumentParser:
                          description="Solve the reachability problems of a model for DM period delta and "
                                      "write one artifact. Grid presets per model are listed in "
                                      "artifacts/FORMAT.md (section Presets): coarse (tests, < 60 s), "
-                                     "default (minutes on 2 cores), fine (benchmarks).")
+                                     "default (minutes on 2 cores), fine (benchmarks).",
+                         epilog=_synth_epilog(), formatter_class=argparse.RawDescriptionHelpFormatter)
     s.add_argument("model", choices=MODELS)
     s.add_argument("--delta", type=_positive("--delta"), required=True,
                    help="DM period (seconds; plant steps for mountaincar)")

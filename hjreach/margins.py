@@ -215,6 +215,102 @@ def interpolation_term(
     )
 
 
+def _cells_to_nodes(cell: np.ndarray) -> np.ndarray:
+    """Per node, the max of a per-cell quantity over the (up to 2^d) cells that share the node
+    (non-periodic axes: cell array of shape n_i - 1 -> node array of shape n_i)."""
+    out = cell
+    for j in range(cell.ndim):
+        pad = [(0, 0)] * out.ndim
+        pad[j] = (1, 1)
+        out = _pair_max(np.pad(out, pad, constant_values=0.0), j)
+    return out
+
+
+@dataclass(frozen=True)
+class NodeBound:
+    """A per-node error bound e(x) (value units, shape of the table) and its named parts."""
+
+    total: np.ndarray
+    parts: dict[str, np.ndarray]
+
+    def describe(self, band: np.ndarray | None = None) -> str:
+        sel = band if band is not None and band.any() else np.ones(self.total.shape, bool)
+        return "; ".join(
+            f"{name} max {float(a.max()):.4g}, median near the level {float(np.median(a[sel])):.4g}"
+            for name, a in self.parts.items()
+        )
+
+
+def node_error_bound(
+    grid: GridSpec,
+    values: np.ndarray,
+    *,
+    coarse: np.ndarray | None = None,
+    f_bound: Sequence[float] | None = None,
+    period: float | None = None,
+) -> NodeBound:
+    """Per-node sound error bound e(x) for shipping a table as V - e (FORMAT.md "Margins").
+
+    Every part is a per-cell bound b(C) put on the nodes as e(x) = max over the cells C at x; then
+    every corner of C carries at least b(C), and for s in C the shipped interpolant satisfies
+    I(V - e)(s) = I(V)(s) - sum_k w_k e(c_k) <= I(V)(s) - b(C) (the weights sum to 1). Parts:
+
+    - interpolation: b(C) = sum_i L_i(C) dx_i / 2, L_i(C) the largest slope on C's edges along i;
+    - command hold (with `f_bound`, `period`): b(C) = sum_i L_i(N(C)) |f_i|max T, the slopes taken
+      over C and its neighbours (`cell_lipschitz(neighbours=True)`), since a state held for T moves
+      at most |f_i|max T <= dx_i along axis i and so stays within the neighbouring cells;
+    - discretization (with `coarse`, the same problem at half resolution, (n - 1)/2 + 1 points per
+      axis): b(C) = max |V - V_half| over the corners of the half-resolution cell holding C.
+
+    The parts add (triangle inequality) in `total`. A selection of "cells near the level" by one part
+    only would be unsound: a cell whose corners clear the level by more than the interpolation term
+    but less than the total can flip. Here nothing is selected: every node carries its whole bound.
+    """
+    if any(grid.periodic):
+        raise ConfigError("grid", "node_error_bound supports non-periodic grids only")
+    v = np.asarray(values, dtype=np.float64)
+    if v.shape != grid.shape:
+        raise ConfigError("values", f"shape {v.shape} does not match the grid {grid.shape}")
+    dx = np.asarray(grid.spacing)
+    parts: dict[str, np.ndarray] = {}
+    own = cell_lipschitz(grid, v, neighbours=False)
+    parts["interpolation"] = _cells_to_nodes(sum(L * (h / 2) for L, h in zip(own, dx)))
+    if (f_bound is None) != (period is None):
+        raise ConfigError("f_bound/period", "give both (for the command-hold term) or neither")
+    if f_bound is not None:
+        f = np.asarray(f_bound, dtype=float)
+        if f.shape != (grid.ndim,) or not np.all(np.isfinite(f) & (f >= 0)):
+            raise ConfigError("f_bound", f"needs {grid.ndim} finite entries >= 0, got {f_bound!r}")
+        if not (np.isfinite(period) and period > 0):
+            raise ConfigError("period", f"must be finite and > 0, got {period}")
+        if np.any(f * period > dx):
+            raise ConfigError(
+                "period",
+                f"a held command moves the state up to |f|max T = {_fmt(f * period)} per axis, more "
+                f"than one cell ({_fmt(dx)}): the neighbouring-cell slopes no longer bound the drift",
+            )
+        near = cell_lipschitz(grid, v, neighbours=True)
+        parts["command hold"] = _cells_to_nodes(sum(L * fi for L, fi in zip(near, f)) * period)
+    if coarse is not None:
+        c = np.asarray(coarse, dtype=np.float64)
+        sl = tuple(slice(None, None, 2) for _ in range(v.ndim))
+        if c.shape != v[sl].shape or any((n - 1) % 2 for n in v.shape):
+            raise ConfigError(
+                "coarse",
+                f"must be the half-resolution table ((n - 1)/2 + 1 points per axis, n odd): "
+                f"got {c.shape} for a fine table {v.shape}",
+            )
+        gap = np.abs(v[sl] - c)
+        for j in range(gap.ndim):  # coarse nodes -> coarse cells (max over corners)
+            gap = _pair_max(gap, j)
+        disc = _cells_to_nodes(gap)  # coarse cells -> coarse nodes
+        for j in range(v.ndim):  # coarse nodes -> fine nodes (max of the enclosing coarse nodes)
+            idx = np.arange(v.shape[j])
+            disc = np.maximum(disc.take(idx // 2, axis=j), disc.take((idx + 1) // 2, axis=j))
+        parts["discretization"] = disc
+    return NodeBound(sum(parts.values()), parts)
+
+
 def _shared_slices(coarse: GridSpec, fine: GridSpec) -> tuple[slice, ...]:
     if coarse.ndim != fine.ndim or coarse.axes != fine.axes:
         raise ConfigError("grids", f"axes differ: coarse {coarse.axes}, fine {fine.axes}")

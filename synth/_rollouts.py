@@ -105,8 +105,8 @@ def tracker_rollouts_x(grid: NpGrid, values: np.ndarray, x0: np.ndarray, p: Trac
     grad = grid.gradient_table(values)
     x = np.array(x0, dtype=float)
     n = x.shape[0]
-    hold = max(1, int(round(sc_period / dt)))
-    steps = int(math.ceil(horizon / dt))
+    hold = max(1, round(sc_period / dt))
+    steps = math.ceil(horizon / dt)
     max_err = np.abs(x[:, 0]).copy()
     left = np.zeros(n, bool)
     u = np.zeros(n)
@@ -147,11 +147,11 @@ def tracker_rollouts_z(grid: NpGrid, values: np.ndarray, x0: np.ndarray, p: Trac
     """z tracker (thrust bang-bang on dV/dv_zr, held for sc_period) against the worst case."""
     grad = grid.gradient_table(values)
     x = np.array(x0, dtype=float)
-    hold = max(1, int(round(sc_period / dt)))
+    hold = max(1, round(sc_period / dt))
     max_err = np.abs(x[:, 0]).copy()
     left = np.zeros(x.shape[0], bool)
     u = np.zeros(x.shape[0])
-    for k in range(int(math.ceil(horizon / dt))):
+    for k in range(math.ceil(horizon / dt)):
         gk = grid.interpolate(grad, np.clip(x, grid.lo, grid.hi))
         if k % hold == 0:
             u = np.where(gk[:, 1] > 0, p.u_T_min, p.u_T_max)
@@ -206,7 +206,7 @@ def planar_worst_case_rollouts(x0: np.ndarray, wmap: WorkspaceMap, spec: SafeSet
     """
     x0 = np.asarray(x0, float)
     n = x0.shape[0]
-    periods = max(1, int(round(horizon / ac_period)))
+    periods = max(1, round(horizon / ac_period))
     seg = horizon / periods
     A, dpm, dvm = inputs.a_max, inputs.d_p_max, inputs.d_v_max
     corners = np.array(list(itertools.product((-1.0, 0.0, 1.0), repeat=2)))
@@ -222,7 +222,7 @@ def planar_worst_case_rollouts(x0: np.ndarray, wmap: WorkspaceMap, spec: SafeSet
     for c in corners:
         worst = np.minimum(worst, signal_margin(np.repeat(c[None], periods, axis=0)))
     for frac in (0.25, 0.5, 0.75):
-        k = max(1, min(periods - 1, int(round(frac * periods)))) if periods > 1 else 1
+        k = max(1, min(periods - 1, round(frac * periods))) if periods > 1 else 1
         for c1 in nonzero:
             for c2 in nonzero:
                 if np.array_equal(c1, c2) or (frac != 0.5 and not np.array_equal(c1, -c2)):
@@ -349,7 +349,7 @@ def planar_cell_bound(cells_lo: np.ndarray, cells_hi: np.ndarray, wmap: Workspac
     ok = np.ones(cells_lo.shape[0], bool)
     edges = np.linspace(0.0, horizon, windows + 1)
     plo, phi, vlo, vhi = cells_lo[:, :2], cells_hi[:, :2], cells_lo[:, 2:], cells_hi[:, 2:]
-    for t0, t1 in zip(edges[:-1], edges[1:]):
+    for t0, t1 in itertools.pairwise(edges):
         rp_lo, rp_hi, rv_lo, rv_hi = planar_reach_box(plo, phi, vlo, vhi, t0, t1, inputs)
         ok &= _planar_box_in_phi_safe(rp_lo, rp_hi, rv_lo, rv_hi, wmap, spec)
     return ok
@@ -373,7 +373,7 @@ def vertical_cell_bound(cells_lo: np.ndarray, cells_hi: np.ndarray, wmap: Worksp
     edges = np.linspace(0.0, horizon, windows + 1)
     z0, z1, v0, v1 = cells_lo[:, 0], cells_hi[:, 0], cells_lo[:, 1], cells_hi[:, 1]
     ground, ceiling = wmap.lo[2] + spec.teb_z, wmap.hi[2] - spec.teb_z
-    for t0, t1 in zip(edges[:-1], edges[1:]):
+    for t0, t1 in itertools.pairwise(edges):
         zl = _quad_extreme(z0, v0 - d_p_max, lo_a, t0, t1, np.minimum)
         zh = _quad_extreme(z1, v1 + d_p_max, hi_a, t0, t1, np.maximum)
         vl = np.minimum(v0 + lo_a * t0, v0 + lo_a * t1)

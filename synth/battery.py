@@ -330,6 +330,15 @@ class Solution:
         return float(self.t_max[-1])
 
 
+def estimate_memory(*, resolution: str = "default", params: Mapping[str, Any] | None = None,
+                    map_file: str | None = None) -> int:
+    """Rough peak bytes: 400 MiB of runtime (jax, casadi) plus 200 bytes per node of the HJ grid."""
+    if resolution not in PRESETS:
+        raise ConfigError("resolution", f"unknown preset {resolution!r}; choose one of {', '.join(PRESETS)}")
+    pre = PRESETS[resolution]
+    return int(400 * 2**20 + 200 * pre["hj_nb"] * (2 * pre["n_h"] + 3))
+
+
 def solve_battery(*, delta: float, resolution: str = "default", params: Mapping[str, Any] | None = None,
                   progress: bool = False) -> Solution:
     if resolution not in PRESETS:
@@ -506,11 +515,28 @@ def check(artifact, *, ac_period: float | None = None, sc_period: float | None =
     results.append(CheckResult("nested φ_safer ⊂ ¬TTF2D ⊂ φ_safe", bad == 0,
                                f"{int(saf.sum())} ⊂ {int((~ttf).sum())} ⊂ {int(safe.sum())} of {X.shape[0]} "
                                f"sampled states; {bad} violations"))
-    for name, given in (("AC", ac_period), ("SC", sc_period)):
-        if given is not None:
-            results.append(CheckResult(f"{name} period <= Δ", float(given) <= d + 1e-12,
-                                       f"{name} period {float(given):g} s, Δ {d:g} s"))
+    results.append(_margin_check(artifact, model))
     return results
+
+
+def _margin_check(artifact, model: BatteryQuad) -> CheckResult:
+    """Each set table's margin, recomputed: tables over h need the interpolation error of T_max along
+    h (`_interp_error_h` on the table's own altitude nodes) plus float32 storage; tables over b only
+    float32 storage (V(b) = b is linear, so interpolation is exact)."""
+    from hjreach.margins import float32_term
+
+    t = artifact.tables["t_max"]
+    hs = t.grid.coordinates[0]
+    interp = _interp_error_h(model, hs, np.asarray(t.values, float))
+    short = []
+    for name in ("phi_safe", "v_2delta_altitude", "v_2delta", "v_kdelta"):
+        tab = artifact.tables[name]
+        need = float32_term(tab.values).value + (interp if "h" in tab.grid.axes else 0.0)
+        if not tab.margin >= need * (1 - 1e-9):
+            short.append(f"{name} {tab.margin:.3g} < {need:.3g}")
+    return CheckResult("margins (interpolation along h + float32)", not short,
+                       "short: " + "; ".join(short) if short else
+                       f"every set table's margin covers its recomputed bound (interpolation along h {interp:.3g})")
 
 
 def summary(artifact) -> str:

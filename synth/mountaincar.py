@@ -322,6 +322,16 @@ class Solution:
         return np.minimum(self.T, self.horizon + 1.0) - horizon - 0.5
 
 
+def estimate_memory(*, resolution: str = "default", params: Mapping[str, Any] | None = None,
+                    map_file: str | None = None) -> int:
+    """Rough peak bytes: 300 MiB of runtime plus ~1 KB per cell (the interval images of every action,
+    their index rectangles and the summed-area tables are int64/float64 arrays of the grid shape)."""
+    if resolution not in PRESETS:
+        raise ConfigError("resolution", f"unknown preset {resolution!r}; choose one of {', '.join(PRESETS)}")
+    pre = PRESETS[resolution]
+    return int(300 * 2**20 + 1024 * pre["nx"] * pre["nv"])
+
+
 def solve(*, delta: int = 1, resolution: str = "default", params: Mapping[str, Any] | None = None,
           nx: int | None = None, nv: int | None = None, progress: bool = False) -> Solution:
     """Run both DPs. `nx`/`nv` override the preset (tests)."""
@@ -562,6 +572,21 @@ def check(artifact, *, ac_period: float | None = None, sc_period: float | None =
     results.append(CheckResult("P2a/P2b SC rollouts: φ_safe → goal without falling", ok,
                                f"{xs.size} states, ≤ {nmax} steps: {int(done.sum())} reached the goal, "
                                f"{int(failed.sum())} left φ_safe or fell"))
+
+    # margins: the cell construction is exact only for nearest-node lookup of whole-step values
+    loose = []
+    for name in ("phi_safe", "v_2delta", "v_kdelta"):
+        t = artifact.tables[name]
+        vals = np.asarray(t.values, np.float64)
+        frac = vals - np.floor(vals)
+        exact = np.all(frac == (0.5 if name != "phi_safe" else 0.0))
+        if t.interpolation != "nearest" or not t.margin >= 0 or not exact:
+            loose.append(f"{name} (interpolation {t.interpolation}, margin {t.margin:g}, "
+                         f"{'whole' if exact else 'not whole'}-step values)")
+    results.append(CheckResult("margins (nearest-node cells, exact values)", not loose,
+                               "not covered by the cell construction: " + "; ".join(loose) if loose else
+                               "set tables use nearest-node lookup of certified cells with exact step "
+                               "counts (T - h - 1/2, N): margin 0 is sound"))
 
     if sc_period is not None:
         results.append(CheckResult("SC period = 1 step", _steps("--sc-period", sc_period) == 1,

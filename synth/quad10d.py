@@ -11,7 +11,16 @@
      c = max V(0, 0, theta, omega) over the AC contract |theta| <= ac_theta_max, |omega| <= ac_omega_max
      (z: c_z = V_z(0, 0)); TEB = sqrt(c) inflates phi_safe and sets the planar grid spacing.
 
-   The tracking controller is stored as tables of optimal (bang-bang) controls.
+   The tracking controller is stored as tables of optimal (bang-bang) controls
+   (`hjreach.control.optimal_control_table`).
+
+   **Default AC contract: |theta| <= 10 deg, |omega| <= 1 rad/s** (`ac_theta_max_deg`,
+   `ac_omega_max`), not the issue's starting point 20 deg / 2 rad/s. With a_ref_max = 0.5 m/s^2 the
+   hand-over bound at 20 deg / 2 rad/s is sqrt(c) = 1.444 m, and the TEB-inflated phi_safe then
+   leaves PhiSafer empty on the default city map; at 10 deg / 1 rad/s it is sqrt(c) = 0.652 m
+   (both measured by the pipeline's author on the default tracking grid). The price: the AC may
+   tilt at most 10 deg, so it accelerates at most g tan 10 deg = 1.73 m/s^2 per axis (the reach
+   tables' input bound). Override with `--set ac_theta_max_deg=20 --set ac_omega_max=2`.
 2. **Workspace** (`dynamics.workspace`, `synth.workspace`). phi_safe in closed form (the SC brakes the
    reference at a_ref_max along a straight line; the TEB-inflated path misses every obstacle), then
    the BRT of "leave phi_safe" with the AC's input and the disturbance cooperating, on the planar
@@ -70,7 +79,6 @@ DEFAULT_PARAMS: dict[str, float | int] = {
     # workspace
     "v_max_xy": 2.0, "v_max_z": 2.0,     # speed limits that are part of phi_safe (m/s)
     "k": 3,                              # PhiSafer = {T > k Delta}, k >= 2
-    "spacing_per_teb": 3.0,              # default planar spacing <= TEB / this
     # tracking grids (half-widths)
     "track_x_range": 3.0, "track_v_range": 3.0, "track_theta_range": 0.45, "track_omega_range": 3.5,
     "track_z_range": 3.0, "track_vz_range": 3.0,
@@ -254,19 +262,6 @@ def _max_cost(model, grid, p: dict, scheme: str, progress: bool):
     return sol
 
 
-def _control_table(model, grid, values) -> np.ndarray:
-    """Optimal control at every node from the central-difference gradient (bang-bang)."""
-    import jax
-    import jax.numpy as jnp
-
-    grads = grid.gradient(jnp.asarray(values))
-    xs = jnp.asarray(grid.states, dtype=grads.dtype)
-    flat_x = xs.reshape(-1, grid.ndim)
-    flat_p = grads.reshape(-1, grid.ndim)
-    u = jax.vmap(model.optimal_control)(flat_x, flat_p)
-    return np.asarray(u).reshape(*grid.shape, -1)
-
-
 def handover_level(grid, values, theta_max: float, omega_max: float, samples: int = 81):
     """c = max over |theta| <= theta_max, |omega| <= omega_max of the interpolated V(0, 0, theta, omega).
 
@@ -313,6 +308,8 @@ def hold_allowance(model, grid, values: np.ndarray, level: float, period: float)
 
 
 def solve_tracking(cfg: Config, progress: bool = False) -> Tracking:
+    from hjreach.control import optimal_control_table
+
     p = cfg.p
     ref_x, ref_z, plan_x, plan_z, _, _ = models(p)
     pre = cfg.preset
@@ -335,8 +332,11 @@ def solve_tracking(cfg: Config, progress: bool = False) -> Tracking:
     hold_xy = hold_allowance(ref_x, gx, vx, c, cfg.sc_period)
     hold_z = hold_allowance(ref_z, gz, vz, c_z, cfg.sc_period)
     v0 = float(ro.NpGrid(gx.lo, gx.hi, gx.shape).interpolate(vx, np.zeros((1, 4)))[0])
-    return Tracking(grid_x=gx, value_x=vx, control_x=_control_table(ref_x, gx, vx), grid_z=gz, value_z=vz,
-                    control_z=_control_table(ref_z, gz, vz), c_xy=c, c_z=c_z, handover_argmax=arg,
+    # bang-bang tracker: u*(x) from the central-difference gradient of V (float32, as solved)
+    ux = optimal_control_table(ref_x, gx, vx.astype(np.float32))
+    uz = optimal_control_table(ref_z, gz, vz.astype(np.float32))
+    return Tracking(grid_x=gx, value_x=vx, control_x=ux, grid_z=gz, value_z=vz,
+                    control_z=uz, c_xy=c, c_z=c_z, handover_argmax=arg,
                     hold_xy=hold_xy, hold_z=hold_z,
                     v0_xy=v0, planner_min_xy=float(np.min(spx.final)), planner_min_z=float(np.min(spz.final)),
                     converged={"ref_xy": bool(sx.converged), "ref_z": bool(sz.converged),
@@ -359,7 +359,7 @@ def planar_grid_shape(wmap: WorkspaceMap, teb: float, spacing_per_teb: float, n_
     resolution shares nodes); velocity count n_v (made odd for the same reason)."""
     counts = []
     for lo, hi in zip(wmap.lo[:2], wmap.hi[:2]):
-        cells = int(math.ceil((hi - lo) / (teb / spacing_per_teb) - 1e-9))
+        cells = math.ceil((hi - lo) / (teb / spacing_per_teb) - 1e-9)
         cells += cells % 2
         counts.append(max(cells, 4) + 1)
     n_v = n_v + (1 - n_v % 2)
@@ -389,103 +389,29 @@ def _time_to_failure(values: np.ndarray, times: np.ndarray) -> np.ndarray:
     return T
 
 
-def _shift_max(a: np.ndarray, axis: int) -> np.ndarray:
-    """max(a[j-1], a[j]) along `axis`, for j = 0..n (zero padding): cell array -> node array."""
-    pad = [(0, 0)] * a.ndim
-    pad[axis] = (1, 1)
-    b = np.pad(a, pad, constant_values=0.0)
-    n = b.shape[axis]
-    return np.maximum(b.take(range(n - 1), axis=axis), b.take(range(1, n), axis=axis))
+def shipped_table(values: np.ndarray, bound, *, what: str):
+    """V - e(x) and its (margin, margin_source) for the artifact (margin = float32 rounding only).
 
-
-def _cells_to_nodes(cell: np.ndarray) -> np.ndarray:
-    """Per node, the max of a per-cell quantity over the (up to 2^d) cells that share the node."""
-    out = cell
-    for j in range(cell.ndim):
-        out = _shift_max(out, j)
-    return out
-
-
-def _edge_slopes_per_cell(v: np.ndarray, spacing) -> list[np.ndarray]:
-    """L_i per cell: the largest |difference| / dx_i on the cell's 2^(d-1) edges along axis i."""
-    d = v.ndim
-    out = []
-    for i, dx in enumerate(spacing):
-        s = np.abs(np.diff(v, axis=i)) / dx
-        for j in range(d):
-            if j != i:
-                n = s.shape[j]
-                s = np.maximum(s.take(range(n - 1), axis=j), s.take(range(1, n), axis=j))
-        out.append(s)
-    return out
-
-
-@dataclass(frozen=True)
-class LocalBound:
-    """Per-node error bound e(x) >= |V_true - I| on every cell touching the node, and its parts."""
-
-    total: np.ndarray
-    parts: dict
-
-    def describe(self, band: np.ndarray | None = None) -> str:
-        sel = band if band is not None and band.any() else np.ones(self.total.shape, bool)
-        items = []
-        for name, arr in self.parts.items():
-            items.append(f"{name} max {float(arr.max()):.4g}, median near the level {float(np.median(arr[sel])):.4g}")
-        return "; ".join(items)
-
-
-def local_error_bound(values: np.ndarray, spacing, *, coarse: np.ndarray | None = None,
-                      f_bound=None, period: float | None = None) -> LocalBound:
-    """Per-node sound error bound of the multilinear interpolant (FORMAT.md "Margins", made local).
-
-    For a cell C with slopes L_i(C) on its edges, |V(s) - I(s)| <= sum_i L_i(C) dx_i / 2 for s in C;
-    each node takes the max over the cells that share it, so every corner of C bounds C. Plus, if
-    given, the discretization gap |V_fine - V_half| at the shared nodes (each fine node takes the max
-    over the enclosing half-resolution cells; first order, refinement 2: factor 1) and the command
-    hold sum_i L_i |f_i|max T. Shipping V - e(x) with the table margin covering float32 only is then
-    sound: I(V - e)(s) = I(s) - sum_k w_k e(c_k) <= I(s) - bound(C) <= V_true(s).
+    `bound` is a `hjreach.margins.NodeBound` (interpolation + command hold + discretization per node).
     """
-    v = np.asarray(values, float)
-    slopes = _edge_slopes_per_cell(v, spacing)
-    interp_cell = sum(s * dx / 2 for s, dx in zip(slopes, spacing))
-    parts = {"interpolation": _cells_to_nodes(interp_cell)}
-    if f_bound is not None and period is not None:
-        hold_cell = sum(s * f for s, f in zip(slopes, f_bound)) * period
-        parts["command hold"] = _cells_to_nodes(hold_cell)
-    if coarse is not None:
-        sl = tuple(slice(None, None, 2) for _ in range(v.ndim))
-        gap = np.abs(v[sl] - np.asarray(coarse, float))
-        cellmax = gap
-        for j in range(gap.ndim):
-            n = cellmax.shape[j]
-            cellmax = np.maximum(cellmax.take(range(n - 1), axis=j), cellmax.take(range(1, n), axis=j))
-        node_c = _cells_to_nodes(cellmax)
-        disc = node_c
-        for j in range(v.ndim):
-            idx = np.arange(v.shape[j])
-            disc = np.maximum(disc.take(idx // 2, axis=j), disc.take((idx + 1) // 2, axis=j))
-        parts["discretization"] = disc
-    return LocalBound(sum(parts.values()), parts)
-
-
-def shipped_table(values: np.ndarray, bound: LocalBound, *, what: str):
-    """V - e(x) and its (margin, margin_source) for the artifact (margin = float32 rounding only)."""
     from hjreach.margins import float32_term
 
     shifted = np.asarray(values, float) - bound.total
     f32 = float32_term(shifted)
     band = np.abs(values) <= 2.0 * bound.total
     source = (f"epsilon = {f32.value:.3g} = float32 storage ({f32.how}); the values are {what} minus a per-node "
-              f"sound error bound e(x) (interpolation sum_i L_i dx_i/2 with cell-edge slopes L over the "
-              f"cells at the node, discretization gap between two resolutions, command hold sum_i L_i "
-              f"|f_i|max T): {bound.describe(band)}")
+              f"sound error bound e(x) (hjreach.margins.node_error_bound: interpolation sum_i L_i dx_i/2 with "
+              f"cell-edge slopes, command hold sum_i L_i |f_i|max T with the slopes of the cell and its "
+              f"neighbours, discretization gap between two resolutions; each node the max over its cells): "
+              f"{bound.describe(band)}")
     return shifted, f32.value, source
 
 
 @dataclass(frozen=True)
 class ReachResult:
-    """Shipped (error-shifted) tables of one part, their (margin, source), raw V for diagnostics."""
+    """Shipped (error-shifted) tables of one part, their (margin, source), the per-node bounds e(x)
+    of the V tables (shipped too: `hjreach check` recomputes their interpolation and hold parts),
+    and the raw V for diagnostics."""
 
     grid: Any
     l: np.ndarray
@@ -494,14 +420,28 @@ class ReachResult:
     T: np.ndarray
     times: np.ndarray
     margins: dict
+    bounds: dict
     raw: dict
     wall: float
 
 
-def _solve_part(model, lo, hi, shape, margin_fn, f_bound, cfg: Config, scheme: str, label: str,
+def reach_f_bounds(p: dict, part: str) -> list[float]:
+    """|ds_i/dt| bounds on the reach grid over every admissible input and disturbance (per axis):
+    planar |p'| <= 1.1 v_max + d_x, |v'| <= g tan(theta_max) + d_v; vertical |z'| <= 1.1 v_max_z + d_x,
+    |v_z'| <= ac_az_max + d_v (the grids span 1.1 v_max)."""
+    if part == "planar":
+        a = p["g"] * math.tan(math.radians(p["ac_theta_max_deg"]))
+        vmax = 1.1 * p["v_max_xy"]
+        return [vmax + p["d_x_max"]] * 2 + [a + p["d_v_max"]] * 2
+    return [1.1 * p["v_max_z"] + p["d_x_max"], p["ac_az_max"] + p["d_v_max"]]
+
+
+def _solve_part(model, lo, hi, shape, margin_fn, part: str, cfg: Config, scheme: str,
                 progress: bool) -> ReachResult:
     from hjreach.grid import Grid
+    from hjreach.margins import node_error_bound
 
+    axes, units = (PLANAR_AXES, PLANAR_UNITS) if part == "planar" else (VERTICAL_AXES, VERTICAL_UNITS)
     horizon = cfg.k * cfg.delta
     n_out = max(cfg.k * 4, 8)
     times = np.unique(np.concatenate([np.linspace(0, horizon, n_out + 1), [2 * cfg.delta]]))
@@ -510,24 +450,26 @@ def _solve_part(model, lo, hi, shape, margin_fn, f_bound, cfg: Config, scheme: s
     for res, shp in (("fine", shape), ("half", _half(shape))):
         grid = Grid(lo, hi, shp)
         l = margin_fn(grid.states)
-        _say(progress and res == "fine", f"{label} reach on {grid.shape} (and {_half(shape)} for the "
+        _say(progress and res == "fine", f"{part} reach on {grid.shape} (and {_half(shape)} for the "
                                          f"discretization margin), horizon {horizon:g} s")
         sol = _reach(model, grid, l.astype(np.float32), times, scheme, progress and res == "fine")
         out[res] = (grid, l, np.asarray(sol.values, float))
     grid, l, vals = out["fine"]
     _, _, vals_h = out["half"]
+    spec = _gridspec(grid, axes, units)
     i2 = int(np.argmin(np.abs(times - 2 * cfg.delta)))
     period = max(cfg.ac_period, cfg.sc_period)
-    shipped, margins = {}, {}
+    f_bound = reach_f_bounds(cfg.p, part)
+    shipped, margins, bounds = {}, {}, {}
     for key, fine, coarse, what in (("v2", vals[i2], vals_h[i2], "V_2Delta"), ("vk", vals[-1], vals_h[-1], "V_kDelta")):
-        b = local_error_bound(fine, grid.spacing, coarse=coarse, f_bound=f_bound, period=period)
+        b = node_error_bound(spec, fine, coarse=coarse, f_bound=f_bound, period=period)
         s, m, src = shipped_table(fine, b, what=what)
-        shipped[key], margins[key] = s, (m, src)
-    b = local_error_bound(l, grid.spacing)
+        shipped[key], margins[key], bounds[key] = s, (m, src), b
+    b = node_error_bound(spec, l)
     s, m, src = shipped_table(l, b, what="the closed-form phi_safe margin (exact at the nodes)")
     shipped["l"], margins["l"] = s, (m, src)
     return ReachResult(grid, shipped["l"], shipped["v2"], shipped["vk"], _time_to_failure(vals, times), times,
-                       margins, {"l": l, "v2": vals[i2], "vk": vals[-1]}, time.perf_counter() - t0)
+                       margins, bounds, {"l": l, "v2": vals[i2], "vk": vals[-1]}, time.perf_counter() - t0)
 
 
 def solve_planar(cfg: Config, wmap: WorkspaceMap, spec: SafeSetSpec, progress: bool = False) -> ReachResult:
@@ -537,9 +479,8 @@ def solve_planar(cfg: Config, wmap: WorkspaceMap, spec: SafeSetSpec, progress: b
     shape = planar_grid_shape(wmap, spec.teb_xy, pre["planar_spacing_per_teb"], pre["planar_v"])
     lo = (wmap.lo[0], wmap.lo[1], -vmax, -vmax)
     hi = (wmap.hi[0], wmap.hi[1], vmax, vmax)
-    fb = [vmax + p["d_x_max"], vmax + p["d_x_max"], planar.a_max + p["d_v_max"], planar.a_max + p["d_v_max"]]
-    return _solve_part(planar, lo, hi, shape, lambda X: planar_margin(X, wmap, spec), fb, cfg,
-                       pre["reach_scheme"], "planar", progress)
+    return _solve_part(planar, lo, hi, shape, lambda X: planar_margin(X, wmap, spec), "planar", cfg,
+                       pre["reach_scheme"], progress)
 
 
 def solve_vertical(cfg: Config, wmap: WorkspaceMap, spec: SafeSetSpec, progress: bool = False) -> ReachResult:
@@ -548,10 +489,8 @@ def solve_vertical(cfg: Config, wmap: WorkspaceMap, spec: SafeSetSpec, progress:
     vmax = p["v_max_z"] * 1.1
     shape = tuple(n + (1 - n % 2) for n in pre["vertical"])
     lo, hi = (wmap.lo[2], -vmax), (wmap.hi[2], vmax)
-    a_lo, a_hi = vertical.a_range
-    fb = [vmax + p["d_x_max"], max(abs(a_lo), abs(a_hi)) + p["d_v_max"]]
-    return _solve_part(vertical, lo, hi, shape, lambda X: vertical_margin(X, wmap, spec), fb, cfg,
-                       pre["reach_scheme"], "vertical", False)
+    return _solve_part(vertical, lo, hi, shape, lambda X: vertical_margin(X, wmap, spec), "vertical", cfg,
+                       pre["reach_scheme"], False)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -595,6 +534,14 @@ def build_artifact(cfg: Config, wmap: WorkspaceMap, track: Tracking, planar: Rea
             {"phi_safer": SetSpec(0.0, "gt", f"PhiSafer ({part}): no admissible input leaves phi_safe "
                                              f"within k Delta = {k * d:g} s (k = {k})")},
             mk, sk, {**common, "horizon_s": k * d, "k": k})
+        for key, name in (("v2", f"v_2delta_{part}"), ("vk", f"v_kdelta_{part}")):
+            b = res.bounds[key]
+            tables[f"{name}_error_bound"] = Table(
+                f"{name}_error_bound", gs, b.total, "error_bound", {}, 0.0,
+                f"the per-node bound e(x) subtracted from {name} (not a DM table)",
+                {"value_units": "m", "shipped_as": f"{name} = V - e",
+                 "parts_max": {k_: float(a.max()) for k_, a in b.parts.items()},
+                 "f_bound": reach_f_bounds(p, part), "period_s": max(cfg.ac_period, cfg.sc_period)})
         tables[f"phi_safe_{part}"] = Table(
             f"phi_safe_{part}", gs, res.l, "value",
             {"phi_safe": SetSpec(0.0, "gt", f"phi_safe ({part}): the straight braking path at a_ref_max, "
@@ -650,29 +597,25 @@ def build_artifact(cfg: Config, wmap: WorkspaceMap, track: Tracking, planar: Rea
                     meta=meta, state_axes=STATE_AXES)
 
 
-def estimate_memory(*, resolution: str = "default", params: dict | None = None) -> int:
-    """Rough peak bytes: 0.5 GiB of runtime plus the planar solve's output stack (float32 and float64
-    copies of ~14 horizons) and the error-bound arrays: measured 1.23 GB RSS at default (2.1M nodes)."""
+def estimate_memory(*, resolution: str = "default", params: dict | None = None,
+                    map_file: str | None = None) -> int:
+    """Rough peak bytes: 0.5 GiB of runtime plus ~400 bytes per planar node (the solve's output stack
+    of ~14 horizons in float32 and float64, the error-bound arrays). Measured 1.23 GB RSS at default
+    (2.1M nodes), 0.6 GB at coarse. The TEB is not known before the tracking solve; 1 m is assumed
+    (the default contract's TEB is about that; a smaller TEB means a finer planar grid)."""
     cfg = make_config(delta=0.1, resolution=resolution, params=params, ac_period=0.01, sc_period=0.01)
-    teb_guess = 1.0
-    shape = planar_grid_shape(load_map(None), teb_guess, cfg.preset["planar_spacing_per_teb"],
+    shape = planar_grid_shape(load_map(map_file), 1.0, cfg.preset["planar_spacing_per_teb"],
                               cfg.preset["planar_v"])
-    n = int(np.prod(shape))
-    return int(512 * 2**20 + n * 400)
+    return int(512 * 2**20 + int(np.prod(shape)) * 400)
 
 
-def synthesize(*, delta: float, out: str | Path, resolution: str = "default", params: dict | None = None,
-               ac_period: float = 0.01, sc_period: float = 0.01, map_file: str | None = None,
-               progress: bool = True, command: str = "") -> Path:
-    """Run the whole pipeline and write one artifact; returns its path (see the module docstring)."""
-    from hjreach.artifact import write_artifact
-
+def make_artifact(*, delta: float, resolution: str = "default", params: dict | None = None,
+                  ac_period: float = 0.01, sc_period: float = 0.01, map_file: str | None = None,
+                  progress: bool = True, command: str = ""):
+    """Run the whole pipeline (module docstring) and return the `Artifact` record (no file I/O)."""
     cfg = make_config(delta=delta, resolution=resolution, params=params, ac_period=ac_period,
                       sc_period=sc_period)
     wmap = load_map(map_file)
-    out = Path(out)
-    if not out.parent.exists():
-        raise ConfigError("out", f"directory {out.parent} does not exist", source=out)
     t0 = time.perf_counter()
     track = solve_tracking(cfg, progress)
     t1 = time.perf_counter()
@@ -688,10 +631,24 @@ def synthesize(*, delta: float, out: str | Path, resolution: str = "default", pa
     timings = {"tracking": round(t1 - t0, 2), "planar": round(planar.wall, 2),
                "vertical": round(vertical.wall, 2), "total_solve": round(t2 - t0, 2),
                "peak_rss_mib": round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, 1)}
-    art = build_artifact(cfg, wmap, track, planar, vertical, command=command)
-    path = write_artifact(out, art)
-    _say(progress, f"wrote {path} in {time.perf_counter() - t0:.1f} s; timings {json.dumps(timings)}")
-    return Path(path)
+    _say(progress, f"solved in {t2 - t0:.1f} s; timings {json.dumps(timings)}")
+    return build_artifact(cfg, wmap, track, planar, vertical, command=command)
+
+
+def synthesize(*, delta: float, out: str | Path, resolution: str = "default", params: dict | None = None,
+               ac_period: float = 0.01, sc_period: float = 0.01, map_file: str | None = None,
+               progress: bool = True, command: str = "") -> Path:
+    """Run the whole pipeline and write one artifact; returns its path (see the module docstring)."""
+    from hjreach.artifact import write_artifact
+
+    make_config(delta=delta, resolution=resolution, params=params, ac_period=ac_period, sc_period=sc_period)
+    load_map(map_file)
+    out = Path(out)
+    if not out.parent.exists():
+        raise ConfigError("out", f"directory {out.parent} does not exist", source=out)
+    art = make_artifact(delta=delta, resolution=resolution, params=params, ac_period=ac_period,
+                        sc_period=sc_period, map_file=map_file, progress=progress, command=command)
+    return Path(write_artifact(out, art))
 
 
 # ---------------------------------------------------------------------------------------------
@@ -797,6 +754,7 @@ def check(artifact, *, ac_period: float | None = None, sc_period: float | None =
     else:
         results.append(CheckResult("P3 vertical rollouts", False, "no PhiSafer state found to sample"))
     results.append(_cell_check(art, "vertical", wmap, spec, horizon))
+    results += _margin_checks(art, wmap, spec, period=max(ac, sc))
     # TEB level: tracker rollouts from hand-over states, worst case from the value gradient
     tv = art.tables["tracking_value_xy"]
     x0 = handover_states(p)
@@ -816,6 +774,58 @@ def check(artifact, *, ac_period: float | None = None, sc_period: float | None =
     results.append(CheckResult("TEB z level", worst_z <= art.scalars["teb_z"] + 1e-9,
                                f"from (0, 0): max |z_r| {worst_z:.4f} m <= TEB_z {art.scalars['teb_z']:.4f} m"))
     return results
+
+
+def _margin_checks(art, wmap: WorkspaceMap, spec: SafeSetSpec, *, period: float) -> list[CheckResult]:
+    """The set tables' error bounds, recomputed with `hjreach.margins` from what the file holds.
+
+    V tables (shipped as V - e with the per-node bound e in `<table>_error_bound`): with V = table + e,
+    e must be at least the interpolation + command-hold bound recomputed from V for the controller
+    period `period` (the discretization part needs the half-resolution solve and is not recomputed;
+    it only adds). phi_safe tables: the closed form l at the nodes, recomputed from the map and the
+    TEBs, minus its interpolation bound, must be at least the table. Every set table's scalar margin
+    must cover float32 storage.
+    """
+    from hjreach.errors import ConfigError as _CE
+    from hjreach.margins import float32_term, node_error_bound
+
+    out = []
+    for part in ("planar", "vertical"):
+        worst, detail = np.inf, []
+        ok = True
+        for name in (f"v_2delta_{part}", f"v_kdelta_{part}"):
+            t, eb = art.tables[name], art.tables.get(f"{name}_error_bound")
+            if eb is None:
+                ok = False
+                detail.append(f"{name}: no table {name}_error_bound to check its shift against")
+                continue
+            e = np.asarray(eb.values, float)
+            raw = np.asarray(t.values, float) + e
+            try:
+                need = node_error_bound(t.grid, raw, f_bound=reach_f_bounds(art.params, part), period=period).total
+            except _CE as exc:
+                ok = False
+                detail.append(f"{name}: {exc}")
+                continue
+            tol = 2.0**-20 * (np.abs(raw).max() + np.abs(e).max())
+            slack = float(np.min(e - need))
+            worst = min(worst, slack)
+            ok &= slack >= -tol
+            f32 = float32_term(t.values).value
+            ok &= t.margin >= f32 * (1 - 1e-6)
+            detail.append(f"{name}: min(e - recomputed) {slack:.3g} m, margin {t.margin:.3g} >= float32 {f32:.3g}")
+        t = art.tables[f"phi_safe_{part}"]
+        X = t.grid.states
+        l = planar_margin(X, wmap, spec) if part == "planar" else vertical_margin(X, wmap, spec)
+        need = l - node_error_bound(t.grid, l).total
+        tol = 2.0**-20 * np.abs(l).max()
+        slack = float(np.min(need - np.asarray(t.values, float)))
+        ok &= slack >= -tol and t.margin >= float32_term(t.values).value * (1 - 1e-6)
+        detail.append(f"phi_safe_{part}: min(closed form - interpolation bound - table) {slack:.3g} m")
+        out.append(CheckResult(f"margins {part}", bool(ok),
+                               f"recomputed with hjreach.margins for a controller period {period:g} s: "
+                               + "; ".join(detail)))
+    return out
 
 
 def _cell_check(art, part: str, wmap: WorkspaceMap, spec: SafeSetSpec, horizon: float) -> CheckResult:
@@ -866,14 +876,22 @@ def _cell_check(art, part: str, wmap: WorkspaceMap, spec: SafeSetSpec, horizon: 
 
 
 def summary(artifact) -> str:
+    """Extra lines for `hjreach info`: the TEB figures (planner padding, hand-over level, TEB used)."""
     art = _load(artifact)
-    s = art.scalars
-    lines = ["  quad10d:",
-             f"    TEB x/y {s['teb_xy']:.3f} m (hand-over level over |theta| <= {art.params['ac_theta_max_deg']:g} deg, "
-             f"|omega| <= {art.params['ac_omega_max']:g} rad/s; {s['teb_origin_xy']:.3f} m from rest), "
-             f"TEB z {s['teb_z']:.3f} m",
-             f"    planner padding (FaSTrack, kinematic planner) x/y {s['planner_padding_xy']:.3f} m, "
-             f"z {s['planner_padding_z']:.3f} m",
-             f"    map {art.meta.get('map', {}).get('name', '?')}: {len(art.meta.get('map', {}).get('obstacles', []))} "
-             f"obstacles; planar dx {s['planar_dx']:.3f} m; PhiSafer = T > {int(s['k'])} Delta"]
+    s, p = art.scalars, art.params
+    m = art.meta.get("map", {})
+    lines = [
+        "  quad10d tracking error bounds:",
+        (f"    FaSTrack planner padding (kinematic planner |b| <= {p['b_max']:g} m/s): "
+         f"x/y {s['planner_padding_xy']:.3f} m, z {s['planner_padding_z']:.3f} m"),
+        (f"    hand-over level c = max V(0, 0, theta, omega) over the AC contract |theta| <= "
+         f"{p['ac_theta_max_deg']:g} deg, |omega| <= {p['ac_omega_max']:g} rad/s (a_ref_max {p['a_ref_max']:g} m/s^2): "
+         f"{s['handover_level_xy']:.4f} m^2 (sqrt c = {s['teb_xy_without_hold']:.3f} m; "
+         f"{s['teb_origin_xy']:.3f} m from rest); z: c_z = {s['handover_level_z']:.4f} m^2"),
+        (f"    TEB used (phi_safe inflation, grid spacing) = sqrt(c + {p['teb_hold_factor']:g} x hold "
+         f"allowance): x/y {s['teb_xy']:.3f} m (hold {s['hold_allowance_xy']:.4f} m^2), "
+         f"z {s['teb_z']:.3f} m (hold {s['hold_allowance_z']:.4f} m^2)"),
+        (f"    map {m.get('name', '?')}: {len(m.get('obstacles', []))} obstacles; planar dx "
+         f"{s['planar_dx']:.3f} m (TEB / {s['teb_xy'] / s['planar_dx']:.2f}); PhiSafer = T > {int(s['k'])} Delta"),
+    ]
     return "\n".join(lines)

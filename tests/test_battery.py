@@ -168,6 +168,33 @@ def test_shipped_artifact_is_well_formed():
     assert "reserve by altitude" in bat.summary(art)
 
 
+def test_artifact_reads_back_identically(sol, tmp_path):
+    from hjreach.artifact import read_artifact, write_artifact
+
+    art = _artifact(sol)
+    back = read_artifact(write_artifact(tmp_path / "b.h5", art))
+    assert back.same_content(art)
+    for name, t in art.tables.items():
+        assert np.array_equal(back.tables[name].values, t.values) and back.tables[name].checksum == t.checksum
+
+
+def test_resynthesis_matches_the_shipped_artifact(sol):
+    """The shipped coarse artifact's DM tables and scalars are what the pipeline makes (the HJ
+    comparison table is skipped here: it is not read by the DM, and the fixture does not solve it)."""
+    from hjreach.artifact import read_artifact
+
+    ship = read_artifact(SHIPPED)
+    fresh = _artifact(sol)
+    for name, t in fresh.tables.items():
+        s = ship.tables[name]
+        assert s.grid == t.grid and s.sets == t.sets and s.margin == pytest.approx(t.margin, rel=1e-9), name
+        np.testing.assert_allclose(s.values, t.values, rtol=0, atol=1e-7, err_msg=name)
+    for k, v in fresh.scalars.items():
+        assert ship.scalars[k] == pytest.approx(v, rel=1e-9), k
+    assert {k: v for k, v in ship.params.items() if k != "solve_hj"} == \
+        {k: v for k, v in fresh.params.items() if k != "solve_hj"}
+
+
 def test_bad_input_is_refused(tmp_path):
     with pytest.raises(ConfigError, match="valid parameters: .*capacity_wh"):
         bat.synthesize(delta=0.1, out=tmp_path / "b.h5", params={"capacity": 3.0}, progress=False)

@@ -230,6 +230,16 @@ def test_runtime_lookup_agrees_with_the_cells(tables):
     assert la.phi_safe([0.5, float(np.float32(0.07))]) and la.phi_safe([float(np.float32(0.6)), 0.01])
 
 
+def test_artifact_reads_back_identically(sol, tmp_path):
+    from hjreach.artifact import read_artifact, write_artifact
+
+    art = mc.to_artifact(sol, mc.resolve_params(None), resolution="coarse", ac_period=1, sc_period=1, command="t")
+    back = read_artifact(write_artifact(tmp_path / "mc_rt.h5", art))
+    assert back.same_content(art)
+    for name, t in art.tables.items():
+        assert np.array_equal(back.tables[name].values, t.values) and back.tables[name].checksum == t.checksum
+
+
 def test_write_read_roundtrip(tmp_path):
     from hjreach.artifact import read_artifact
 

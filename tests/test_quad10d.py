@@ -16,12 +16,20 @@ from synth.workspace import braking_state_planar, planar_margin
 
 
 @pytest.fixture(scope="module")
-def artifact_path(tmp_path_factory):
+def made(tmp_path_factory):
+    """The coarse artifact as the pipeline makes it, and where it was written."""
+    from hjreach.artifact import write_artifact
     from hjreach.solver import enable_compilation_cache
 
     enable_compilation_cache()
     out = tmp_path_factory.mktemp("quad") / "quad_coarse.h5"
-    return q.synthesize(delta=0.1, out=out, resolution="coarse", progress=False, command="pytest")
+    art = q.make_artifact(delta=0.1, resolution="coarse", progress=False, command="pytest")
+    return art, write_artifact(out, art)
+
+
+@pytest.fixture(scope="module")
+def artifact_path(made):
+    return made[1]
 
 
 @pytest.fixture(scope="module")
@@ -29,6 +37,14 @@ def art(artifact_path):
     from hjreach.artifact import read_artifact
 
     return read_artifact(artifact_path)
+
+
+def test_artifact_reads_back_identically(made, art):
+    written, _ = made
+    assert art.same_content(written)
+    for name, t in written.tables.items():
+        assert np.array_equal(art.tables[name].values, t.values), name
+        assert art.tables[name].checksum == t.checksum
 
 
 def test_artifact_contents(art, artifact_path):
@@ -46,7 +62,7 @@ def test_artifact_contents(art, artifact_path):
     assert s["planar_dx"] <= s["teb_xy"] / 1.5 + 1e-12
     lo = load_artifact(artifact_path)
     rng = np.random.default_rng(0)
-    X = np.concatenate([rng.uniform([0, 0, 0], [20, 20, 6], (20000, 3)), rng.uniform(-2, 2, (20000, 3))], 1)
+    X = np.concatenate([rng.uniform([0, 0, 0], [20, 20, 6], (20000, 3)), rng.uniform(-1, 1, (20000, 3))], 1)
     safer, ttf, safe = lo.phi_safer(X), lo.ttf2d(X), lo.phi_safe(X)
     assert safer.sum() > 20                       # PhiSafer is not empty at this resolution
     assert not np.any(safer & ttf)                 # k = 3 > 2: PhiSafer lies outside TTF2D
@@ -123,8 +139,8 @@ def _simulate_ac_then_sc(art, lo_art, x0, rng):
     x = x0.copy()
     in_ac = np.ones(n, bool)
     ac_min = planar_margin(x, wmap, spec)
-    steps_per_ac = int(round(art.ac_period / dt))
-    steps_per_dm = int(round(art.delta / dt))
+    steps_per_ac = round(art.ac_period / dt)
+    steps_per_dm = round(art.delta / dt)
     a = np.zeros((n, 2))
     for k in range(int(1.0 / dt)):
         if k % steps_per_dm == 0 and k > 0:
@@ -156,7 +172,7 @@ def _simulate_ac_then_sc(art, lo_art, x0, rng):
     ref_min = planar_margin(np.concatenate([p_ref, v_ref], 1), wmap, spec)
     clear = np.full(n, np.inf)
     boxes = wmap.boxes_xy
-    hold = int(round(art.sc_period / 1e-3))
+    hold = round(art.sc_period / 1e-3)
     u = [np.zeros(n), np.zeros(n)]
     h = 1e-3
     for k in range(int(8.0 / h)):
@@ -224,7 +240,7 @@ def test_teb_shrinks_as_the_reference_acceleration_bound_shrinks():
     ({"delta": 0.1, "ac_period": 0.2}, "ac_period"), ({"delta": 0.1, "params": {"a_ref_max": 5.0}}, "a_ref_max"),
 ])
 def test_bad_configuration_is_refused_before_solving(tmp_path, kwargs, field):
-    args = dict(out=tmp_path / "x.h5", progress=False)
+    args = {"out": tmp_path / "x.h5", "progress": False}
     args.update(kwargs)
     with pytest.raises(ConfigError, match=field):
         q.synthesize(**args)
@@ -240,7 +256,103 @@ def test_bad_map_file_is_refused_naming_it(tmp_path):
 
 def test_summary_mentions_the_tebs(art):
     text = q.summary(art)
-    assert "TEB x/y" in text and "planner padding" in text
+    for what in ("FaSTrack planner padding", "hand-over level c", "TEB used", "10 deg", "1 rad/s"):
+        assert what in text, what
+    assert f"{art.scalars['teb_xy']:.3f} m" in text and f"{art.scalars['handover_level_xy']:.4f} m^2" in text
+
+
+def _with_tables(art, **tables):
+    from hjreach.artifact import Artifact
+
+    return Artifact(art.model, art.delta, art.params, art.command, art.input_set, art.ac_period, art.sc_period,
+                    dict(art.tables, **tables), art.scalars, art.meta, art.state_axes)
+
+
+def _retable(t, values):
+    from hjreach.artifact import Table
+
+    return Table(t.name, t.grid, values, t.kind, t.sets, t.margin, t.margin_source, t.attrs, t.channels,
+                 t.interpolation)
+
+
+def test_margin_checks_pass_and_fail_on_a_shift_smaller_than_the_bound(art):
+    """Same raw V, half the shift: the table claims PhiSafer where the bound does not allow it."""
+    wmap, spec = q.spec_from_artifact(art)
+    ok = {r.name: r for r in q._margin_checks(art, wmap, spec, period=art.sc_period)}
+    assert ok["margins planar"].passed and ok["margins vertical"].passed, ok
+    t, e = art.tables["v_kdelta_vertical"], art.tables["v_kdelta_vertical_error_bound"]
+    half = np.asarray(e.values, float) / 2
+    bad = _with_tables(art, v_kdelta_vertical=_retable(t, np.asarray(t.values, float) + half),
+                       v_kdelta_vertical_error_bound=_retable(e, half))
+    res = {r.name: r for r in q._margin_checks(bad, wmap, spec, period=art.sc_period)}
+    assert not res["margins vertical"].passed and res["margins planar"].passed
+    # a phi_safe table that claims more than its closed form minus the interpolation bound
+    t = art.tables["phi_safe_planar"]
+    bad = _with_tables(art, phi_safe_planar=_retable(t, np.asarray(t.values, float) + 0.05))
+    assert not {r.name: r for r in q._margin_checks(bad, wmap, spec, period=art.sc_period)}["margins planar"].passed
+    # a slower controller than the margins assume needs a larger hold term
+    slow = {r.name: r for r in q._margin_checks(art, wmap, spec, period=5 * art.sc_period)}
+    assert not slow["margins planar"].passed
+
+
+def _brute_force_cell_bounds(v, dx, f, T, coarse):
+    """Per cell, interpolation + hold (neighbour slopes) + discretization, by explicit loops (2-D)."""
+    n0, n1 = v.shape
+    sx = np.abs(np.diff(v, axis=0)) / dx[0]   # (n0-1, n1)
+    sy = np.abs(np.diff(v, axis=1)) / dx[1]   # (n0, n1-1)
+    out = np.zeros((n0 - 1, n1 - 1))
+    for i in range(n0 - 1):
+        for j in range(n1 - 1):
+            Lx, Ly = max(sx[i, j], sx[i, j + 1]), max(sy[i, j], sy[i + 1, j])
+            Nx = max(sx[a, b] for a in range(max(i - 1, 0), min(i + 2, n0 - 1))
+                     for b in range(max(j - 1, 0), min(j + 3, n1)))
+            Ny = max(sy[a, b] for a in range(max(i - 1, 0), min(i + 3, n0))
+                     for b in range(max(j - 1, 0), min(j + 2, n1 - 1)))
+            ci, cj = i // 2, j // 2
+            gap = max(abs(v[2 * (ci + a), 2 * (cj + b)] - coarse[ci + a, cj + b]) for a in (0, 1) for b in (0, 1))
+            out[i, j] = Lx * dx[0] / 2 + Ly * dx[1] / 2 + (Nx * f[0] + Ny * f[1]) * T + gap
+    return out
+
+
+def test_node_error_bound_carries_every_part_to_every_corner():
+    """Each corner of every cell carries the cell's whole bound (interpolation + hold + discretization),
+    not one part: a selection by the interpolation term alone would let a cell whose corners clear the
+    level by more than that term but less than the total flip to the safe side."""
+    from hjreach.artifact import GridSpec
+    from hjreach.margins import node_error_bound
+
+    grid = GridSpec(("a", "b"), ("1", "1"), (-1.0, 0.0), (1.0, 2.0), (9, 13))
+    X = grid.states
+    v = 4.0 * np.maximum(X[..., 0] - 0.3, 0) ** 2 + 0.1 * X[..., 0] + np.sin(3 * X[..., 1])
+    coarse = v[::2, ::2] + 0.01 * np.cos(np.arange(5))[:, None]
+    dx, f, T = np.asarray(grid.spacing), (2.0, 3.0), 0.05
+    b = node_error_bound(grid, v, coarse=coarse, f_bound=f, period=T)
+    assert set(b.parts) == {"interpolation", "command hold", "discretization"}
+    need = _brute_force_cell_bounds(v, dx, f, T, coarse)
+    e = b.total
+    corners = np.minimum.reduce([e[:-1, :-1], e[1:, :-1], e[:-1, 1:], e[1:, 1:]])
+    assert np.all(corners >= need - 1e-12)
+    # soundness of the interpolation part against the function itself, between the nodes
+    rng = np.random.default_rng(1)
+    s = rng.uniform(grid.lo, grid.hi, (20000, 2))
+    exact = 4.0 * np.maximum(s[:, 0] - 0.3, 0) ** 2 + 0.1 * s[:, 0] + np.sin(3 * s[:, 1])
+    g = ro.NpGrid(grid.lo, grid.hi, grid.shape)
+    interp_only = node_error_bound(grid, v).total
+    assert np.all(g.interpolate(v - interp_only, s) <= exact + 1e-12)
+    with pytest.raises(ConfigError, match="more than one cell"):
+        node_error_bound(grid, v, f_bound=f, period=1.0)
+
+
+def test_interpolation_term_selects_cells_by_the_whole_bound():
+    """A cell whose corners clear the level by more than its interpolation error but less than the
+    total (interpolation + the other terms) must count."""
+    from hjreach.artifact import GridSpec
+    from hjreach.margins import interpolation_term
+
+    grid = GridSpec(("a",), ("1",), (0.0,), (1.0,), (2,))
+    v = np.array([1.0, 1.2])  # one cell: slope 0.2, e_C = 0.1; clears level 0 by 1.0
+    assert interpolation_term(grid, v, level=0.0, slack=0.0).value == 0.0
+    assert interpolation_term(grid, v, level=0.0, slack=0.95).value == pytest.approx(0.1)
 
 
 SHIPPED = Path(__file__).resolve().parents[1] / "artifacts" / "quad10d_default.h5"
