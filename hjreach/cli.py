@@ -47,25 +47,19 @@ def _positive(name: str):
     return parse
 
 
-def _parse_sets(items: Sequence[str], defaults: dict) -> dict:
-    """`--set name=value` pairs -> dict of floats; unknown names are refused with the valid list."""
-    params: dict = {}
+def _parse_sets(model: str, items: Sequence[str], defaults: dict) -> dict:
+    """`--set name=value` pairs -> the overrides, parsed and refused (unknown name, wrong type) by
+    the pipelines' one rule (`synth._params.merge_params`)."""
+    from synth._params import merge_params
+
+    given: dict = {}
     for item in items:
         if "=" not in item:
             raise ConfigError("--set", f"expected name=value, got {item!r}")
         name, text = item.split("=", 1)
-        name = name.strip()
-        if name not in defaults:
-            valid = ", ".join(sorted(defaults))
-            raise ConfigError("--set", f"unknown parameter {name!r}; valid parameters: {valid}")
-        try:
-            value = type(defaults[name])(text) if not isinstance(defaults[name], bool) else text in ("1", "true", "True")
-        except ValueError:
-            raise ConfigError("--set", f"{name} expects a {type(defaults[name]).__name__}, got {text!r}") from None
-        if isinstance(value, float) and not math.isfinite(value):
-            raise ConfigError("--set", f"{name} must be finite, got {text!r}")
-        params[name] = value
-    return params
+        given[name.strip()] = text.strip()
+    merged = merge_params(model, defaults, given)
+    return {name: merged[name] for name in given}
 
 
 def _available_memory_bytes() -> int | None:
@@ -87,7 +81,7 @@ def cmd_synth(args: argparse.Namespace) -> int:
     pipeline = _pipeline(args.model)
     if args.resolution not in pipeline.PRESETS:
         raise ConfigError("--resolution", f"unknown preset {args.resolution!r}; choose one of {', '.join(pipeline.PRESETS)}")
-    params = _parse_sets(args.set or [], pipeline.DEFAULT_PARAMS)
+    params = _parse_sets(args.model, args.set or [], pipeline.DEFAULT_PARAMS)
     # every pipeline estimates its peak memory from the preset (and map) before anything is solved;
     # the estimate also validates the parameters and parses the map
     need = pipeline.estimate_memory(resolution=args.resolution, params=params, map_file=args.map)

@@ -50,6 +50,7 @@ import numpy as np
 from dynamics.battery import BatteryQuad
 from hjreach.checks import CheckResult
 from hjreach.errors import ConfigError
+from synth._params import merge_params
 
 MODEL = "battery"
 
@@ -81,17 +82,7 @@ B_LO, B_HI = -0.05, 1.05  # charge axis of the tables (a little beyond [0, 1]: s
 
 
 def resolve_params(params: Mapping[str, Any] | None) -> dict[str, Any]:
-    out = dict(DEFAULT_PARAMS)
-    for name, value in dict(params or {}).items():
-        if name not in DEFAULT_PARAMS:
-            raise ConfigError(f"battery parameter {name!r}",
-                              f"unknown; valid parameters: {', '.join(sorted(DEFAULT_PARAMS))}")
-        try:
-            out[name] = float(value) if name != "solve_hj" else int(value)
-        except (TypeError, ValueError):
-            raise ConfigError(f"battery parameter {name!r}", f"must be a number, got {value!r}") from None
-        if name != "solve_hj" and not math.isfinite(out[name]):
-            raise ConfigError(f"battery parameter {name!r}", f"must be finite, got {value!r}")
+    out = merge_params(MODEL, DEFAULT_PARAMS, params)
     if not out["h_max"] > 0:
         raise ConfigError("battery parameter 'h_max'", f"must be > 0, got {out['h_max']}")
     if not 0 < out["safer_level"] < 1:
@@ -262,7 +253,8 @@ def _descent_class():
     return QuasiSteadyDescent
 
 
-def hj_reserve(model: BatteryQuad, h_max: float, nb: int, nh: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, dict]:
+def hj_reserve(model: BatteryQuad, h_max: float, nb: int, nh: int,
+               progress: bool = False) -> tuple[np.ndarray, np.ndarray, np.ndarray, dict]:
     """HJ value over (b, h) for "the battery empties before touchdown" under the SC's contract.
 
     Quasi-steady landing: ḣ = -s with the descent rate s ∈ [min_descent_rate, max_descent_rate]
@@ -289,7 +281,8 @@ def hj_reserve(model: BatteryQuad, h_max: float, nb: int, nh: int) -> tuple[np.n
     horizon = 1.1 * (h_max + 2 * dh) / s_lo
     t0 = time.perf_counter()
     sol = solve(dyn, grid, jnp.asarray(target), [0.0, horizon], kind="reach_avoid",
-                obstacle=jnp.asarray(obstacle), settings=SolverSettings(scheme="eno2", dtype="float64"))
+                obstacle=jnp.asarray(obstacle), settings=SolverSettings(scheme="eno2", dtype="float64"),
+                progress=progress)
     V = np.asarray(sol.values[-1], dtype=np.float64)
     info = {"seconds": round(time.perf_counter() - t0, 3), "grid": [nb, nh + 4], "horizon_s": horizon,
             "status": str(sol.status)}
@@ -352,7 +345,7 @@ def solve_battery(*, delta: float, resolution: str = "default", params: Mapping[
     altitudes = np.concatenate([[-dh], np.linspace(0.0, p["h_max"], n_h)])
     t0 = time.perf_counter()
     tm, gap = t_max_profile(model, altitudes, pre["ocp_intervals"], progress)
-    hj = hj_reserve(model, p["h_max"], pre["hj_nb"], 2 * n_h - 1) if p["solve_hj"] else None
+    hj = hj_reserve(model, p["h_max"], pre["hj_nb"], 2 * n_h - 1, progress) if p["solve_hj"] else None
     return Solution(model, delta, altitudes, tm, gap, cost_star(model, delta), time.perf_counter() - t0, hj)
 
 

@@ -54,6 +54,7 @@ import numpy as np
 from dynamics.mountaincar import MountainCar
 from hjreach.checks import CheckResult
 from hjreach.errors import ConfigError
+from synth._params import merge_params
 
 MODEL = "mountaincar"
 
@@ -95,21 +96,7 @@ NEVER = 1.0e6  # value of N on uncertified cells (the tables must be finite)
 
 def resolve_params(params: Mapping[str, Any] | None) -> dict[str, Any]:
     """DEFAULT_PARAMS overridden by `params`; unknown names and bad values raise ConfigError."""
-    out = dict(DEFAULT_PARAMS)
-    for name, value in dict(params or {}).items():
-        if name not in DEFAULT_PARAMS:
-            raise ConfigError(f"mountaincar parameter {name!r}",
-                              f"unknown; valid parameters: {', '.join(sorted(DEFAULT_PARAMS))}")
-        out[name] = value
-    for name in ("k", "action_levels", "ttf_horizon", "max_iterations"):
-        v = out[name]
-        if isinstance(v, bool) or not float(v) == int(v):
-            raise ConfigError(f"mountaincar parameter {name!r}", f"must be an integer, got {v!r}")
-        out[name] = int(v)
-    for name in ("cliff", "rounding_slack"):
-        out[name] = float(out[name])
-        if not math.isfinite(out[name]):
-            raise ConfigError(f"mountaincar parameter {name!r}", f"must be finite, got {out[name]}")
+    out = merge_params(MODEL, DEFAULT_PARAMS, params)
     if out["k"] < 2:
         raise ConfigError("mountaincar parameter 'k'", f"must be >= 2 (P3 needs PhiSafer ⊂ {{T > 2Δ}}), got {out['k']}")
     if out["action_levels"] < 2:

@@ -26,15 +26,20 @@
    the BRT of "leave phi_safe" with the AC's input and the disturbance cooperating, on the planar
    grid (p_x, p_y, v_x, v_y) and the vertical grid (p_z, v_z): V at 2 Delta (TTF2D <=> V <= 0), at
    k Delta (PhiSafer <=> V > 0) and T(s) up to k Delta (for plots). Each set table is shipped as
-   V - e(x), e a per-node sound error bound (interpolation sum_i L_i dx_i/2 over the cells at the
-   node + discretization gap between two resolutions + command hold sum_i L_i |f_i| T); the table's
-   scalar margin then only covers float32 rounding. (A single scalar epsilon is dominated by the
-   steep high-speed cells, where the stop distance v^2/2a makes V steep in v, and empties PhiSafer.)
+   V - e(x), e the per-node sound error bound of `hjreach.margins.node_error_bound`: at every node
+   the max over its cells of interpolation sum_i L_i dx_i/2 + command hold sum_i L_i |f_i|max T
+   (slopes of the cell and its neighbours: the held state can cross a cell face) + the
+   discretization gap to a half-resolution solve, all three added (FORMAT.md "Margins"); the
+   table's scalar margin then only covers float32 rounding, and e is shipped as
+   `<table>_error_bound` so that `check` can recompute it. (A single scalar epsilon is dominated
+   by the steep high-speed cells, where the stop distance v^2/2a makes V steep in v, and empties
+   PhiSafer.)
 3. One artifact (`hjreach.artifact.write_artifact`).
 
 `check` verifies P3 and the TEB level *without* the tables' set logic: worst-case bang-bang rollouts
 from sampled PhiSafer states against the closed-form phi_safe, a per-cell reach bound, and tracker
-rollouts from hand-over states against the value gradient's worst case.
+rollouts from hand-over states against the value gradient's worst case; and the margins, recomputed
+with `hjreach.margins` from the shipped bounds and the closed-form phi_safe.
 """
 
 from __future__ import annotations
@@ -52,6 +57,7 @@ import numpy as np
 from hjreach.checks import CheckResult
 from hjreach.errors import ConfigError
 from synth import _rollouts as ro
+from synth._params import merge_params
 from synth.workspace import (
     SafeSetSpec,
     WorkspaceMap,
@@ -144,17 +150,7 @@ def make_config(*, delta: float, resolution: str, params: dict | None, ac_period
             raise ConfigError(name, f"must be a finite number > 0 (seconds), got {v!r}")
         if v > delta + 1e-12:
             raise ConfigError(name, f"{v:g} s exceeds delta {delta:g} s (P1a: controller periods <= delta)")
-    merged = dict(DEFAULT_PARAMS)
-    for key, value in (params or {}).items():
-        if key not in DEFAULT_PARAMS:
-            raise ConfigError("params", f"unknown parameter {key!r}; valid: {', '.join(sorted(DEFAULT_PARAMS))}")
-        try:
-            value = type(DEFAULT_PARAMS[key])(value)
-        except (TypeError, ValueError):
-            raise ConfigError(key, f"expected a {type(DEFAULT_PARAMS[key]).__name__}, got {value!r}") from None
-        if not math.isfinite(value):
-            raise ConfigError(key, f"must be finite, got {value!r}")
-        merged[key] = value
+    merged = merge_params(MODEL, DEFAULT_PARAMS, params)
     positive = [k for k in merged if k not in ("u_T_min", "teb_hold_factor")]
     for key in positive:
         if not merged[key] > 0:
@@ -776,7 +772,8 @@ def check(artifact, *, ac_period: float | None = None, sc_period: float | None =
     return results
 
 
-def _margin_checks(art, wmap: WorkspaceMap, spec: SafeSetSpec, *, period: float) -> list[CheckResult]:
+def _margin_checks(art, wmap: WorkspaceMap, spec: SafeSetSpec, *, period: float,
+                   parts: tuple[str, ...] = ("planar", "vertical")) -> list[CheckResult]:
     """The set tables' error bounds, recomputed with `hjreach.margins` from what the file holds.
 
     V tables (shipped as V - e with the per-node bound e in `<table>_error_bound`): with V = table + e,
@@ -790,8 +787,8 @@ def _margin_checks(art, wmap: WorkspaceMap, spec: SafeSetSpec, *, period: float)
     from hjreach.margins import float32_term, node_error_bound
 
     out = []
-    for part in ("planar", "vertical"):
-        worst, detail = np.inf, []
+    for part in parts:
+        detail = []
         ok = True
         for name in (f"v_2delta_{part}", f"v_kdelta_{part}"):
             t, eb = art.tables[name], art.tables.get(f"{name}_error_bound")
@@ -809,7 +806,6 @@ def _margin_checks(art, wmap: WorkspaceMap, spec: SafeSetSpec, *, period: float)
                 continue
             tol = 2.0**-20 * (np.abs(raw).max() + np.abs(e).max())
             slack = float(np.min(e - need))
-            worst = min(worst, slack)
             ok &= slack >= -tol
             f32 = float32_term(t.values).value
             ok &= t.margin >= f32 * (1 - 1e-6)

@@ -29,13 +29,14 @@ def run(argv: list[str]) -> tuple[int, str, str]:
     return rc, out.getvalue(), err.getvalue()
 
 
-def lines(text: str) -> dict[str, bool]:
-    """{check name: passed} from `hjreach check` output."""
-    got = {}
+def verdict(text: str, name: str) -> bool | None:
+    """True/False if `hjreach check` printed a PASS/FAIL line for check `name`, None if none."""
     for line in text.splitlines():
-        if line.startswith(("PASS  ", "FAIL  ")):
-            got[line[6:].split(":", 1)[0]] = line.startswith("PASS")
-    return got
+        if line.startswith(f"PASS  {name}: "):
+            return True
+        if line.startswith(f"FAIL  {name}: "):
+            return False
+    return None
 
 
 def rewrite(src: Path, dst: Path, *, tables: dict | None = None, **fields) -> Path:
@@ -62,8 +63,9 @@ def test_synth_info_check_mountaincar(tmp_path):
     assert rc == 0 and "model mountaincar" in stdout and "φ_safe" in stdout
     rc, stdout, _ = run(["check", out])
     assert rc == 0 and stdout.rstrip().endswith("0 failed")
-    assert {"P1a AC period <= delta", "nested PhiSafer ⊂ ¬TTF2D ⊂ φ_safe",
-            "margins (nearest-node cells, exact values)"} <= set(lines(stdout))
+    for name in ("P1a AC period <= delta", "nested PhiSafer ⊂ ¬TTF2D ⊂ φ_safe",
+                 "margins (nearest-node cells, exact values)"):
+        assert verdict(stdout, name) is True, name
 
 
 @pytest.fixture(scope="module")
@@ -89,27 +91,30 @@ def test_quad_synth_shows_progress_with_eta_and_info_shows_the_tebs(quad):
 
 
 def test_quad_check_lines_fail_on_a_file_built_to_violate_them(quad, tmp_path):
+    from hjreach.margins import float32_term
+
     src = quad[0]
     art = read_artifact(src)
     e = art.tables["v_2delta_planar_error_bound"]
     half = np.asarray(e.values, float) / 2
+    grown = art.tables["v_kdelta_vertical"].values + 2.0
     bad = rewrite(src, tmp_path / "bad_quad.h5",
                   scalars={**art.scalars, "teb_z": 0.5 * art.scalars["teb_z"]},      # TEB z understated
                   tables={
                       # PhiSafer (vertical) claims 2 m more than the solve: P3 vertical
-                      "v_kdelta_vertical": {"values": art.tables["v_kdelta_vertical"].values + 2.0},
+                      # (with the float32 margin of the new values, so that only P3 can object)
+                      "v_kdelta_vertical": {"values": grown, "margin": float32_term(grown).value},
                       # the same raw V_2Delta shipped with half its error bound: margins planar
                       "v_2delta_planar": {"values": art.tables["v_2delta_planar"].values + half},
                       "v_2delta_planar_error_bound": {"values": half},
                   })
     rc, stdout, _ = run(["check", bad])
-    got = lines(stdout)
     assert rc == 1
     for name in ("P3 vertical rollouts", "P3 vertical per-cell bound", "margins planar", "TEB z level"):
-        assert got[name] is False, name
+        assert verdict(stdout, name) is False, name
     for name in ("P1a AC period <= delta", "P3 planar rollouts", "P3 planar per-cell bound",
                  "margins vertical", "TEB x/y level"):
-        assert got[name] is True, name
+        assert verdict(stdout, name) is True, name
 
 
 # ------------------------------------------------------------------------------- refusals
@@ -126,6 +131,13 @@ def test_unknown_parameter_is_refused_listing_the_valid_ones(model, tmp_path):
     rc, _, err = run(["synth", model, "--delta", 1, "--set", "nope=1", "--out", tmp_path / "x.h5"])
     assert rc == 2 and "unknown parameter 'nope'" in err and "valid parameters" in err
     assert not (tmp_path / "x.h5").exists()
+
+
+@pytest.mark.parametrize("item, problem", [("k=2.5", "whole number"), ("k=three", "expects a number"),
+                                           ("cliff=inf", "must be finite"), ("cliff", "name=value")])
+def test_badly_typed_parameters_are_refused(item, problem, tmp_path):
+    rc, _, err = run(["synth", "mountaincar", "--delta", 1, "--set", item, "--out", tmp_path / "x.h5"])
+    assert rc == 2 and problem in err
 
 
 def test_bad_maps_are_refused_naming_the_file(tmp_path):
@@ -189,7 +201,7 @@ def _battery_violations(art):
 
 
 def _mountaincar_violations(art):
-    vk, ctl, v2 = art.tables["v_kdelta"], art.tables["control"], art.tables["v_2delta"]
+    vk, ctl = art.tables["v_kdelta"], art.tables["control"]
     return {
         "P1a SC period <= delta": ({"sc_period": 2.0}, []),
         "nested PhiSafer ⊂ ¬TTF2D ⊂ φ_safe": ({}, [("v_kdelta", {"values": vk.values + 1000.0})]),
@@ -213,15 +225,10 @@ def test_each_check_line_fails_on_a_file_built_to_violate_it(model, violations, 
     assert rc == 0, stdout
     art = read_artifact(src)
     cases = violations(art)
-    assert set(cases) - set(_EXTRA_ARGV) <= set(lines(stdout)), "every violated line exists on a good file"
-    for name, (fields, tabs) in cases.items():
-        bad = rewrite(src, tmp_path / f"{len(name)}.h5", tables=dict(tabs), **fields)
+    for name in set(cases) - set(_EXTRA_ARGV):
+        assert verdict(stdout, name) is True, f"{name} is not a check line of a good file"
+    for i, (name, (fields, tabs)) in enumerate(cases.items()):
+        bad = rewrite(src, tmp_path / f"bad{i}.h5", tables=dict(tabs), **fields)
         rc, stdout, _ = run(["check", bad, *_EXTRA_ARGV.get(name, [])])
-        got = lines(stdout)
-        assert rc == 1 and got.get(name) is False, f"{name}:\n{stdout}"
+        assert rc == 1 and verdict(stdout, name) is False, f"{name}:\n{stdout}"
 
-
-def test_every_pipeline_has_a_margins_check():
-    for model in ("battery", "mountaincar"):
-        rc, stdout, _ = run(["check", SHIPPED[model]])
-        assert any(n.startswith("margins") for n in lines(stdout)), model

@@ -93,11 +93,12 @@ def test_check_fails_when_the_teb_is_understated(art):
 
 
 def test_check_fails_when_phi_safer_is_too_large(art):
-    """A PhiSafer table shifted up by 2 m (more than its error bound) claims states that can leave phi_safe within 2 Delta."""
+    """A PhiSafer table shifted up by 1.4 m (more than its error bound: +0.3 m is still certified)
+    claims states that can leave phi_safe within 2 Delta (a rollout leaves it by about 1 m)."""
     from hjreach.artifact import Artifact, Table
 
     t = art.tables["v_kdelta_planar"]
-    grown = Table(t.name, t.grid, t.values + 2.0, t.kind, t.sets, t.margin, t.margin_source, t.attrs)
+    grown = Table(t.name, t.grid, t.values + 1.4, t.kind, t.sets, t.margin, t.margin_source, t.attrs)
     tables = dict(art.tables, v_kdelta_planar=grown)
     bad = Artifact(art.model, art.delta, art.params, art.command, art.input_set, art.ac_period, art.sc_period,
                    tables, art.scalars, art.meta, art.state_axes)
@@ -284,15 +285,15 @@ def test_margin_checks_pass_and_fail_on_a_shift_smaller_than_the_bound(art):
     half = np.asarray(e.values, float) / 2
     bad = _with_tables(art, v_kdelta_vertical=_retable(t, np.asarray(t.values, float) + half),
                        v_kdelta_vertical_error_bound=_retable(e, half))
-    res = {r.name: r for r in q._margin_checks(bad, wmap, spec, period=art.sc_period)}
-    assert not res["margins vertical"].passed and res["margins planar"].passed
+    (res,) = q._margin_checks(bad, wmap, spec, period=art.sc_period, parts=("vertical",))
+    assert not res.passed
     # a phi_safe table that claims more than its closed form minus the interpolation bound
-    t = art.tables["phi_safe_planar"]
-    bad = _with_tables(art, phi_safe_planar=_retable(t, np.asarray(t.values, float) + 0.05))
-    assert not {r.name: r for r in q._margin_checks(bad, wmap, spec, period=art.sc_period)}["margins planar"].passed
+    t = art.tables["phi_safe_vertical"]
+    bad = _with_tables(art, phi_safe_vertical=_retable(t, np.asarray(t.values, float) + 0.01))
+    assert not q._margin_checks(bad, wmap, spec, period=art.sc_period, parts=("vertical",))[0].passed
     # a slower controller than the margins assume needs a larger hold term
-    slow = {r.name: r for r in q._margin_checks(art, wmap, spec, period=5 * art.sc_period)}
-    assert not slow["margins planar"].passed
+    slow = q._margin_checks(art, wmap, spec, period=5 * art.sc_period, parts=("vertical",))
+    assert not slow[0].passed
 
 
 def _brute_force_cell_bounds(v, dx, f, T, coarse):
