@@ -56,7 +56,8 @@ def _peak_mb() -> float:
 
 
 # ---------------------------------------------------------------------------------------------
-def run_hjreach(problem: str, shape, out: str, convergence: bool = False, dtype: str = "float32") -> dict:
+def run_hjreach(problem: str, shape, out: str, convergence: bool = False, dtype: str = "float32",
+                cap: float | None = None) -> dict:
     from dataclasses import dataclass
 
     import jax.numpy as jnp
@@ -113,6 +114,8 @@ def run_hjreach(problem: str, shape, out: str, convergence: bool = False, dtype:
 
         dyn = QuadX()
         l = grid.states[..., 0] ** 2
+        if cap is not None:  # cost capped at cap^2: level sets below it are unchanged
+            l = np.minimum(l, cap**2)
         kw = {"kind": "max_cost", "cost": l}
     res = {"lib": "hjreach", "problem": problem, "shape": list(shape), "rss_setup_mb": _peak_mb()}
     if convergence:
@@ -196,15 +199,17 @@ def run_peer(problem: str, shape, out: str) -> dict:
 def _child(args) -> None:
     if args.child in ("hjreach", "hjreach64"):
         res = run_hjreach(args.problem, tuple(args.shape), args.out, convergence=args.convergence,
-                          dtype="float64" if args.child == "hjreach64" else "float32")
+                          dtype="float64" if args.child == "hjreach64" else "float32", cap=args.cap)
     else:
         res = run_peer(args.problem, tuple(args.shape), args.out)
     print("RESULT " + json.dumps(res), flush=True)
 
 
-def _spawn(lib: str, problem: str, shape, out: str, convergence: bool = False) -> dict:
+def _spawn(lib: str, problem: str, shape, out: str, convergence: bool = False,
+           cap: float | None = None) -> dict:
     cmd = [sys.executable, __file__, "--child", lib, "--problem", problem, "--out", out,
-           "--shape", *map(str, shape)] + (["--convergence"] if convergence else [])
+           "--shape", *map(str, shape)] + (["--convergence"] if convergence else []) \
+        + (["--cap", str(cap)] if cap is not None else [])
     proc = subprocess.run(cmd, capture_output=True, text=True, check=False)
     for line in proc.stdout.splitlines():
         if line.startswith("RESULT "):
@@ -223,6 +228,7 @@ def main() -> None:
     ap.add_argument("--shape", nargs="+", type=int, help=argparse.SUPPRESS)
     ap.add_argument("--out", help=argparse.SUPPRESS)
     ap.add_argument("--convergence", action="store_true", help=argparse.SUPPRESS)
+    ap.add_argument("--cap", type=float, default=None, help=argparse.SUPPRESS)
     args = ap.parse_args()
     if args.child:
         _child(args)
@@ -267,12 +273,15 @@ def main() -> None:
                       f"hj_reachability float32 {eb:.3e} (relative {ea / vrange:.2e}, {eb / vrange:.2e})")
         if "quad" in args.problems and not args.no_convergence:
             shape = SIZES[size]["quad"]
-            c = _spawn("hjreach", "quad", shape, str(Path(tmp) / "conv.npy"), convergence=True)
-            print(f"\nquad {'x'.join(map(str, shape))} to convergence (hjreach; max |dV/dtau| < {CONV_TOL:g} "
-                  f"m^2/s over cells >= 3 from the boundary, checked every 20 steps, max {CONV_MAX_TIME:g} s): "
-                  f"converged={c['converged']} at tau = {c['conv_tau']:.2f} s ({c['conv_steps']} steps, "
-                  f"last rate {c['residual']:.2e}) in {c['conv_s']:.2f} s (+ compile {c['conv_compile_s']:.2f} s); "
-                  f"V(0) = {c['v_origin']:.4f} m^2 -> sqrt = {math.sqrt(max(c['v_origin'], 0)):.3f} m")
+            for cap in (None, 0.8):
+                c = _spawn("hjreach", "quad", shape, str(Path(tmp) / "conv.npy"), convergence=True, cap=cap)
+                what = "cost x_r^2" if cap is None else f"cost min(x_r^2, {cap}^2) as synth/quad10d.py"
+                print(f"\nquad {'x'.join(map(str, shape))} to convergence, {what} (hjreach; max |dV/dtau| < "
+                      f"{CONV_TOL:g} m^2/s over cells >= 3 from the boundary, checked every 20 steps, max "
+                      f"{CONV_MAX_TIME:g} s): converged={c['converged']} at tau = {c['conv_tau']:.2f} s "
+                      f"({c['conv_steps']} steps, last rate {c['residual']:.2e}) in {c['conv_s']:.2f} s "
+                      f"(+ compile {c['conv_compile_s']:.2f} s); V(0) = {c['v_origin']:.4f} m^2 -> sqrt = "
+                      f"{math.sqrt(max(c['v_origin'], 0)):.3f} m")
     print(f"\nspeedup vs hj_reachability: min {min(ratios):.2f}x")
 
 

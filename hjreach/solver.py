@@ -37,10 +37,30 @@ Conventions (stated once for the whole package)
 
 Time stepping: the dissipation coefficients depend on ``x`` only (`Dynamics.partial_bounds`), so
 the CFL step ``dtau = cfl / max_x sum_i alpha_i(x)/dx_i`` is computed once per solve; each interval
-between requested output times is split into equal steps no longer than it, so every output time
-is hit exactly. The stepping between output times is one jitted ``lax.fori_loop`` (no Python and
-no reductions in the loop); it is compiled once per (dynamics, grid, settings, kind) and reused,
-and `enable_compilation_cache` keeps the compiled program across processes.
+between requested output times takes full CFL steps and one shorter last step (the schedule of
+ToolboxLS and hj_reachability), so every output time is hit exactly. The stepping between output
+times is one jitted ``lax.fori_loop`` (no Python and no reductions in the loop); it is compiled
+once per (dynamics, grid, settings, kind) and reused, and `enable_compilation_cache` keeps the
+compiled program across processes.
+
+A model in a few lines::
+
+    @dataclass(frozen=True)
+    class DoubleIntegrator(AffineDynamics):      # x' = v, v' = u, |u| <= 1
+        control_mode = "min"                     # the control reaches the target
+        disturbance_mode = "max"
+        control_set = Box([-1.0], [1.0])
+
+        def drift(self, x):
+            return jnp.array([x[1], 0.0 * x[0]])
+
+        def control_matrix(self, x):
+            return jnp.array([[0.0], [1.0]])
+
+    grid = Grid((-2.0, -2.0), (2.0, 2.0), (101, 101))
+    l = np.linalg.norm(grid.states, axis=-1) - 0.2          # < 0 inside the target
+    sol = solve(DoubleIntegrator(), grid, l, [0.5, 1.0, 2.0], kind="brt")
+    T = time_to_reach(DoubleIntegrator(), grid, l, 3.0)     # np.inf where not reached in 3 s
 """
 
 from __future__ import annotations
