@@ -57,7 +57,7 @@ def _peak_mb() -> float:
 
 # ---------------------------------------------------------------------------------------------
 def run_hjreach(problem: str, shape, out: str, convergence: bool = False, dtype: str = "float32",
-                cap: float | None = None) -> dict:
+                cap: float | None = None, horizon: float | None = None) -> dict:
     from dataclasses import dataclass
 
     import jax.numpy as jnp
@@ -134,16 +134,19 @@ def run_hjreach(problem: str, shape, out: str, convergence: bool = False, dtype:
     solve(dyn, grid, l, [1e-6], settings=settings, **kw)
     compile_s = time.perf_counter() - t0
     t0 = time.perf_counter()
-    sol = solve(dyn, grid, l, [HORIZON[problem]], settings=settings, **kw)
+    sol = solve(dyn, grid, l, [HORIZON[problem] if horizon is None else horizon], settings=settings, **kw)
     run = time.perf_counter() - t0
-    np.save(out, sol.final.astype(np.float32))
+    np.save(out, np.asarray(sol.final))  # float32 or float64, as solved
     res.update(run_s=run, compile_s=compile_s, steps=sol.steps, dt=sol.dt, peak_mb=_peak_mb())
     return res
 
 
-def run_peer(problem: str, shape, out: str) -> dict:
-    import hj_reachability as hj
+def run_peer(problem: str, shape, out: str, dtype: str = "float32", horizon: float | None = None) -> dict:
     import jax
+
+    if dtype == "float64":  # hj_reachability computes in the dtype of the arrays it is given
+        jax.config.update("jax_enable_x64", True)
+    import hj_reachability as hj
     import jax.numpy as jnp
     import numpy as np
 
@@ -180,7 +183,8 @@ def run_peer(problem: str, shape, out: str) -> dict:
         cost = values
         settings = hj.SolverSettings.with_accuracy(
             "very_high", value_postprocessor=lambda t, v: jnp.maximum(v, cost))
-    times = jnp.array([0.0, -HORIZON[problem]])
+    horizon = HORIZON[problem] if horizon is None else horizon
+    times = jnp.array([0.0, -horizon])
     res = {"lib": "hj_reachability", "version": hj.__version__ if hasattr(hj, "__version__") else "0.7.0",
            "problem": problem, "shape": list(shape), "rss_setup_mb": _peak_mb()}
     t0 = time.perf_counter()
@@ -190,18 +194,22 @@ def run_peer(problem: str, shape, out: str) -> dict:
     out_values = compiled(settings, grid, times, values)
     out_values = jax.block_until_ready(out_values)
     res["run_s"] = time.perf_counter() - t0
-    np.save(out, np.asarray(out_values[-1], dtype=np.float32))
+    res["dtype"] = str(out_values.dtype)
+    if str(out_values.dtype) != dtype:
+        raise RuntimeError(f"hj_reachability solved in {out_values.dtype}, asked for {dtype}")
+    np.save(out, np.asarray(out_values[-1]))
     res["peak_mb"] = _peak_mb()
     return res
 
 
 # ---------------------------------------------------------------------------------------------
 def _child(args) -> None:
-    if args.child in ("hjreach", "hjreach64"):
+    dtype = "float64" if args.child.endswith("64") else "float32"
+    if args.child.startswith("hjreach"):
         res = run_hjreach(args.problem, tuple(args.shape), args.out, convergence=args.convergence,
-                          dtype="float64" if args.child == "hjreach64" else "float32", cap=args.cap)
+                          dtype=dtype, cap=args.cap, horizon=args.horizon)
     else:
-        res = run_peer(args.problem, tuple(args.shape), args.out)
+        res = run_peer(args.problem, tuple(args.shape), args.out, dtype=dtype, horizon=args.horizon)
     print("RESULT " + json.dumps(res), flush=True)
 
 
@@ -222,8 +230,14 @@ def main() -> None:
     ap.add_argument("--quick", action="store_true", help="51^3 and 21^4 instead of 101^3 and 31^4")
     ap.add_argument("--problems", nargs="+", default=["air3d", "quad"], choices=["air3d", "quad"])
     ap.add_argument("--no-convergence", action="store_true", help="skip the convergence run")
-    ap.add_argument("--no-reference", action="store_true", help="skip the float64 reference solve")
-    ap.add_argument("--child", choices=["hjreach", "hjreach64", "peer"], help=argparse.SUPPRESS)
+    ap.add_argument("--no-reference", action="store_true",
+                    help="skip hjreach's float64 reference solve (when the float64 agreement is off)")
+    ap.add_argument("--float64", action="store_true",
+                    help="also solve with both libraries in float64 and print their same-scheme agreement "
+                         "(on by default with --quick; adds ~2 min at quick sizes)")
+    ap.add_argument("--no-float64", action="store_true", help="skip the float64 agreement with --quick")
+    ap.add_argument("--child", choices=["hjreach", "hjreach64", "peer", "peer64"], help=argparse.SUPPRESS)
+    ap.add_argument("--horizon", type=float, default=None, help=argparse.SUPPRESS)
     ap.add_argument("--problem", help=argparse.SUPPRESS)
     ap.add_argument("--shape", nargs="+", type=int, help=argparse.SUPPRESS)
     ap.add_argument("--out", help=argparse.SUPPRESS)
@@ -237,6 +251,8 @@ def main() -> None:
     import numpy as np
 
     size = "quick" if args.quick else "full"
+    float64 = args.float64 or (args.quick and not args.no_float64)
+    agree: list[float] = []
     print(f"hjreach vs hj_reachability, {size} sizes, WENO5 + TVD-RK3 + CFL 0.75 + global LF, float32, "
           f"{os.cpu_count()} CPU cores")
     ratios = []
@@ -265,12 +281,25 @@ def main() -> None:
             print(f"  max |V_hjreach - V_hj_reachability| = {diff:.3e}  "
                   f"(value range {vrange:.3g}; relative {diff / vrange:.2e}); "
                   f">= 3 cells from non-periodic edges: {diff_in:.3e} (relative {diff_in / vrange:.2e})")
-            if not args.no_reference:
-                _spawn("hjreach64", problem, shape, r_out)
+            if float64 or not args.no_reference:
+                a64 = _spawn("hjreach64", problem, shape, r_out)
                 ref = np.load(r_out)
+                if float64:
+                    p_out = str(Path(tmp) / f"{problem}_peer64.npy")
+                    b64 = _spawn("peer64", problem, shape, p_out)
+                    ref_b = np.load(p_out)
+                    d64 = float(np.max(np.abs(ref - ref_b)))
+                    r64 = float(ref_b.max() - ref_b.min())
+                    agree.append(d64 / r64)
+                    print(f"  SAME SCHEME, float64 (both libraries, jax_enable_x64): max |V_hjreach - "
+                          f"V_hj_reachability| = {d64:.3e} (relative {d64 / r64:.2e} of the value range; "
+                          f"criterion 1e-4: {'met' if d64 / r64 <= 1e-4 else 'NOT met'}); float64 run "
+                          f"{a64['run_s']:.2f} s vs {b64['run_s']:.2f} s")
                 ea, eb = float(np.max(np.abs(va - ref))), float(np.max(np.abs(vb - ref)))
-                print(f"  against hjreach float64 (same scheme): hjreach float32 {ea:.3e}, "
-                      f"hj_reachability float32 {eb:.3e} (relative {ea / vrange:.2e}, {eb / vrange:.2e})")
+                ea_in, eb_in = float(np.max(np.abs(va - ref)[inner])), float(np.max(np.abs(vb - ref)[inner]))
+                print(f"  float32 error against the float64 answer: hjreach {ea:.3e}, hj_reachability "
+                      f"{eb:.3e} (relative {ea / vrange:.2e}, {eb / vrange:.2e}); >= 3 cells from "
+                      f"non-periodic edges: relative {ea_in / vrange:.2e}, {eb_in / vrange:.2e}")
         if "quad" in args.problems and not args.no_convergence:
             shape = SIZES[size]["quad"]
             for cap in (None, 0.8):
@@ -282,6 +311,9 @@ def main() -> None:
                       f"({c['conv_steps']} steps, last rate {c['residual']:.2e}) in {c['conv_s']:.2f} s "
                       f"(+ compile {c['conv_compile_s']:.2f} s); V(0) = {c['v_origin']:.4f} m^2 -> sqrt = "
                       f"{math.sqrt(max(c['v_origin'], 0)):.3f} m")
+    if agree:
+        print(f"\nsame-scheme agreement in float64: max relative difference {max(agree):.2e} "
+              f"(criterion 1e-4: {'met' if max(agree) <= 1e-4 else 'NOT met'})")
     print(f"\nspeedup vs hj_reachability: min {min(ratios):.2f}x")
 
 

@@ -28,7 +28,19 @@ _LAZY = {
     "Ball": "hjreach.sets",
 }
 
-__all__ = ["__version__", *_LAZY]
+__all__ = [
+    "AffineDynamics",
+    "Ball",
+    "Box",
+    "Dynamics",
+    "Grid",
+    "Solution",
+    "SolverSettings",
+    "__version__",
+    "solve",
+    "solve_to_convergence",
+    "time_to_reach",
+]
 
 
 def __getattr__(name: str):

@@ -8,7 +8,7 @@ the artifact (the input set that Reach(s, *, t) ranged over). Keep this module f
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any, Union
+from typing import Any
 
 import numpy as np
 
@@ -47,7 +47,7 @@ class Box:
         object.__setattr__(self, "hi", hi_t)
 
     @classmethod
-    def symmetric(cls, bound: Any) -> "Box":
+    def symmetric(cls, bound: Any) -> Box:
         """The box [-bound, bound]."""
         b = np.abs(np.atleast_1d(np.asarray(bound, dtype=float)))
         return cls(-b, b)
@@ -75,7 +75,7 @@ class Box:
         """max ||u||_2 over the box (attained at a vertex)."""
         return float(np.linalg.norm(np.maximum(np.abs(self.lo), np.abs(self.hi))))
 
-    def is_subset_of(self, other: "SetLike") -> bool:
+    def is_subset_of(self, other: SetLike) -> bool:
         """True iff every point of this box lies in `other` (exact for Box and Ball)."""
         if self.ndim != other.ndim:
             return False
@@ -119,7 +119,7 @@ class Ball:
     def max_norm(self) -> float:
         return float(np.linalg.norm(self.center)) + self.radius
 
-    def is_subset_of(self, other: "SetLike") -> bool:
+    def is_subset_of(self, other: SetLike) -> bool:
         """True iff the ball lies inside `other` (exact for Box and Ball)."""
         if self.ndim != other.ndim:
             return False
@@ -133,7 +133,7 @@ class Ball:
         return {"type": "ball", "center": list(self.center), "radius": self.radius}
 
 
-SetLike = Union[Box, Ball]
+SetLike = Box | Ball
 
 
 def set_from_dict(d: dict) -> SetLike:

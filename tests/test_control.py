@@ -8,6 +8,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
+from dynamics.analytic import DoubleIntegrator
 from hjreach.control import optimal_control_at, optimal_control_table
 from hjreach.grid import Grid
 from hjreach.sets import Ball, Box
@@ -41,19 +42,6 @@ class Shift(AffineDynamics):
 
     def disturbance_matrix(self, x):
         return jnp.ones((1, 1), dtype=x.dtype)
-
-
-@dataclass(frozen=True)
-class DoubleIntegrator(AffineDynamics):
-    control_mode = "min"
-    disturbance_mode = "max"
-    control_set = Box([-1.0], [1.0])
-
-    def drift(self, x):
-        return jnp.array([x[1], 0 * x[0]])
-
-    def control_matrix(self, x):
-        return jnp.array([[0.0], [1.0]], dtype=x.dtype)
 
 
 @pytest.mark.parametrize("mode,expected_sign", [("min", -1.0), ("max", 1.0)])

@@ -19,6 +19,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
+from dynamics.analytic import DoubleIntegrator
 from hjreach.errors import ConfigError, SolverError
 from hjreach.grid import Grid
 from hjreach.sets import Ball, Box
@@ -70,19 +71,6 @@ class Advection(AffineDynamics):
 
     def control_matrix(self, x):
         return jnp.zeros((1, 1), dtype=x.dtype)
-
-
-@dataclass(frozen=True)
-class DoubleIntegrator(AffineDynamics):
-    control_mode = "min"
-    disturbance_mode = "max"
-    control_set = Box([-1.0], [1.0])
-
-    def drift(self, x):
-        return jnp.array([x[1], 0 * x[0]])
-
-    def control_matrix(self, x):
-        return jnp.array([[0.0], [1.0]], dtype=x.dtype)
 
 
 def _zero_crossings(x, v):
