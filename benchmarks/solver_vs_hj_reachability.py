@@ -15,6 +15,13 @@ Problems (issue 2):
   planner and disturbance maximize; cost l = x_r^2 with V <- max(V, l) after every step; grid 31^4
   over [-1, 1] x [-2, 2] x [-0.6, 0.6] x [-4, 4]; horizon 5 s.
 
+Same-scheme agreement: with ``--float64`` (default with ``--quick``) both libraries also solve each
+problem in float64 (hj_reachability under ``jax_enable_x64`` with float64 arrays) and the max
+difference relative to the value range is printed (the issue's 1e-4 criterion, free of float32
+round-off), with each float32 answer's error against the float64 one. ``--sensitivity`` adds
+float64 hjreach solves with ``l`` rounded to float32 everywhere / near the non-periodic edges /
+inside, which shows where round-off is amplified (see benchmarks/README.md).
+
 ``--quick`` uses 51^3 and 21^4. Each (library, problem) runs in its own subprocess so that its peak
 memory (ru_maxrss, which includes the ~0.3 GB of a process that imported jax) is its own. For each
 library the compile time is measured apart from the run (hj_reachability: ``jit.lower().compile()``;
@@ -25,6 +32,7 @@ Usage::
 
     python benchmarks/solver_vs_hj_reachability.py --quick
     python benchmarks/solver_vs_hj_reachability.py            # full sizes (~20 min on 2 cores)
+    python benchmarks/solver_vs_hj_reachability.py --float64  # full sizes + float64 agreement
 """
 
 from __future__ import annotations
@@ -47,6 +55,7 @@ SIZES = {"full": {"air3d": (101, 101, 101), "quad": (31, 31, 31, 31)},
 HORIZON = {"air3d": 2.8, "quad": 5.0}
 DOMAIN = {"air3d": ((-6.0, -10.0, 0.0), (20.0, 10.0, 2 * math.pi), (False, False, True)),
           "quad": ((-1.0, -2.0, -0.6, -4.0), (1.0, 2.0, 0.6, 4.0), (False,) * 4)}
+EDGE_BAND = 5  # --sensitivity: cells from a non-periodic edge that count as the edge band
 CONV_TOL, CONV_MAX_TIME = 1e-2, 60.0  # max |dV/dtau| (m^2/s) over cells >= 3 from the boundary
 QUAD = {"n0": 10.0, "d1": 8.0, "d0": 10.0, "g": 9.81, "u_max": math.pi / 9, "b_max": 0.5, "d_max": 0.1}
 
@@ -57,7 +66,8 @@ def _peak_mb() -> float:
 
 # ---------------------------------------------------------------------------------------------
 def run_hjreach(problem: str, shape, out: str, convergence: bool = False, dtype: str = "float32",
-                cap: float | None = None, horizon: float | None = None) -> dict:
+                cap: float | None = None, horizon: float | None = None, round_l: str | None = None,
+                every: float | None = None) -> dict:
     from dataclasses import dataclass
 
     import jax.numpy as jnp
@@ -117,6 +127,17 @@ def run_hjreach(problem: str, shape, out: str, convergence: bool = False, dtype:
         if cap is not None:  # cost capped at cap^2: level sets below it are unchanged
             l = np.minimum(l, cap**2)
         kw = {"kind": "max_cost", "cost": l}
+    if round_l is not None:  # sensitivity check: round l to float32 in a band of cells only
+        band = np.zeros(grid.shape, bool)
+        for i, (p, n) in enumerate(zip(per, shape)):
+            if not p:
+                idx = [slice(None)] * grid.ndim
+                idx[i] = np.r_[0:EDGE_BAND, n - EDGE_BAND:n]
+                band[tuple(idx)] = True
+        where = {"all": np.ones_like(band), "edge": band, "interior": ~band}[round_l]
+        l = np.where(where, np.asarray(l).astype(np.float32).astype(np.float64), l)
+        if "cost" in kw:
+            kw["cost"] = l
     res = {"lib": "hjreach", "problem": problem, "shape": list(shape), "rss_setup_mb": _peak_mb()}
     if convergence:
         ckw = {"tol": CONV_TOL, "interior_margin": 3, "settings": settings, "check_every": 20, **kw}
@@ -134,9 +155,14 @@ def run_hjreach(problem: str, shape, out: str, convergence: bool = False, dtype:
     solve(dyn, grid, l, [1e-6], settings=settings, **kw)
     compile_s = time.perf_counter() - t0
     t0 = time.perf_counter()
-    sol = solve(dyn, grid, l, [HORIZON[problem] if horizon is None else horizon], settings=settings, **kw)
+    horizon = HORIZON[problem] if horizon is None else horizon
+    if every is None:
+        times = [horizon]
+    else:  # output every `every` s (each output time adds a short step): saves all, shape (k, *grid)
+        times = [min(every * k, horizon) for k in range(1, math.ceil(horizon / every - 1e-9) + 1)]
+    sol = solve(dyn, grid, l, times, settings=settings, **kw)
     run = time.perf_counter() - t0
-    np.save(out, np.asarray(sol.final))  # float32 or float64, as solved
+    np.save(out, np.asarray(sol.final if every is None else sol.values))  # float32/64, as solved
     res.update(run_s=run, compile_s=compile_s, steps=sol.steps, dt=sol.dt, peak_mb=_peak_mb())
     return res
 
@@ -207,17 +233,19 @@ def _child(args) -> None:
     dtype = "float64" if args.child.endswith("64") else "float32"
     if args.child.startswith("hjreach"):
         res = run_hjreach(args.problem, tuple(args.shape), args.out, convergence=args.convergence,
-                          dtype=dtype, cap=args.cap, horizon=args.horizon)
+                          dtype=dtype, cap=args.cap, horizon=args.horizon, round_l=args.round_l,
+                          every=args.every)
     else:
         res = run_peer(args.problem, tuple(args.shape), args.out, dtype=dtype, horizon=args.horizon)
     print("RESULT " + json.dumps(res), flush=True)
 
 
 def _spawn(lib: str, problem: str, shape, out: str, convergence: bool = False,
-           cap: float | None = None) -> dict:
+           cap: float | None = None, round_l: str | None = None) -> dict:
     cmd = [sys.executable, __file__, "--child", lib, "--problem", problem, "--out", out,
            "--shape", *map(str, shape)] + (["--convergence"] if convergence else []) \
-        + (["--cap", str(cap)] if cap is not None else [])
+        + (["--cap", str(cap)] if cap is not None else []) \
+        + (["--round-l", round_l] if round_l is not None else [])
     proc = subprocess.run(cmd, capture_output=True, text=True, check=False)
     for line in proc.stdout.splitlines():
         if line.startswith("RESULT "):
@@ -238,6 +266,11 @@ def main() -> None:
     ap.add_argument("--no-float64", action="store_true", help="skip the float64 agreement with --quick")
     ap.add_argument("--child", choices=["hjreach", "hjreach64", "peer", "peer64"], help=argparse.SUPPRESS)
     ap.add_argument("--horizon", type=float, default=None, help=argparse.SUPPRESS)
+    ap.add_argument("--every", type=float, default=None, help=argparse.SUPPRESS)
+    ap.add_argument("--round-l", choices=["all", "edge", "interior"], default=None, help=argparse.SUPPRESS)
+    ap.add_argument("--sensitivity", action="store_true",
+                    help="float64 hjreach: effect of rounding l to float32 (everywhere / only within "
+                         f"{EDGE_BAND} cells of the non-periodic edges / only inside them), per problem")
     ap.add_argument("--problem", help=argparse.SUPPRESS)
     ap.add_argument("--shape", nargs="+", type=int, help=argparse.SUPPRESS)
     ap.add_argument("--out", help=argparse.SUPPRESS)
@@ -297,6 +330,16 @@ def main() -> None:
                           f"{a64['run_s']:.2f} s vs {b64['run_s']:.2f} s")
                 ea, eb = float(np.max(np.abs(va - ref))), float(np.max(np.abs(vb - ref)))
                 ea_in, eb_in = float(np.max(np.abs(va - ref)[inner])), float(np.max(np.abs(vb - ref)[inner]))
+                if args.sensitivity:
+                    parts = []
+                    for w in ("all", "edge", "interior"):
+                        s_out = str(Path(tmp) / f"{problem}_round_{w}.npy")
+                        _spawn("hjreach64", problem, shape, s_out, round_l=w)
+                        ds = np.abs(np.load(s_out) - ref)
+                        parts.append(f"{w} {float(ds.max()) / vrange:.2e} (>= 3 cells: "
+                                     f"{float(ds[inner].max()) / vrange:.2e})")
+                    print(f"  float64 sensitivity, l rounded to float32 in cells [all | within {EDGE_BAND} of "
+                          f"non-periodic edges | the rest], relative change: " + ", ".join(parts))
                 print(f"  float32 error against the float64 answer: hjreach {ea:.3e}, hj_reachability "
                       f"{eb:.3e} (relative {ea / vrange:.2e}, {eb / vrange:.2e}); >= 3 cells from "
                       f"non-periodic edges: relative {ea_in / vrange:.2e}, {eb_in / vrange:.2e}")
