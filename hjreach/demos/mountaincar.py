@@ -3,7 +3,7 @@
 Plant: gymnasium's MountainCarContinuous-v0 itself (not a re-implementation), stepped as a plant
 node with period 1 (one plant step is the time unit, so Δ counts plant steps), started at a chosen
 state through ``env.unwrapped.state``. The cliff is the project's: a state with x < cliff (the
-artifact's ``params["cliff"]``, default -1.0) has fallen. The run ends at the goal (gymnasium's
+artifact's ``params["cliff"]``; the model's default is -0.95) has fallen. The run ends at the goal (gymnasium's
 ``terminated``: x ≥ 0.45, v ≥ 0), at a fall, or after ``max_steps`` steps (gymnasium's 999).
 
 Stacks, all through the same topics and the same output contract (``action`` ∈ the artifact's
@@ -105,8 +105,11 @@ def load_setup(artifact: str | Path | None = None) -> Setup:
         raise ConfigError("artifact", "needs tables encoding the sets 'ttf2d' and 'phi_safe'", source=path)
     if not isinstance(art.input_set, Box) or art.input_set.ndim != 1:
         raise ConfigError("artifact.input_set", f"expected a 1-D box, got {art.input_set!r}", source=path)
+    if "cliff" not in art.params:
+        raise ConfigError("artifact.params", "missing 'cliff' (the edge must come from the file that the "
+                          "sets were made for)", source=path)
     g, tg = safe[0].grid, art.tables[ttf[0]].grid
-    return Setup(path, art, float(art.delta), float(art.params.get("cliff", -1.0)),
+    return Setup(path, art, float(art.delta), float(art.params["cliff"]),
                  float(art.params.get("power", 0.0015)), art.input_set, str(art.input_topic or "action"),
                  (float(g.lo[0]), float(g.lo[1])), (float(g.hi[0]), float(g.hi[1])), ttf[0],
                  tuple(float(d) for d in tg.spacing), content_digest(art))
