@@ -480,12 +480,12 @@ def solve_to_convergence(dynamics: Dynamics, grid: Grid, l: Array, *, kind: str 
         raise ConfigError("tol", f"must be finite and > 0, got {tol}")
     if not (max_time > 0 and np.isfinite(max_time)):
         raise ConfigError("max_time", f"must be finite and > 0, got {max_time}")
+    settings, prog, v0, aux = _prepare(dynamics, grid, l, kind, settings, obstacle, cost)
     margin, check_every = int(interior_margin), int(check_every)
     if margin < 0 or any(not p and n <= 2 * margin for p, n in zip(grid.periodic, grid.shape)):
         raise ConfigError("interior_margin", f"{interior_margin} leaves no interior on grid {grid.shape}")
     if check_every < 1:
         raise ConfigError("check_every", f"must be >= 1, got {check_every}")
-    settings, prog, v0, aux = _prepare(dynamics, grid, l, kind, settings, obstacle, cost)
     t_start = _time.perf_counter()
     with _x64(settings):
         dtype = jnp.dtype(prog.dtype)

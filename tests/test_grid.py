@@ -89,3 +89,20 @@ def test_interpolate_refuses_wrong_shapes():
         g.interpolate(np.zeros((3, 4)), np.zeros((1, 2)))
     with pytest.raises(ConfigError, match="states of shape"):
         g.interpolate(np.zeros((3, 3)), np.zeros((1, 3)))
+
+
+def test_gradient_out_of_domain_policy_at_the_exact_bounds_and_periodic_wrap():
+    # Same policy as `interpolate`: the closed box [lo, hi] is inside on a non-periodic axis
+    # (hi itself included), a hair beyond is NaN in every component, and periodic coordinates
+    # wrap (theta = hi = 2 pi is theta = lo; theta - 2 pi k is theta).
+    g = Grid((-1.0, 0.0), (1.0, 2 * math.pi), (21, 128), (False, True))
+    V = 2.0 * g.states[..., 0] + np.sin(g.states[..., 1])
+    tol = g.spacing[1] ** 2
+    edge = np.array([[1.0, 2 * math.pi], [1.0, 0.0], [-1.0, 2 * math.pi + 0.4], [-1.0, 0.4 - 4 * math.pi]])
+    grad = np.asarray(g.interpolate_gradient(V, edge))
+    np.testing.assert_allclose(grad[:, 0], 2.0, atol=1e-4)
+    np.testing.assert_allclose(grad[:, 1], [1.0, 1.0, math.cos(0.4), math.cos(0.4)], atol=tol)
+    np.testing.assert_allclose(grad[0], grad[1], atol=1e-6)
+    out = np.array([[1.0 + 1e-4, 0.0], [-1.0 - 1e-4, 1.0], [0.0, np.nan], [0.0, np.inf]])
+    assert np.all(np.isnan(np.asarray(g.interpolate_gradient(V, out))))
+    assert np.all(np.isnan(np.asarray(g.interpolate(V, out))))

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from pathlib import Path
 
 import jax.numpy as jnp
 import numpy as np
@@ -239,10 +240,20 @@ def test_bad_inputs_are_refused_with_clear_errors():
         solve(Translation(), g, np.zeros(5), [1.0])
     with pytest.raises(ConfigError, match="non-decreasing"):
         solve(Translation(), g, l, [1.0, 0.5])
+    with pytest.raises(ConfigError, match=r"^l: must be finite everywhere \(1 non-finite"):
+        solve(Translation(), g, np.concatenate([l[:-1], [np.nan]]), [1.0])
+    with pytest.raises(ConfigError, match="horizons must be finite"):
+        solve(Translation(), g, l, [0.5, np.nan])
     with pytest.raises(ConfigError, match="obstacle"):
         solve(Translation(), g, l, [1.0], kind="reach_avoid")
     with pytest.raises(ConfigError, match="scheme"):
         SolverSettings(scheme="weno7")
+    with pytest.raises(ConfigError, match="expected hjreach.grid.Grid"):
+        solve_to_convergence(Translation(), "grid", l)
+    with pytest.raises(ConfigError, match="interior_margin"):
+        solve_to_convergence(Translation(), g, l, interior_margin=11)
+    with pytest.raises(ConfigError, match="horizon"):
+        time_to_reach(Translation(), g, l, 0.0)
 
     @dataclass(frozen=True)
     class NoRole(AffineDynamics):
@@ -264,3 +275,238 @@ def test_bad_inputs_are_refused_with_clear_errors():
 
     with pytest.raises(SolverError):
         solve(Blows(), g, l, [0.1])
+
+
+# ------------------------------------------------------------------------------------------------
+# Review additions: avoid game, local Lax-Friedrichs, interior margin, x64 scoping, compile reuse.
+@dataclass(frozen=True)
+class DriftBox(AffineDynamics):
+    """xdot = 1 + u + 0.25 x d, |u| <= 0.5, |d| <= 1: the drift dominates, so where the switching
+    function keeps its sign the local dissipation bound |1 - 0.5| is far below the global 1.5."""
+
+    control_mode: str = "min"
+    disturbance_mode: str = "max"
+    control_set = Box([-0.5], [0.5])
+    disturbance_set = Box([-1.0], [1.0])
+
+    def drift(self, x):
+        return jnp.ones_like(x)
+
+    def control_matrix(self, x):
+        return jnp.ones((1, 1), dtype=x.dtype)
+
+    def disturbance_matrix(self, x):
+        return 0.25 * x.reshape(1, 1)
+
+
+@pytest.mark.parametrize("control_mode,disturbance_mode,d_max", [("min", "max", 0.5),
+                                                                  ("max", "min", 1.5)])
+def test_1d_both_player_roles_of_the_disturbance(control_mode, disturbance_mode, d_max):
+    # reach game (u reaches, d resists, |d| <= 0.5) and avoid game (u avoids, d attacks with
+    # |d| <= 1.5): either way the winner's margin is 0.5, so the tube radius is 0.5 + 0.5 tau.
+    g = Grid((-3.0,), (3.0,), (121,))
+    x = g.coordinates[0]
+    dyn = Translation(control_mode=control_mode, disturbance_mode=disturbance_mode, d_max=d_max)
+    sol = solve(dyn, g, np.abs(x) - 0.5, [0.6, 1.0], kind="brt", settings=F64)
+    for tau, v in zip(sol.times, sol.values):
+        np.testing.assert_allclose(np.abs(_zero_crossings(x, v)), 0.5 + 0.5 * tau,
+                                   atol=0.2 * g.spacing[0])
+
+
+def test_local_lax_friedrichs_uses_the_nodes_own_gradient_box():
+    # One forward-Euler step of the first-order scheme, computed by hand. l' = 1 + 0.6 x > 0, so
+    # u* = -0.5 everywhere, and the local bound at interior nodes is
+    # |1 - 0.5| + 0.25 |x| (d's switching function 0.25 x p changes sign only at x = 0).
+    g = Grid((-1.0,), (1.0,), (41,))
+    x = g.coordinates[0]
+    dx = g.spacing[0]
+    l = x + 0.3 * x**2
+    common = {"dtype": "float64", "scheme": "upwind1", "integrator": "euler"}
+    sol_g = solve(DriftBox(), g, l, [0.01], kind="brs", settings=SolverSettings(**common))
+    sol_l = solve(DriftBox(), g, l, [0.01], kind="brs",
+                  settings=SolverSettings(dissipation="local", **common))
+    assert sol_l.dt == sol_g.dt == pytest.approx(0.75 * dx / 1.75)  # CFL from the global bound
+    assert sol_l.steps == sol_g.steps == 1
+    xi, pp, pm = x[1:-1], (l[2:] - l[1:-1]) / dx, (l[1:-1] - l[:-2]) / dx
+    pavg = (pp + pm) / 2
+    h = pavg - 0.5 * np.abs(pavg) + 0.25 * np.abs(xi * pavg)
+    a_loc = 0.5 + 0.25 * np.abs(xi)
+    a_glob = 1.5 + 0.25 * np.abs(xi)
+    np.testing.assert_allclose(sol_l.final[1:-1], l[1:-1] + 0.01 * (h + a_loc * (pp - pm) / 2),
+                               atol=1e-12)
+    np.testing.assert_allclose(sol_g.final[1:-1], l[1:-1] + 0.01 * (h + a_glob * (pp - pm) / 2),
+                               atol=1e-12)
+    assert np.abs(sol_l.final - sol_g.final)[1:-1].max() > 1e-5  # the two really differ
+
+
+def test_local_partial_bounds_bound_the_hamiltonian_slope_and_never_exceed_the_global_ones():
+    import jax
+
+    dyn = DriftBox()
+    dH = jax.vmap(jax.grad(lambda x, p: dyn.hamiltonian(x, p), argnums=1), in_axes=(None, 0))
+    with jax.enable_x64(True):
+        for xv, lo, hi in [(0.7, 0.2, 0.9), (-0.4, -1.0, -0.1), (0.5, -0.3, 0.4), (0.0, 1.0, 2.0)]:
+            x = jnp.array([xv])
+            loc = float(dyn.local_partial_bounds(x, jnp.array([lo]), jnp.array([hi]))[0])
+            glob = float(dyn.partial_bounds(x)[0])
+            ps = jnp.linspace(lo, hi, 41)[:, None]
+            slope = float(jnp.max(jnp.abs(dH(x, ps))))
+            assert slope <= loc + 1e-12 <= glob + 2e-12, (xv, lo, hi, slope, loc, glob)
+        # a gradient box that keeps the sign of both switching functions: the slope is attained
+        x = jnp.array([0.7])
+        loc = float(dyn.local_partial_bounds(x, jnp.array([0.2]), jnp.array([0.9]))[0])
+        assert loc == pytest.approx(0.5 + 0.25 * 0.7)
+
+
+@dataclass(frozen=True)
+class EdgeAdvection(AffineDynamics):
+    """xdot = 1 only within 0.08 of the ends of [-1, 1]; still in the interior."""
+
+    control_mode = "min"
+    disturbance_mode = "max"
+    control_set = Box([0.0], [0.0])
+
+    def drift(self, x):
+        return jnp.where(jnp.abs(x) > 0.92, 1.0, 0.0).astype(x.dtype)
+
+    def control_matrix(self, x):
+        return jnp.zeros((1, 1), dtype=x.dtype)
+
+
+def test_convergence_test_ignores_the_boundary_cells():
+    # The two nodes at each end keep advecting extrapolated ghost values (never steady); every
+    # other node has H = 0 exactly. interior_margin=3 must call it converged at the first check,
+    # interior_margin=0 must not, and must say so.
+    g = Grid((-1.0,), (1.0,), (41,))
+    x = g.coordinates[0]
+    l = x**2 - 0.25
+    ok = solve_to_convergence(EdgeAdvection(), g, l, kind="brs", tol=1e-6, max_time=2.0,
+                              interior_margin=3, check_every=5, settings=F64)
+    assert ok.converged is True and ok.residual < 1e-12 and ok.steps == 5
+    np.testing.assert_allclose(ok.final[3:-3], l[3:-3], atol=1e-13)
+    assert np.abs(ok.final - l)[[0, 1, -2, -1]].max() > 1e-3
+    bad = solve_to_convergence(EdgeAdvection(), g, l, kind="brs", tol=1e-6, max_time=0.5,
+                               interior_margin=0, check_every=5, settings=F64)
+    assert bad.converged is False and bad.status == "not_converged" and bad.residual > 1e-3
+    assert bad.times[-1] == pytest.approx(0.5)
+
+
+def test_float64_on_request_does_not_leak_x64_mode():
+    import jax
+
+    g = Grid((-1.0,), (1.0,), (21,))
+    l = np.abs(g.coordinates[0]) - 0.3
+    before = jax.config.jax_enable_x64
+    sol = solve(Translation(), g, l, [0.2], settings=F64)
+    T = time_to_reach(Translation(), g, l, 0.5, settings=F64)
+    conv = solve_to_convergence(Translation(), g, l, kind="brt", max_time=0.2, settings=F64)
+    assert sol.values.dtype == np.float64 and T.dtype == np.float64
+    assert conv.final.dtype == np.float64
+    assert jax.config.jax_enable_x64 == before
+    assert jnp.asarray(1.0).dtype == (jnp.float64 if before else jnp.float32)
+    # and a float32 solve under a globally enabled x64 leaves it enabled
+    jax.config.update("jax_enable_x64", True)
+    try:
+        sol32 = solve(Translation(), g, l, [0.2])
+        assert sol32.values.dtype == np.float32
+        assert jax.config.jax_enable_x64 is True and jnp.asarray(1.0).dtype == jnp.float64
+    finally:
+        jax.config.update("jax_enable_x64", before)
+
+
+_TRACES = {"hamiltonian": 0}
+
+
+@dataclass(frozen=True)
+class CountedTranslation(Translation):
+    """Translation that counts how often its Hamiltonian is traced (i.e. compiled)."""
+
+    def hamiltonian(self, x, p):
+        _TRACES["hamiltonian"] += 1
+        return super().hamiltonian(x, p)
+
+
+def test_second_solve_of_the_same_shape_reuses_the_compiled_step():
+    g = Grid((-1.0,), (1.0,), (33,))
+    x = g.coordinates[0]
+    solve(CountedTranslation(), g, np.abs(x) - 0.3, [0.2])
+    first = _TRACES["hamiltonian"]
+    assert first > 0
+    # new data, new horizons, a new (equal) model instance and grid object: no new trace
+    solve(CountedTranslation(), Grid((-1.0,), (1.0,), (33,)), np.abs(x) - 0.5, [0.1, 0.3, 0.4])
+    assert _TRACES["hamiltonian"] == first
+    # another problem shape does compile again
+    solve(CountedTranslation(), Grid((-1.0,), (1.0,), (35,)), np.linspace(-1, 1, 35), [0.2])
+    assert _TRACES["hamiltonian"] > first
+
+
+@pytest.mark.parametrize("integrator,order,ratio", [("euler", 1, 1.8), ("rk2", 2, 3.5), ("rk3", 3, 5.0)])
+def test_time_integrators_reach_their_order_in_a_solve(integrator, order, ratio):
+    # periodic advection V(x, tau) = sin(x + tau) on 128 nodes: WENO5's spatial error (~1e-8) is
+    # below the temporal one, so halving the Courant number divides the error by ~2^order
+    # (RK3 measured 5.9: the WENO5 error starts to show at cfl 0.25).
+    g = Grid((0.0,), (2 * math.pi,), (128,), (True,))
+    x = g.coordinates[0]
+    errs = []
+    for cfl in (0.5, 0.25):
+        sol = solve(Advection(c=1.0), g, np.sin(x), [1.0], kind="brs",
+                    settings=SolverSettings(dtype="float64", integrator=integrator, cfl=cfl))
+        errs.append(np.abs(sol.final - np.sin(x + 1.0)).max())
+    assert errs[0] < (0.5 * g.spacing[0]) ** order, errs  # dt = cfl dx: error ~ dt^order
+    assert errs[0] / errs[1] > ratio, errs
+
+
+@pytest.mark.parametrize("scheme,ratio", [("upwind1", 1.8), ("eno2", 3.2), ("weno5", 12.0)])
+def test_spatial_schemes_converge_at_their_order_in_a_solve(scheme, ratio):
+    errs, dxs = [], []
+    for n in (32, 64):
+        g = Grid((0.0,), (2 * math.pi,), (n,), (True,))
+        x = g.coordinates[0]
+        sol = solve(Advection(c=1.0), g, np.sin(x), [1.0], kind="brs",
+                    settings=SolverSettings(dtype="float64", scheme=scheme, cfl=0.3))
+        errs.append(np.abs(sol.final - np.sin(x + 1.0)).max())
+        dxs.append(g.spacing[0])
+    assert errs[0] < dxs[0], errs                 # at worst first order in dx
+    assert errs[0] / errs[1] > ratio, errs        # halving dx: /2, /4 (ENO2 ~3.7), /32 (WENO5 ~20)
+
+
+@pytest.mark.parametrize("dtype", ["float32", "float64"])
+def test_time_to_reach_matches_the_tube_at_intermediate_horizons(dtype):
+    # R(phi, t) = {T > t} must be readable for any t <= horizon without another solve: compare
+    # {T <= t} with {V_brt(., t) <= 0} from separate solves (whose step schedules differ).
+    g = Grid((-2.0, -2.0), (2.0, 2.0), (51, 51))
+    l = np.linalg.norm(g.states, axis=-1) - 0.5
+    st = SolverSettings(dtype=dtype)
+    T = time_to_reach(Translation(n=2, ball=True), g, l, 1.0, settings=st)
+    sol = solve(Translation(n=2, ball=True), g, l, [0.3, 0.61, 1.0], settings=st)
+    for t, v in zip(sol.times, sol.values):
+        mismatch = (T <= t) != (v <= 0)
+        assert np.all(np.abs(v[mismatch]) < 0.05 * g.spacing[0]), (t, mismatch.sum())
+        assert (v <= 0).sum() > 20
+
+
+def test_persistent_compilation_cache_is_reused_across_processes(tmp_path):
+    # What the CLI does (hjreach.cli calls enable_compilation_cache): the first process writes the
+    # compiled time loop to the cache, a second process with the same problem shape reuses that
+    # entry (same key, so no new one is written).
+    import os
+    import subprocess
+    import sys
+
+    script = (
+        "import sys, numpy as np\n"
+        "from hjreach.solver import enable_compilation_cache, solve\n"
+        "enable_compilation_cache(sys.argv[1])\n"
+        "from dynamics.analytic import DoubleIntegrator\n"
+        "from hjreach.grid import Grid\n"
+        "g = Grid((-2.0, -2.0), (2.0, 2.0), (41, 41))\n"
+        "solve(DoubleIntegrator(), g, np.linalg.norm(g.states, axis=-1) - 0.5, [0.5])\n"
+    )
+    env = {**os.environ, "JAX_PLATFORMS": "cpu"}
+    entries = []
+    for _ in range(2):
+        subprocess.run([sys.executable, "-c", script, str(tmp_path)], check=True, env=env,
+                       cwd=Path(__file__).resolve().parents[1], timeout=300)
+        entries.append(sorted(p.name for p in tmp_path.iterdir() if "advance" in p.name))
+    assert len(entries[0]) == 1, entries
+    assert entries[1] == entries[0]
