@@ -13,6 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from hjreach.grid import Grid
 from synth.workspace import (
     SafeSetSpec,
     WorkspaceMap,
@@ -25,22 +26,9 @@ from synth.workspace import (
 # numpy multilinear interpolation on the project grid convention (non-periodic axes)
 
 
-@dataclass(frozen=True)
-class NpGrid:
-    lo: tuple[float, ...]
-    hi: tuple[float, ...]
-    shape: tuple[int, ...]
-
-    @property
-    def spacing(self) -> np.ndarray:
-        return (np.asarray(self.hi) - np.asarray(self.lo)) / (np.asarray(self.shape) - 1)
-
-    @property
-    def coordinates(self) -> tuple[np.ndarray, ...]:
-        return tuple(l + np.arange(n) * d for l, n, d in zip(self.lo, self.shape, self.spacing))
-
-    def states(self) -> np.ndarray:
-        return np.stack(np.meshgrid(*self.coordinates, indexing="ij"), axis=-1)
+class NpGrid(Grid):
+    """The solver's `Grid` (its lo/hi/shape, spacing and coordinates; non-periodic axes here) with
+    float64 numpy interpolation, so the checks below do not share the jitted float32 path."""
 
     def inside(self, xs: np.ndarray) -> np.ndarray:
         xs = np.asarray(xs, float)
@@ -52,7 +40,7 @@ class NpGrid:
         d = len(self.shape)
         batch = xs.shape[:-1]
         x2 = xs.reshape(-1, d)
-        pos = (x2 - np.asarray(self.lo)) / self.spacing
+        pos = (x2 - np.asarray(self.lo)) / np.asarray(self.spacing)
         i0 = np.clip(np.floor(pos), 0, np.asarray(self.shape) - 2).astype(np.int64)
         w = np.clip(pos - i0, 0.0, 1.0)
         extra = values.shape[d:]

@@ -839,7 +839,7 @@ def _cell_check(art, part: str, wmap: WorkspaceMap, spec: SafeSetSpec, horizon: 
     for j in range(d):
         cmax = np.maximum(cmax.take(range(cmax.shape[j] - 1), axis=j), cmax.take(range(1, cmax.shape[j]), axis=j))
     idx = np.argwhere(cmax > t.margin)
-    dx = npg.spacing
+    dx = np.asarray(npg.spacing)
     lo = np.asarray(npg.lo) + idx * dx
     hi = lo + dx
     p = art.params
