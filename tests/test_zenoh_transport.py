@@ -46,6 +46,7 @@ from hjreach.rta.transport.zenoh import (
     free_port,
     serve_ac,
 )
+from hjreach.rta.transport.zenoh import _load_node as load_node
 from hjreach.sets import Box
 
 A, P, DELTA = 1.0, 10.0, 0.1  # m/s^2, m, s
@@ -399,6 +400,40 @@ def test_no_ac_heard_is_a_clear_error(port):
     )
     with pytest.raises(TransportError, match="nothing heard"):
         rt.run(1.0, wait_for_ac=0.3)
+
+
+def test_cli_target_loading():
+    """`python -m hjreach.rta.transport.zenoh serve TARGET` finds a Node by file or module path."""
+    nd = load_node(f"{REPO / 'examples' / 'zenoh_two_process.py'}:eager")
+    assert nd.name == "eager" and nd.publishes == ("Accel",) and nd.period == 0.02
+    with pytest.raises(ConfigError, match="expected 'package.module:node'"):
+        load_node("examples/zenoh_two_process.py")
+    with pytest.raises(ConfigError, match="'floor' in numpy is"):
+        load_node("numpy:floor")
+
+
+@needs_zenoh
+def test_example_runs_both_processes_through_the_command_line():
+    """examples/zenoh_two_process.py starts its AC with `python -m hjreach.rta.transport.zenoh`."""
+    out = subprocess.run(
+        [
+            sys.executable,
+            str(REPO / "examples" / "zenoh_two_process.py"),
+            "--until",
+            "2.0",
+            "--kill-at",
+            "1.0",
+        ],
+        check=False,
+        cwd=REPO,
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert out.returncode == 0, out.stderr
+    assert "SC -> AC (phi_safer)" in out.stdout and "AC -> SC (ac_fault)" in out.stdout, out.stdout
+    assert " 0 φ_safe violations" in out.stdout
+    assert "RuntimeWarning" not in out.stderr, out.stderr
 
 
 if __name__ == "__main__":  # the AC process of the two-process tests

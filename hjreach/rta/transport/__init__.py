@@ -17,16 +17,6 @@ first session that is opened does, and says how to install it when it is missing
 
 from __future__ import annotations
 
-from hjreach.rta.transport.zenoh import ACLink as ACLink
-from hjreach.rta.transport.zenoh import ACSilentError as ACSilentError
-from hjreach.rta.transport.zenoh import ProposalError as ProposalError
-from hjreach.rta.transport.zenoh import RemoteAC as RemoteAC
-from hjreach.rta.transport.zenoh import TransportError as TransportError
-from hjreach.rta.transport.zenoh import ZenohLink as ZenohLink
-from hjreach.rta.transport.zenoh import ZenohRTA as ZenohRTA
-from hjreach.rta.transport.zenoh import free_port as free_port
-from hjreach.rta.transport.zenoh import serve_ac as serve_ac
-
 __all__ = [
     "ACLink",
     "ACSilentError",
@@ -38,3 +28,12 @@ __all__ = [
     "free_port",
     "serve_ac",
 ]
+
+
+def __getattr__(name: str):
+    # resolved on first use, so `python -m hjreach.rta.transport.zenoh` runs the module only once
+    if name in __all__:
+        from hjreach.rta.transport import zenoh
+
+        return getattr(zenoh, name)
+    raise AttributeError(f"module 'hjreach.rta.transport' has no attribute {name!r}")
