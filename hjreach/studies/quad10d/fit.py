@@ -39,7 +39,6 @@ from dataclasses import asdict, dataclass
 import numpy as np
 
 from hjreach.studies.quad10d.plant import (
-    ATTITUDE_TOPIC,
     CMD_TOPIC_DEFAULT,
     IDX,
     CityMap,

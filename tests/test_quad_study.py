@@ -1,0 +1,140 @@
+"""The quadrotor study on RotorPy (hjreach.studies.quad10d): plant geometry, the model fit, and short
+episodes of the three stacks with and without an injected AC fault."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+pytest.importorskip("rotorpy")
+
+from hjreach.studies.quad10d.ac import Fault, nearest_box_direction
+from hjreach.studies.quad10d.fit import fit_attitude, model_step_response
+from hjreach.studies.quad10d.plant import (
+    IDX,
+    PlantConfig,
+    RotorPyPlant,
+    model_attitude,
+    segment_hits_boxes,
+    tilt_angles,
+    tilt_quaternion,
+)
+from hjreach.studies.quad10d.scenario import EpisodeSpec, Study
+
+BOX_LO = np.array([[2.0, 2.0, 0.0]])
+BOX_HI = np.array([[6.0, 6.5, 4.0]])
+FAULT = Fault("max_tilt_to_building", 0.5)
+
+
+@pytest.fixture(scope="module")
+def study():
+    return Study()
+
+
+# ------------------------------------------------------------------------------------ geometry
+
+
+def test_segment_test_finds_a_box_crossed_between_samples():
+    # both ends outside, the segment crosses the box: a sample-only check would miss it
+    assert segment_hits_boxes(np.array([1.0, 4.0, 1.0]), np.array([7.0, 4.0, 1.0]), BOX_LO, BOX_HI)[
+        0
+    ]
+    # passes over the roof (z = 4.1) and beside the corner: no hit
+    assert not segment_hits_boxes(
+        np.array([1.0, 4.0, 4.1]), np.array([7.0, 4.0, 4.1]), BOX_LO, BOX_HI
+    )[0]
+    assert not segment_hits_boxes(
+        np.array([1.0, 7.0, 1.0]), np.array([7.0, 6.6, 1.0]), BOX_LO, BOX_HI
+    )[0]
+    # touching a face counts (closed box); a degenerate segment inside counts
+    assert segment_hits_boxes(np.array([6.0, 3.0, 1.0]), np.array([8.0, 3.0, 1.0]), BOX_LO, BOX_HI)[
+        0
+    ]
+    assert segment_hits_boxes(np.array([3.0, 3.0, 1.0]), np.array([3.0, 3.0, 1.0]), BOX_LO, BOX_HI)[
+        0
+    ]
+
+
+def test_tilt_roundtrip_and_model_omega_matches_theta_dot(study):
+    for tx, ty in ((0.1, -0.2), (-0.17, 0.05), (0.0, 0.0)):
+        assert np.allclose(tilt_angles(tilt_quaternion(tx, ty)), (tx, ty), atol=1e-12)
+    # on a RotorPy flight, omega - d1 theta must equal the finite-difference theta rate
+    d1 = 8.0
+    plant = RotorPyPlant(PlantConfig(d1=d1), study.map, study.art.axes, cmd_topic="c")
+    x = plant.initial_state([10.0, 10.0, 2.0])
+    xs = [x]
+    for k in range(40):
+        u = np.array([math.radians(10) * (1 if k < 20 else -1), math.radians(-5), 9.81 / 0.91])
+        x = plant.advance(x, {"c": u}, 0.005)
+        xs.append(x)
+    att = np.array([model_attitude(s[IDX["q"]], s[IDX["w"]], d1) for s in xs])
+    th = att[:, :2]
+    thdot_fd = (th[2:] - th[:-2]) / 0.01
+    thdot_model = att[1:-1, 2:] - d1 * th[1:-1]
+    assert np.max(np.abs(thdot_fd - thdot_model)) < 0.02 * max(1.0, np.max(np.abs(thdot_model)))
+
+
+def test_nearest_box_direction_points_at_the_closest_house(study):
+    d = nearest_box_direction(np.array([9.0, 4.0, 2.0]), study.map)  # house_sw's east face at x = 6
+    assert np.allclose(d, [-1.0, 0.0])
+
+
+# ------------------------------------------------------------------------------------ fit
+
+
+def test_fit_recovers_known_attitude_parameters():
+    dt, truth = 0.01, (250.0, 260.0, 40.0)
+    us = [np.r_[np.full(80, a), np.zeros(40)] for a in (0.05, 0.1, -0.17)]
+    ths = [model_step_response(*truth, u, dt) for u in us]
+    (n0, d0, d1), r = fit_attitude(us, ths, dt)
+    assert np.allclose((n0, d0, d1), truth, rtol=1e-3)
+    assert np.max(np.abs(r)) < 1e-6
+
+
+def test_model_step_response_dc_gain():
+    th = model_step_response(10.0, 10.0, 8.0, np.full(2000, 0.1), 0.01)
+    assert abs(th[-1] - 0.1) < 1e-6  # n0 / d0 = 1
+
+
+# ------------------------------------------------------------------------------------ episodes
+
+
+def test_sc_only_is_collision_free_and_keeps_phi_safe(study):
+    r, _ = study.run(EpisodeSpec(stack="sc", start=(10.5, 10.0, 2.0), horizon=12.0))
+    assert r.collisions == 0 and r.phi_safe_exits == 0
+    assert r.ac_share == 0.0
+    assert r.visited >= 1  # the slow mission makes progress (g1 is 5 m away)
+    assert r.max_err_xy < r.teb_xy and r.max_err_z < r.teb_z
+
+
+def test_ac_only_with_max_tilt_fault_collides(study):
+    r, _ = study.run(
+        EpisodeSpec(
+            stack="ac", start=(10.5, 10.0, 2.0), horizon=8.0, fault=FAULT, stop_when_visited=False
+        )
+    )
+    assert r.collisions == 1 and r.collision_time is not None and r.collision_time < 8.0
+    assert r.closest_approach == 0.0
+
+
+def test_rta_with_max_tilt_fault_does_not_collide_and_hands_back(study):
+    r, trace = study.run(
+        EpisodeSpec(
+            stack="rta", start=(10.5, 10.0, 2.0), horizon=12.0, fault=FAULT, stop_when_visited=False
+        )
+    )
+    assert r.collisions == 0 and r.closest_approach > 1.0
+    assert r.switches >= 3 and r.sc_episodes >= 2
+    # P2b: every SC episode hands back, except one still open at the end of the horizon
+    assert r.handed_back >= r.sc_episodes - 1 >= 1
+    sw = trace.switches("quad10d")
+    assert sw[0].data["to"] == "AC" and [e.data["to"] for e in sw[1:3]] == ["SC", "AC"]
+
+
+def test_rta_nominal_flight_hands_back_every_episode(study):
+    r, _ = study.run(EpisodeSpec(stack="rta", start=(10.5, 10.0, 2.0), horizon=15.0))
+    assert r.collisions == 0
+    assert r.ac_share > 0.0
+    assert r.handed_back >= r.sc_episodes - 1
