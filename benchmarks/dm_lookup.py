@@ -41,9 +41,9 @@ def import_time(repeats: int = 5) -> tuple[float, bool, bool]:
 
 
 def build_artifact(path: Path, n: int) -> None:
-    from hjreach.artifact import Artifact, GridSpec, SetSpec, Table, write_artifact
+    from hjreach.artifact import Artifact, Grid, SetSpec, Table, write_artifact
 
-    g = GridSpec(
+    g = Grid.named(
         ("px", "py", "vx", "vy"),
         ("m", "m", "m/s", "m/s"),
         (-10.0, -10.0, -3.0, -3.0),

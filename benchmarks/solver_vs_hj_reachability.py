@@ -76,7 +76,7 @@ def run_hjreach(problem: str, shape, out: str, convergence: bool = False, dtype:
     from hjreach.grid import Grid
     from hjreach.sets import Box
     from hjreach.solver import SolverSettings, solve, solve_to_convergence
-    from hjreach.system import AffineDynamics
+    from hjreach.solver.system import AffineDynamics
 
     lo, hi, per = DOMAIN[problem]
     grid = Grid(lo, hi, shape, per)

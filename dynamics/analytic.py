@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import jax.numpy as jnp
 
 from hjreach.sets import Box
-from hjreach.system import AffineDynamics
+from hjreach.solver.system import AffineDynamics
 
 
 @dataclass(frozen=True)

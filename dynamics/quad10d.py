@@ -30,7 +30,7 @@ from dataclasses import dataclass
 import jax.numpy as jnp
 
 from hjreach.sets import Box
-from hjreach.system import AffineDynamics
+from hjreach.solver.system import AffineDynamics
 
 G = 9.81  # m/s^2
 

@@ -17,8 +17,8 @@ except PackageNotFoundError:  # running from a source tree without install
 # name -> module that defines it (imported on first access)
 _LAZY = {
     "Grid": "hjreach.grid",
-    "Dynamics": "hjreach.system",
-    "AffineDynamics": "hjreach.system",
+    "Dynamics": "hjreach.solver",
+    "AffineDynamics": "hjreach.solver",
     "SolverSettings": "hjreach.solver",
     "Solution": "hjreach.solver",
     "solve": "hjreach.solver",

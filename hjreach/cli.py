@@ -23,15 +23,15 @@ from pathlib import Path
 
 from hjreach.errors import ConfigError, HjreachError
 
-MODELS = ("quad10d", "battery", "mountaincar")
 RESOLUTIONS = ("coarse", "default", "fine")
+MODELS = ("quad10d", "battery", "mountaincar")  # = synth.pipeline.PIPELINES (a test holds them equal)
 
 
 def _pipeline(model: str):
-    """Import `synth.<model>` lazily (it imports jax)."""
-    if model not in MODELS:
-        raise ConfigError("model", f"unknown model {model!r}; choose one of {', '.join(MODELS)}")
-    return importlib.import_module(f"synth.{model}")
+    """The pipeline module `synth.<model>` (its top level imports no jax)."""
+    from synth import pipeline
+
+    return pipeline.get(model)
 
 
 def _positive(name: str):
@@ -78,10 +78,12 @@ def cmd_synth(args: argparse.Namespace) -> int:
         map_path = Path(args.map)
         if not map_path.is_file() or not os.access(map_path, os.R_OK):
             raise ConfigError("--map", "file does not exist or is not readable", source=map_path)
+    from synth.pipeline import validate_run
+
     pipeline = _pipeline(args.model)
-    if args.resolution not in pipeline.PRESETS:
-        raise ConfigError("--resolution", f"unknown preset {args.resolution!r}; choose one of {', '.join(pipeline.PRESETS)}")
-    params = _parse_sets(args.model, args.set or [], pipeline.DEFAULT_PARAMS)
+    run = validate_run(pipeline.SPEC, delta=args.delta, ac_period=args.ac_period, sc_period=args.sc_period,
+                       resolution=args.resolution, map_file=args.map)
+    params = _parse_sets(args.model, args.set or [], pipeline.SPEC.defaults)
     # every pipeline estimates its peak memory from the preset (and map) before anything is solved;
     # the estimate also validates the parameters and parses the map
     need = pipeline.estimate_memory(resolution=args.resolution, params=params, map_file=args.map)
@@ -96,8 +98,8 @@ def cmd_synth(args: argparse.Namespace) -> int:
 
     enable_compilation_cache()
     command = "hjreach " + " ".join(shlex.quote(a) for a in sys.argv[1:])
-    path = pipeline.synthesize(delta=args.delta, out=out, resolution=args.resolution, params=params,
-                               ac_period=args.ac_period, sc_period=args.sc_period, map_file=args.map,
+    path = pipeline.synthesize(delta=run.delta, out=out, resolution=run.resolution, params=params,
+                               ac_period=run.ac_period, sc_period=run.sc_period, map_file=run.map_file,
                                progress=not args.quiet, command=command)
     print(f"wrote {path}")
     return 0
@@ -141,7 +143,7 @@ def cmd_info(args: argparse.Namespace) -> int:
 
 def cmd_check(args: argparse.Namespace) -> int:
     from hjreach.artifact import read_artifact
-    from hjreach.checks import CheckResult
+    from synth.checks import CheckResult
 
     art = read_artifact(Path(args.file))
     results: list[CheckResult] = []
@@ -161,31 +163,34 @@ def cmd_check(args: argparse.Namespace) -> int:
 
 
 def cmd_demo(args: argparse.Namespace) -> int:
-    demo = importlib.import_module(f"hjreach.demos.{args.model}")
+    from hjreach.studies import STUDIES
+
+    demo = importlib.import_module(STUDIES[args.model])
     demo.main(args)
     return 0
 
 
 def cmd_campaign(args: argparse.Namespace) -> int:
-    campaign = importlib.import_module("hjreach.campaign")
+    campaign = importlib.import_module("hjreach.studies.campaign")
     return int(campaign.main(args) or 0)
 
 
 def _synth_epilog() -> str:
-    """Each model's presets and overridable parameters with their defaults (the pipelines import
-    without jax, so this stays cheap)."""
+    """Each model's admissible delta, presets and parameters with units and defaults (from the
+    pipelines' specs; no solver is imported)."""
     lines = []
     for model in MODELS:
-        mod = _pipeline(model)
-        lines.append(f"{model}: presets {', '.join(mod.PRESETS)}")
-        items = [f"{k}={v:g}" if isinstance(v, float) else f"{k}={v}" for k, v in mod.DEFAULT_PARAMS.items()]
-        lines.append("  --set " + ", ".join(items))
-    lines.append("quad10d's AC contract defaults to 10 deg / 1 rad/s (the issue's 20 deg / 2 rad/s leaves "
-                 "PhiSafer empty; see synth/quad10d.py).")
+        spec = _pipeline(model).SPEC
+        lo, hi = spec.delta_range
+        lines.append(f"{model}: {spec.title}")
+        lines.append(f"  delta in [{lo:g}, {hi:g}] {spec.time_unit}; presets: "
+                     + "; ".join(f"{k} ({v})" for k, v in spec.presets.items()))
+        for name, prm in spec.params.items():
+            lines.append(f"  --set {name}={prm.default:g}  [{prm.unit}] {prm.help}")
     return "\n".join(lines)
 
 
-def build_parser() -> argparse.ArgumentParser:
+def build_parser(with_epilog: bool = True) -> argparse.ArgumentParser:
     from hjreach import __version__
 
     parser = argparse.ArgumentParser(prog="hjreach", description=__doc__.split("\n\n")[0],
@@ -198,7 +203,7 @@ def build_parser() -> argparse.ArgumentParser:
                                      "write one artifact. Grid presets per model are listed in "
                                      "artifacts/FORMAT.md (section Presets): coarse (tests, < 60 s), "
                                      "default (minutes on 2 cores), fine (benchmarks).",
-                         epilog=_synth_epilog(), formatter_class=argparse.RawDescriptionHelpFormatter)
+                         epilog=_synth_epilog() if with_epilog else None, formatter_class=argparse.RawDescriptionHelpFormatter)
     s.add_argument("model", choices=MODELS)
     s.add_argument("--delta", type=_positive("--delta"), required=True,
                    help="DM period (seconds; plant steps for mountaincar)")
@@ -244,13 +249,10 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    parser = build_parser()
+    argv = list(sys.argv[1:] if argv is None else argv)
+    # the synth epilog reads every pipeline's spec (numpy imports): only `synth --help` needs it
+    parser = build_parser(with_epilog="synth" in argv and ("-h" in argv or "--help" in argv))
     args = parser.parse_args(argv)
-    if args.verb == "synth":
-        if args.ac_period is None:
-            args.ac_period = 1.0 if args.model == "mountaincar" else 0.01
-        if args.sc_period is None:
-            args.sc_period = 1.0 if args.model == "mountaincar" else 0.01
     try:
         return args.func(args)
     except HjreachError as exc:

@@ -1,40 +1,65 @@
-"""Cartesian grids with uniform spacing per axis, periodic axes, and multilinear interpolation.
+"""The one grid of the project: a Cartesian box with uniform spacing per axis (numpy only).
 
-Convention (shared with the artifact and the runtime lookup; do not change): axis ``i`` has
-``lo[i]``, ``hi[i]``, ``n[i]`` points and a periodic flag.
+The solver, the artifact format, the runtime lookup and every synthesis-side check use this class;
+the jax operations on it live in `hjreach.solver.grid_ops`. Convention (artifacts depend on it):
+axis ``i`` has ``lo[i]``, ``hi[i]``, ``n[i]`` nodes and a periodic flag.
 
-* non-periodic: ``dx = (hi - lo) / (n - 1)``, nodes ``lo + j dx`` for ``j = 0 .. n-1`` (both ends);
+* non-periodic: ``dx = (hi - lo) / (n - 1)``, nodes ``lo + j dx`` for ``j = 0 .. n-1`` (both ends),
+  at least 2 nodes;
 * periodic: ``dx = (hi - lo) / n``, nodes ``lo + j dx`` for ``j < n`` (``hi`` is identified with
-  ``lo``, so the endpoint is excluded).
+  ``lo``, so the endpoint is excluded), at least 3 nodes (with 2, the two neighbours of a node are
+  the same node and a central difference is zero).
 
-Value arrays are C-ordered with axis order = state order, shape ``tuple(n)``.
-
-Out-of-domain policy of `Grid.interpolate` and `Grid.interpolate_gradient`: a query whose
-coordinate on a non-periodic axis lies outside ``[lo, hi]`` (or is NaN) returns NaN; periodic
-coordinates are wrapped into ``[lo, hi)`` first. Callers that decide safety must treat NaN as
-unsafe (the runtime does).
+Value arrays are C-ordered with axis order = state order, shape ``tuple(n)``. Axis names and units
+are part of the grid: the runtime maps states to table axes by name.
 """
 
 from __future__ import annotations
 
-import functools
-import itertools
+import math
 from dataclasses import dataclass
 from typing import Any
 
-import jax
-import jax.numpy as jnp
 import numpy as np
 
 from hjreach.errors import ConfigError
 
-Array = Any
+MIN_NODES = 2
+MIN_NODES_PERIODIC = 3
+
+
+def _tuple(v: Any) -> tuple:
+    if isinstance(v, (str, bytes)):
+        return (v,)
+    return tuple(np.atleast_1d(np.asarray(v, dtype=object)).tolist())
+
+
+def _count(field: str, v: Any) -> int:
+    ok = not isinstance(v, (bool, np.bool_))
+    try:
+        ok = ok and float(v) == int(v)
+    except (TypeError, ValueError, OverflowError):
+        ok = False
+    if not ok:
+        raise ConfigError(f"Grid.{field}", f"node counts must be integers, got {v!r}")
+    return int(v)
+
+
+def _finite(field: str, v: Any) -> float:
+    try:
+        x = float(v)
+    except (TypeError, ValueError):
+        raise ConfigError(f"Grid.{field}", f"must be numbers, got {v!r}") from None
+    if not math.isfinite(x):
+        raise ConfigError(f"Grid.{field}", f"must be finite, got {v!r}")
+    return x
 
 
 @dataclass(frozen=True)
 class Grid:
-    """A box grid: ``Grid(lo, hi, shape, periodic=None)`` (``periodic`` defaults to all False).
+    """``Grid(lo, hi, shape, periodic=None, axes=None, units=None)``.
 
+    ``periodic`` defaults to all False, ``axes`` to ``x0, x1, ...`` and ``units`` to ``""``.
     Hashable (tuples only), so it can be a static argument of ``jax.jit``.
     """
 
@@ -42,25 +67,46 @@ class Grid:
     hi: tuple[float, ...]
     shape: tuple[int, ...]
     periodic: tuple[bool, ...] | None = None
+    axes: tuple[str, ...] | None = None
+    units: tuple[str, ...] | None = None
 
-    def __post_init__(self):
-        lo = tuple(float(v) for v in np.atleast_1d(self.lo))
-        hi = tuple(float(v) for v in np.atleast_1d(self.hi))
-        shape = tuple(int(v) for v in np.atleast_1d(self.shape))
-        per = (False,) * len(shape) if self.periodic is None else tuple(
-            bool(v) for v in np.atleast_1d(self.periodic))
-        if not (len(lo) == len(hi) == len(shape) == len(per)):
-            raise ConfigError("Grid", f"lo ({len(lo)}), hi ({len(hi)}), shape ({len(shape)}) and "
-                              f"periodic ({len(per)}) must have one entry per axis")
-        for i, (a, b, n, p) in enumerate(zip(lo, hi, shape, per)):
-            if not (np.isfinite(a) and np.isfinite(b) and b > a):
-                raise ConfigError(f"Grid axis {i}", f"need finite lo < hi, got lo={a}, hi={b}")
-            if n < (3 if p else 2):
-                raise ConfigError(f"Grid axis {i}", f"need at least {3 if p else 2} points, got {n}")
-        object.__setattr__(self, "lo", lo)
-        object.__setattr__(self, "hi", hi)
-        object.__setattr__(self, "shape", shape)
-        object.__setattr__(self, "periodic", per)
+    @classmethod
+    def named(cls, axes, units, lo, hi, shape, periodic=None) -> Grid:
+        """The artifact's argument order: names and units first."""
+        return cls(lo, hi, shape, periodic, axes, units)
+
+    def __post_init__(self) -> None:
+        lo = tuple(_finite("lo", v) for v in _tuple(self.lo))
+        hi = tuple(_finite("hi", v) for v in _tuple(self.hi))
+        shape = tuple(_count("shape", v) for v in _tuple(self.shape))
+        d = len(shape)
+        per = (False,) * d if self.periodic is None else _tuple(self.periodic)
+        if any(not isinstance(p, (bool, np.bool_, int, np.integer)) for p in per):
+            raise ConfigError("Grid.periodic", f"must be booleans, got {list(per)}")
+        per = tuple(bool(p) for p in per)
+        axes = tuple(f"x{i}" for i in range(d)) if self.axes is None else _tuple(self.axes)
+        units = ("",) * d if self.units is None else _tuple(self.units)
+        if d == 0:
+            raise ConfigError("Grid.shape", "a grid needs at least one axis")
+        for name, seq in (("lo", lo), ("hi", hi), ("periodic", per), ("axes", axes), ("units", units)):
+            if len(seq) != d:
+                raise ConfigError(
+                    f"Grid.{name}", f"has {len(seq)} entries but the grid has {d} axes (shape {shape})"
+                )
+        if any(not isinstance(a, str) or not a for a in axes) or len(set(axes)) != d:
+            raise ConfigError("Grid.axes", f"axis names must be unique non-empty strings, got {list(axes)}")
+        if any(not isinstance(u, str) for u in units):
+            raise ConfigError("Grid.units", f"units must be strings, got {list(units)}")
+        for i in range(d):
+            if not lo[i] < hi[i]:
+                raise ConfigError("Grid.lo/hi", f"axis '{axes[i]}' needs lo < hi, got lo={lo[i]}, hi={hi[i]}")
+            need = MIN_NODES_PERIODIC if per[i] else MIN_NODES
+            if shape[i] < need:
+                kind = "periodic axis" if per[i] else "axis"
+                raise ConfigError("Grid.shape", f"{kind} '{axes[i]}' needs at least {need} points, got {shape[i]}")
+        for name, v in (("lo", lo), ("hi", hi), ("shape", shape), ("periodic", per), ("axes", axes),
+                        ("units", units)):
+            object.__setattr__(self, name, v)
 
     # --- geometry ------------------------------------------------------------------------------
     @property
@@ -74,37 +120,47 @@ class Grid:
     @property
     def spacing(self) -> tuple[float, ...]:
         """``dx`` per axis (see the module docstring for periodic axes)."""
-        return tuple((b - a) / (n if p else n - 1)
-                     for a, b, n, p in zip(self.lo, self.hi, self.shape, self.periodic))
+        return tuple(
+            (b - a) / (n if p else n - 1) for a, b, n, p in zip(self.lo, self.hi, self.shape, self.periodic)
+        )
 
     @property
     def coordinates(self) -> tuple[np.ndarray, ...]:
-        """Node coordinates per axis (float64 numpy arrays)."""
-        return tuple(a + d * np.arange(n, dtype=np.float64)
-                     for a, d, n in zip(self.lo, self.spacing, self.shape))
+        """Node coordinates per axis (float64)."""
+        return tuple(a + d * np.arange(n, dtype=np.float64) for a, d, n in zip(self.lo, self.spacing, self.shape))
 
     @property
     def states(self) -> np.ndarray:
-        """All nodes, shape ``(*shape, ndim)`` (float64 numpy)."""
+        """All nodes, shape ``(*shape, ndim)`` (float64)."""
         return np.stack(np.meshgrid(*self.coordinates, indexing="ij"), axis=-1)
-
-    def states_jnp(self, dtype=jnp.float32) -> Array:
-        """The nodes as a jnp array ``(*shape, ndim)`` built from broadcasts (fuses under jit)."""
-        out = []
-        for i, (a, d, n) in enumerate(zip(self.lo, self.spacing, self.shape)):
-            c = a + d * jax.lax.iota(dtype, n)
-            shape = [1] * self.ndim
-            shape[i] = n
-            out.append(jnp.broadcast_to(c.reshape(shape), self.shape))
-        return jnp.stack(out, axis=-1)
 
     def cell_diagonal(self) -> float:
         """Length of a cell's diagonal, ``sqrt(sum dx_i^2)`` (for interpolation error bounds)."""
         return float(np.sqrt(np.sum(np.square(self.spacing))))
 
+    def axis(self, name: str) -> int:
+        """Index of the axis called ``name`` (ConfigError naming the known axes otherwise)."""
+        try:
+            return self.axes.index(name)
+        except ValueError:
+            raise ConfigError("axis", f"no axis {name!r}; the grid has {list(self.axes)}") from None
+
+    def inside(self, xs: Any) -> np.ndarray:
+        """True where every non-periodic coordinate is within ``[lo, hi]`` and every one is finite."""
+        xs = np.asarray(xs, dtype=np.float64)
+        lo, hi, per = np.asarray(self.lo), np.asarray(self.hi), np.asarray(self.periodic)
+        ok = np.where(per, np.isfinite(xs), (xs >= lo) & (xs <= hi))
+        return np.all(ok, axis=-1)
+
     def to_dict(self) -> dict:
-        return {"lo": list(self.lo), "hi": list(self.hi), "shape": list(self.shape),
-                "periodic": list(self.periodic)}
+        return {
+            "axes": list(self.axes),
+            "units": list(self.units),
+            "lo": list(self.lo),
+            "hi": list(self.hi),
+            "shape": list(self.shape),
+            "periodic": list(self.periodic),
+        }
 
     def check_values(self, values: Any, name: str = "values") -> None:
         """Raise ConfigError unless ``values`` has this grid's shape."""
@@ -112,71 +168,24 @@ class Grid:
         if shp != self.shape:
             raise ConfigError(name, f"expected an array of the grid's shape {self.shape}, got {shp}")
 
-    # --- derivatives on the grid ----------------------------------------------------------------
-    def gradient(self, values: Array) -> Array:
-        """Central-difference gradient at the nodes, shape ``(*shape, ndim)``.
+    def gradient(self, values: Any) -> np.ndarray:
+        """Central-difference gradient at the nodes in float64, shape ``(*shape, ndim)``.
 
-        Periodic axes wrap; non-periodic axes use one-sided differences at the two ends
-        (second order in the interior, first order at the ends).
+        Periodic axes wrap; non-periodic axes use one-sided differences at the two ends. The jitted
+        solver's `hjreach.solver.grid_ops.gradient` computes the same stencil (a test holds them
+        together).
         """
-        v = jnp.asarray(values)
+        v = np.asarray(values, dtype=np.float64)
         comps = []
         for i, (d, p) in enumerate(zip(self.spacing, self.periodic)):
             if p:
-                g = (jnp.roll(v, -1, axis=i) - jnp.roll(v, 1, axis=i)) / (2 * d)
+                comps.append((np.roll(v, -1, axis=i) - np.roll(v, 1, axis=i)) / (2 * d))
             else:
-                g = jnp.gradient(v, d, axis=i)
-            comps.append(g)
-        return jnp.stack(comps, axis=-1)
+                comps.append(np.gradient(v, d, axis=i))
+        return np.stack(comps, axis=-1)
 
-    # --- interpolation ----------------------------------------------------------------------------
-    def _locate(self, xs: Array):
-        """Cell index (lower corner), fractional weight and validity mask for each query."""
-        xs = jnp.asarray(xs)
-        lo = jnp.asarray(self.lo, dtype=xs.dtype)
-        hi = jnp.asarray(self.hi, dtype=xs.dtype)
-        dx = jnp.asarray(self.spacing, dtype=xs.dtype)
-        per = np.asarray(self.periodic)
-        n = np.asarray(self.shape)
-        span = hi - lo
-        xw = jnp.where(per, lo + jnp.mod(xs - lo, span), xs)
-        pos = (xw - lo) / dx
-        valid = jnp.all(jnp.where(per, jnp.isfinite(xs), (xs >= lo) & (xs <= hi)), axis=-1)
-        # non-periodic: lower index in [0, n-2] so that x == hi uses the last cell with weight 1
-        top = np.where(per, n - 1, n - 2)
-        i0 = jnp.clip(jnp.floor(pos), 0, top).astype(jnp.int32)
-        w = jnp.clip(pos - i0, 0.0, 1.0)
-        i1 = jnp.where(per, (i0 + 1) % n, i0 + 1)
-        return i0, i1, w, valid
+    def interpolate(self, values: Any, xs: Any, *, nearest: bool = False) -> np.ndarray:
+        """Float64 multilinear (or nearest-node) values at ``xs`` ``(..., ndim)``: `hjreach.interp`."""
+        from hjreach.interp import Interpolator
 
-    def interpolate(self, values: Array, xs: Array) -> Array:
-        """Multilinear interpolation of ``values`` at states ``xs`` of shape ``(..., ndim)``.
-
-        ``values`` has shape ``(*grid.shape, *extra)`` (e.g. a control table ``(*shape, m)``);
-        the result has shape ``(..., *extra)``. Outside the domain on a non-periodic axis (or a NaN
-        coordinate) the result is NaN: see the module docstring. Returns a jax array.
-        """
-        values = jnp.asarray(values)
-        if tuple(values.shape[: self.ndim]) != self.shape:
-            raise ConfigError("values", f"expected leading shape {self.shape}, got {values.shape}")
-        xs = jnp.asarray(xs, dtype=jnp.result_type(values.dtype, jnp.float32))
-        if xs.shape[-1:] != (self.ndim,):
-            raise ConfigError("xs", f"expected states of shape (..., {self.ndim}), got {xs.shape}")
-        batch = xs.shape[:-1]
-        xs2 = xs.reshape(-1, self.ndim)
-        i0, i1, w, valid = self._locate(xs2)
-        extra = values.shape[self.ndim:]
-        out = jnp.zeros((xs2.shape[0], *extra), dtype=values.dtype)
-        for corner in itertools.product((0, 1), repeat=self.ndim):
-            idx = tuple(jnp.where(c, i1[:, k], i0[:, k]) for k, c in enumerate(corner))
-            wt = functools.reduce(lambda a, b: a * b,
-                                  [jnp.where(c, w[:, k], 1 - w[:, k]) for k, c in enumerate(corner)])
-            out = out + wt.reshape((-1,) + (1,) * len(extra)) * values[idx]
-        nan = jnp.asarray(jnp.nan, dtype=out.dtype)
-        out = jnp.where(valid.reshape((-1,) + (1,) * len(extra)), out, nan)
-        return out.reshape(*batch, *extra)
-
-    def interpolate_gradient(self, values: Array, xs: Array) -> Array:
-        """Gradient of ``values`` at ``xs``: the central-difference gradient (`gradient`)
-        interpolated multilinearly; shape ``(..., ndim)``; NaN outside the domain."""
-        return self.interpolate(self.gradient(values), xs)
+        return Interpolator(self, values, nearest=nearest)(xs)

@@ -26,7 +26,7 @@ Model: `dynamics.battery.BatteryQuad` (momentum-theory power, ḃ = -P/E). The p
   (the SC-invariant set: charge enough to land from here; landing ends the mission, so P2b does
   not apply), a 2-D table over (b, h). P3 holds iff safer_level - cost* > T_max(h_max).
 - **Beyond the paper**: the altitude-dependent rule b - cost* < T_max(h) (table
-  `v_2delta_altitude`, set `ttf2d_altitude`), and an HJ value over (b, h) from `hjreach.solver`
+  `v_2delta_altitude`, set `ttf2d_altitude`), and an HJ value over (b, h) from `hjreach.solver.solvers`
   (table `hj_reserve`, set `phi_safe_hj`): the reach-avoid game "the SC's descent rate, chosen
   adversarially within its contract, empties the battery before touchdown", whose zero level is
   the altitude-dependent reserve. `hjreach info` shows both reserves by altitude beside the paper's
@@ -48,9 +48,11 @@ from typing import Any
 import numpy as np
 
 from dynamics.battery import BatteryQuad
-from hjreach.checks import CheckResult
+from synth.checks import CheckResult
 from hjreach.errors import ConfigError
 from synth._params import merge_params
+from synth.pipeline import Param, PipelineSpec, validate_run
+from synth.pipeline import synthesize as pipeline_synthesize
 
 MODEL = "battery"
 
@@ -75,8 +77,44 @@ DEFAULT_PARAMS: dict[str, Any] = {
     **{name: float(getattr(BatteryQuad(), name)) for name in _MODEL_FIELDS},
     "h_max": 6.0,          # m: the highest altitude the mission flies (the workspace's ceiling)
     "safer_level": 0.85,   # φ_safer = {b > safer_level} (SOTER: 85%; the public SOTER code: 90%)
-    "solve_hj": 1,         # 1: also solve the HJ reserve table with hjreach.solver (0: skip)
+    "solve_hj": 1,         # 1: also solve the HJ reserve table with hjreach.solver.solvers (0: skip)
 }
+
+_UNITS: dict[str, tuple[str, str]] = {
+    "mass": ("kg", "vehicle mass"),
+    "rotor_diameter": ("m", "rotor diameter (momentum-theory power)"),
+    "n_rotors": ("1", "number of rotors"),
+    "air_density": ("kg/m^3", "air density"),
+    "efficiency": ("1", "electrical-to-induced power efficiency"),
+    "avionics_power": ("W", "constant electrical load besides the rotors"),
+    "capacity_wh": ("Wh", "usable battery capacity (charge b = 1)"),
+    "thrust_to_weight": ("1", "maximum thrust over weight"),
+    "max_climb_rate": ("m/s", "fastest climb the AC may command"),
+    "max_descent_rate": ("m/s", "fastest descent"),
+    "min_descent_rate": ("m/s", "slowest descent the landing may use"),
+    "landing_accel": ("m/s^2", "acceleration bound of the landing manoeuvre"),
+    "landing_thrust_min": ("1 (x mg)", "lowest thrust of the landing"),
+    "landing_thrust_max": ("1 (x mg)", "highest thrust of the landing"),
+    "landing_thrust_rate": ("1/s", "thrust slew rate of the landing (x mg per second)"),
+    "touchdown_speed": ("m/s", "vertical speed allowed at touchdown"),
+    "g": ("m/s^2", "gravity"),
+    "h_max": ("m", "highest altitude the mission flies"),
+    "safer_level": ("1 (charge)", "phi_safer = {b > safer_level}"),
+    "solve_hj": ("flag", "1: also solve the HJ reserve table over (b, h); 0: skip"),
+}
+
+SPEC = PipelineSpec(
+    name=MODEL,
+    title="battery reserve for landing (SOTER 5.2)",
+    time_unit="s",
+    delta_range=(0.01, 10.0),
+    delta_reason="landing from h_max = 6 m takes about 12 s at the slowest descent (0.5 m/s); a DM that "
+    "decides less often than that cannot keep the landing reserve meaningful, and below 0.01 s it is "
+    "faster than the controllers it switches",
+    default_period=0.01,
+    params={k: Param(v, *_UNITS[k]) for k, v in DEFAULT_PARAMS.items()},
+    presets={"coarse": "tests (about 10 s)", "default": "about 20 s on 2 cores", "fine": "about 1 min"},
+)
 
 B_LO, B_HI = -0.05, 1.05  # charge axis of the tables (a little beyond [0, 1]: sensor noise)
 
@@ -220,17 +258,17 @@ def t_max_profile(model: BatteryQuad, altitudes: np.ndarray, intervals: int,
 
 
 # ---------------------------------------------------------------------------------------------
-# the HJ reserve table (hjreach.solver)
+# the HJ reserve table (hjreach.solver.solvers)
 # ---------------------------------------------------------------------------------------------
 
 
 @functools.cache
 def _descent_class():
-    """The HJ model class, built on first use (hjreach.system imports jax)."""
+    """The HJ model class, built on first use (hjreach.solver.system imports jax)."""
     import jax.numpy as jnp
 
     from hjreach.sets import Box
-    from hjreach.system import AffineDynamics
+    from hjreach.solver.system import AffineDynamics
 
     @dataclass(frozen=True)
     class QuasiSteadyDescent(AffineDynamics):
@@ -308,7 +346,7 @@ def reserve_from_value(bs: np.ndarray, V: np.ndarray) -> np.ndarray:
 
 
 @dataclass(frozen=True)
-class Solution:
+class BatterySolution:
     model: BatteryQuad
     delta: float
     altitudes: np.ndarray     # h nodes (first one below ground)
@@ -332,8 +370,8 @@ def estimate_memory(*, resolution: str = "default", params: Mapping[str, Any] | 
     return int(400 * 2**20 + 200 * pre["hj_nb"] * (2 * pre["n_h"] + 3))
 
 
-def solve_battery(*, delta: float, resolution: str = "default", params: Mapping[str, Any] | None = None,
-                  progress: bool = False) -> Solution:
+def solve(*, delta: float, resolution: str = "default", params: Mapping[str, Any] | None = None,
+                  progress: bool = False) -> BatterySolution:
     if resolution not in PRESETS:
         raise ConfigError("resolution", f"unknown preset {resolution!r}; choose one of {', '.join(PRESETS)}")
     p = resolve_params(params)
@@ -346,29 +384,24 @@ def solve_battery(*, delta: float, resolution: str = "default", params: Mapping[
     t0 = time.perf_counter()
     tm, gap = t_max_profile(model, altitudes, pre["ocp_intervals"], progress)
     hj = hj_reserve(model, p["h_max"], pre["hj_nb"], 2 * n_h - 1, progress) if p["solve_hj"] else None
-    return Solution(model, delta, altitudes, tm, gap, cost_star(model, delta), time.perf_counter() - t0, hj)
+    return BatterySolution(model, delta, altitudes, tm, gap, cost_star(model, delta), time.perf_counter() - t0, hj)
 
 
-def synthesize(*, delta: float, out: str | Path, resolution: str = "default",
-               params: Mapping[str, Any] | None = None, ac_period: float = 0.01, sc_period: float = 0.01,
-               map_file: str | None = None, progress: bool = True, command: str = "") -> Path:
-    """Solve and write the battery artifact; returns the path (tables in `to_artifact`)."""
-    if map_file is not None:
-        raise ConfigError("--map", "the battery model has no map (the altitude limit is the parameter 'h_max')")
-    d = _seconds("--delta", delta)
-    ac, sc = _seconds("--ac-period", ac_period), _seconds("--sc-period", sc_period)
-    for name, v in (("--ac-period", ac), ("--sc-period", sc)):
-        if v > d + 1e-12:
-            raise ConfigError(name, f"P1a needs the controller period ({v:g} s) <= delta ({d:g} s)")
+def make_artifact(*, delta: float, resolution: str = "default", params: Mapping[str, Any] | None = None,
+                  ac_period: float = 0.01, sc_period: float = 0.01, map_file: str | None = None,
+                  progress: bool = False, command: str = ""):
+    """Solve and assemble the battery artifact (tables in `to_artifact`); no file I/O."""
+    run = validate_run(SPEC, delta=delta, ac_period=ac_period, sc_period=sc_period, resolution=resolution,
+                       map_file=map_file)
     p = resolve_params(params)
-    out = Path(out)
-    if not out.parent.is_dir():
-        raise ConfigError("out", f"directory {out.parent} does not exist", source=out)
-    sol = solve_battery(delta=d, resolution=resolution, params=p, progress=progress)
-    from hjreach.artifact import write_artifact
+    sol = solve(delta=run.delta, resolution=resolution, params=p, progress=progress)
+    return to_artifact(sol, p, resolution=resolution, ac_period=run.ac_period, sc_period=run.sc_period,
+                       command=command)
 
-    return write_artifact(out, to_artifact(sol, p, resolution=resolution, ac_period=ac, sc_period=sc,
-                                           command=command))
+
+def synthesize(*, out: str | Path, **kwargs: Any) -> Path:
+    """`make_artifact` then write it to `out` (`synth.pipeline.synthesize`)."""
+    return pipeline_synthesize(MODEL, out=out, **kwargs)
 
 
 def _interp_error_h(model: BatteryQuad, altitudes: np.ndarray, t_max: np.ndarray) -> float:
@@ -382,19 +415,19 @@ def _interp_error_h(model: BatteryQuad, altitudes: np.ndarray, t_max: np.ndarray
     return float(np.max(np.abs(curve - lin)))
 
 
-def to_artifact(sol: Solution, params: Mapping[str, Any], *, resolution: str, ac_period: float,
+def to_artifact(sol: BatterySolution, params: Mapping[str, Any], *, resolution: str, ac_period: float,
                 sc_period: float, command: str):
-    from hjreach.artifact import Artifact, GridSpec, SetSpec, Table
-    from hjreach.margins import MarginTerm, combine, float32_term
+    from hjreach.artifact import Artifact, Grid, SetSpec, Table
+    from synth.margins import MarginTerm, combine, float32_term
     from hjreach.sets import Box
 
     m = sol.model
     cs, tmax = sol.cost_star, sol.t_max_top
     safer = float(params["safer_level"])
     hs = sol.altitudes
-    b_grid = GridSpec(("b",), ("1",), (B_LO,), (B_HI,), (2,))
-    bh_grid = GridSpec(("b", "h"), ("1", "m"), (B_LO, float(hs[0])), (B_HI, float(hs[-1])), (2, hs.size))
-    h_grid = GridSpec(("h",), ("m",), (float(hs[0]),), (float(hs[-1]),), (hs.size,))
+    b_grid = Grid.named(("b",), ("1",), (B_LO,), (B_HI,), (2,))
+    bh_grid = Grid.named(("b", "h"), ("1", "m"), (B_LO, float(hs[0])), (B_HI, float(hs[-1])), (2, hs.size))
+    h_grid = Grid.named(("h",), ("m",), (float(hs[0]),), (float(hs[-1]),), (hs.size,))
     bvals = np.array([B_LO, B_HI])
     phi = bvals[:, None] - sol.t_max[None, :]
     alt = phi - cs
@@ -430,7 +463,7 @@ def to_artifact(sol: Solution, params: Mapping[str, Any], *, resolution: str, ac
     meta: dict[str, Any] = {"seconds": round(sol.seconds, 3), "t_max_method": "casadi Opti + ipopt landing OCP"}
     if sol.hj is not None:
         bs, hj_hs, V, info = sol.hj
-        hj_grid = GridSpec(("b", "h"), ("1", "m"), (float(bs[0]), float(hj_hs[0])), (float(bs[-1]), float(hj_hs[-1])),
+        hj_grid = Grid.named(("b", "h"), ("1", "m"), (float(bs[0]), float(hj_hs[0])), (float(bs[-1]), float(hj_hs[-1])),
                            V.shape)
         res = reserve_from_value(bs, V)
         tables["hj_reserve"] = Table(
@@ -516,7 +549,7 @@ def _margin_check(artifact, model: BatteryQuad) -> CheckResult:
     """Each set table's margin, recomputed: tables over h need the interpolation error of T_max along
     h (`_interp_error_h` on the table's own altitude nodes) plus float32 storage; tables over b only
     float32 storage (V(b) = b is linear, so interpolation is exact)."""
-    from hjreach.margins import float32_term
+    from synth.margins import float32_term
 
     t = artifact.tables["t_max"]
     hs = t.grid.coordinates[0]
@@ -557,6 +590,6 @@ def summary(artifact) -> str:
 
 if __name__ == "__main__":
     for name in PRESETS:
-        sol = solve_battery(delta=0.1, resolution=name)
+        sol = solve(delta=0.1, resolution=name)
         print(f"{name}: T_max {sol.t_max_top:.6g} cost* {sol.cost_star:.4g} gap {sol.ocp_gap.max():.2g} "
               f"{sol.seconds:.1f}s hj {sol.hj[3] if sol.hj else None}")

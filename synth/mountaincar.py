@@ -52,9 +52,11 @@ from typing import Any
 import numpy as np
 
 from dynamics.mountaincar import MountainCar
-from hjreach.checks import CheckResult
+from synth.checks import CheckResult
 from hjreach.errors import ConfigError
 from synth._params import merge_params
+from synth.pipeline import Param, PipelineSpec, validate_run
+from synth.pipeline import synthesize as pipeline_synthesize
 
 MODEL = "mountaincar"
 
@@ -82,6 +84,32 @@ DEFAULT_PARAMS: dict[str, Any] = {
     "ttf_horizon": 40,        # steps the T table is computed to (+inf beyond, for plots)
     "max_iterations": 2000,   # cap on reach-avoid DP sweeps (the fixed point comes far earlier)
 }
+
+_UNITS: dict[str, tuple[str, str]] = {
+    "cliff": ("position", "cliff edge; x < cliff has fallen"),
+    "k": ("1", "PhiSafer = {T > k delta}, k >= 2"),
+    "action_levels": ("1", "SC action set linspace(-1, 1, action_levels)"),
+    "rounding_slack": ("position", "widening of every image box (float32 state in gymnasium)"),
+    "ttf_horizon": ("step", "horizon of the T table (+inf beyond; plots only)"),
+    "max_iterations": ("1", "cap on reach-avoid DP sweeps"),
+}
+
+#: Δ is counted in plant steps; the leave-time DP costs one sweep per step of its horizon (k Δ + 1),
+#: linear in Δ, and the check's rollouts are per step: 50 steps (2 s of gymnasium's 50 Hz clock is
+#: 100 steps) keeps the default grid's synthesis under a minute.
+SPEC = PipelineSpec(
+    name=MODEL,
+    title="mountain car with a cliff (SOTER appendix B)",
+    time_unit="step",
+    delta_range=(1, 50),
+    delta_reason="the car's swing takes about 100 plant steps; with a DM period above 50 steps the "
+    "TTF2D band covers most of the hill and the tables' horizon k*delta exceeds the swing",
+    default_period=1,
+    params={k: Param(v, *_UNITS[k]) for k, v in DEFAULT_PARAMS.items()},
+    presets={"coarse": "301 x 300 cells, tests (< 10 s)", "default": "601 x 600 cells (about 20 s)",
+             "fine": "1201 x 1200 cells (about 90 s)"},
+    integer_time=True,
+)
 
 #: Grid padding beyond the physical bounds (|v| ≤ 0.07, x ≤ 0.6): float32(0.07) and float32(0.6)
 #: exceed the float64 bounds by ~3e-9 and 2.4e-8, and the runtime calls out-of-grid unsafe.
@@ -286,7 +314,7 @@ def _bar(progress: bool, desc: str):
 
 
 @dataclass(frozen=True)
-class Solution:
+class MountainCarSolution:
     """Everything the DP computed (also used by tests)."""
 
     model: MountainCar
@@ -320,7 +348,7 @@ def estimate_memory(*, resolution: str = "default", params: Mapping[str, Any] | 
 
 
 def solve(*, delta: int = 1, resolution: str = "default", params: Mapping[str, Any] | None = None,
-          nx: int | None = None, nv: int | None = None, progress: bool = False) -> Solution:
+          nx: int | None = None, nv: int | None = None, progress: bool = False) -> MountainCarSolution:
     """Run both DPs. `nx`/`nv` override the preset (tests)."""
     if resolution not in PRESETS:
         raise ConfigError("resolution", f"unknown preset {resolution!r}; choose one of {', '.join(PRESETS)}")
@@ -336,13 +364,13 @@ def solve(*, delta: int = 1, resolution: str = "default", params: Mapping[str, A
                                         p["max_iterations"], progress)
     horizon = max(p["ttf_horizon"], p["k"] * delta + 1)
     T = leave_times(model, grid, steps < NEVER, horizon, p["rounding_slack"])
-    return Solution(model, grid, steps, action, T, delta, p["k"], horizon, sweeps, time.perf_counter() - t0)
+    return MountainCarSolution(model, grid, steps, action, T, delta, p["k"], horizon, sweeps, time.perf_counter() - t0)
 
 
-def synthesize(*, delta: float, out: str | Path, resolution: str = "default",
-               params: Mapping[str, Any] | None = None, ac_period: float = 0.01, sc_period: float = 0.01,
-               map_file: str | None = None, progress: bool = True, command: str = "") -> Path:
-    """Solve and write the mountain car artifact (tables below); returns the path.
+def make_artifact(*, delta: float, resolution: str = "default", params: Mapping[str, Any] | None = None,
+                  ac_period: float = 1, sc_period: float = 1, map_file: str | None = None,
+                  progress: bool = False, command: str = ""):
+    """Solve and assemble the mountain car artifact (tables below); no file I/O.
 
     Tables (all `interpolation = "nearest"`, margin 0, axes (x, v)):
       phi_safe   value: N, steps the table SC needs to the goal (NEVER = 1e6 off φ_safe); set
@@ -352,34 +380,29 @@ def synthesize(*, delta: float, out: str | Path, resolution: str = "default",
       ttf        time_to_failure: T in steps (+inf beyond ttf_horizon), for plots
       control    control: the SC's action (channel "a")
     """
-    if map_file is not None:
-        raise ConfigError("--map", "mountaincar has no map (the cliff edge is the parameter 'cliff')")
-    d = _steps("--delta", delta, allow_below_one=False)
-    sc = _steps("--sc-period", sc_period)
-    ac = _steps("--ac-period", ac_period)
+    run = validate_run(SPEC, delta=delta, ac_period=ac_period, sc_period=sc_period, resolution=resolution,
+                       map_file=map_file)
+    d, ac, sc = int(run.delta), int(run.ac_period), int(run.sc_period)
     if sc != 1:
         raise ConfigError("--sc-period", f"the table safe controller acts every plant step; got {sc_period!r} steps")
-    if ac > d:
-        raise ConfigError("--ac-period", f"P1a needs the AC period ({ac} steps) <= delta ({d} steps)")
     p = resolve_params(params)
-    out = Path(out)
-    if not out.parent.is_dir():
-        raise ConfigError("out", f"directory {out.parent} does not exist", source=out)
     sol = solve(delta=d, resolution=resolution, params=p, progress=progress)
-    art = to_artifact(sol, p, resolution=resolution, ac_period=ac, sc_period=sc, command=command)
-    from hjreach.artifact import write_artifact
-
-    return write_artifact(out, art)
+    return to_artifact(sol, p, resolution=resolution, ac_period=ac, sc_period=sc, command=command)
 
 
-def to_artifact(sol: Solution, params: Mapping[str, Any], *, resolution: str, ac_period: int,
+def synthesize(*, out: str | Path, **kwargs: Any) -> Path:
+    """`make_artifact` then write it to `out` (`synth.pipeline.synthesize`)."""
+    return pipeline_synthesize(MODEL, out=out, **kwargs)
+
+
+def to_artifact(sol: MountainCarSolution, params: Mapping[str, Any], *, resolution: str, ac_period: int,
                 sc_period: int, command: str):
     """The Artifact record for a solution (no file I/O)."""
-    from hjreach.artifact import Artifact, GridSpec, SetSpec, Table
+    from hjreach.artifact import Artifact, Grid, SetSpec, Table
     from hjreach.sets import Box
 
     g = sol.grid
-    spec = GridSpec(axes=("x", "v"), units=("position", "position/step"), lo=(float(g.xs[0]), float(g.vs[0])),
+    spec = Grid.named(axes=("x", "v"), units=("position", "position/step"), lo=(float(g.xs[0]), float(g.vs[0])),
                     hi=(float(g.xs[-1]), float(g.vs[-1])), shape=g.shape, periodic=(False, False))
     exact = ("none needed (exact for nearest-node lookup): every cell is the closed Voronoi box of its node and its "
              f"value is certified for all of it (interval images of gymnasium's step map, widened by "

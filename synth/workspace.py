@@ -31,7 +31,7 @@ import numpy as np
 
 from hjreach.errors import ConfigError
 
-DEFAULT_MAP = Path(__file__).resolve().parents[1] / "artifacts" / "maps" / "city.json"
+DEFAULT_MAP_NAME = "maps/city.json"  # shipped as hjreach.data (artifacts/maps/city.json)
 
 
 @dataclass(frozen=True)
@@ -124,7 +124,11 @@ def map_from_dict(data: Any, source: str = "<dict>") -> WorkspaceMap:
 
 def load_map(path: str | Path | None = None) -> WorkspaceMap:
     """Read a map JSON file (default artifacts/maps/city.json); ConfigError naming the file if bad."""
-    path = Path(path) if path is not None else DEFAULT_MAP
+    if path is None:
+        from hjreach.resources import data_file
+
+        path = data_file(DEFAULT_MAP_NAME)
+    path = Path(path)
     try:
         text = path.read_text()
     except OSError as exc:
@@ -250,3 +254,10 @@ def planar_margin_lipschitz(spec: SafeSetSpec) -> tuple[float, float, float, flo
     """
     lv = max(1.0, 2.0 * spec.v_max_xy / spec.a_brake_xy)
     return (1.0, 1.0, lv, lv)
+
+
+def default_map_path() -> Path:
+    """The shipped default map (artifacts/maps/city.json in the source tree)."""
+    from hjreach.resources import data_file
+
+    return data_file(DEFAULT_MAP_NAME)

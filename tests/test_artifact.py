@@ -14,7 +14,7 @@ from hjreach.artifact import (
     FORMAT_NAME,
     FORMAT_VERSION,
     Artifact,
-    GridSpec,
+    Grid,
     SetSpec,
     Table,
     read_artifact,
@@ -25,7 +25,7 @@ from hjreach.errors import ArtifactError, ConfigError, HjreachError
 
 def make_artifact() -> Artifact:
     rng = np.random.default_rng(0)
-    g4 = GridSpec(
+    g4 = Grid.named(
         ("px", "py", "vx", "vy"),
         ("m", "m", "m/s", "m/s"),
         (-1.0, -2.0, -3.0, -3.0),
@@ -33,7 +33,7 @@ def make_artifact() -> Artifact:
         (5, 6, 7, 8),
         (False, False, False, False),
     )
-    g2 = GridSpec(
+    g2 = Grid.named(
         ("theta", "omega"), ("rad", "rad/s"), (-np.pi, -2.0), (np.pi, 2.0), (16, 9), (True, False)
     )
     v2 = rng.normal(size=g4.shape)
@@ -173,10 +173,10 @@ def test_atomic_write_leaves_old_file_on_failure(tmp_path, monkeypatch):
 
 def test_bad_records_are_refused_at_construction():
     with pytest.raises(ConfigError, match="lo < hi"):
-        GridSpec(("x",), ("m",), (1.0,), (1.0,), (5,))
+        Grid.named(("x",), ("m",), (1.0,), (1.0,), (5,))
     with pytest.raises(ConfigError, match="at least 2 points"):
-        GridSpec(("x",), ("m",), (0.0,), (1.0,), (1,))
-    g = GridSpec(("x",), ("m",), (0.0,), (1.0,), (5,))
+        Grid.named(("x",), ("m",), (0.0,), (1.0,), (1,))
+    g = Grid.named(("x",), ("m",), (0.0,), (1.0,), (5,))
     with pytest.raises(ConfigError, match="shape"):
         Table("v", g, np.zeros(4))
     with pytest.raises(ConfigError, match="NaN or infinite"):
@@ -333,7 +333,7 @@ def test_flipped_safe_side_of_a_well_known_set_refused(written):
     e = _refused(path, "bad set")
     assert "when_unsure must be True for 'ttf2d'" in str(e)
     with pytest.raises(ConfigError, match="when_unsure must be False for 'phi_safer'"):
-        Table("v", GridSpec(("x",), ("m",), (0.0,), (1.0,), (2,)), [0.0, 1.0],
+        Table("v", Grid.named(("x",), ("m",), (0.0,), (1.0,), (2,)), [0.0, 1.0],
               sets={"phi_safer": SetSpec(0.0, "gt", "", True)})
 
 
@@ -358,9 +358,9 @@ def test_float32_rounding_across_a_level_refused(holds, when_unsure):
     """0.0999999999 is outside {V > 0.1} (inside {V <= 0.1}) but its float32 is 0.10000000149 > 0.1:
     stored with margin 0 the node would be claimed safe (surely in PhiSafer / surely out of TTF2D).
     Refused, and accepted once the margin covers the rounding."""
-    from hjreach.margins import float32_term
+    from synth.margins import float32_term
 
-    g = GridSpec(("x",), ("m",), (0.0,), (1.0,), (3,))
+    g = Grid.named(("x",), ("m",), (0.0,), (1.0,), (3,))
     v = np.array([0.0999999999, 0.05, 0.3]) if holds == "gt" else np.array([0.0999999999, 0.3, 0.0])
     name = "phi_safer" if not when_unsure else "ttf2d"
     spec = SetSpec(0.1, holds, "", when_unsure)

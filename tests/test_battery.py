@@ -18,8 +18,8 @@ DELTA = 0.1
 
 
 @pytest.fixture(scope="module")
-def sol() -> bat.Solution:
-    return bat.solve_battery(delta=DELTA, resolution="coarse", params={"solve_hj": 0})
+def sol() -> bat.BatterySolution:
+    return bat.solve(delta=DELTA, resolution="coarse", params={"solve_hj": 0})
 
 
 def _artifact(sol, **overrides):
@@ -141,7 +141,7 @@ def test_p3_fails_for_a_vehicle_that_cannot_land_from_h_max():
 
 
 def test_hj_reserve_converges_to_the_quasi_steady_closed_form():
-    """The HJ reserve (hjreach.solver, reach-avoid on (b, h)) against P(mg)·h/(E·V_min): the
+    """The HJ reserve (hjreach.solver.solvers, reach-avoid on (b, h)) against P(mg)·h/(E·V_min): the
     slowest descent is the adversary's choice; the error shrinks with the altitude spacing."""
     q = BatteryQuad()
     drain = float(q.power(q.weight)) / q.energy

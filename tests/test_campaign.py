@@ -1,4 +1,4 @@
-"""Fault injectors (hjreach.faults) and the campaign machinery (hjreach.campaign) on a toy scenario.
+"""Fault injectors (hjreach.studies.faults) and the campaign machinery (hjreach.studies.campaign) on a toy scenario.
 
 The toy scenario is a 1-D integrator x' = x + u, |u| <= 1, φ_safe = {x >= 0}, goal x >= 10, with
 a hand-written RTA (SC pushes +1 whenever x < 2): small enough that every expected count is known,
@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from hjreach.campaign import (
+from hjreach.studies.campaign import (
     CampaignConfig,
     EpisodeResult,
     EpisodeSpec,
@@ -27,7 +27,7 @@ from hjreach.campaign import (
     summarize,
 )
 from hjreach.errors import ConfigError, HjreachError
-from hjreach.faults import (
+from hjreach.studies.faults import (
     FAULT_KINDS,
     FaultContext,
     FaultSpec,

@@ -91,7 +91,7 @@ def test_quad_synth_shows_progress_with_eta_and_info_shows_the_tebs(quad):
 
 
 def test_quad_check_lines_fail_on_a_file_built_to_violate_them(quad, tmp_path):
-    from hjreach.margins import float32_term
+    from synth.margins import float32_term
 
     src = quad[0]
     art = read_artifact(src)
@@ -128,7 +128,7 @@ def test_bad_delta_is_refused(delta, tmp_path):
 
 @pytest.mark.parametrize("model", ["quad10d", "battery", "mountaincar"])
 def test_unknown_parameter_is_refused_listing_the_valid_ones(model, tmp_path):
-    rc, _, err = run(["synth", model, "--delta", 1, "--set", "nope=1", "--out", tmp_path / "x.h5"])
+    rc, _, err = run(["synth", model, "--delta", 1 if model == "mountaincar" else 0.1, "--set", "nope=1", "--out", tmp_path / "x.h5"])
     assert rc == 2 and "unknown parameter 'nope'" in err and "valid parameters" in err
     assert not (tmp_path / "x.h5").exists()
 
@@ -161,7 +161,7 @@ def test_bad_maps_are_refused_naming_the_file(tmp_path):
 @pytest.mark.parametrize("model", ["quad10d", "battery", "mountaincar"])
 def test_a_grid_that_does_not_fit_in_memory_is_refused(model, tmp_path, monkeypatch):
     monkeypatch.setattr(cli, "_available_memory_bytes", lambda: 64 * 2**20)
-    rc, _, err = run(["synth", model, "--delta", 1, "--resolution", "fine", "--out", tmp_path / "x.h5"])
+    rc, _, err = run(["synth", model, "--delta", 1 if model == "mountaincar" else 0.1, "--resolution", "fine", "--out", tmp_path / "x.h5"])
     assert rc == 2 and "GiB is available" in err and "coarser preset" in err
 
 

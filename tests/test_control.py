@@ -9,11 +9,11 @@ import numpy as np
 import pytest
 
 from dynamics.analytic import DoubleIntegrator
-from hjreach.control import optimal_control_at, optimal_control_table
+from hjreach.solver.control import optimal_control_at, optimal_control_table
 from hjreach.grid import Grid
 from hjreach.sets import Ball, Box
 from hjreach.solver import SolverSettings, solve
-from hjreach.system import AffineDynamics
+from hjreach.solver.system import AffineDynamics
 
 F64 = SolverSettings(dtype="float64")
 

@@ -4,11 +4,14 @@ from __future__ import annotations
 
 import math
 
+import jax
+import jax.numpy as jnp
 import numpy as np
 import pytest
 
 from hjreach.errors import ConfigError
 from hjreach.grid import Grid
+from hjreach.solver import grid_ops
 
 
 def test_spacing_and_coordinates_follow_the_pinned_convention():
@@ -58,7 +61,7 @@ def test_gradient_interpolation_exact_for_linear_and_periodic():
     g = Grid((-1.0, 0.0), (1.0, 2 * math.pi), (21, 128), (False, True))
     lin = 2.0 * g.states[..., 0] + np.sin(g.states[..., 1])
     pts = np.array([[0.31, 1.0], [-1.0, 0.0], [1.0, 6.2]])
-    grad = np.asarray(g.interpolate_gradient(lin, pts))
+    grad = np.asarray(grid_ops.interpolate_gradient(g, lin, pts))
     np.testing.assert_allclose(grad[:, 0], 2.0, atol=1e-4)
     # central difference of sin on the periodic axis: error ~ dx^2/6
     np.testing.assert_allclose(grad[:, 1], np.cos(pts[:, 1]), atol=g.spacing[1] ** 2)
@@ -85,7 +88,7 @@ def test_bad_grids_are_refused(kw):
 
 def test_interpolate_refuses_wrong_shapes():
     g = Grid((0.0, 0.0), (1.0, 1.0), (3, 3))
-    with pytest.raises(ConfigError, match="leading shape"):
+    with pytest.raises(ConfigError, match="expected shape"):
         g.interpolate(np.zeros((3, 4)), np.zeros((1, 2)))
     with pytest.raises(ConfigError, match="states of shape"):
         g.interpolate(np.zeros((3, 3)), np.zeros((1, 3)))
@@ -99,10 +102,29 @@ def test_gradient_out_of_domain_policy_at_the_exact_bounds_and_periodic_wrap():
     V = 2.0 * g.states[..., 0] + np.sin(g.states[..., 1])
     tol = g.spacing[1] ** 2
     edge = np.array([[1.0, 2 * math.pi], [1.0, 0.0], [-1.0, 2 * math.pi + 0.4], [-1.0, 0.4 - 4 * math.pi]])
-    grad = np.asarray(g.interpolate_gradient(V, edge))
+    grad = np.asarray(grid_ops.interpolate_gradient(g, V, edge))
     np.testing.assert_allclose(grad[:, 0], 2.0, atol=1e-4)
     np.testing.assert_allclose(grad[:, 1], [1.0, 1.0, math.cos(0.4), math.cos(0.4)], atol=tol)
     np.testing.assert_allclose(grad[0], grad[1], atol=1e-6)
     out = np.array([[1.0 + 1e-4, 0.0], [-1.0 - 1e-4, 1.0], [0.0, np.nan], [0.0, np.inf]])
-    assert np.all(np.isnan(np.asarray(g.interpolate_gradient(V, out))))
+    assert np.all(np.isnan(np.asarray(grid_ops.interpolate_gradient(g, V, out))))
     assert np.all(np.isnan(np.asarray(g.interpolate(V, out))))
+
+
+@pytest.mark.parametrize("periodic", [(False, False), (False, True)])
+def test_jitted_and_numpy_interpolation_and_gradient_agree(periodic):
+    """One algorithm, two implementations: the solver's jnp interpolation and gradient against the
+    shared float64 numpy ones (`hjreach.interp`, `Grid.gradient`), inside, on the faces and outside."""
+    g = Grid((-1.0, 0.0), (1.0, 2 * math.pi), (17, 24), periodic)
+    rng = np.random.default_rng(3)
+    V = np.sin(3 * g.states[..., 0]) * np.cos(g.states[..., 1]) + 0.1 * rng.standard_normal(g.shape)
+    pts = np.concatenate([rng.uniform((-1.0, -7.0), (1.0, 13.0), (400, 2)),
+                          [[1.0, 2 * math.pi], [-1.0, 0.0], [1.0 + 1e-3, 0.0], [np.nan, 1.0]]])
+    with jax.enable_x64(True):
+        a = np.asarray(grid_ops.interpolate(g, jnp.asarray(V, jnp.float64), pts))
+        ga = np.asarray(grid_ops.gradient(g, jnp.asarray(V, jnp.float64)))
+    b = g.interpolate(V, pts)
+    if not periodic[1]:
+        b[~g.inside(pts)] = np.nan
+    np.testing.assert_allclose(a, b, rtol=0, atol=1e-12, equal_nan=True)
+    np.testing.assert_allclose(ga, g.gradient(V), rtol=0, atol=1e-12)

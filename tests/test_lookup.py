@@ -9,9 +9,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from hjreach.artifact import Artifact, GridSpec, SetSpec, Table, write_artifact
+from hjreach.artifact import Artifact, Grid, SetSpec, Table, write_artifact
 from hjreach.errors import ArtifactError, ConfigError
-from hjreach.margins import (
+from synth.margins import (
     discretization_term,
     float32_term,
     hold_drift_term,
@@ -44,7 +44,7 @@ def multilinear(x, y, z):
 
 def test_multilinear_function_reproduced_exactly(tmp_path):
     # integer nodes and dyadic coefficients: node values are exact in float32
-    g = GridSpec(("x", "y", "z"), ("m",) * 3, (0.0, -2.0, 0.0), (4.0, 2.0, 8.0), (5, 5, 9))
+    g = Grid.named(("x", "y", "z"), ("m",) * 3, (0.0, -2.0, 0.0), (4.0, 2.0, 8.0), (5, 5, 9))
     X = g.states
     la = loaded(tmp_path, [Table("v", g, multilinear(X[..., 0], X[..., 1], X[..., 2]))])
     rng = np.random.default_rng(0)
@@ -61,7 +61,7 @@ def test_multilinear_function_reproduced_exactly(tmp_path):
 
 def test_periodic_axis_wraps(tmp_path):
     n = 8
-    g = GridSpec(
+    g = Grid.named(
         ("theta", "w"), ("rad", "rad/s"), (-np.pi, 0.0), (np.pi, 1.0), (n, 2), (True, False)
     )
     vals = np.arange(n, dtype=float)[:, None] * np.array([1.0, 2.0])[None, :]  # v = j * (1 + w)
@@ -85,7 +85,7 @@ def test_periodic_wrap_matches_an_independent_interpolator(tmp_path):
     extended by its wrap-around node (no off-by-one at the seam), for batches and single states."""
     from scipy.interpolate import RegularGridInterpolator
 
-    g = GridSpec(("a", "b", "c"), ("rad", "m", "1"), (-np.pi, 0.0, 0.0), (np.pi, 2.0, 1.0),
+    g = Grid.named(("a", "b", "c"), ("rad", "m", "1"), (-np.pi, 0.0, 0.0), (np.pi, 2.0, 1.0),
                  (7, 5, 6), (True, False, True))
     rng = np.random.default_rng(1)
     V = rng.normal(size=g.shape).astype(np.float32)
@@ -105,7 +105,7 @@ def test_periodic_wrap_matches_an_independent_interpolator(tmp_path):
 
 
 def make_4d(tmp_path, margin=0.05):
-    g = GridSpec(
+    g = Grid.named(
         ("px", "py", "vx", "vy"),
         ("m", "m", "m/s", "m/s"),
         (-2.0, -2.0, -1.0, -1.0),
@@ -179,7 +179,7 @@ def test_out_of_domain_and_nan_are_unsafe(tmp_path):
 )
 def test_margin_applied_in_the_conservative_direction(tmp_path, holds, when_unsure):
     eps, level = 0.1, 0.3
-    g = GridSpec(("x",), ("m",), (-1.0,), (1.0,), (3,))
+    g = Grid.named(("x",), ("m",), (-1.0,), (1.0,), (3,))
     la = loaded(
         tmp_path,
         [
@@ -244,7 +244,7 @@ def test_control_tables(tmp_path):
 def test_scalar_threshold_rule_battery_style(tmp_path):
     """Battery's TTF2D(b) = b - cost* < T_max is a 1-D table over b through the same path."""
     cost_star, t_max = 0.07, 0.2
-    g_b = GridSpec(("b",), ("1",), (0.0,), (1.0,), (2,))  # two nodes hold v(b) = b exactly
+    g_b = Grid.named(("b",), ("1",), (0.0,), (1.0,), (2,))  # two nodes hold v(b) = b exactly
     ttf = Table(
         "ttf2d_rule",
         g_b,
@@ -261,7 +261,7 @@ def test_scalar_threshold_rule_battery_style(tmp_path):
         {"phi_safer": SetSpec(0.85, "gt", "PhiSafer holds where b > 0.85")},
         1e-6,
     )
-    g_bh = GridSpec(("b", "h"), ("1", "m"), (0.0, 0.0), (1.0, 50.0), (11, 6))
+    g_bh = Grid.named(("b", "h"), ("1", "m"), (0.0, 0.0), (1.0, 50.0), (11, 6))
     X = g_bh.states
     reserve = Table(
         "reserve",
@@ -284,8 +284,8 @@ def test_scalar_threshold_rule_battery_style(tmp_path):
 
 def test_set_split_over_tables_planar_and_vertical(tmp_path):
     """T = min(T_planar, T_vertical): TTF2D is the union, PhiSafer the intersection of the parts."""
-    gp = GridSpec(("px", "vx"), ("m", "m/s"), (-1.0, -1.0), (1.0, 1.0), (3, 3))
-    gz = GridSpec(("z", "vz"), ("m", "m/s"), (0.0, -1.0), (4.0, 1.0), (3, 3))
+    gp = Grid.named(("px", "vx"), ("m", "m/s"), (-1.0, -1.0), (1.0, 1.0), (3, 3))
+    gz = Grid.named(("z", "vz"), ("m", "m/s"), (0.0, -1.0), (4.0, 1.0), (3, 3))
     Xp, Xz = gp.states, gz.states
     vp = Xp[..., 0]  # planar part: positive for px > 0
     vz = Xz[..., 0] - 2.0  # vertical part: positive for z > 2
@@ -339,7 +339,7 @@ def test_runtime_import_leaves_jax_out(tmp_path):
 
 def test_interpolation_bound_is_tight_on_the_worst_case():
     """|x| on a grid whose node sits off the kink: error at the kink reaches L dx / 2 exactly."""
-    g = GridSpec(("x",), ("m",), (-1.0,), (1.0,), (3,))
+    g = Grid.named(("x",), ("m",), (-1.0,), (1.0,), (3,))
     # nodes -1, 0, 1 hold |x - 0| ; V_true(x) = |x - 0.5| would have error 0.5 at x = 0.5:
     # V_true(nodes) = 1.5, 0.5, 0.5 ; interpolant at 0.5 = 0.5 ; true = 0 ; L = 1, dx = 1 -> bound 0.5
     vals = np.abs(np.array([-1.0, 0.0, 1.0]) - 0.5)
@@ -351,7 +351,7 @@ def test_interpolation_bound_is_tight_on_the_worst_case():
 def test_interpolation_bound_holds_with_a_periodic_axis(tmp_path):
     """Interpolating V(theta, w) = |sin theta| + |w - 0.3| (kinks off the nodes) never errs by more
     than the interpolation term, including across the periodic seam; the band version is no larger."""
-    g = GridSpec(("theta", "w"), ("rad", "1"), (-np.pi, -1.0), (np.pi, 1.0), (12, 9), (True, False))
+    g = Grid.named(("theta", "w"), ("rad", "1"), (-np.pi, -1.0), (np.pi, 1.0), (12, 9), (True, False))
 
     def f(th, w):
         return np.abs(np.sin(th + 0.1)) + np.abs(w - 0.3)
@@ -368,8 +368,8 @@ def test_interpolation_bound_holds_with_a_periodic_axis(tmp_path):
 
 
 def test_discretization_term_from_two_resolutions():
-    gc = GridSpec(("x", "y"), ("m", "m"), (0.0, 0.0), (1.0, 1.0), (5, 5))
-    gf = GridSpec(("x", "y"), ("m", "m"), (0.0, 0.0), (1.0, 1.0), (9, 9))
+    gc = Grid.named(("x", "y"), ("m", "m"), (0.0, 0.0), (1.0, 1.0), (5, 5))
+    gf = Grid.named(("x", "y"), ("m", "m"), (0.0, 0.0), (1.0, 1.0), (9, 9))
     truth = lambda X: np.sin(X[..., 0]) + X[..., 1] ** 2
     err = lambda X, h: h * np.cos(3 * X[..., 0]) * np.cos(2 * X[..., 1])
     vc = truth(gc.states) + err(gc.states, 0.25)
@@ -380,7 +380,7 @@ def test_discretization_term_from_two_resolutions():
     assert term.value >= actual_fine_error - 1e-12
     with pytest.raises(ConfigError, match="not a refinement"):
         discretization_term(
-            (gc, vc), (GridSpec(gf.axes, gf.units, gf.lo, gf.hi, (8, 9)), np.zeros((8, 9)))
+            (gc, vc), (Grid.named(gf.axes, gf.units, gf.lo, gf.hi, (8, 9)), np.zeros((8, 9)))
         )
 
 
@@ -388,7 +388,7 @@ def test_hold_and_float32_terms_and_record():
     t = hold_drift_term([2.0, 1.0], 0.01, [3.0, 0.5])
     assert t.value == pytest.approx((3 * 2 + 0.5 * 1) * 0.01)
     assert float32_term(np.array([-4.0, 2.0])).value == pytest.approx(4 * 2**-24)
-    g = GridSpec(("x",), ("m",), (0.0,), (1.0,), (11,))
+    g = Grid.named(("x",), ("m",), (0.0,), (1.0,), (11,))
     m = table_margin(g, np.linspace(0, 2, 11), f_bound=[1.0], period=0.01)
     assert set(m.components) == {"interpolation", "command hold", "float32 storage"}
     assert m.total == pytest.approx(2.0 * 0.1 / 2 + 2.0 * 1.0 * 0.01 + 2 * 2**-24)
@@ -424,8 +424,8 @@ def test_soundness_against_closed_form(tmp_path, capsys):
     """
     lo, hi = (-2.0, -3.0), (2.0, 3.0)
 
-    def table(n: tuple[int, int]) -> tuple[GridSpec, np.ndarray]:
-        g = GridSpec(("x", "v"), ("m", "m/s"), lo, hi, n)
+    def table(n: tuple[int, int]) -> tuple[Grid, np.ndarray]:
+        g = Grid.named(("x", "v"), ("m", "m/s"), lo, hi, n)
         X = g.states
         h = max(g.spacing)
         return g, viability_value(X[..., 0], X[..., 1]) + 0.5 * h * np.sin(
@@ -482,7 +482,7 @@ def finite_horizon_safe(x: np.ndarray, v: np.ndarray, tau: float) -> np.ndarray:
 
 
 def test_soundness_of_solver_tables_against_closed_form(tmp_path, capsys):
-    """The same check on tables computed by hjreach.solver (BRT of |x| > 1, control avoiding)."""
+    """The same check on tables computed by hjreach.solver.solvers (BRT of |x| > 1, control avoiding)."""
     import os
 
     os.environ.setdefault("JAX_PLATFORMS", "cpu")
@@ -493,7 +493,7 @@ def test_soundness_of_solver_tables_against_closed_form(tmp_path, capsys):
     from hjreach import solver
     from hjreach.grid import Grid
     from hjreach.sets import Box
-    from hjreach.system import AffineDynamics
+    from hjreach.solver.system import AffineDynamics
 
     @dataclass(frozen=True)
     class Brake(AffineDynamics):
@@ -523,7 +523,7 @@ def test_soundness_of_solver_tables_against_closed_form(tmp_path, capsys):
         g = Grid(lo, hi, n)
         X = np.asarray(g.states)
         sol = solver.solve(Brake(), g, 1.0 - np.abs(X[..., 0]), [0.0, tau], kind="brt")
-        return GridSpec(("x", "v"), ("m", "m/s"), lo, hi, n), np.asarray(
+        return Grid.named(("x", "v"), ("m", "m/s"), lo, hi, n), np.asarray(
             sol.values[-1], dtype=np.float64
         )
 
@@ -549,7 +549,7 @@ def test_soundness_of_solver_tables_against_closed_form(tmp_path, capsys):
     }
     with capsys.disabled():
         print(
-            f"\n[soundness/solver] 41x61 BRT (hjreach.solver, coarse 21x31 for the discretization "
+            f"\n[soundness/solver] 41x61 BRT (hjreach.solver.solvers, coarse 21x31 for the discretization "
             f"term), tau = {tau} s: {margin.source}"
             + "".join(
                 f"\n[soundness/solver]   {k}: {v[0]} false-safe (phi_safer), {v[1]} false-stay "
@@ -564,7 +564,7 @@ def test_soundness_of_solver_tables_against_closed_form(tmp_path, capsys):
 
 def test_time_to_failure_table_with_inf(tmp_path):
     """+inf ("never within the horizon") stays inf where it has weight, never turns into NaN."""
-    g = GridSpec(("x", "v"), ("m", "m/s"), (0.0, 0.0), (2.0, 1.0), (3, 2))
+    g = Grid.named(("x", "v"), ("m", "m/s"), (0.0, 0.0), (2.0, 1.0), (3, 2))
     T = np.array([[0.5, 1.0], [1.5, np.inf], [2.0, np.inf]])
     la = loaded(tmp_path, [Table("ttf", g, T, "time_to_failure")])
     pts = np.array([[0.0, 0.0], [0.5, 0.0], [1.0, 0.0], [1.0, 0.5], [1.5, 1.0], [0.5, 0.5]])

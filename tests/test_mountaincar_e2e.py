@@ -7,18 +7,16 @@ plant steps, so the DM acts every other AC step.
 from __future__ import annotations
 
 import argparse
-import importlib.util
 import json
-import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-from hjreach.campaign import CampaignConfig, read_results, replay, run_campaign
-from hjreach.demos import mountaincar as mc
-from hjreach.demos.mountaincar_policy import DEFAULT_WEIGHTS, MountainCarPolicy
-from hjreach.faults import FaultSpec
+from hjreach.studies.campaign import CampaignConfig, read_results, replay, run_campaign
+from hjreach.studies.mountaincar import scenario as mc
+from hjreach.studies.mountaincar.policy import DEFAULT_WEIGHTS, MountainCarPolicy
+from hjreach.studies.faults import FaultSpec
 from hjreach.rta.executor import UnsafeStartError
 
 REPO = Path(__file__).resolve().parents[1]
@@ -45,10 +43,8 @@ def policy():
 
 
 def test_training_reproduces_shipped_weights():
-    spec = importlib.util.spec_from_file_location("train_ac", REPO / "examples" / "mountaincar" / "train_ac.py")
-    train_ac = importlib.util.module_from_spec(spec)
-    sys.modules["train_ac"] = train_ac  # dataclasses resolve annotations through sys.modules
-    spec.loader.exec_module(train_ac)
+    from hjreach.studies.mountaincar import train as train_ac
+
     shipped = json.loads(DEFAULT_WEIGHTS.read_text())
     data = train_ac.train(train_ac.TrainConfig(**shipped["config"]))
     assert data["weights"] == shipped["weights"]  # bit for bit (JSON floats round-trip exactly)
@@ -127,7 +123,7 @@ def test_demo_prints_comparison_and_writes_figure(artifact, tmp_path, capsys):
 
 
 def test_campaign_cli_entry_point(artifact, tmp_path, capsys):
-    from hjreach.campaign import main
+    from hjreach.studies.campaign import main
 
     args = argparse.Namespace(model="mountaincar", episodes=9, workers=1, seed=0, out=str(tmp_path / "c.jsonl"),
                               artifact=str(artifact), replay=None, mcap=None, quiet=True)

@@ -18,7 +18,7 @@ SHIPPED = ROOT / "artifacts" / "mountaincar_default.h5"
 
 
 @pytest.fixture(scope="module")
-def sol() -> mc.Solution:
+def sol() -> mc.MountainCarSolution:
     return mc.solve(delta=1, resolution="coarse")
 
 

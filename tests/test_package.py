@@ -20,8 +20,9 @@ def test_top_level_and_runtime_import_without_jax():
 
 
 def test_lazy_reexport_resolves_solver_names():
-    out = _fresh("import hjreach, sys; g = hjreach.Grid; print('jax' in sys.modules, g.__name__)")
-    assert out.split() == ["True", "Grid"]
+    out = _fresh("import hjreach, sys; g = hjreach.Grid; a = 'jax' in sys.modules; "
+                 "s = hjreach.solve; print(a, 'jax' in sys.modules, g.__name__, s.__name__)")
+    assert out.split() == ["False", "True", "Grid", "solve"]  # the grid is numpy; the solver is jax
 
 
 def test_cli_help_lists_verbs(capsys):

@@ -10,8 +10,10 @@ import numpy as np
 import pytest
 
 from hjreach.errors import ConfigError
-from synth import _rollouts as ro
+from synth.quad10d import rollouts as ro
 from synth import quad10d as q
+from synth.quad10d import checks as qcheck
+from synth.quad10d import tracking as qtrack
 from synth.workspace import braking_state_planar, planar_margin
 
 
@@ -68,9 +70,9 @@ def test_artifact_contents(art, artifact_path):
     assert not np.any(safer & ttf)                 # k = 3 > 2: PhiSafer lies outside TTF2D
     assert not np.any(safer & ~safe)               # PhiSafer inside (the table's) phi_safe
     # zero false-safe points against the closed form
-    wmap, spec = q.spec_from_artifact(art)
+    wmap, spec = qcheck.spec_from_artifact(art)
     exact = (planar_margin(X[:, [0, 1, 3, 4]], wmap, spec) > 0) & \
-        (q.vertical_margin(X[:, [2, 5]], wmap, spec) > 0)
+        (qcheck.vertical_margin(X[:, [2, 5]], wmap, spec) > 0)
     assert not np.any(safe & ~exact)
 
 
@@ -112,10 +114,10 @@ def test_worst_case_planner_keeps_error_within_teb_from_every_handover_state(art
     bang-bang command is held for the SC period. Every hand-over state on a 9 x 9 lattice of the
     contract box (corners included) stays within the TEB for 6 s."""
     tv = art.tables["tracking_value_xy"]
-    grid = q._np_grid(tv)
-    x0 = q.handover_states(art.params, n_side=9)
+    grid = tv.grid
+    x0 = qcheck.handover_states(art.params, n_side=9)
     for dist in ("worst", "push"):
-        r = ro.tracker_rollouts_x(grid, np.asarray(tv.values, float), x0, q.tracker_params(art.params),
+        r = ro.tracker_rollouts_x(grid, np.asarray(tv.values, float), x0, qcheck.tracker_params(art.params),
                                   horizon=6.0, sc_period=art.sc_period, dt=2e-3, disturbance=dist)
         assert not r["left_grid"].any()
         assert r["max_err"].max() <= art.scalars["teb_xy"], dist
@@ -129,10 +131,10 @@ def _simulate_ac_then_sc(art, lo_art, x0, rng):
     hand-over attitude. Returns (min phi_safe margin during the AC phase, min reference margin and min
     drone clearance during the SC phase)."""
     p = art.params
-    wmap, spec = q.spec_from_artifact(art)
+    wmap, spec = qcheck.spec_from_artifact(art)
     t2 = art.tables["v_2delta_planar"]
-    g2 = q._np_grid(t2)
-    grad = g2.gradient_table(np.asarray(t2.values, float))
+    g2 = t2.grid
+    grad = g2.gradient(np.asarray(t2.values, float))
     A = p["g"] * math.tan(math.radians(p["ac_theta_max_deg"]))
     dvm, dpm = p["d_v_max"], p["d_x_max"]
     dt = 0.005
@@ -161,9 +163,9 @@ def _simulate_ac_then_sc(art, lo_art, x0, rng):
     # SC phase from the switch states: per axis, hand-over attitude at the contract's corner that
     # keeps accelerating along the velocity (the worst sign)
     tv = art.tables["tracking_value_xy"]
-    tg = q._np_grid(tv)
-    tgrad = tg.gradient_table(np.asarray(tv.values, float))
-    tp = q.tracker_params(p)
+    tg = tv.grid
+    tgrad = tg.gradient(np.asarray(tv.values, float))
+    tp = qcheck.tracker_params(p)
     th, om = math.radians(p["ac_theta_max_deg"]), p["ac_omega_max"]
     p_ref, v_ref = x[:, :2].copy(), x[:, 2:].copy()
     rel = []
@@ -210,7 +212,7 @@ def test_ac_descending_v2delta_from_the_ttf2d_boundary_never_leaves_phi_safe(art
 
     lo_art = load_artifact(artifact_path)
     t2 = art.tables["v_2delta_planar"]
-    g2 = q._np_grid(t2)
+    g2 = t2.grid
     rng = np.random.default_rng(5)
     X = rng.uniform(g2.lo, g2.hi, (200000, 4))
     v = g2.interpolate(np.asarray(t2.values, float), X)
@@ -225,12 +227,12 @@ def test_ac_descending_v2delta_from_the_ttf2d_boundary_never_leaves_phi_safe(art
 def test_teb_shrinks_as_the_reference_acceleration_bound_shrinks():
     from dynamics.quad10d import ReferenceTrackingX
 
-    grid = q._track_grid((15, 15, 9, 11), (3.0, 3.0, 0.45, 3.5))
+    grid = qtrack._track_grid((15, 15, 9, 11), (3.0, 3.0, 0.45, 3.5))
     levels = []
     for a in (0.25, 0.5, 1.0):
-        sol = q._max_cost(ReferenceTrackingX(a_ref_max=a), grid, dict(q.DEFAULT_PARAMS, track_max_time=4.0),
+        sol = qtrack._max_cost(ReferenceTrackingX(a_ref_max=a), grid, dict(q.DEFAULT_PARAMS, track_max_time=4.0),
                           "eno2", False)
-        c, _ = q.handover_level(grid, np.asarray(sol.final, float), math.radians(10), 1.0)
+        c, _ = qtrack.handover_level(grid, np.asarray(sol.final, float), math.radians(10), 1.0)
         levels.append(c)
     assert levels[0] < levels[1] < levels[2], levels
 
@@ -238,7 +240,7 @@ def test_teb_shrinks_as_the_reference_acceleration_bound_shrinks():
 @pytest.mark.parametrize("kwargs, field", [
     ({"delta": 0.0}, "delta"), ({"delta": 0.1, "params": {"nope": 1.0}}, "nope"),
     ({"delta": 0.1, "params": {"k": 1}}, "k"), ({"delta": 0.1, "resolution": "ultra"}, "resolution"),
-    ({"delta": 0.1, "ac_period": 0.2}, "ac_period"), ({"delta": 0.1, "params": {"a_ref_max": 5.0}}, "a_ref_max"),
+    ({"delta": 0.1, "ac_period": 0.2}, "ac-period"), ({"delta": 0.1, "params": {"a_ref_max": 5.0}}, "a_ref_max"),
 ])
 def test_bad_configuration_is_refused_before_solving(tmp_path, kwargs, field):
     args = {"out": tmp_path / "x.h5", "progress": False}
@@ -278,21 +280,21 @@ def _retable(t, values):
 
 def test_margin_checks_pass_and_fail_on_a_shift_smaller_than_the_bound(art):
     """Same raw V, half the shift: the table claims PhiSafer where the bound does not allow it."""
-    wmap, spec = q.spec_from_artifact(art)
-    ok = {r.name: r for r in q._margin_checks(art, wmap, spec, period=art.sc_period)}
+    wmap, spec = qcheck.spec_from_artifact(art)
+    ok = {r.name: r for r in qcheck._margin_checks(art, wmap, spec, period=art.sc_period)}
     assert ok["margins planar"].passed and ok["margins vertical"].passed, ok
     t, e = art.tables["v_kdelta_vertical"], art.tables["v_kdelta_vertical_error_bound"]
     half = np.asarray(e.values, float) / 2
     bad = _with_tables(art, v_kdelta_vertical=_retable(t, np.asarray(t.values, float) + half),
                        v_kdelta_vertical_error_bound=_retable(e, half))
-    (res,) = q._margin_checks(bad, wmap, spec, period=art.sc_period, parts=("vertical",))
+    (res,) = qcheck._margin_checks(bad, wmap, spec, period=art.sc_period, parts=("vertical",))
     assert not res.passed
     # a phi_safe table that claims more than its closed form minus the interpolation bound
     t = art.tables["phi_safe_vertical"]
     bad = _with_tables(art, phi_safe_vertical=_retable(t, np.asarray(t.values, float) + 0.01))
-    assert not q._margin_checks(bad, wmap, spec, period=art.sc_period, parts=("vertical",))[0].passed
+    assert not qcheck._margin_checks(bad, wmap, spec, period=art.sc_period, parts=("vertical",))[0].passed
     # a slower controller than the margins assume needs a larger hold term
-    slow = q._margin_checks(art, wmap, spec, period=5 * art.sc_period, parts=("vertical",))
+    slow = qcheck._margin_checks(art, wmap, spec, period=5 * art.sc_period, parts=("vertical",))
     assert not slow[0].passed
 
 
@@ -319,10 +321,10 @@ def test_node_error_bound_carries_every_part_to_every_corner():
     """Each corner of every cell carries the cell's whole bound (interpolation + hold + discretization),
     not one part: a selection by the interpolation term alone would let a cell whose corners clear the
     level by more than that term but less than the total flip to the safe side."""
-    from hjreach.artifact import GridSpec
-    from hjreach.margins import node_error_bound
+    from hjreach.artifact import Grid
+    from synth.margins import node_error_bound
 
-    grid = GridSpec(("a", "b"), ("1", "1"), (-1.0, 0.0), (1.0, 2.0), (9, 13))
+    grid = Grid.named(("a", "b"), ("1", "1"), (-1.0, 0.0), (1.0, 2.0), (9, 13))
     X = grid.states
     v = 4.0 * np.maximum(X[..., 0] - 0.3, 0) ** 2 + 0.1 * X[..., 0] + np.sin(3 * X[..., 1])
     coarse = v[::2, ::2] + 0.01 * np.cos(np.arange(5))[:, None]
@@ -337,7 +339,7 @@ def test_node_error_bound_carries_every_part_to_every_corner():
     rng = np.random.default_rng(1)
     s = rng.uniform(grid.lo, grid.hi, (20000, 2))
     exact = 4.0 * np.maximum(s[:, 0] - 0.3, 0) ** 2 + 0.1 * s[:, 0] + np.sin(3 * s[:, 1])
-    g = ro.NpGrid(grid.lo, grid.hi, grid.shape)
+    g = grid
     interp_only = node_error_bound(grid, v).total
     assert np.all(g.interpolate(v - interp_only, s) <= exact + 1e-12)
     with pytest.raises(ConfigError, match="more than one cell"):
@@ -347,10 +349,10 @@ def test_node_error_bound_carries_every_part_to_every_corner():
 def test_interpolation_term_selects_cells_by_the_whole_bound():
     """A cell whose corners clear the level by more than its interpolation error but less than the
     total (interpolation + the other terms) must count."""
-    from hjreach.artifact import GridSpec
-    from hjreach.margins import interpolation_term
+    from hjreach.artifact import Grid
+    from synth.margins import interpolation_term
 
-    grid = GridSpec(("a",), ("1",), (0.0,), (1.0,), (2,))
+    grid = Grid.named(("a",), ("1",), (0.0,), (1.0,), (2,))
     v = np.array([1.0, 1.2])  # one cell: slope 0.2, e_C = 0.1; clears level 0 by 1.0
     assert interpolation_term(grid, v, level=0.0, slack=0.0).value == 0.0
     assert interpolation_term(grid, v, level=0.0, slack=0.95).value == pytest.approx(0.1)

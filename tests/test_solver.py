@@ -25,7 +25,7 @@ from hjreach.errors import ConfigError, SolverError
 from hjreach.grid import Grid
 from hjreach.sets import Ball, Box
 from hjreach.solver import SolverSettings, solve, solve_to_convergence, time_to_reach
-from hjreach.system import AffineDynamics, Dynamics
+from hjreach.solver.system import AffineDynamics, Dynamics
 
 F64 = SolverSettings(dtype="float64")
 

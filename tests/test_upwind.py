@@ -8,8 +8,8 @@ import jax
 import numpy as np
 import pytest
 
-from hjreach import boundary as bc
-from hjreach.upwind import SCHEMES
+from hjreach.solver import boundary as bc
+from hjreach.solver.upwind import SCHEMES
 
 
 def _derivs(scheme, values, dx, pad, axis=0):

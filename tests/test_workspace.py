@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 
 from hjreach.errors import ConfigError
-from synth import _rollouts as ro
+from synth.quad10d import rollouts as ro
 from synth.workspace import (
-    DEFAULT_MAP,
+    default_map_path,
     SafeSetSpec,
     _segment_box_linf,
     braking_state_planar,
@@ -26,7 +26,7 @@ SPEC = SafeSetSpec(teb_xy=0.8, teb_z=0.2, a_brake_xy=0.5, a_brake_z=2.0, v_max_x
 
 def test_default_map_is_readable_and_round_trips():
     m = load_map()
-    assert m.source == str(DEFAULT_MAP)
+    assert m.source == str(default_map_path())
     assert m.lo == (0.0, 0.0, 0.0) and m.hi == (20.0, 20.0, 6.0)
     assert len(m.obstacles) >= 4
     again = map_from_dict(json.loads(m.to_json()), source="round trip")

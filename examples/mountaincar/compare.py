@@ -4,7 +4,7 @@
 
 Runs the learned AC alone, the table SC alone and the RTA module (AC + SC + DM from the artifact)
 on gymnasium's MountainCarContinuous-v0 with the cliff, from the fixed starts of
-`hjreach.demos.mountaincar.comparison_starts`, prints the table and writes the figure.
+`hjreach.studies.mountaincar.scenario.comparison_starts`, prints the table and writes the figure.
 """
 
 from __future__ import annotations
@@ -12,12 +12,13 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from hjreach.demos.mountaincar import DEFAULT_ARTIFACT, run_demo
+from hjreach.resources import data_file
+from hjreach.studies.mountaincar.scenario import run_demo
 
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--artifact", type=Path, default=DEFAULT_ARTIFACT)
+    ap.add_argument("--artifact", type=Path, default=data_file("mountaincar_default.h5"))
     ap.add_argument("--out", type=Path, default=Path(__file__).with_name("figure10.png"))
     ap.add_argument("--weights", type=Path, default=None, help="AC weights (default: the shipped ones)")
     args = ap.parse_args(argv)

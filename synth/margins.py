@@ -26,7 +26,7 @@ from typing import Any
 
 import numpy as np
 
-from hjreach.artifact import GridSpec, Table
+from hjreach.artifact import Grid, Table
 from hjreach.errors import ConfigError
 
 
@@ -78,20 +78,20 @@ def combine(*terms: MarginTerm) -> Margin:
     return Margin(tuple(terms))
 
 
-def _grid_values(table_or_grid: Any, values: np.ndarray | None) -> tuple[GridSpec, np.ndarray]:
+def _grid_values(table_or_grid: Any, values: np.ndarray | None) -> tuple[Grid, np.ndarray]:
     if isinstance(table_or_grid, Table):
         return table_or_grid.grid, np.asarray(table_or_grid.values, dtype=np.float64)
-    if isinstance(table_or_grid, GridSpec) and values is not None:
+    if isinstance(table_or_grid, Grid) and values is not None:
         v = np.asarray(values, dtype=np.float64)
         if v.shape != table_or_grid.shape:
             raise ConfigError(
                 "values", f"shape {v.shape} does not match the grid {table_or_grid.shape}"
             )
         return table_or_grid, v
-    raise ConfigError("table", "pass a Table, or a GridSpec and its values array")
+    raise ConfigError("table", "pass a Table, or a Grid and its values array")
 
 
-def lipschitz(table_or_grid: Table | GridSpec, values: np.ndarray | None = None) -> np.ndarray:
+def lipschitz(table_or_grid: Table | Grid, values: np.ndarray | None = None) -> np.ndarray:
     """Per-axis Lipschitz estimate L_i = max |V(x + dx_i e_i) - V(x)| / dx_i over the table.
 
     Periodic axes include the wrap-around pair (last node, first node). Units: value units per axis
@@ -114,7 +114,7 @@ def lipschitz(table_or_grid: Table | GridSpec, values: np.ndarray | None = None)
     return out
 
 
-def _extend_periodic(grid: GridSpec, v: np.ndarray) -> np.ndarray:
+def _extend_periodic(grid: Grid, v: np.ndarray) -> np.ndarray:
     """Append the first slice after the last along each periodic axis (the wrap-around cell)."""
     for i, per in enumerate(grid.periodic):
         if per:
@@ -146,7 +146,7 @@ def _dilate(a: np.ndarray, periodic: tuple[bool, ...]) -> np.ndarray:
 
 
 def cell_lipschitz(
-    table_or_grid: Table | GridSpec, values: np.ndarray | None = None, *, neighbours: bool = True
+    table_or_grid: Table | Grid, values: np.ndarray | None = None, *, neighbours: bool = True
 ) -> list[np.ndarray]:
     """Per-cell, per-axis Lipschitz estimates L_i(C): the largest |dV|/dx_i on the 2^(d-1) edges of
     cell C parallel to axis i (and, with `neighbours`, of the adjacent cells too, so that a slope
@@ -165,7 +165,7 @@ def cell_lipschitz(
 
 
 def interpolation_term(
-    table_or_grid: Table | GridSpec,
+    table_or_grid: Table | Grid,
     values: np.ndarray | None = None,
     *,
     level: float | Sequence[float] | None = None,
@@ -242,7 +242,7 @@ class NodeBound:
 
 
 def node_error_bound(
-    grid: GridSpec,
+    grid: Grid,
     values: np.ndarray,
     *,
     coarse: np.ndarray | None = None,
@@ -311,7 +311,7 @@ def node_error_bound(
     return NodeBound(sum(parts.values()), parts)
 
 
-def _shared_slices(coarse: GridSpec, fine: GridSpec) -> tuple[slice, ...]:
+def _shared_slices(coarse: Grid, fine: Grid) -> tuple[slice, ...]:
     if coarse.ndim != fine.ndim or coarse.axes != fine.axes:
         raise ConfigError("grids", f"axes differ: coarse {coarse.axes}, fine {fine.axes}")
     sl = []
@@ -338,8 +338,8 @@ def _shared_slices(coarse: GridSpec, fine: GridSpec) -> tuple[slice, ...]:
 
 
 def discretization_term(
-    coarse: Table | tuple[GridSpec, np.ndarray],
-    fine: Table | tuple[GridSpec, np.ndarray],
+    coarse: Table | tuple[Grid, np.ndarray],
+    fine: Table | tuple[Grid, np.ndarray],
     *,
     order: float = 1.0,
     shipped: str = "fine",
@@ -414,11 +414,11 @@ def float32_term(values: np.ndarray) -> MarginTerm:
 
 
 def table_margin(
-    table_or_grid: Table | GridSpec,
+    table_or_grid: Table | Grid,
     values: np.ndarray | None = None,
     *,
     level: float | Sequence[float] | None = None,
-    coarse: Table | tuple[GridSpec, np.ndarray] | None = None,
+    coarse: Table | tuple[Grid, np.ndarray] | None = None,
     order: float = 1.0,
     f_bound: float | Sequence[float] | None = None,
     period: float | None = None,

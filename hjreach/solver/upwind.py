@@ -1,7 +1,7 @@
 """One-sided (upwind) first derivatives along one axis: first-order, ENO2 and WENO5.
 
 Each scheme maps a padded array (``width`` ghost nodes each side of ``axis``, see
-`hjreach.boundary`) to ``(left, right)`` derivative arrays of the unpadded shape: ``left``
+`hjreach.solver.boundary`) to ``(left, right)`` derivative arrays of the unpadded shape: ``left``
 (``phi_x^-``) is biased to the lower side, ``right`` (``phi_x^+``) to the upper side (Osher &
 Fedkiw, *Level Set Methods*, ch. 3). With ``d_k = (phi_{k+1} - phi_k) / dx`` the one-sided
 differences ``D^- phi_i = d_{i-1}``, ``D^+ phi_i = d_i``:

@@ -27,7 +27,7 @@ them over the grid with ``jax.vmap`` and XLA fuses them into the stencil loop).
 
 Subclasses are frozen dataclasses (hashable: the solver passes them to ``jax.jit`` as static
 arguments, so two equal models share one compiled program). Sign conventions of the solve are in
-`hjreach.solver`.
+`hjreach.solver.solvers`.
 """
 
 from __future__ import annotations
@@ -52,7 +52,7 @@ class Dynamics:
 
     * ``hamiltonian(x, p) -> scalar``: ``H(x, p) = opt_u opt_d p . xdot(x, u, d)``;
     * ``partial_bounds(x) -> (n,)``: ``|dH/dp_i(x, p)| <= partial_bounds(x)[i]`` for all ``p``;
-    * optionally ``optimal_control(x, p) -> (m,)`` (needed by `hjreach.control`).
+    * optionally ``optimal_control(x, p) -> (m,)`` (needed by `hjreach.solver.control`).
 
     Optional ``axes`` / ``units`` class attributes name the state components (used in errors).
     """

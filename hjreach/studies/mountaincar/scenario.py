@@ -37,10 +37,11 @@ from typing import Any
 
 import numpy as np
 
-from hjreach.campaign import EpisodeResult, EpisodeSpec
-from hjreach.demos.mountaincar_policy import DEFAULT_WEIGHTS, MountainCarPolicy
+from hjreach.studies.campaign import EpisodeResult, EpisodeSpec
+from hjreach.studies.mountaincar.policy import DEFAULT_WEIGHTS, MountainCarPolicy
 from hjreach.errors import ConfigError
-from hjreach.faults import (
+from hjreach.resources import data_file
+from hjreach.studies.faults import (
     FAULT_KINDS,
     FaultContext,
     FaultSpec,
@@ -50,8 +51,6 @@ from hjreach.faults import (
 )
 from hjreach.sets import Box
 
-REPO = Path(__file__).resolve().parents[2]
-DEFAULT_ARTIFACT = REPO / "artifacts" / "mountaincar_default.h5"
 MODULE = "mountaincar"
 STATE = "state"
 MAX_STEPS = 999  # gymnasium's TimeLimit for MountainCarContinuous-v0
@@ -90,7 +89,7 @@ def load_setup(artifact: str | Path | None = None) -> Setup:
     """Load the mountain-car artifact (default artifacts/mountaincar_default.h5) for runs."""
     from hjreach.rta import load_artifact
 
-    path = Path(artifact) if artifact is not None else DEFAULT_ARTIFACT
+    path = Path(artifact) if artifact is not None else data_file("mountaincar_default.h5")
     if not path.is_file():
         raise ConfigError("artifact", "file not found (make it with `hjreach synth mountaincar "
                           "--delta D --out ...`)", source=path)
@@ -470,7 +469,7 @@ def run_demo(artifact: str | Path | None = None, out_png: str | Path = "mountain
 # ---- campaign scenario ----------------------------------------------------------------------
 
 class MountainCarScenario:
-    """The campaign scenario (hjreach.campaign.Scenario): starts uniform in φ_safe, one fault each.
+    """The campaign scenario (hjreach.studies.campaign.Scenario): starts uniform in φ_safe, one fault each.
 
     A start is drawn uniformly over the φ_safe table's domain and kept if φ_safe holds and it is not
     already at the goal (rejection sampling, rounded to float32 as gymnasium stores it).
@@ -520,7 +519,7 @@ class MountainCarScenario:
 
 def make_scenario(artifact: str | Path | None = None, weights: str | Path | None = None,
                   max_steps: int = MAX_STEPS, onset_max: int = 50) -> MountainCarScenario:
-    """Factory for hjreach.campaign (registry name "mountaincar")."""
+    """Factory for hjreach.studies.campaign (registry name "mountaincar")."""
     return MountainCarScenario(artifact, weights, max_steps, onset_max)
 
 

@@ -23,42 +23,6 @@ from synth.workspace import (
 )
 
 # ---------------------------------------------------------------------------------------------
-# numpy multilinear interpolation on the project grid convention (non-periodic axes)
-
-
-class NpGrid(Grid):
-    """The solver's `Grid` (its lo/hi/shape, spacing and coordinates; non-periodic axes here) with
-    float64 numpy interpolation, so the checks below do not share the jitted float32 path."""
-
-    def inside(self, xs: np.ndarray) -> np.ndarray:
-        xs = np.asarray(xs, float)
-        return np.all((xs >= np.asarray(self.lo)) & (xs <= np.asarray(self.hi)), axis=-1)
-
-    def interpolate(self, values: np.ndarray, xs: np.ndarray) -> np.ndarray:
-        """Multilinear interpolation; values (*shape, *extra); NaN outside the grid."""
-        xs = np.asarray(xs, dtype=float)
-        d = len(self.shape)
-        batch = xs.shape[:-1]
-        x2 = xs.reshape(-1, d)
-        pos = (x2 - np.asarray(self.lo)) / np.asarray(self.spacing)
-        i0 = np.clip(np.floor(pos), 0, np.asarray(self.shape) - 2).astype(np.int64)
-        w = np.clip(pos - i0, 0.0, 1.0)
-        extra = values.shape[d:]
-        out = np.zeros((x2.shape[0], *extra))
-        for corner in itertools.product((0, 1), repeat=d):
-            idx = tuple(i0[:, k] + c for k, c in enumerate(corner))
-            wt = np.prod([w[:, k] if c else 1 - w[:, k] for k, c in enumerate(corner)], axis=0)
-            out += wt.reshape((-1,) + (1,) * len(extra)) * values[idx]
-        ok = self.inside(x2)
-        out[~ok] = np.nan
-        return out.reshape(*batch, *extra)
-
-    def gradient_table(self, values: np.ndarray) -> np.ndarray:
-        """Central differences (one-sided at the ends), shape (*shape, d)."""
-        return np.stack([np.gradient(values, dx, axis=i) for i, dx in enumerate(self.spacing)], axis=-1)
-
-
-# ---------------------------------------------------------------------------------------------
 # tracking rollouts (10D per-axis model, double-integrator reference)
 
 
@@ -82,7 +46,7 @@ def track_x_rhs(x: np.ndarray, u: np.ndarray, dist: np.ndarray, p: TrackerParams
                      -p.d0 * x[:, 2] + p.n0 * u], axis=-1)
 
 
-def tracker_rollouts_x(grid: NpGrid, values: np.ndarray, x0: np.ndarray, p: TrackerParams, *,
+def tracker_rollouts_x(grid: Grid, values: np.ndarray, x0: np.ndarray, p: TrackerParams, *,
                        horizon: float, sc_period: float, dt: float = 1e-3,
                        disturbance: str = "worst") -> dict:
     """Roll out the bang-bang tracker (sign of dV/d omega, held for sc_period) against the worst-case
@@ -90,7 +54,7 @@ def tracker_rollouts_x(grid: NpGrid, values: np.ndarray, x0: np.ndarray, p: Trac
 
     Returns max |x_r| per rollout, whether any left the grid, and the final states.
     """
-    grad = grid.gradient_table(values)
+    grad = grid.gradient(values)
     x = np.array(x0, dtype=float)
     n = x.shape[0]
     hold = max(1, round(sc_period / dt))
@@ -130,10 +94,10 @@ class TrackerZParams:
     d_v_max: float
 
 
-def tracker_rollouts_z(grid: NpGrid, values: np.ndarray, x0: np.ndarray, p: TrackerZParams, *,
+def tracker_rollouts_z(grid: Grid, values: np.ndarray, x0: np.ndarray, p: TrackerZParams, *,
                        horizon: float, sc_period: float, dt: float = 1e-3) -> dict:
     """z tracker (thrust bang-bang on dV/dv_zr, held for sc_period) against the worst case."""
-    grad = grid.gradient_table(values)
+    grad = grid.gradient(values)
     x = np.array(x0, dtype=float)
     hold = max(1, round(sc_period / dt))
     max_err = np.abs(x[:, 0]).copy()
@@ -375,7 +339,6 @@ def vertical_cell_bound(cells_lo: np.ndarray, cells_hi: np.ndarray, wmap: Worksp
 
 
 __all__ = [
-    "NpGrid",
     "PlanarInputs",
     "TrackerParams",
     "TrackerZParams",

@@ -1,7 +1,7 @@
 """Ghost cells along one axis of an n-D array: periodic and extrapolating boundaries.
 
 A boundary condition is ``pad(values, axis, width) -> padded`` with ``width`` ghost nodes added
-on each side of ``axis`` (the stencils of `hjreach.upwind` read them). Whole-array slices and
+on each side of ``axis`` (the stencils of `hjreach.solver.upwind` read them). Whole-array slices and
 concatenations only, so XLA fuses the ghost cells into the stencil loop.
 
 * `periodic`: ghost values wrap around (``v[-k] = v[n-k]``).

@@ -4,7 +4,7 @@ A campaign runs N episodes of a :class:`Scenario` (mountain car, later the quadr
 episode is drawn by the scenario from its own generator,
 ``default_rng(SeedSequence([campaign seed, episode id]))``: a start state in φ_safe and one fault
 (the mountain car cycles the kinds by ``id mod len(fault_kinds)``, so they are balanced, and draws
-the parameters with :func:`hjreach.faults.sample_fault`). The same episode is run twice,
+the parameters with :func:`hjreach.studies.faults.sample_fault`). The same episode is run twice,
 once with the RTA stack (AC + SC + DM) and once with the AC alone, so the two are compared on the
 same starts and the same faults. Per run the scenario reports the outcome (goal / fall / timeout),
 the number of plant steps outside φ_safe (checked at every plant step), the steps under the AC and
@@ -37,13 +37,13 @@ from typing import Any, Protocol, runtime_checkable
 import numpy as np
 
 from hjreach.errors import ConfigError, HjreachError
-from hjreach.faults import FaultSpec
+from hjreach.studies.faults import FaultSpec
 
 OUTCOMES: tuple[str, ...] = ("goal", "fall", "timeout")
 STACKS: tuple[str, ...] = ("rta", "ac")
 
 #: Scenario registry: name -> "module:factory"; factory(**scenario_kwargs) -> Scenario.
-SCENARIOS: dict[str, str] = {"mountaincar": "hjreach.demos.mountaincar:make_scenario"}
+SCENARIOS: dict[str, str] = {"mountaincar": "hjreach.studies.mountaincar.scenario:make_scenario"}
 
 
 @dataclass(frozen=True)
@@ -55,7 +55,7 @@ class EpisodeSpec:
     start: tuple[float, ...]
     fault: FaultSpec
     progress_expected: bool  # the fault lets the AC (or the SC, once the AC stops) reach the goal
-                             # (hjreach.faults.allows_progress)
+                             # (hjreach.studies.faults.allows_progress)
 
     def to_dict(self) -> dict[str, Any]:
         return {"id": self.episode_id, "seed": self.seed, "start": list(self.start),

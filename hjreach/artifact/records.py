@@ -1,25 +1,8 @@
-"""The `.h5` artifact: the one module that owns its HDF5 layout (spec: `artifacts/FORMAT.md`).
-
-Records are frozen dataclasses with paired `write(group)` / `read(group, path)` methods (mcap's
-`records.py` style). `write_artifact` writes atomically (temporary file, then `os.replace`);
-`read_artifact` loads every array fully into memory and verifies the file before returning it,
-raising `hjreach.errors.ArtifactError(path, check, detail)` on the first failed check.
-
-Grid convention (shared with the solver and the runtime): axis i has lo[i], hi[i], n[i] points and a
-periodic flag. Non-periodic: x_j = lo + j*dx, dx = (hi - lo)/(n - 1), both endpoints are nodes.
-Periodic: dx = (hi - lo)/n, nodes lo + j*dx for j < n (hi is the same point as lo). Values are
-C-ordered with axis order = state order, shape = tuple(n) (plus a trailing channel axis for control
-tables).
-
-numpy + h5py + stdlib only (runtime code: never jax, never `dynamics/` or `synth/`). h5py is
-imported on first use so that importing the runtime stays fast.
-"""
+"""Artifact records: frozen dataclasses with paired `write(group)` / `read(group, path)` methods
+(mcap's `records.py` style). Layout spec: `artifacts/FORMAT.md`."""
 
 from __future__ import annotations
 
-import json
-import math
-import os
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -28,6 +11,21 @@ from typing import Any
 import numpy as np
 
 from hjreach.errors import ArtifactError, ConfigError
+from hjreach.grid import Grid
+from hjreach.artifact._h5 import (
+    _Invalid,
+    _checksum,
+    _float,
+    _normalise_json,
+    _read_array,
+    _read_json,
+    _read_scalar,
+    _read_str,
+    _readonly,
+    _str_tuple,
+    _to_json,
+)
+from hjreach.artifact.provenance import _git_revision, _hjreach_version
 
 FORMAT_NAME = "hjreach-artifact"
 FORMAT_VERSION = 1
@@ -46,239 +44,37 @@ INTERPOLATIONS = ("multilinear", "nearest")
 WRITER_META_KEYS = ("created", "hjreach_version", "git_revision")
 
 
-class _Invalid(ConfigError):
-    """A record failed a format check; `check` names it (the reader turns it into ArtifactError)."""
-
-    def __init__(self, check: str, field_name: str, problem: str):
-        self.check = check
-        super().__init__(field_name, problem)
-
-
-# ---------------------------------------------------------------------------------------------
-# small helpers
-# ---------------------------------------------------------------------------------------------
+def write_grid(grid: Grid, group: Any) -> None:
+    """Store a grid as attributes of its table's group (FORMAT.md "Tables")."""
+    a = group.attrs
+    a["axes"] = _to_json("axes", list(grid.axes))
+    a["units"] = _to_json("units", list(grid.units))
+    a["lo"] = np.asarray(grid.lo, dtype="<f8")
+    a["hi"] = np.asarray(grid.hi, dtype="<f8")
+    a["shape"] = np.asarray(grid.shape, dtype="<i8")
+    a["periodic"] = np.asarray(grid.periodic, dtype="u1")
 
 
-def _json_default(o: Any) -> Any:
-    if isinstance(o, np.generic):
-        return o.item()
-    if isinstance(o, np.ndarray):
-        return o.tolist()
-    if isinstance(o, (tuple, set, frozenset)):
-        return list(o)
-    if isinstance(o, Path):
-        return str(o)
-    if hasattr(o, "to_dict"):
-        return o.to_dict()
-    raise TypeError(f"{type(o).__name__} is not JSON serialisable")
-
-
-def _to_json(field_name: str, obj: Any) -> str:
+def read_grid(group: Any, path: str | Path) -> Grid:
+    """The grid stored by `write_grid`; a malformed one raises ArtifactError "bad grid"."""
+    where = f"table '{group.name}'"
+    axes = _read_json(group, "axes", path, where, want=list)
+    units = _read_json(group, "units", path, where, want=list)
+    lo = _read_array(group, "lo", path, where)
+    hi = _read_array(group, "hi", path, where)
+    shape = _read_array(group, "shape", path, where)
+    periodic = _read_array(group, "periodic", path, where)
     try:
-        return json.dumps(obj, default=_json_default, allow_nan=False, sort_keys=False)
-    except (TypeError, ValueError) as e:
-        raise _Invalid("bad attribute", field_name, f"not JSON serialisable: {e}") from None
-
-
-def _normalise_json(field_name: str, obj: Any, *, want: type = dict) -> Any:
-    """JSON round trip (tuples -> lists, numpy scalars -> Python) so that read == written."""
-    out = json.loads(_to_json(field_name, obj))
-    if not isinstance(out, want):
-        raise _Invalid(
-            "bad attribute",
-            field_name,
-            f"expected a JSON {want.__name__}, got {type(out).__name__}",
+        return Grid.named(
+            tuple(axes),
+            tuple(units),
+            tuple(lo.tolist()),
+            tuple(hi.tolist()),
+            tuple(shape.tolist()),
+            tuple(bool(p) for p in periodic.tolist()),
         )
-    return out
-
-
-def _str_tuple(field_name: str, v: Any) -> tuple[str, ...]:
-    if isinstance(v, str):
-        raise _Invalid(
-            "bad grid", field_name, f"expected a sequence of names, got the string {v!r}"
-        )
-    out = tuple(v)
-    if not all(isinstance(s, str) for s in out):
-        raise _Invalid("bad grid", field_name, f"entries must be strings, got {list(out)!r}")
-    return out
-
-
-def _float(
-    field_name: str,
-    v: Any,
-    *,
-    check: str = "bad attribute",
-    positive: bool = False,
-    finite: bool = True,
-) -> float:
-    try:
-        f = float(v)
-    except (TypeError, ValueError):
-        raise _Invalid(check, field_name, f"expected a number, got {v!r}") from None
-    if math.isnan(f) or (finite and math.isinf(f)):
-        raise _Invalid(check, field_name, f"must be finite, got {f}")
-    if positive and not f > 0:
-        raise _Invalid(check, field_name, f"must be > 0, got {f}")
-    return f
-
-
-def _checksum(values: np.ndarray) -> str:
-    """SHA-256 (hex) of the values as little-endian float32 bytes in C order."""
-    import hashlib  # imported on use: ~10 ms of the runtime's import budget
-
-    return hashlib.sha256(np.ascontiguousarray(values, dtype="<f4").tobytes()).hexdigest()
-
-
-def _readonly(a: np.ndarray) -> np.ndarray:
-    a.setflags(write=False)
-    return a
-
-
-# ---------------------------------------------------------------------------------------------
-# records
-# ---------------------------------------------------------------------------------------------
-
-
-@dataclass(frozen=True)
-class GridSpec:
-    """A rectilinear grid (convention in the module docstring; units per axis, e.g. "m", "m/s").
-
-    `lo`, `hi` in the axis units; `shape` = points per axis (n >= 2); `periodic` per axis.
-    """
-
-    axes: tuple[str, ...]
-    units: tuple[str, ...]
-    lo: tuple[float, ...]
-    hi: tuple[float, ...]
-    shape: tuple[int, ...]
-    periodic: tuple[bool, ...] | None = None
-
-    def __post_init__(self) -> None:
-        axes = _str_tuple("GridSpec.axes", self.axes)
-        units = _str_tuple("GridSpec.units", self.units)
-        d = len(axes)
-        if d == 0:
-            raise _Invalid("bad grid", "GridSpec.axes", "a grid needs at least one axis")
-        if len(set(axes)) != d or any(not a for a in axes):
-            raise _Invalid(
-                "bad grid",
-                "GridSpec.axes",
-                f"axis names must be unique and non-empty, got {list(axes)}",
-            )
-        lo = tuple(
-            _float("GridSpec.lo", v, check="bad grid")
-            for v in np.atleast_1d(np.asarray(self.lo, dtype=object))
-        )
-        hi = tuple(
-            _float("GridSpec.hi", v, check="bad grid")
-            for v in np.atleast_1d(np.asarray(self.hi, dtype=object))
-        )
-        shape_raw = tuple(np.atleast_1d(np.asarray(self.shape, dtype=object)))
-        shape = []
-        for s in shape_raw:
-            if isinstance(s, (bool, np.bool_)) or int(s) != s:
-                raise _Invalid(
-                    "bad grid",
-                    "GridSpec.shape",
-                    f"point counts must be integers, got {list(shape_raw)}",
-                )
-            shape.append(int(s))
-        periodic_raw = (False,) * d if self.periodic is None else tuple(self.periodic)
-        periodic = tuple(bool(p) for p in periodic_raw)
-        for name, seq in (
-            ("units", units),
-            ("lo", lo),
-            ("hi", hi),
-            ("shape", shape),
-            ("periodic", periodic),
-        ):
-            if len(seq) != d:
-                raise _Invalid(
-                    "bad grid",
-                    f"GridSpec.{name}",
-                    f"has {len(seq)} entries but there are {d} axes {list(axes)}",
-                )
-        for i in range(d):
-            if not lo[i] < hi[i]:
-                raise _Invalid(
-                    "bad grid",
-                    "GridSpec.lo/hi",
-                    f"axis '{axes[i]}' needs lo < hi, got lo={lo[i]}, hi={hi[i]}",
-                )
-            if shape[i] < 2:
-                raise _Invalid(
-                    "bad grid",
-                    "GridSpec.shape",
-                    f"axis '{axes[i]}' needs at least 2 points, got {shape[i]}",
-                )
-        object.__setattr__(self, "axes", axes)
-        object.__setattr__(self, "units", units)
-        object.__setattr__(self, "lo", lo)
-        object.__setattr__(self, "hi", hi)
-        object.__setattr__(self, "shape", tuple(shape))
-        object.__setattr__(self, "periodic", periodic)
-
-    @property
-    def ndim(self) -> int:
-        return len(self.axes)
-
-    @property
-    def spacing(self) -> tuple[float, ...]:
-        """dx per axis: (hi-lo)/(n-1), or (hi-lo)/n for a periodic axis."""
-        return tuple(
-            (h - l) / (n if p else n - 1)
-            for l, h, n, p in zip(self.lo, self.hi, self.shape, self.periodic)
-        )
-
-    @property
-    def coordinates(self) -> tuple[np.ndarray, ...]:
-        """Node coordinates per axis (float64)."""
-        return tuple(l + np.arange(n) * dx for l, n, dx in zip(self.lo, self.shape, self.spacing))
-
-    @property
-    def states(self) -> np.ndarray:
-        """All nodes as an array of shape (*shape, ndim)."""
-        return np.stack(np.meshgrid(*self.coordinates, indexing="ij"), axis=-1)
-
-    def to_dict(self) -> dict:
-        return {
-            "axes": list(self.axes),
-            "units": list(self.units),
-            "lo": list(self.lo),
-            "hi": list(self.hi),
-            "shape": list(self.shape),
-            "periodic": list(self.periodic),
-        }
-
-    def write(self, group: Any) -> None:
-        a = group.attrs
-        a["axes"] = _to_json("axes", list(self.axes))
-        a["units"] = _to_json("units", list(self.units))
-        a["lo"] = np.asarray(self.lo, dtype="<f8")
-        a["hi"] = np.asarray(self.hi, dtype="<f8")
-        a["shape"] = np.asarray(self.shape, dtype="<i8")
-        a["periodic"] = np.asarray(self.periodic, dtype="u1")
-
-    @classmethod
-    def read(cls, group: Any, path: str | Path) -> GridSpec:
-        where = f"table '{group.name}'"
-        axes = _read_json(group, "axes", path, where, want=list)
-        units = _read_json(group, "units", path, where, want=list)
-        lo = _read_array(group, "lo", path, where)
-        hi = _read_array(group, "hi", path, where)
-        shape = _read_array(group, "shape", path, where)
-        periodic = _read_array(group, "periodic", path, where)
-        try:
-            return cls(
-                tuple(axes),
-                tuple(units),
-                tuple(lo.tolist()),
-                tuple(hi.tolist()),
-                tuple(shape.tolist()),
-                tuple(bool(p) for p in periodic.tolist()),
-            )
-        except _Invalid as e:
-            raise ArtifactError(path, e.check, f"{where}: {e}") from None
+    except ConfigError as e:
+        raise ArtifactError(path, "bad grid", f"{where}: {e}") from None
 
 
 @dataclass(frozen=True)
@@ -359,7 +155,7 @@ class Table:
     """
 
     name: str
-    grid: GridSpec
+    grid: Grid
     values: np.ndarray
     kind: str = "value"
     sets: Mapping[str, SetSpec] = field(default_factory=dict)
@@ -382,9 +178,9 @@ class Table:
                 "Table.name",
                 f"must be a non-empty name without '/', got {self.name!r}",
             )
-        if not isinstance(self.grid, GridSpec):
+        if not isinstance(self.grid, Grid):
             raise _Invalid(
-                "bad table", f"{where}.grid", f"must be a GridSpec, got {type(self.grid).__name__}"
+                "bad table", f"{where}.grid", f"must be a Grid, got {type(self.grid).__name__}"
             )
         if not isinstance(self.kind, str) or not self.kind.isidentifier():
             raise _Invalid(
@@ -501,7 +297,7 @@ class Table:
             else {}
         )
         g.create_dataset("values", data=self.values.astype("<f4"), **opts)
-        self.grid.write(g)
+        write_grid(self.grid, g)
         a = g.attrs
         a["kind"] = self.kind
         a["sets"] = _to_json("sets", {k: s.to_dict() for k, s in self.sets.items()})
@@ -516,7 +312,7 @@ class Table:
     def read(cls, group: Any, path: str | Path) -> Table:
         name = group.name.rsplit("/", 1)[-1]
         where = f"table '{name}'"
-        grid = GridSpec.read(group, path)
+        grid = read_grid(group, path)
         kind = _read_str(group, "kind", path, where)
         sets_raw = _read_json(group, "sets", path, where, want=dict)
         margin = _read_scalar(group, "margin", path, where)
@@ -590,7 +386,7 @@ def _check_float32_rounding(
     """Refuse a table whose float32 storage turns a node's answer to the side that claims safety.
 
     Rounding to float32 moves a value by up to |V| 2^-24; near a non-zero level, with a margin that
-    does not cover it (`hjreach.margins.float32_term`), a node just outside a set can be stored
+    does not cover it (`synth.margins.float32_term`), a node just outside a set can be stored
     inside it. (A check at the nodes: the margin still has to bound the rounding between them.)
     """
     g = given.astype(np.float64)
@@ -609,7 +405,7 @@ def _check_float32_rounding(
                 f"{where}.margin",
                 f"storing the values as float32 moves {int(flipped.sum())} node(s) of set '{name}' "
                 f"to its safe side (first at {first}: {g[first]!r} -> {st[first]!r}, "
-                f"threshold {thr!r}); add hjreach.margins.float32_term(values) to the margin",
+                f"threshold {thr!r}); add synth.margins.float32_term(values) to the margin",
             )
 
 
@@ -892,180 +688,3 @@ class Artifact:
 # ---------------------------------------------------------------------------------------------
 
 
-def _attr(obj: Any, key: str, path: str | Path, where: str) -> Any:
-    if key not in obj.attrs:
-        raise ArtifactError(
-            path, "missing attribute", f"{where}: required attribute '{key}' is absent"
-        )
-    try:
-        return obj.attrs[key]
-    except (OSError, ValueError, TypeError) as e:
-        raise ArtifactError(
-            path, "bad attribute", f"{where}: attribute '{key}' cannot be read ({e})"
-        ) from None
-
-
-def _read_str(obj: Any, key: str, path: str | Path, where: str) -> str:
-    v = _attr(obj, key, path, where)
-    if isinstance(v, bytes):
-        v = v.decode("utf-8", "replace")
-    if not isinstance(v, str):
-        raise ArtifactError(
-            path, "bad attribute", f"{where}: attribute '{key}' must be a string, got {v!r}"
-        )
-    return v
-
-
-def _read_json(obj: Any, key: str, path: str | Path, where: str, *, want: type) -> Any:
-    s = _read_str(obj, key, path, where)
-    try:
-        v = json.loads(s)
-    except json.JSONDecodeError as e:
-        raise ArtifactError(
-            path, "bad JSON", f"{where}: attribute '{key}' is not valid JSON ({e}): {s[:80]!r}"
-        ) from None
-    if not isinstance(v, want):
-        raise ArtifactError(
-            path,
-            "bad JSON",
-            f"{where}: attribute '{key}' must be a JSON {want.__name__}, got {s[:80]!r}",
-        )
-    return v
-
-
-def _read_scalar(obj: Any, key: str, path: str | Path, where: str, *, finite: bool = True) -> float:
-    v = _attr(obj, key, path, where)
-    if isinstance(v, np.ndarray) and v.shape in ((), (1,)):
-        v = v.reshape(())[()]
-    if not isinstance(v, (float, int, np.floating, np.integer)) or isinstance(v, (bool, np.bool_)):
-        raise ArtifactError(
-            path, "bad attribute", f"{where}: attribute '{key}' must be a number, got {v!r}"
-        )
-    f = float(v)
-    if math.isnan(f) or (finite and math.isinf(f)):
-        raise ArtifactError(
-            path, "bad attribute", f"{where}: attribute '{key}' must be finite, got {f}"
-        )
-    return f
-
-
-def _read_array(obj: Any, key: str, path: str | Path, where: str) -> np.ndarray:
-    v = _attr(obj, key, path, where)
-    a = np.atleast_1d(np.asarray(v))
-    if a.ndim != 1 or a.dtype.kind not in "fiub":
-        raise ArtifactError(
-            path, "bad grid", f"{where}: attribute '{key}' must be a 1-D numeric array, got {v!r}"
-        )
-    return a
-
-
-# ---------------------------------------------------------------------------------------------
-# provenance
-# ---------------------------------------------------------------------------------------------
-
-
-def _hjreach_version() -> str:
-    from importlib.metadata import PackageNotFoundError, version
-
-    try:
-        return version("hjreach")
-    except PackageNotFoundError:
-        return "unknown"
-
-
-def _git_revision() -> str:
-    """`git rev-parse HEAD` of the hjreach source tree (+ "-dirty" if tracked files changed), or "unknown"."""
-    import subprocess
-
-    src = Path(__file__).resolve().parent
-    try:
-        rev = subprocess.run(
-            ["git", "-C", str(src), "rev-parse", "HEAD"],
-            capture_output=True,
-            text=True,
-            timeout=5,
-            check=False,
-        )
-        if rev.returncode != 0 or not rev.stdout.strip():
-            return "unknown"
-        out = rev.stdout.strip()
-        dirty = subprocess.run(
-            ["git", "-C", str(src), "status", "--porcelain", "--untracked-files=no"],
-            capture_output=True,
-            text=True,
-            timeout=5,
-            check=False,
-        )
-        if dirty.returncode == 0 and dirty.stdout.strip():
-            out += "-dirty"
-        return out
-    except (OSError, subprocess.SubprocessError):
-        return "unknown"
-
-
-# ---------------------------------------------------------------------------------------------
-# public entry points
-# ---------------------------------------------------------------------------------------------
-
-
-def write_artifact(path: str | Path, artifact: Artifact, *, compress: bool = True) -> Path:
-    """Write `artifact` to `path` atomically (a crash never leaves a partial file); returns the path.
-
-    The file is written to a temporary name in the same directory, flushed and fsync'ed, then moved
-    over `path` with `os.replace`. compress: gzip level 4 + shuffle on tables above 1024 entries.
-    """
-    import tempfile
-
-    import h5py
-
-    if not isinstance(artifact, Artifact):
-        raise ConfigError("artifact", f"expected an Artifact, got {type(artifact).__name__}")
-    path = Path(path)
-    directory = path.parent if str(path.parent) else Path(".")
-    if not directory.is_dir():
-        raise ArtifactError(path, "write", f"directory {directory} does not exist")
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=directory)
-    os.close(fd)
-    try:
-        with h5py.File(tmp, "w") as f:
-            artifact.write(f, compress=compress)
-        with open(tmp, "rb+") as fh:
-            os.fsync(fh.fileno())
-        os.chmod(tmp, 0o644)  # mkstemp makes 0600; an artifact is meant to be shared
-        os.replace(tmp, path)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except OSError:
-            pass
-        raise
-    return path
-
-
-def read_artifact(path: str | Path, *, required_tables: tuple[str, ...] = ()) -> Artifact:
-    """Read and verify an artifact; every array is loaded into memory before the file is closed.
-
-    Raises ArtifactError(path, check, detail) naming the first failed check: "open" (missing, not
-    HDF5, truncated), "wrong format", "unsupported version", "missing attribute", "bad attribute",
-    "bad JSON", "missing group", "missing table", "unlisted table", "missing dataset", "bad grid",
-    "bad set", "bad table", "bad margin", "shape mismatch", "non-finite values", "read table data",
-    "checksum mismatch".
-    """
-    import h5py
-
-    path = Path(path)
-    if not path.is_file():
-        raise ArtifactError(path, "open", "no such file")
-    try:
-        f = h5py.File(path, "r")
-    except OSError as e:
-        raise ArtifactError(
-            path, "open", f"not a readable HDF5 file (truncated or not HDF5): {e}"
-        ) from None
-    try:
-        with f:
-            return Artifact.read(f, path, tuple(required_tables))
-    except ArtifactError:
-        raise
-    except Exception as e:  # noqa: BLE001  (h5py's errors on a damaged or odd file vary: refuse them all)
-        raise ArtifactError(path, "read", f"the file is damaged: {type(e).__name__}: {e}") from None

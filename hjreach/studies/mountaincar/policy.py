@@ -28,7 +28,7 @@ FEATURES: tuple[str, ...] = ("1", "p_n", "v_n", "p_n*v_n", "p_n^2", "v_n^2")
 N_WEIGHTS = len(FEATURES)
 
 #: Shipped weights (created by examples/mountaincar/train_ac.py).
-DEFAULT_WEIGHTS = Path(__file__).resolve().parents[2] / "examples" / "mountaincar" / "ac_weights.json"
+DEFAULT_WEIGHTS = Path(__file__).with_name("ac_weights.json")  # package data of this study
 
 
 def features(p: float, v: float) -> tuple[float, ...]:

@@ -18,7 +18,8 @@ import numpy as np
 
 from hjreach.errors import ConfigError
 from hjreach.grid import Grid
-from hjreach.system import Dynamics
+from hjreach.solver import grid_ops
+from hjreach.solver.system import Dynamics
 
 Array = Any
 
@@ -41,8 +42,8 @@ def optimal_control_table(dynamics: Dynamics, grid: Grid, values: Array) -> np.n
 
 
 def _table_impl(dynamics, grid, v):
-    p = grid.gradient(v)
-    xs = grid.states_jnp(v.dtype)
+    p = grid_ops.gradient(grid, v)
+    xs = grid_ops.states(grid, v.dtype)
     fn = dynamics.optimal_control
     for _ in range(grid.ndim):
         fn = jax.vmap(fn)
@@ -66,7 +67,7 @@ def optimal_control_at(dynamics: Dynamics, grid: Grid, values: Array, xs: Array)
 
 
 def _at_impl(dynamics, grid, v, flat_x):
-    flat_p = grid.interpolate_gradient(v, flat_x)
+    flat_p = grid_ops.interpolate_gradient(grid, v, flat_x)
     u = jax.vmap(dynamics.optimal_control)(flat_x, flat_p)
     bad = jnp.any(jnp.isnan(flat_p), axis=-1, keepdims=True)
     return jnp.where(bad, jnp.nan, u)
@@ -77,9 +78,9 @@ _at = jax.jit(_at_impl, static_argnums=(0, 1))
 
 def value_at(grid: Grid, values: Array, xs: Array) -> np.ndarray:
     """Interpolated value at ``xs`` (numpy; NaN outside the domain): `Grid.interpolate`."""
-    return np.asarray(grid.interpolate(values, xs))
+    return np.asarray(grid_ops.interpolate(grid, values, xs))
 
 
 def gradient_at(grid: Grid, values: Array, xs: Array) -> np.ndarray:
     """Interpolated gradient at ``xs`` (numpy; NaN outside the domain): `Grid.interpolate_gradient`."""
-    return np.asarray(grid.interpolate_gradient(values, xs))
+    return np.asarray(grid_ops.interpolate_gradient(grid, values, xs))

@@ -1,6 +1,6 @@
 """Lax-Friedrichs numerical Hamiltonian and its dissipation coefficients.
 
-With one-sided gradients ``p^-`` and ``p^+`` (`hjreach.upwind`) the time derivative of the
+With one-sided gradients ``p^-`` and ``p^+`` (`hjreach.solver.upwind`) the time derivative of the
 value in the solver's convention ``dV/dtau = H(x, grad V)`` is approximated by
 
     Hhat(x, p^-, p^+) = H(x, (p^- + p^+)/2) + sum_i alpha_i(x) (p^+_i - p^-_i) / 2

@@ -1,8 +1,8 @@
 """Train the mountain car's advanced controller by cross-entropy search on gymnasium's env.
 
-    python examples/mountaincar/train_ac.py [--seed 0] [--out examples/mountaincar/ac_weights.json]
+    python -m hjreach.studies.mountaincar.train [--seed 0] [--out hjreach/studies/mountaincar/ac_weights.json]
 
-The policy is u = tanh(w · f(p, v)) over six features (hjreach/demos/mountaincar_policy.py). The
+The policy is u = tanh(w · f(p, v)) over six features (hjreach/studies/mountaincar/policy.py). The
 training environment is gymnasium's MountainCarContinuous-v0 itself, unmodified: it has a wall at
 p = -1.2, no cliff, and its reward is +100 at the goal minus 0.1·u² per step, so the search
 prefers policies that reach the goal in few steps. Nothing here knows about the project's cliff;
@@ -29,7 +29,7 @@ from pathlib import Path
 import gymnasium as gym
 import numpy as np
 
-from hjreach.demos.mountaincar_policy import DEFAULT_WEIGHTS, FEATURES, N_WEIGHTS, policy_action
+from hjreach.studies.mountaincar.policy import DEFAULT_WEIGHTS, FEATURES, N_WEIGHTS, policy_action
 
 
 @dataclass(frozen=True)

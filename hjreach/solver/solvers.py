@@ -6,7 +6,7 @@ Conventions (stated once for the whole package)
 
       dV/dtau = H(x, grad V),    V(x, 0) = l(x),     H(x, p) = opt_u opt_d p . f(x, u, d)
 
-  where each player's ``opt`` is its ``control_mode`` / ``disturbance_mode`` (`hjreach.system`).
+  where each player's ``opt`` is its ``control_mode`` / ``disturbance_mode`` (`hjreach.solver.system`).
 * **Sign:** ``l(x) < 0`` inside the target set. The set at horizon ``tau`` is ``{V(., tau) <= 0}``.
   With ``control_mode="min"`` the control tries to reach the target (the set grows); with
   ``"max"`` it tries to stay out (the set is what it cannot avoid).
@@ -23,8 +23,8 @@ Conventions (stated once for the whole package)
   - ``"max_cost"`` (FaSTrack): ``V(x) = opt sup_t cost(x(t))``; ``dV/dtau = Hhat`` then
     ``V <- max(V, cost)`` after every step (``cost`` defaults to ``l``, ``V(., 0) = max(l, cost)``).
 
-  ``Hhat`` is the Lax-Friedrichs numerical Hamiltonian (`hjreach.dissipation`) with one-sided
-  gradients from `hjreach.upwind` and ghost cells from `hjreach.boundary`.
+  ``Hhat`` is the Lax-Friedrichs numerical Hamiltonian (`hjreach.solver.dissipation`) with one-sided
+  gradients from `hjreach.solver.upwind` and ghost cells from `hjreach.solver.boundary`.
 * ``solve_to_convergence`` runs one of the kinds until ``max |dV/dtau|`` over the interior (cells
   at least ``interior_margin`` nodes away from a non-periodic boundary, where extrapolated ghost
   values keep creeping) falls under ``tol``, measured as ``|V(tau + D) - V(tau)| / D`` over a
@@ -78,13 +78,14 @@ import jax.numpy as jnp
 import numpy as np
 from jax import lax
 
-from hjreach import boundary as _bc
-from hjreach.dissipation import DISSIPATIONS, cfl_step, lax_friedrichs
+from hjreach.solver import boundary as _bc
+from hjreach.solver.dissipation import DISSIPATIONS, cfl_step, lax_friedrichs
 from hjreach.errors import ConfigError, SolverError
 from hjreach.grid import Grid
-from hjreach.system import Dynamics
-from hjreach.time_integration import INTEGRATORS
-from hjreach.upwind import SCHEMES
+from hjreach.solver import grid_ops
+from hjreach.solver.system import Dynamics
+from hjreach.solver.time_integration import INTEGRATORS
+from hjreach.solver.upwind import SCHEMES
 
 Array = Any
 
@@ -110,13 +111,13 @@ def enable_compilation_cache(path: str | os.PathLike | None = None) -> Path:
 class SolverSettings:
     """Numerical scheme of a solve.
 
-    scheme: ``"weno5"`` (5th order), ``"eno2"``, ``"upwind1"`` (`hjreach.upwind`).
-    dissipation: ``"global"`` or ``"local"`` Lax-Friedrichs (`hjreach.dissipation`).
+    scheme: ``"weno5"`` (5th order), ``"eno2"``, ``"upwind1"`` (`hjreach.solver.upwind`).
+    dissipation: ``"global"`` or ``"local"`` Lax-Friedrichs (`hjreach.solver.dissipation`).
     integrator: ``"rk3"``, ``"rk2"`` (TVD Runge-Kutta) or ``"euler"``.
     cfl: Courant number, ``0 < cfl <= 1`` (0.75 as ToolboxLS and hj_reachability).
     dtype: ``"float32"`` (default) or ``"float64"`` (enabled for the solve only).
     boundary: non-periodic ghost cells, ``"extrapolate_away"`` (ToolboxLS and hj_reachability
-        default) or ``"extrapolate"`` (plain linear), see `hjreach.boundary`.
+        default) or ``"extrapolate"`` (plain linear), see `hjreach.solver.boundary`.
     """
 
     scheme: str = "weno5"
@@ -194,7 +195,7 @@ class _Program:
 
 def _alpha_grid(dynamics: Dynamics, grid: Grid, dtype) -> list:
     """Global partial bounds at every node: list of ndim arrays of the grid's shape."""
-    b = _gridmap(dynamics.partial_bounds, grid.ndim)(grid.states_jnp(dtype)).astype(dtype)
+    b = _gridmap(dynamics.partial_bounds, grid.ndim)(grid_ops.states(grid, dtype)).astype(dtype)
     return [b[..., i] for i in range(grid.ndim)]
 
 
@@ -209,7 +210,7 @@ def _gridmap(fn, nd: int):
 def _make_rhs(dynamics: Dynamics, grid: Grid, prog: _Program, alpha):
     scheme, width = SCHEMES[prog.scheme]
     dtype = jnp.dtype(prog.dtype)
-    xs = grid.states_jnp(dtype)
+    xs = grid_ops.states(grid, dtype)
     nd = grid.ndim
     ham = _gridmap(dynamics.hamiltonian, nd)
 
@@ -308,7 +309,7 @@ def _prepare(dynamics, grid, l, kind, settings, obstacle, cost, track_ttr=False)
     if not isinstance(grid, Grid):
         raise ConfigError("grid", f"expected hjreach.grid.Grid, got {type(grid).__name__}")
     if not isinstance(dynamics, Dynamics):
-        raise ConfigError("dynamics", "expected an hjreach.system.Dynamics (or AffineDynamics) "
+        raise ConfigError("dynamics", "expected an hjreach.solver.system.Dynamics (or AffineDynamics) "
                           f"subclass instance, got {type(dynamics).__name__}")
     if settings is None:
         settings = SolverSettings()

@@ -1,0 +1,250 @@
+"""Independent checks of a quad10d artifact (P3 rollouts, cell bounds, TEB, margins) and its summary."""
+
+from __future__ import annotations
+import math
+import numpy as np
+from synth.checks import CheckResult
+from synth.quad10d import rollouts as ro
+from synth.workspace import SafeSetSpec, WorkspaceMap, map_from_dict, planar_margin, vertical_margin
+from synth.quad10d.reach import reach_f_bounds, safe_set_spec
+
+
+# ---------------------------------------------------------------------------------------------
+# check and summary
+
+
+def _load(artifact):
+    from hjreach.artifact import Artifact, read_artifact
+
+    return artifact if isinstance(artifact, Artifact) else read_artifact(artifact)
+
+
+def spec_from_artifact(art) -> tuple[WorkspaceMap, SafeSetSpec]:
+    wmap = map_from_dict(art.meta["map"], source=str(art.meta.get("map_source", "artifact meta")))
+    return wmap, safe_set_spec(art.params, art.scalars["teb_xy"], art.scalars["teb_z"])
+
+
+def sample_phi_safer(art, n: int, rng: np.random.Generator, part: str = "planar", band: float | None = None):
+    """Sample states where the table says PhiSafer (V_kDelta > eps), optionally within `band` of it."""
+    t = art.tables[f"v_kdelta_{part}"]
+    npg = t.grid
+    lo, hi = np.asarray(npg.lo), np.asarray(npg.hi)
+    got = []
+    total = 0
+    for _ in range(200):
+        xs = rng.uniform(lo, hi, size=(20000, len(lo)))
+        v = npg.interpolate(np.asarray(t.values, float), xs)
+        ok = v > t.margin
+        if band is not None:
+            ok &= v <= t.margin + band
+        got.append(xs[ok])
+        total += int(ok.sum())
+        if total >= n:
+            break
+    xs = np.concatenate(got)[:n] if got else np.zeros((0, len(lo)))
+    return xs
+
+
+def planar_inputs(p: dict) -> ro.PlanarInputs:
+    return ro.PlanarInputs(a_max=p["g"] * math.tan(math.radians(p["ac_theta_max_deg"])),
+                           d_p_max=p["d_x_max"], d_v_max=p["d_v_max"])
+
+
+def tracker_params(p: dict) -> ro.TrackerParams:
+    return ro.TrackerParams(n0=p["n0"], d1=p["d1"], d0=p["d0"], g=p["g"], u_max=math.radians(p["u_max_deg"]),
+                            a_ref_max=p["a_ref_max"], d_x_max=p["d_x_max"], d_v_max=p["d_v_max"])
+
+
+def tracker_z_params(p: dict) -> ro.TrackerZParams:
+    return ro.TrackerZParams(kT=p["kT"], g=p["g"], u_T_min=p["u_T_min"], u_T_max=p["u_T_max"],
+                             a_ref_max=p["a_ref_max_z"], d_z_max=p["d_x_max"], d_v_max=p["d_v_max"])
+
+
+def handover_states(p: dict, n_side: int = 7) -> np.ndarray:
+    """(0, 0, theta, omega) on an n_side x n_side lattice of the AC contract box (corners included)."""
+    th = np.linspace(-math.radians(p["ac_theta_max_deg"]), math.radians(p["ac_theta_max_deg"]), n_side)
+    om = np.linspace(-p["ac_omega_max"], p["ac_omega_max"], n_side)
+    TH, OM = np.meshgrid(th, om, indexing="ij")
+    return np.stack([np.zeros(TH.size), np.zeros(TH.size), TH.ravel(), OM.ravel()], axis=-1)
+
+
+def check(artifact, *, ac_period: float | None = None, sc_period: float | None = None,
+          samples: int = 600, seed: int = 0) -> list[CheckResult]:
+    """P3 and the TEB level, checked independently of the tables' own set logic."""
+    art = _load(artifact)
+    p = art.params
+    ac = ac_period if ac_period is not None else art.ac_period
+    sc = sc_period if sc_period is not None else art.sc_period
+    wmap, spec = spec_from_artifact(art)
+    rng = np.random.default_rng(seed)
+    horizon = 2 * art.delta
+    results = []
+    inputs = planar_inputs(p)
+
+    # P3 planar: rollouts from sampled PhiSafer states (half near its boundary)
+    xs = np.concatenate([sample_phi_safer(art, samples // 2, rng),
+                         sample_phi_safer(art, samples - samples // 2, rng, band=0.3)])
+    if xs.shape[0] == 0:
+        results.append(CheckResult("P3 planar rollouts", False, "no PhiSafer state found to sample"))
+    else:
+        r = ro.planar_worst_case_rollouts(xs, wmap, spec, inputs, horizon=horizon, ac_period=ac)
+        worst = float(np.min(r["min_margin"]))
+        results.append(CheckResult(
+            "P3 planar rollouts", worst > 0,
+            f"{xs.shape[0]} PhiSafer states x {r['signals']} bang-bang signals over 2 Delta = {horizon:g} s (AC period "
+            f"{ac:g} s): min closed-form phi_safe margin {worst:.4f} m"))
+    # P3 planar per-cell bound
+    results.append(_cell_check(art, "planar", wmap, spec, horizon))
+    # P3 vertical
+    zs = sample_phi_safer(art, samples, rng, part="vertical")
+    if zs.shape[0]:
+        a_lo, a_hi = -p["ac_az_max"], p["ac_az_max"]
+        rz = ro.vertical_worst_case_rollouts(zs, wmap, spec, (a_lo, a_hi), p["d_x_max"], p["d_v_max"],
+                                             horizon=horizon, ac_period=ac)
+        worst = float(np.min(rz["min_margin"]))
+        results.append(CheckResult("P3 vertical rollouts", worst > 0,
+                                   f"{zs.shape[0]} PhiSafer states x 27 thrust signals: min margin {worst:.4f} m"))
+    else:
+        results.append(CheckResult("P3 vertical rollouts", False, "no PhiSafer state found to sample"))
+    results.append(_cell_check(art, "vertical", wmap, spec, horizon))
+    results += _margin_checks(art, wmap, spec, period=max(ac, sc))
+    # TEB level: tracker rollouts from hand-over states, worst case from the value gradient
+    tv = art.tables["tracking_value_xy"]
+    x0 = handover_states(p)
+    r = ro.tracker_rollouts_x(tv.grid, np.asarray(tv.values, float), x0, tracker_params(p),
+                              horizon=5.0, sc_period=sc)
+    worst = float(r["max_err"].max())
+    teb = art.scalars["teb_xy"]
+    results.append(CheckResult(
+        "TEB x/y level", worst <= teb and not r["left_grid"].any(),
+        f"{x0.shape[0]} hand-over states (0,0,theta,omega) on the contract box, 5 s, tracker held "
+        f"{sc:g} s, worst-case reference/disturbance from the value gradient: max |x_r| {worst:.4f} m "
+        f"<= TEB {teb:.4f} m"))
+    tz = art.tables["tracking_value_z"]
+    rz = ro.tracker_rollouts_z(tz.grid, np.asarray(tz.values, float), np.zeros((1, 2)),
+                               tracker_z_params(p), horizon=5.0, sc_period=sc)
+    worst_z = float(rz["max_err"].max())
+    results.append(CheckResult("TEB z level", worst_z <= art.scalars["teb_z"] + 1e-9,
+                               f"from (0, 0): max |z_r| {worst_z:.4f} m <= TEB_z {art.scalars['teb_z']:.4f} m"))
+    return results
+
+
+def _margin_checks(art, wmap: WorkspaceMap, spec: SafeSetSpec, *, period: float,
+                   parts: tuple[str, ...] = ("planar", "vertical")) -> list[CheckResult]:
+    """The set tables' error bounds, recomputed with `synth.margins` from what the file holds.
+
+    V tables (shipped as V - e with the per-node bound e in `<table>_error_bound`): with V = table + e,
+    e must be at least the interpolation + command-hold bound recomputed from V for the controller
+    period `period` (the discretization part needs the half-resolution solve and is not recomputed;
+    it only adds). phi_safe tables: the closed form l at the nodes, recomputed from the map and the
+    TEBs, minus its interpolation bound, must be at least the table. Every set table's scalar margin
+    must cover float32 storage.
+    """
+    from hjreach.errors import ConfigError as _CE
+    from synth.margins import float32_term, node_error_bound
+
+    out = []
+    for part in parts:
+        detail = []
+        ok = True
+        for name in (f"v_2delta_{part}", f"v_kdelta_{part}"):
+            t, eb = art.tables[name], art.tables.get(f"{name}_error_bound")
+            if eb is None:
+                ok = False
+                detail.append(f"{name}: no table {name}_error_bound to check its shift against")
+                continue
+            e = np.asarray(eb.values, float)
+            raw = np.asarray(t.values, float) + e
+            try:
+                need = node_error_bound(t.grid, raw, f_bound=reach_f_bounds(art.params, part), period=period).total
+            except _CE as exc:
+                ok = False
+                detail.append(f"{name}: {exc}")
+                continue
+            tol = 2.0**-20 * (np.abs(raw).max() + np.abs(e).max())
+            slack = float(np.min(e - need))
+            ok &= slack >= -tol
+            f32 = float32_term(t.values).value
+            ok &= t.margin >= f32 * (1 - 1e-6)
+            detail.append(f"{name}: min(e - recomputed) {slack:.3g} m, margin {t.margin:.3g} >= float32 {f32:.3g}")
+        t = art.tables[f"phi_safe_{part}"]
+        X = t.grid.states
+        l = planar_margin(X, wmap, spec) if part == "planar" else vertical_margin(X, wmap, spec)
+        need = l - node_error_bound(t.grid, l).total
+        tol = 2.0**-20 * np.abs(l).max()
+        slack = float(np.min(need - np.asarray(t.values, float)))
+        ok &= slack >= -tol and t.margin >= float32_term(t.values).value * (1 - 1e-6)
+        detail.append(f"phi_safe_{part}: min(closed form - interpolation bound - table) {slack:.3g} m")
+        out.append(CheckResult(f"margins {part}", bool(ok),
+                               f"recomputed with synth.margins for a controller period {period:g} s: "
+                               + "; ".join(detail)))
+    return out
+
+
+def _cell_check(art, part: str, wmap: WorkspaceMap, spec: SafeSetSpec, horizon: float) -> CheckResult:
+    """Every grid cell containing a PhiSafer point: its worst-case 2 Delta reach box stays in phi_safe.
+
+    A cell contains PhiSafer points iff its largest corner value exceeds eps (the interpolant is
+    multilinear). Cells the one-level bound cannot certify are split in 2 per axis once (subcell
+    corner values by interpolation, exact for a multilinear interpolant) and re-tested.
+    """
+    t = art.tables[f"v_kdelta_{part}"]
+    npg = t.grid
+    v = np.asarray(t.values, float)
+    d = v.ndim
+    cmax = v
+    for j in range(d):
+        cmax = np.maximum(cmax.take(range(cmax.shape[j] - 1), axis=j), cmax.take(range(1, cmax.shape[j]), axis=j))
+    idx = np.argwhere(cmax > t.margin)
+    dx = np.asarray(npg.spacing)
+    lo = np.asarray(npg.lo) + idx * dx
+    hi = lo + dx
+    p = art.params
+
+    def bound(clo, chi):
+        if part == "planar":
+            return ro.planar_cell_bound(clo, chi, wmap, spec, planar_inputs(p), horizon=horizon)
+        a_lo, a_hi = -p["ac_az_max"], p["ac_az_max"]
+        return ro.vertical_cell_bound(clo, chi, wmap, spec, (a_lo, a_hi), p["d_x_max"], p["d_v_max"],
+                                      horizon=horizon)
+
+    ok = bound(lo, hi) if idx.size else np.zeros(0, bool)
+    failed = np.flatnonzero(~ok)
+    refined_fail = 0
+    if failed.size:
+        import itertools
+        for offs in itertools.product((0.0, 0.5), repeat=d):
+            slo = lo[failed] + np.asarray(offs) * dx
+            shi = slo + dx / 2
+            corners = np.stack([slo + np.asarray(c) * dx / 2 for c in itertools.product((0, 1), repeat=d)], 1)
+            vals = npg.interpolate(v, corners.reshape(-1, d)).reshape(len(failed), -1)
+            need = vals.max(axis=1) > t.margin
+            sub_ok = bound(slo, shi)
+            refined_fail += int(np.sum(need & ~sub_ok))
+    passed = refined_fail == 0
+    return CheckResult(f"P3 {part} per-cell bound", passed,
+                       f"{idx.shape[0]} cells contain PhiSafer points; {idx.shape[0] - failed.size} certified "
+                       f"directly, {failed.size} split in 2^{d} subcells, {refined_fail} subcells not certified "
+                       f"(worst-case reach box over 2 Delta in 20 windows vs the closed-form phi_safe)")
+
+
+def summary(artifact) -> str:
+    """Extra lines for `hjreach info`: the TEB figures (planner padding, hand-over level, TEB used)."""
+    art = _load(artifact)
+    s, p = art.scalars, art.params
+    m = art.meta.get("map", {})
+    lines = [
+        "  quad10d tracking error bounds:",
+        (f"    FaSTrack planner padding (kinematic planner |b| <= {p['b_max']:g} m/s): "
+         f"x/y {s['planner_padding_xy']:.3f} m, z {s['planner_padding_z']:.3f} m"),
+        (f"    hand-over level c = max V(0, 0, theta, omega) over the AC contract |theta| <= "
+         f"{p['ac_theta_max_deg']:g} deg, |omega| <= {p['ac_omega_max']:g} rad/s (a_ref_max {p['a_ref_max']:g} m/s^2): "
+         f"{s['handover_level_xy']:.4f} m^2 (sqrt c = {s['teb_xy_without_hold']:.3f} m; "
+         f"{s['teb_origin_xy']:.3f} m from rest); z: c_z = {s['handover_level_z']:.4f} m^2"),
+        (f"    TEB used (phi_safe inflation, grid spacing) = sqrt(c + {p['teb_hold_factor']:g} x hold "
+         f"allowance): x/y {s['teb_xy']:.3f} m (hold {s['hold_allowance_xy']:.4f} m^2), "
+         f"z {s['teb_z']:.3f} m (hold {s['hold_allowance_z']:.4f} m^2)"),
+        (f"    map {m.get('name', '?')}: {len(m.get('obstacles', []))} obstacles; planar dx "
+         f"{s['planar_dx']:.3f} m (TEB / {s['teb_xy'] / s['planar_dx']:.2f}); PhiSafer = T > {int(s['k'])} Delta"),
+    ]
+    return "\n".join(lines)

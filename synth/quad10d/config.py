@@ -1,0 +1,199 @@
+"""Parameters, grid presets and the per-run `Config` of the quadrotor pipeline (no jax)."""
+
+from __future__ import annotations
+import math
+from dataclasses import dataclass
+from typing import Any
+from hjreach.errors import ConfigError
+from synth._params import merge_params
+from synth.pipeline import Param, PipelineSpec
+
+
+MODEL = "quad10d"
+G = 9.81
+
+#: Every overridable parameter (``--set name=value``). Angles in degrees where the name says so.
+DEFAULT_PARAMS: dict[str, float | int] = {
+    # 10D near-hover model (shared/reference/models.md, first column)
+    "n0": 10.0, "d1": 8.0, "d0": 10.0, "kT": 0.91, "g": G,
+    "u_max_deg": 20.0,          # tracker pitch/roll command bound (fastrack)
+    "u_T_min": 0.0, "u_T_max": 1.5 * G,  # thrust command range (fastrack)
+    "b_max": 0.5, "b_z_max": 0.5,        # kinematic planner speed (m/s)
+    "d_x_max": 0.1, "d_v_max": 0.1,      # disturbance on position rate (m/s) and velocity rate (m/s^2)
+    # double-integrator reference (project choice) and the AC contract at hand-over
+    "a_ref_max": 0.5, "a_ref_max_z": 2.0,
+    "ac_theta_max_deg": 10.0, "ac_omega_max": 1.0,   # the AC's output contract (the TEB lever)
+    "ac_az_max": 2.0,                    # AC vertical acceleration contract |kT u_T - g| <= this
+    # workspace
+    "v_max_xy": 2.0, "v_max_z": 2.0,     # speed limits that are part of phi_safe (m/s)
+    "k": 3,                              # PhiSafer = {T > k Delta}, k >= 2
+    # tracking grids (half-widths)
+    "track_x_range": 3.0, "track_v_range": 3.0, "track_theta_range": 0.45, "track_omega_range": 3.5,
+    "track_z_range": 3.0, "track_vz_range": 3.0,
+    "track_tol": 0.025, "track_max_time": 6.0,
+    "teb_hold_factor": 1.0,              # weight of the one-hold allowance in TEB = sqrt(c + f * hold)
+}
+
+#: Unit and meaning of every parameter (``hjreach synth quad10d --help`` prints them).
+PARAM_UNITS: dict[str, tuple[str, str]] = {
+    "n0": ("1/s^2", "attitude loop gain on the tilt command"),
+    "d1": ("1/s", "attitude loop damping (theta' = -d1 theta + omega)"),
+    "d0": ("1/s^2", "attitude loop stiffness (omega' = -d0 theta + n0 u)"),
+    "kT": ("1", "thrust coefficient (vertical acceleration kT u_T - g)"),
+    "g": ("m/s^2", "gravity"),
+    "u_max_deg": ("deg", "tracker tilt command bound"),
+    "u_T_min": ("m/s^2", "lowest thrust command"),
+    "u_T_max": ("m/s^2", "highest thrust command"),
+    "b_max": ("m/s", "kinematic planner speed per horizontal axis"),
+    "b_z_max": ("m/s", "kinematic planner vertical speed"),
+    "d_x_max": ("m/s", "disturbance bound on the position rate"),
+    "d_v_max": ("m/s^2", "disturbance bound on the velocity rate"),
+    "a_ref_max": ("m/s^2", "braking reference acceleration per horizontal axis"),
+    "a_ref_max_z": ("m/s^2", "braking reference vertical acceleration"),
+    "ac_theta_max_deg": ("deg", "AC tilt contract at hand-over (the TEB lever)"),
+    "ac_omega_max": ("rad/s", "AC attitude-rate contract at hand-over"),
+    "ac_az_max": ("m/s^2", "AC vertical acceleration contract"),
+    "v_max_xy": ("m/s", "horizontal speed limit, part of phi_safe"),
+    "v_max_z": ("m/s", "vertical speed limit, part of phi_safe"),
+    "k": ("1", "PhiSafer = {T > k delta}, k >= 2"),
+    "track_x_range": ("m", "tracking grid half-width in relative position"),
+    "track_v_range": ("m/s", "tracking grid half-width in relative velocity"),
+    "track_theta_range": ("rad", "tracking grid half-width in tilt"),
+    "track_omega_range": ("rad/s", "tracking grid half-width in attitude rate"),
+    "track_z_range": ("m", "vertical tracking grid half-width in position"),
+    "track_vz_range": ("m/s", "vertical tracking grid half-width in velocity"),
+    "track_tol": ("m^2", "convergence tolerance of the max-cost tracking solves"),
+    "track_max_time": ("s", "longest horizon of the tracking solves"),
+    "teb_hold_factor": ("1", "weight of the one-hold allowance in TEB = sqrt(c + f hold)"),
+}
+
+#: Grid presets. "planar_spacing_per_teb" = TEB / dx (the default's 3 is the design rule dx <= TEB/3);
+#: planar/vertical velocity and vertical position counts are fixed; the discretization margin uses a
+#: second solve at half resolution ((n - 1) / 2 + 1 points per axis).
+PRESETS: dict[str, dict[str, Any]] = {
+    "coarse": {"track_xy": (17, 17, 9, 11), "track_z": (41, 41), "planner_xy": (17, 17, 9, 11),
+               "planar_spacing_per_teb": 1.5, "planar_v": 13, "vertical": (41, 41),
+               "track_scheme": "eno2", "reach_scheme": "eno2",
+               "note": "tests and smoke runs (< 60 s)"},
+    "default": {"track_xy": (25, 25, 13, 17), "track_z": (81, 81), "planner_xy": (17, 17, 9, 11),
+                "planar_spacing_per_teb": 3.0, "planar_v": 23, "vertical": (121, 101),
+                "track_scheme": "eno2", "reach_scheme": "eno2",
+                "note": "planar dx <= TEB/3 (design rule); target <= 5 min on 2 cores"},
+    "fine": {"track_xy": (25, 25, 13, 17), "track_z": (81, 81), "planner_xy": (17, 17, 9, 11),
+             "planar_spacing_per_teb": 4.0, "planar_v": 29, "vertical": (121, 101),
+             "track_scheme": "eno2", "reach_scheme": "eno2",
+             "note": "planar dx <= TEB/4 (85x85x29x29); about 2.5 min and 2.2 GB on 2 cores"},
+}
+
+INPUT_TOPIC = "quad10d/attitude_thrust_cmd"
+
+SPEC = PipelineSpec(
+    name=MODEL,
+    title="near-hover 10D quadrotor in a city map (SOTER 5.1)",
+    time_unit="s",
+    delta_range=(0.02, 0.5),
+    delta_reason="the attitude loop's slowest pole is near -1.5 1/s and the AC may command "
+    "g tan(10 deg) = 1.7 m/s^2: at delta = 0.5 s the 2-delta look-ahead already covers "
+    "several metres at the speed limit, and below 2 controller periods (0.02 s) P1a cannot hold",
+    default_period=0.01,
+    params={k: Param(v, *PARAM_UNITS[k]) for k, v in DEFAULT_PARAMS.items()},
+    presets={k: v["note"] for k, v in PRESETS.items()},
+    has_map=True,
+)
+
+
+# ---------------------------------------------------------------------------------------------
+# configuration
+
+
+@dataclass(frozen=True)
+class Config:
+    delta: float
+    resolution: str
+    params: dict
+    ac_period: float
+    sc_period: float
+
+    @property
+    def p(self) -> dict:
+        return self.params
+
+    @property
+    def k(self) -> int:
+        return int(self.params["k"])
+
+    @property
+    def preset(self) -> dict:
+        return PRESETS[self.resolution]
+
+
+def make_config(*, delta: float, resolution: str, params: dict | None, ac_period: float,
+                sc_period: float) -> Config:
+    """Validate the inputs before any solve; ConfigError names the field."""
+    if not (isinstance(delta, (int, float)) and math.isfinite(delta) and delta > 0):
+        raise ConfigError("delta", f"must be a finite number > 0 (seconds), got {delta!r}")
+    if resolution not in PRESETS:
+        raise ConfigError("resolution", f"unknown preset {resolution!r}; choose one of {', '.join(PRESETS)}")
+    for name, v in (("ac_period", ac_period), ("sc_period", sc_period)):
+        if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+            raise ConfigError(name, f"must be a finite number > 0 (seconds), got {v!r}")
+        if v > delta + 1e-12:
+            raise ConfigError(name, f"{v:g} s exceeds delta {delta:g} s (P1a: controller periods <= delta)")
+    merged = merge_params(MODEL, DEFAULT_PARAMS, params)
+    positive = [k for k in merged if k not in ("u_T_min", "teb_hold_factor")]
+    for key in positive:
+        if not merged[key] > 0:
+            raise ConfigError(key, f"must be > 0, got {merged[key]!r}")
+    if not 0.0 <= merged["teb_hold_factor"] <= 1.0:
+        raise ConfigError("teb_hold_factor", f"must be in [0, 1], got {merged['teb_hold_factor']!r}")
+    if merged["k"] < 2:
+        raise ConfigError("k", f"PhiSafer = {{T > k Delta}} needs k >= 2 (P3), got {merged['k']}")
+    if not merged["u_T_min"] * merged["kT"] < merged["g"] < merged["u_T_max"] * merged["kT"]:
+        raise ConfigError("u_T_min/u_T_max", "the thrust range must contain hover (kT u_T = g)")
+    if merged["a_ref_max"] >= merged["g"] * math.tan(math.radians(merged["u_max_deg"])):
+        raise ConfigError("a_ref_max", "must be below the tracker's acceleration g tan(u_max)")
+    if not merged["ac_az_max"] < min(merged["g"] - merged["kT"] * merged["u_T_min"],
+                                     merged["kT"] * merged["u_T_max"] - merged["g"]):
+        raise ConfigError("ac_az_max", "the AC's vertical acceleration contract must lie inside the thrust range")
+    if math.radians(merged["ac_theta_max_deg"]) >= merged["track_theta_range"]:
+        raise ConfigError("track_theta_range", "must exceed the AC contract's tilt bound (rad)")
+    if merged["ac_omega_max"] >= merged["track_omega_range"]:
+        raise ConfigError("track_omega_range", "must exceed the AC contract's rate bound (rad/s)")
+    return Config(float(delta), resolution, merged, float(ac_period), float(sc_period))
+
+
+def models(p: dict):
+    """The four tracking models and two workspace models built from the parameters."""
+    from dynamics.quad10d import (
+        PlannerTrackingX,
+        PlannerTrackingZ,
+        ReferenceTrackingX,
+        ReferenceTrackingZ,
+    )
+    from dynamics.workspace import PlanarWorkspace, VerticalWorkspace
+
+    u_max = math.radians(p["u_max_deg"])
+    ref_x = ReferenceTrackingX(n0=p["n0"], d1=p["d1"], d0=p["d0"], g=p["g"], u_max=u_max,
+                               a_ref_max=p["a_ref_max"], d_x_max=p["d_x_max"], d_v_max=p["d_v_max"])
+    ref_z = ReferenceTrackingZ(kT=p["kT"], g=p["g"], u_T_min=p["u_T_min"], u_T_max=p["u_T_max"],
+                               a_ref_max=p["a_ref_max_z"], d_z_max=p["d_x_max"], d_v_max=p["d_v_max"])
+    plan_x = PlannerTrackingX(n0=p["n0"], d1=p["d1"], d0=p["d0"], g=p["g"], u_max=u_max,
+                              b_max=p["b_max"], d_x_max=p["d_x_max"])
+    plan_z = PlannerTrackingZ(kT=p["kT"], g=p["g"], u_T_min=p["u_T_min"], u_T_max=p["u_T_max"],
+                              b_z_max=p["b_z_max"], d_z_max=p["d_x_max"])
+    planar = PlanarWorkspace(g=p["g"], theta_max=math.radians(p["ac_theta_max_deg"]),
+                             d_p_max=p["d_x_max"], d_v_max=p["d_v_max"])
+    vertical = VerticalWorkspace(a_z_min=-p["ac_az_max"], a_z_max=p["ac_az_max"],
+                                 d_p_max=p["d_x_max"], d_v_max=p["d_v_max"])
+    return ref_x, ref_z, plan_x, plan_z, planar, vertical
+
+
+def _settings(scheme: str):
+    from hjreach.solver import SolverSettings
+
+    return SolverSettings(scheme=scheme, integrator="rk3" if scheme == "weno5" else "rk2")
+
+
+def _say(progress: bool, msg: str) -> None:
+    if progress:
+        print(f"[quad10d] {msg}", flush=True)

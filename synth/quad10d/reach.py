@@ -1,0 +1,170 @@
+"""The workspace reach problems the DM reads: planar (p_x, p_y, v_x, v_y) and vertical (p_z, v_z)."""
+
+from __future__ import annotations
+import math
+import time
+from dataclasses import dataclass
+from typing import Any
+import numpy as np
+from synth.workspace import SafeSetSpec, WorkspaceMap, planar_margin, vertical_margin
+from synth.quad10d.config import Config, _say, _settings, models
+
+
+PLANAR_AXES, PLANAR_UNITS = ("p_x", "p_y", "v_x", "v_y"), ("m", "m", "m/s", "m/s")
+VERTICAL_AXES, VERTICAL_UNITS = ("p_z", "v_z"), ("m", "m/s")
+STATE_AXES = ("p_x", "p_y", "p_z", "v_x", "v_y", "v_z")
+
+
+def _gridspec(grid, axes, units):
+    from hjreach.artifact import Grid
+
+    return Grid(axes=axes, units=units, lo=grid.lo, hi=grid.hi, shape=grid.shape,
+                    periodic=(False,) * grid.ndim)
+
+
+# ---------------------------------------------------------------------------------------------
+# 2. workspace reach tables
+
+
+def safe_set_spec(p: dict, teb_xy: float, teb_z: float) -> SafeSetSpec:
+    return SafeSetSpec(teb_xy=teb_xy, teb_z=teb_z, a_brake_xy=p["a_ref_max"], a_brake_z=p["a_ref_max_z"],
+                       v_max_xy=p["v_max_xy"], v_max_z=p["v_max_z"])
+
+
+def planar_grid_shape(wmap: WorkspaceMap, teb: float, spacing_per_teb: float, n_v: int) -> tuple[int, ...]:
+    """Position counts with dx <= TEB / spacing_per_teb and an even number of cells (so the half
+    resolution shares nodes); velocity count n_v (made odd for the same reason)."""
+    counts = []
+    for lo, hi in zip(wmap.lo[:2], wmap.hi[:2]):
+        cells = math.ceil((hi - lo) / (teb / spacing_per_teb) - 1e-9)
+        cells += cells % 2
+        counts.append(max(cells, 4) + 1)
+    n_v = n_v + (1 - n_v % 2)
+    return (counts[0], counts[1], n_v, n_v)
+
+
+def _half(shape):
+    return tuple((n - 1) // 2 + 1 for n in shape)
+
+
+def _reach(model, grid, l, times, scheme, progress):
+    from hjreach.solver import solve
+
+    return solve(model, grid, l, times, kind="brt", settings=_settings(scheme), progress=progress)
+
+
+def _time_to_failure(values: np.ndarray, times: np.ndarray) -> np.ndarray:
+    """T(x) = first tau with V(x, tau) <= 0 (linear in tau between outputs), +inf if none."""
+    T = np.full(values.shape[1:], np.inf)
+    T[values[0] <= 0] = 0.0
+    for j in range(1, len(times)):
+        a, b = values[j - 1], values[j]
+        cross = np.isinf(T) & (b <= 0)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            frac = np.where(a - b > 0, a / (a - b), 1.0)
+        T[cross] = times[j - 1] + np.clip(frac[cross], 0, 1) * (times[j] - times[j - 1])
+    return T
+
+
+def shipped_table(values: np.ndarray, bound, *, what: str):
+    """V - e(x) and its (margin, margin_source) for the artifact (margin = float32 rounding only).
+
+    `bound` is a `synth.margins.NodeBound` (interpolation + command hold + discretization per node).
+    """
+    from synth.margins import float32_term
+
+    shifted = np.asarray(values, float) - bound.total
+    f32 = float32_term(shifted)
+    band = np.abs(values) <= 2.0 * bound.total
+    source = (f"epsilon = {f32.value:.3g} = float32 storage ({f32.how}); the values are {what} minus a per-node "
+              f"sound error bound e(x) (synth.margins.node_error_bound: interpolation sum_i L_i dx_i/2 with "
+              f"cell-edge slopes, command hold sum_i L_i |f_i|max T with the slopes of the cell and its "
+              f"neighbours, discretization gap between two resolutions; each node the max over its cells): "
+              f"{bound.describe(band)}")
+    return shifted, f32.value, source
+
+
+@dataclass(frozen=True)
+class ReachResult:
+    """Shipped (error-shifted) tables of one part, their (margin, source), the per-node bounds e(x)
+    of the V tables (shipped too: `hjreach check` recomputes their interpolation and hold parts),
+    and the raw V for diagnostics."""
+
+    grid: Any
+    l: np.ndarray
+    v2: np.ndarray
+    vk: np.ndarray
+    T: np.ndarray
+    times: np.ndarray
+    margins: dict
+    bounds: dict
+    raw: dict
+    wall: float
+
+
+def reach_f_bounds(p: dict, part: str) -> list[float]:
+    """|ds_i/dt| bounds on the reach grid over every admissible input and disturbance (per axis):
+    planar |p'| <= 1.1 v_max + d_x, |v'| <= g tan(theta_max) + d_v; vertical |z'| <= 1.1 v_max_z + d_x,
+    |v_z'| <= ac_az_max + d_v (the grids span 1.1 v_max)."""
+    if part == "planar":
+        a = p["g"] * math.tan(math.radians(p["ac_theta_max_deg"]))
+        vmax = 1.1 * p["v_max_xy"]
+        return [vmax + p["d_x_max"]] * 2 + [a + p["d_v_max"]] * 2
+    return [1.1 * p["v_max_z"] + p["d_x_max"], p["ac_az_max"] + p["d_v_max"]]
+
+
+def _solve_part(model, lo, hi, shape, margin_fn, part: str, cfg: Config, scheme: str,
+                progress: bool) -> ReachResult:
+    from hjreach.grid import Grid
+    from synth.margins import node_error_bound
+
+    axes, units = (PLANAR_AXES, PLANAR_UNITS) if part == "planar" else (VERTICAL_AXES, VERTICAL_UNITS)
+    horizon = cfg.k * cfg.delta
+    n_out = max(cfg.k * 4, 8)
+    times = np.unique(np.concatenate([np.linspace(0, horizon, n_out + 1), [2 * cfg.delta]]))
+    t0 = time.perf_counter()
+    out = {}
+    for res, shp in (("fine", shape), ("half", _half(shape))):
+        grid = Grid(lo, hi, shp)
+        l = margin_fn(grid.states)
+        _say(progress and res == "fine", f"{part} reach on {grid.shape} (and {_half(shape)} for the "
+                                         f"discretization margin), horizon {horizon:g} s")
+        sol = _reach(model, grid, l.astype(np.float32), times, scheme, progress and res == "fine")
+        out[res] = (grid, l, np.asarray(sol.values, float))
+    grid, l, vals = out["fine"]
+    _, _, vals_h = out["half"]
+    spec = _gridspec(grid, axes, units)
+    i2 = int(np.argmin(np.abs(times - 2 * cfg.delta)))
+    period = max(cfg.ac_period, cfg.sc_period)
+    f_bound = reach_f_bounds(cfg.p, part)
+    shipped, margins, bounds = {}, {}, {}
+    for key, fine, coarse, what in (("v2", vals[i2], vals_h[i2], "V_2Delta"), ("vk", vals[-1], vals_h[-1], "V_kDelta")):
+        b = node_error_bound(spec, fine, coarse=coarse, f_bound=f_bound, period=period)
+        s, m, src = shipped_table(fine, b, what=what)
+        shipped[key], margins[key], bounds[key] = s, (m, src), b
+    b = node_error_bound(spec, l)
+    s, m, src = shipped_table(l, b, what="the closed-form phi_safe margin (exact at the nodes)")
+    shipped["l"], margins["l"] = s, (m, src)
+    return ReachResult(grid, shipped["l"], shipped["v2"], shipped["vk"], _time_to_failure(vals, times), times,
+                       margins, bounds, {"l": l, "v2": vals[i2], "vk": vals[-1]}, time.perf_counter() - t0)
+
+
+def solve_planar(cfg: Config, wmap: WorkspaceMap, spec: SafeSetSpec, progress: bool = False) -> ReachResult:
+    p, pre = cfg.p, cfg.preset
+    planar = models(p)[4]
+    vmax = p["v_max_xy"] * 1.1
+    shape = planar_grid_shape(wmap, spec.teb_xy, pre["planar_spacing_per_teb"], pre["planar_v"])
+    lo = (wmap.lo[0], wmap.lo[1], -vmax, -vmax)
+    hi = (wmap.hi[0], wmap.hi[1], vmax, vmax)
+    return _solve_part(planar, lo, hi, shape, lambda X: planar_margin(X, wmap, spec), "planar", cfg,
+                       pre["reach_scheme"], progress)
+
+
+def solve_vertical(cfg: Config, wmap: WorkspaceMap, spec: SafeSetSpec, progress: bool = False) -> ReachResult:
+    p, pre = cfg.p, cfg.preset
+    vertical = models(p)[5]
+    vmax = p["v_max_z"] * 1.1
+    shape = tuple(n + (1 - n % 2) for n in pre["vertical"])
+    lo, hi = (wmap.lo[2], -vmax), (wmap.hi[2], vmax)
+    return _solve_part(vertical, lo, hi, shape, lambda X: vertical_margin(X, wmap, spec), "vertical", cfg,
+                       pre["reach_scheme"], False)
