@@ -445,6 +445,45 @@ def test_trace_from_a_real_run_and_its_mcap_agree(tmp_path):
         assert (px == _rgb(c)).all(axis=-1).any(), c
 
 
+def test_switch_reasons_and_runs_without_a_module(tmp_path):
+    """A switch to SC for another reason than TTF2D (a contained fault) gets its own marker; a run
+    without an RTA module (the AC alone) is drawn in one neutral colour."""
+    from hjreach.plot.trace import FAULT_COLOR, PLAIN_COLOR
+    from hjreach.rta.trace import Trace
+
+    tr = _line_trace()
+    tr.add(
+        int(0.8e9),
+        "switch",
+        "m",
+        "AC -> SC",
+        state=[0.8, 0.5],
+        **{"from": "AC", "to": "SC", "reason": "ac_fault"},
+    )
+    ax = _bare_axes()
+    overlay_trace(ax, tr, ("x", "v"), ("x", "v"))
+    ax.set_xlim(-0.1, 1.1)
+    ax.set_ylim(0, 1)
+    px = _axes_pixels(ax)
+    assert (px == _rgb(FAULT_COLOR)).all(axis=-1).any()
+    assert any("ac_fault" in t.get_text() for t in ax.get_legend().get_texts())
+    plain = Trace()
+    plain.samples[:] = tr.samples
+    path = trace_path(plain)
+    assert path.module is None and not path.in_ac.any() and not path.switches
+    ax2 = _bare_axes()
+    overlay_trace(ax2, path, ("x", "v"), ("x", "v"), legend=False)
+    ax2.set_xlim(-0.1, 1.1)
+    ax2.set_ylim(0, 1)
+    px2 = _axes_pixels(ax2)
+    assert (px2 == _rgb(PLAIN_COLOR)).all(axis=-1).any()
+    assert (
+        not (px2 == _rgb(AC_COLOR)).all(axis=-1).any()
+        and not (px2 == _rgb(SC_COLOR)).all(axis=-1).any()
+    )
+    assert trace_path(plain.to_mcap(tmp_path / "plain.mcap")).module is None
+
+
 def test_trace_refusals(tmp_path):
     from hjreach.rta.trace import Trace
 

@@ -180,7 +180,7 @@ def cmd_plot(args: argparse.Namespace) -> int:
                     args.trace, la, axes, at, topic=args.trace_topic, module=args.module, **kw
                 )
                 summary = (
-                    f"trace: {len(tp.times)} samples of {tp.topic!r}, module {tp.module!r}, "
+                    f"trace: {len(tp.times)} samples of {tp.topic!r}, module {tp.module!r}, "  # None: no RTA
                     f"{len(tp.switches)} switches, {tp.time_in_ac():.4g} s under the AC; "
                 )
                 sl_shares = _shares(la, axes, at, kw)

@@ -6,8 +6,9 @@ topic values and `/rta/switch` for switches; `hjreach.rta.mcap_export`). The mod
 from sample k to sample k+1 is the mode in force at sample k after every switch at or before its
 time (every module starts in SC), so the segment drawn after a switch point has the new colour.
 Switch points are drawn at the DM state recorded with the switch (the artifact's `state_axes`
-order), marked as in the paper's Figures 8a and 11: a red dot where the DM takes over (→ SC),
-a green triangle where it hands back (→ AC).
+order), marked as in the paper's Figures 8a and 11: a red dot where the DM takes over on TTF2D
+(→ SC), a green triangle where it hands back (→ AC), and a purple cross where the SC took over
+for another reason (a contained AC fault, a DM deadline miss, a non-finite state).
 """
 
 from __future__ import annotations
@@ -26,6 +27,8 @@ AC_COLOR = "#1f4e9c"  # dark blue: the advanced controller in control
 SC_COLOR = "#e65100"  # dark orange: the safe controller in control
 TO_SC_COLOR = "#d50000"  # switch AC -> SC
 TO_AC_COLOR = "#00a040"  # switch SC -> AC
+FAULT_COLOR = "#6a1b9a"  # switch AC -> SC for another reason than TTF2D (a contained fault, ...)
+PLAIN_COLOR = "#212121"  # a run without an RTA module (e.g. the AC alone): no mode to show
 
 
 @dataclass(frozen=True)
@@ -40,9 +43,13 @@ class Switch:
 
 @dataclass(frozen=True)
 class TracePath:
-    """A module's trajectory: samples of the state topic with the mode in force at each."""
+    """A module's trajectory: samples of the state topic with the mode in force at each.
 
-    module: str
+    module is None for a run without an RTA module (the AC or SC alone as plain nodes): in_ac is
+    then all False and the overlay draws the path in PLAIN_COLOR.
+    """
+
+    module: str | None
     topic: str
     times: np.ndarray  # (N,) seconds
     states: np.ndarray  # (N, d)
@@ -99,9 +106,7 @@ def _from_trace(trace: Any, topic: str | None, module: str | None) -> TracePath:
             "trace", "holds no topic samples: run the executor with record_topics=True", source=src
         )
     modules = list(trace.modules) or sorted({e.source for e in trace.switches()})
-    if not modules:
-        raise ConfigError("module", "the trace has no RTA module and no switch", source=src)
-    mod = _pick(modules, module, "module", src)
+    mod = _pick(modules, module, "module", src) if modules or module is not None else None
     multi = [n for n, rows in samples.items() if len(rows[0][1]) >= 2]
     top = _pick(
         list(samples) if topic is not None else (multi or list(samples)),
@@ -113,7 +118,7 @@ def _from_trace(trace: Any, topic: str | None, module: str | None) -> TracePath:
     rows = samples[top]
     sw = tuple(
         Switch(e.time, str(e.data.get("to")), str(e.data.get("reason", "")), e.state)
-        for e in trace.switches(mod)
+        for e in (trace.switches(mod) if mod is not None else [])
     )
     return _build(mod, top, rows, sw, src)
 
@@ -155,9 +160,7 @@ def _from_mcap(path: Path, topic: str | None, module: str | None) -> TracePath:
             source=src,
         )
     modules |= {str(e.get("source")) for e in switches}
-    if not modules:
-        raise ConfigError("module", "the trace has no RTA module and no switch", source=src)
-    mod = _pick(sorted(modules), module, "module", src)
+    mod = _pick(sorted(modules), module, "module", src) if modules or module is not None else None
     multi = [n for n, rows in samples.items() if len(rows[0][1]) >= 2]
     top = _pick(
         list(samples) if topic is not None else (multi or list(samples)),
@@ -243,16 +246,35 @@ def _columns(path: TracePath, axes: Sequence[str], names: Sequence[str] | None) 
     return out[0], out[1]
 
 
-def trace_handles(linewidth: float = 2.2) -> list[Any]:
-    """Legend entries for the overlay: AC and SC segments, switches to SC and to AC."""
+def trace_handles(
+    linewidth: float = 2.2, *, plain: bool = False, faults: Sequence[str] = ()
+) -> list[Any]:
+    """Legend entries for the overlay: AC and SC segments, switches to SC and to AC (plain: a
+    run without an RTA module; faults: reasons of switches to SC other than TTF2D)."""
     from matplotlib.lines import Line2D
 
+    if plain:
+        return [Line2D([], [], color=PLAIN_COLOR, lw=linewidth, label="trajectory (no RTA module)")]
     return [
         Line2D([], [], color=AC_COLOR, lw=linewidth, label="trajectory, AC in control"),
         Line2D([], [], color=SC_COLOR, lw=linewidth, label="trajectory, SC in control"),
         Line2D([], [], ls="", marker="o", color=TO_SC_COLOR, mec="white", label="switch → SC"),
         Line2D([], [], ls="", marker="^", color=TO_AC_COLOR, mec="white", label="switch → AC"),
-    ]
+    ] + (
+        [
+            Line2D(
+                [],
+                [],
+                ls="",
+                marker="X",
+                color=FAULT_COLOR,
+                mec="white",
+                label=f"switch → SC: {', '.join(sorted(set(faults)))}",
+            )
+        ]
+        if faults
+        else []
+    )
 
 
 def overlay_trace(
@@ -280,7 +302,11 @@ def overlay_trace(
     P = path.states[:, [i, j]]
     if len(P) >= 2:
         segs = np.stack([P[:-1], P[1:]], axis=1)
-        colors = [AC_COLOR if a else SC_COLOR for a in path.in_ac[:-1]]
+        colors = (
+            [AC_COLOR if a else SC_COLOR for a in path.in_ac[:-1]]
+            if path.module is not None
+            else [PLAIN_COLOR] * (len(P) - 1)
+        )
         ax.add_collection(
             LineCollection(
                 segs,
@@ -301,13 +327,28 @@ def overlay_trace(
         else:  # no recorded DM state: the sample at the switch time
             k = int(np.clip(np.searchsorted(path.times, s.time - 1e-12), 0, len(P) - 1))
             pt = tuple(P[k])
-        if s.to == "SC":
+        if s.to == "SC" and s.reason not in ("ttf2d", ""):
+            ax.plot(*pt, "X", color=FAULT_COLOR, ms=8, mec="white", mew=0.8, zorder=9)
+        elif s.to == "SC":
             ax.plot(*pt, "o", color=TO_SC_COLOR, ms=8, mec="white", mew=1.0, zorder=9)
         else:
             ax.plot(*pt, "^", color=TO_AC_COLOR, ms=9, mec="white", mew=1.0, zorder=9)
     if legend:  # replaces any legend on ax (plot_trace merges it with the regions' legend)
-        ax.legend(handles=trace_handles(linewidth), loc="best", fontsize=8)
+        ax.legend(
+            handles=trace_handles(linewidth, plain=path.module is None, faults=_faults(path)),
+            loc="best",
+            fontsize=8,
+        )
     return path
+
+
+def _faults(path: TracePath) -> list[str]:
+    return [s.reason for s in path.switches if s.to == "SC" and s.reason not in ("ttf2d", "")]
+
+
+def _who(path: TracePath) -> str:
+    who = f"module {path.module!r}" if path.module is not None else "a run without an RTA module"
+    return f"{who} (topic {path.topic!r})"
 
 
 def plot_trace(
@@ -335,12 +376,9 @@ def plot_trace(
         la = _loaded(art)
         names = list(names) if names is not None else list(la.axes)
         axes = tuple(axes) if axes is not None else tuple(la.axes[:2])
-        ax, _ = plot_regions(la, axes, at, ax=ax, extra_handles=trace_handles(), **region_kw)
-        title = ax.get_title()
-        ax.set_title(
-            title + f"\ntrajectory of module {path.module!r} (topic {path.topic!r}), projected",
-            fontsize=10,
-        )
+        handles = trace_handles(plain=path.module is None, faults=_faults(path))
+        ax, _ = plot_regions(la, axes, at, ax=ax, extra_handles=handles, **region_kw)
+        ax.set_title(ax.get_title() + f"\ntrajectory of {_who(path)}, projected", fontsize=10)
         overlay_trace(ax, path, axes, names, state_names=list(la.axes), legend=False)
     else:
         if names is None or axes is None:
@@ -354,12 +392,14 @@ def plot_trace(
         ax.autoscale_view()
         ax.set_xlabel(axes[0])
         ax.set_ylabel(axes[1])
-        ax.set_title(f"trajectory of module {path.module!r} (topic {path.topic!r})", fontsize=10)
+        ax.set_title(f"trajectory of {_who(path)}", fontsize=10)
     return ax, path
 
 
 __all__ = [
     "AC_COLOR",
+    "FAULT_COLOR",
+    "PLAIN_COLOR",
     "SC_COLOR",
     "TO_AC_COLOR",
     "TO_SC_COLOR",
