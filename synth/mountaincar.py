@@ -54,6 +54,7 @@ import numpy as np
 from dynamics.mountaincar import MountainCar
 from synth.checks import CheckResult
 from hjreach.errors import ConfigError
+from hjreach.grid import Grid
 from synth._params import merge_params
 from synth.pipeline import Param, PipelineSpec, validate_run
 from synth.pipeline import synthesize as pipeline_synthesize
@@ -156,30 +157,38 @@ def _steps(name: str, value: float, *, allow_below_one: bool = True) -> int:
 
 @dataclass(frozen=True)
 class CellGrid:
-    """Node grid (x_i, v_j) and each node's closed Voronoi cell [x0, x1] × [v0, v1] (cut to bounds)."""
+    """The shared `Grid` over (x, v) seen as cells: each node's closed Voronoi cell
+    [x - dx/2, x + dx/2] × [v - dv/2, v + dv/2] (cut to the grid's bounds), what the DP certifies."""
 
-    xs: np.ndarray
-    vs: np.ndarray
+    grid: Grid
 
     @classmethod
     def make(cls, model: MountainCar, nx: int, nv: int) -> CellGrid:
         if nx < 3 or nv < 4:
             raise ConfigError("mountaincar grid", f"needs nx >= 3 and nv >= 4, got {nx} x {nv}")
-        xs = np.linspace(model.cliff, model.max_position + GRID_PAD, nx)
-        vs = np.linspace(-model.max_speed - GRID_PAD, model.max_speed + GRID_PAD, nv)
-        return cls(xs, vs)
+        return cls(Grid.named(("x", "v"), ("position", "position/step"),
+                              (model.cliff, -model.max_speed - GRID_PAD),
+                              (model.max_position + GRID_PAD, model.max_speed + GRID_PAD), (nx, nv)))
+
+    @property
+    def xs(self) -> np.ndarray:
+        return self.grid.coordinates[0]
+
+    @property
+    def vs(self) -> np.ndarray:
+        return self.grid.coordinates[1]
 
     @property
     def shape(self) -> tuple[int, int]:
-        return (self.xs.size, self.vs.size)
+        return self.grid.shape
 
     @property
     def dx(self) -> float:
-        return float(self.xs[1] - self.xs[0])
+        return self.grid.spacing[0]
 
     @property
     def dv(self) -> float:
-        return float(self.vs[1] - self.vs[0])
+        return self.grid.spacing[1]
 
     def cells(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         X, V = np.meshgrid(self.xs, self.vs, indexing="ij")
@@ -193,16 +202,6 @@ class CellGrid:
         i0 = np.clip(np.ceil((lo - c[0]) / d - 0.5), 0, c.size - 1).astype(np.int64)
         i1 = np.clip(np.floor((hi - c[0]) / d + 0.5), 0, c.size - 1).astype(np.int64)
         return i0, i1
-
-    def index_of(self, x: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Nearest node (the cell holding the point) and whether the point is inside the grid."""
-        x = np.asarray(x, dtype=np.float64)
-        v = np.asarray(v, dtype=np.float64)
-        inside = (x >= self.xs[0]) & (x <= self.xs[-1]) & (v >= self.vs[0]) & (v <= self.vs[-1])
-        # floor(t + 1/2) like hjreach.rta.lookup (ties go up; certificates hold on closed cells)
-        i = np.clip(np.floor((np.nan_to_num(x) - self.xs[0]) / self.dx + 0.5), 0, self.xs.size - 1).astype(np.int64)
-        j = np.clip(np.floor((np.nan_to_num(v) - self.vs[0]) / self.dv + 0.5), 0, self.vs.size - 1).astype(np.int64)
-        return i, j, inside
 
 
 @dataclass(frozen=True)
@@ -398,12 +397,11 @@ def synthesize(*, out: str | Path, **kwargs: Any) -> Path:
 def to_artifact(sol: MountainCarSolution, params: Mapping[str, Any], *, resolution: str, ac_period: int,
                 sc_period: int, command: str):
     """The Artifact record for a solution (no file I/O)."""
-    from hjreach.artifact import Artifact, Grid, SetSpec, Table
+    from hjreach.artifact import Artifact, SetSpec, Table
     from hjreach.sets import Box
 
     g = sol.grid
-    spec = Grid.named(axes=("x", "v"), units=("position", "position/step"), lo=(float(g.xs[0]), float(g.vs[0])),
-                    hi=(float(g.xs[-1]), float(g.vs[-1])), shape=g.shape, periodic=(False, False))
+    spec = g.grid
     exact = ("none needed (exact for nearest-node lookup): every cell is the closed Voronoi box of its node and its "
              f"value is certified for all of it (interval images of gymnasium's step map, widened by "
              f"{params['rounding_slack']:g} for float32 rounding)")
@@ -468,16 +466,15 @@ class Tables:
     @classmethod
     def from_artifact(cls, art) -> Tables:
         t = art.tables
-        spec = t["phi_safe"].grid
-        xs, vs = spec.coordinates
         model = MountainCar(cliff=float(art.params["cliff"]))
-        return cls(CellGrid(xs, vs), model, np.asarray(t["phi_safe"].values, np.float64),
+        return cls(CellGrid(t["phi_safe"].grid), model, np.asarray(t["phi_safe"].values, np.float64),
                    np.asarray(t["v_2delta"].values, np.float64), np.asarray(t["v_kdelta"].values, np.float64),
                    np.asarray(t["control"].values[..., 0], np.float64))
 
     def lookup(self, table: np.ndarray, x, v, outside: float) -> np.ndarray:
-        i, j, inside = self.grid.index_of(x, v)
-        return np.where(inside, table[i, j], outside)
+        x, v = np.broadcast_arrays(np.asarray(x, np.float64), np.asarray(v, np.float64))
+        out = self.grid.grid.interpolate(table, np.stack([x, v], axis=-1), nearest=True)
+        return np.where(np.isnan(out), outside, out)
 
     def phi_safe(self, x, v) -> np.ndarray:
         return self.lookup(self.steps, x, v, NEVER) <= NEVER / 2

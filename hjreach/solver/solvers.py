@@ -415,25 +415,37 @@ def _run_intervals(dynamics, grid, prog, settings, v0, aux, times, progress, thr
 
 def solve(dynamics: Dynamics, grid: Grid, l: Array, times: Sequence[float], *, kind: str = "brt",
           settings: SolverSettings | None = None, obstacle: Array | None = None,
-          cost: Array | None = None, progress: bool = False, throw: bool = True) -> Solution:
+          cost: Array | None = None, progress: bool = False, throw: bool = True,
+          with_time_to_reach: bool = False) -> Solution:
     """Solve ``dV/dtau = H`` (see the module docstring) and return ``V`` at each horizon in ``times``.
 
     **Main arguments**: ``l`` (grid-shaped, ``< 0`` inside the target), ``times`` (non-decreasing
     horizons ``>= 0``, hit exactly; ``0`` returns the initial value), ``kind`` (one of `KINDS`),
     ``obstacle`` (``o(x) < 0`` inside; required for ``"reach_avoid"``, applied as
     ``V <- max(V, -o)`` for any kind), ``cost`` (``"max_cost"`` only; default ``l``).
-    ``progress`` shows a tqdm bar over the horizon.
+    ``progress`` shows a tqdm bar over the horizon. ``with_time_to_reach`` (``"brt"`` and
+    ``"reach_avoid"``) also fills ``Solution.time_to_reach`` with `time_to_reach`'s ``T(x)`` up to
+    the last horizon, from the same steps (the one algorithm for T).
 
     **Returns** a `Solution` (``values[k]`` at ``times[k]``). **Raises** `ConfigError` on bad
     input and `SolverError` if non-finite values appear (``throw=False`` returns status "nan").
     """
     times = _check_times(times)
-    settings, prog, v0, aux = _prepare(dynamics, grid, l, kind, settings, obstacle, cost)
+    if with_time_to_reach and kind not in ("brt", "reach_avoid"):
+        raise ConfigError("with_time_to_reach", f"T(x) is defined for 'brt' and 'reach_avoid', not {kind!r}")
+    settings, prog, v0, aux = _prepare(dynamics, grid, l, kind, settings, obstacle, cost,
+                                       track_ttr=with_time_to_reach)
     with _x64(settings):
-        values, _, dt, steps, status, wall = _run_intervals(
+        values, ttr, dt, steps, status, wall = _run_intervals(
             dynamics, grid, prog, settings, v0, aux, times, progress, throw, kind)
+    if with_time_to_reach:
+        horizon = float(times[-1])
+        ttr = np.asarray(ttr, dtype=np.float64)
+        ttr = np.where(ttr <= horizon * (1 + 1e-6), np.minimum(ttr, horizon), np.inf)
+    else:
+        ttr = None
     return Solution(times=times, values=values, status=status, kind=kind, grid=grid,
-                    settings=settings, dt=dt, steps=steps, wall_time=wall)
+                    settings=settings, dt=dt, steps=steps, wall_time=wall, time_to_reach=ttr)
 
 
 def time_to_reach(dynamics: Dynamics, grid: Grid, l: Array, horizon: float, *,

@@ -32,15 +32,19 @@ def safe_set_spec(p: dict, teb_xy: float, teb_z: float) -> SafeSetSpec:
 
 
 def planar_grid_shape(wmap: WorkspaceMap, teb: float, spacing_per_teb: float, n_v: int) -> tuple[int, ...]:
-    """Position counts with dx <= TEB / spacing_per_teb and an even number of cells (so the half
-    resolution shares nodes); velocity count n_v (made odd for the same reason)."""
+    """Position counts with dx <= TEB / spacing_per_teb and a number of cells divisible by 4 (so the
+    half and quarter resolutions of the order estimate share nodes); velocity count n_v rounded up
+    to 4 m + 1 for the same reason."""
     counts = []
     for lo, hi in zip(wmap.lo[:2], wmap.hi[:2]):
         cells = math.ceil((hi - lo) / (teb / spacing_per_teb) - 1e-9)
-        cells += cells % 2
-        counts.append(max(cells, 4) + 1)
-    n_v = n_v + (1 - n_v % 2)
+        counts.append(max(_up4(cells), 8) + 1)
+    n_v = _up4(n_v - 1) + 1
     return (counts[0], counts[1], n_v, n_v)
+
+
+def _up4(cells: int) -> int:
+    return int(cells + (-cells) % 4)
 
 
 def _half(shape):
@@ -50,23 +54,11 @@ def _half(shape):
 def _reach(model, grid, l, times, scheme, progress):
     from hjreach.solver import solve
 
-    return solve(model, grid, l, times, kind="brt", settings=_settings(scheme), progress=progress)
+    return solve(model, grid, l, times, kind="brt", settings=_settings(scheme), progress=progress,
+                 with_time_to_reach=True)
 
 
-def _time_to_failure(values: np.ndarray, times: np.ndarray) -> np.ndarray:
-    """T(x) = first tau with V(x, tau) <= 0 (linear in tau between outputs), +inf if none."""
-    T = np.full(values.shape[1:], np.inf)
-    T[values[0] <= 0] = 0.0
-    for j in range(1, len(times)):
-        a, b = values[j - 1], values[j]
-        cross = np.isinf(T) & (b <= 0)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            frac = np.where(a - b > 0, a / (a - b), 1.0)
-        T[cross] = times[j - 1] + np.clip(frac[cross], 0, 1) * (times[j] - times[j - 1])
-    return T
-
-
-def shipped_table(values: np.ndarray, bound, *, what: str):
+def shipped_table(values: np.ndarray, bound, *, what: str, order=None):
     """V - e(x) and its (margin, margin_source) for the artifact (margin = float32 rounding only).
 
     `bound` is a `synth.margins.NodeBound` (interpolation + command hold + discretization per node).
@@ -81,6 +73,8 @@ def shipped_table(values: np.ndarray, bound, *, what: str):
               f"cell-edge slopes, command hold sum_i L_i |f_i|max T with the slopes of the cell and its "
               f"neighbours, discretization gap between two resolutions; each node the max over its cells): "
               f"{bound.describe(band)}")
+    if order is not None:
+        source += "; " + order.describe()
     return shifted, f32.value, source
 
 
@@ -116,7 +110,7 @@ def reach_f_bounds(p: dict, part: str) -> list[float]:
 def _solve_part(model, lo, hi, shape, margin_fn, part: str, cfg: Config, scheme: str,
                 progress: bool) -> ReachResult:
     from hjreach.grid import Grid
-    from synth.margins import node_error_bound
+    from synth.margins import node_error_bound, observed_order
 
     axes, units = (PLANAR_AXES, PLANAR_UNITS) if part == "planar" else (VERTICAL_AXES, VERTICAL_UNITS)
     horizon = cfg.k * cfg.delta
@@ -124,28 +118,31 @@ def _solve_part(model, lo, hi, shape, margin_fn, part: str, cfg: Config, scheme:
     times = np.unique(np.concatenate([np.linspace(0, horizon, n_out + 1), [2 * cfg.delta]]))
     t0 = time.perf_counter()
     out = {}
-    for res, shp in (("fine", shape), ("half", _half(shape))):
+    for res, shp in (("fine", shape), ("half", _half(shape)), ("quarter", _half(_half(shape)))):
         grid = Grid(lo, hi, shp)
         l = margin_fn(grid.states)
         _say(progress and res == "fine", f"{part} reach on {grid.shape} (and {_half(shape)} for the "
                                          f"discretization margin), horizon {horizon:g} s")
         sol = _reach(model, grid, l.astype(np.float32), times, scheme, progress and res == "fine")
-        out[res] = (grid, l, np.asarray(sol.values, float))
-    grid, l, vals = out["fine"]
-    _, _, vals_h = out["half"]
+        out[res] = (grid, l, np.asarray(sol.values, float), sol.time_to_reach)
+    grid, l, vals, ttf = out["fine"]
+    _, _, vals_h, _ = out["half"]
+    vals_q = out["quarter"][2]
     spec = _gridspec(grid, axes, units)
     i2 = int(np.argmin(np.abs(times - 2 * cfg.delta)))
     period = max(cfg.ac_period, cfg.sc_period)
     f_bound = reach_f_bounds(cfg.p, part)
     shipped, margins, bounds = {}, {}, {}
-    for key, fine, coarse, what in (("v2", vals[i2], vals_h[i2], "V_2Delta"), ("vk", vals[-1], vals_h[-1], "V_kDelta")):
-        b = node_error_bound(spec, fine, coarse=coarse, f_bound=f_bound, period=period)
-        s, m, src = shipped_table(fine, b, what=what)
-        shipped[key], margins[key], bounds[key] = s, (m, src), b
+    orders = {}
+    for key, j, what, tname in (("v2", i2, "V_2Delta", f"v_2delta_{part}"), ("vk", -1, "V_kDelta", f"v_kdelta_{part}")):
+        order = observed_order(vals[j], vals_h[j], vals_q[j], level=0.0, table=tname)
+        b = node_error_bound(spec, vals[j], coarse=vals_h[j], f_bound=f_bound, period=period, order=order)
+        s, m, src = shipped_table(vals[j], b, what=what, order=order)
+        shipped[key], margins[key], bounds[key], orders[key] = s, (m, src), b, order
     b = node_error_bound(spec, l)
     s, m, src = shipped_table(l, b, what="the closed-form phi_safe margin (exact at the nodes)")
     shipped["l"], margins["l"] = s, (m, src)
-    return ReachResult(grid, shipped["l"], shipped["v2"], shipped["vk"], _time_to_failure(vals, times), times,
+    return ReachResult(grid, shipped["l"], shipped["v2"], shipped["vk"], ttf, times,
                        margins, bounds, {"l": l, "v2": vals[i2], "vk": vals[-1]}, time.perf_counter() - t0)
 
 
