@@ -10,6 +10,7 @@ rounding of cell edges to whole pixels along the region boundaries).
 from __future__ import annotations
 
 import argparse
+import importlib.util
 import subprocess
 import sys
 from pathlib import Path
@@ -312,6 +313,7 @@ def test_isosurface_volume_matches_the_set_size(loaded, set_name, table):
     """The closed mesh's volume against the set's volume counted on the table: the trapezoid rule
     over the nodes (exact bookkeeping) and over a 4x refined mesh of the multilinear interpolant
     (what marching cubes approximates; within 3 %)."""
+    pytest.importorskip("skimage")
     la = loaded["quad10d"]
     ax, iso = isosurface(la, set_name, ("p_x", "p_y", "v_x"), {"v_y": 0.0})
     t = la.tables[table]
@@ -557,7 +559,8 @@ def test_cli_variants_and_refusals(tmp_path):
         )
         == 0
     )
-    assert _cli(["plot", q, "--axes", "p_x", "p_y", "v_x", "-o", str(tmp_path / "b.png")]) == 0
+    if importlib.util.find_spec("skimage") is not None:  # the isosurface needs scikit-image
+        assert _cli(["plot", q, "--axes", "p_x", "p_y", "v_x", "-o", str(tmp_path / "b.png")]) == 0
     assert (
         _cli(
             [

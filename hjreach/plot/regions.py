@@ -940,12 +940,6 @@ def isosurface(
     is meshed on the table's nodes (the other axes fixed at the nearest node, or interpolated),
     padded by one node outside the set so the surface closes at the grid's edge.
     """
-    try:
-        from skimage.measure import marching_cubes
-    except ImportError as exc:  # pragma: no cover - optional dependency
-        raise ImportError(
-            "isosurface needs scikit-image: pip install 'scikit-image>=0.22'"
-        ) from exc
     la = _loaded(art)
     if method not in METHODS:
         raise ConfigError("method", f"must be one of {METHODS}, got {method!r}")
@@ -976,6 +970,12 @@ def isosurface(
         axes if axes is not None else t.grid.axes[:3], t.grid.axes, 3, f"table {t.name!r}"
     )
     at_v = _check_at(at, plane, t.grid.axes, [t], f"table {t.name!r}")
+    try:
+        from skimage.measure import marching_cubes
+    except ImportError as exc:  # pragma: no cover - optional dependency
+        raise ImportError(
+            "isosurface needs scikit-image: pip install 'scikit-image>=0.22'"
+        ) from exc
     coords = [t.grid.coordinates[t.grid.axes.index(a)] for a in plane]
     mesh = np.meshgrid(*coords, indexing="ij")
     cols, used = [], {}
