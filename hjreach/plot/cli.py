@@ -133,7 +133,10 @@ def cmd_plot(args: argparse.Namespace) -> int:
     if args.dpi < 20 or args.dpi > 1200:
         raise ConfigError("--dpi", f"must be in [20, 1200], got {args.dpi}")
 
-    import matplotlib
+    try:
+        import matplotlib
+    except ImportError as exc:
+        raise ImportError("hjreach plot needs matplotlib: pip install 'hjreach[plot]'") from exc
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt

@@ -973,9 +973,7 @@ def isosurface(
     try:
         from skimage.measure import marching_cubes
     except ImportError as exc:  # pragma: no cover - optional dependency
-        raise ImportError(
-            "isosurface needs scikit-image: pip install 'scikit-image>=0.22'"
-        ) from exc
+        raise ImportError("isosurface needs scikit-image: pip install 'hjreach[plot]'") from exc
     coords = [t.grid.coordinates[t.grid.axes.index(a)] for a in plane]
     mesh = np.meshgrid(*coords, indexing="ij")
     cols, used = [], {}
