@@ -4,7 +4,8 @@
 
 The learner is the project's own cross-entropy search (`hjreach.studies.mountaincar.train`: the
 policy u = tanh(w · f(p, v)) of `policy.py`, the same `TrainConfig`, score = mean of (return -
-time_cost · steps) over `episodes` starts per candidate, elite refit with a decaying noise floor),
+time_cost · steps) over `episodes` starts per candidate, elite refit with a decaying noise floor;
+one change: a fall is charged the time cost of a whole episode, see `training_score`),
 run here on `hjreach/MountainCarCliff-v0` (gymnasium's dynamics, a cliff at the artifact's edge, a
 fall ends the episode with -fall_penalty). Each seed is trained twice from the same random stream
 (same candidates in the first iteration, same starts throughout):
@@ -182,6 +183,15 @@ def evaluate(weights: tuple[float, ...], config: ShieldTrainConfig) -> list[Epis
     ]
 
 
+def training_score(e: Episode, config: ShieldTrainConfig) -> float:
+    """What the search maximises for one episode: return - time_cost · steps, where a fall is
+    charged the time of the whole episode (max_steps), so that falling early never beats a
+    time-out; minus intervention_cost per step the SC drove (shielded runs)."""
+    s = config.search
+    steps = s.max_steps if e.fell else e.steps
+    return e.ret - s.time_cost * steps - config.intervention_cost * e.sc_steps
+
+
 def train_arm(
     config: ShieldTrainConfig, seed: int, shielded: bool, *, verbose: bool = False
 ) -> ArmResult:
@@ -204,9 +214,7 @@ def train_arm(
             unsafe += sum(e.unsafe_steps for e in eps)
             sc_steps += sum(e.sc_steps for e in eps)
             steps += sum(e.steps for e in eps)
-            scores[j] = np.mean(
-                [e.ret - s.time_cost * e.steps - config.intervention_cost * e.sc_steps for e in eps]
-            )
+            scores[j] = np.mean([training_score(e, config) for e in eps])
         order = np.argsort(-scores, kind="stable")[: s.elite]
         mean = cands[order].mean(axis=0)
         std = cands[order].std(axis=0) + s.noise / (1.0 + it)
