@@ -9,7 +9,9 @@ epsilon bounds |V_true(s) - I(s)| for every s on the grid. The bound is a sum of
   |V(s) - I(s)| <= sum_i L_i * sum_k w_k |s_i - c_k,i| = sum_i L_i * 2 f_i (1 - f_i) dx_i
   <= sum_i L_i dx_i / 2. (One Euclidean constant L gives L * half the cell diagonal.) Evaluated per
   cell with local slopes and maximised over the cells near the sets' level (`interpolation_term`).
-- discretization: the solver's own error at the nodes, measured as the gap between two resolutions.
+- discretization: the solver's own error at the nodes, from the gap between two resolutions and the
+  convergence order observed on a third (`observed_order`, Richardson: error <= gap / (2^p - 1));
+  an estimate, stated as such in `margin_source`, which the audit (`synth.audit`) then tests.
 - command hold: while a command is held for one controller period the state moves by at most
   |f_i|max * period along axis i, so V moves by at most sum_i L_i |f_i|max * period.
 - float32 storage: rounding to float32 moves each value by at most max|V| * 2^-24.
@@ -226,6 +228,135 @@ def _cells_to_nodes(cell: np.ndarray) -> np.ndarray:
     return out
 
 
+def richardson_factor(order: float, refinement: float = 2.0) -> float:
+    """1 / (r^p - 1): the fine table's error per unit of the fine-coarse gap (Richardson)."""
+    if not (np.isfinite(order) and order > 0):
+        raise ConfigError("order", f"must be finite and > 0, got {order}")
+    return 1.0 / (refinement**order - 1.0)
+
+
+@dataclass(frozen=True)
+class OrderEstimate:
+    """The convergence order observed from three resolutions on the band around a level set.
+
+    gap_fine = max |V_fine - V_half| and gap_coarse = max |V_half - V_quarter| over the band's
+    shared nodes (max norm); observed = log2(gap_coarse / gap_fine); used = min(observed, cap) (a
+    higher order seen on coarse grids is not trusted); factor = 1 / (2^used - 1). An estimate, not
+    a proof: the audit (`synth.audit`) is what tests it.
+    """
+
+    table: str
+    observed: float
+    used: float
+    gap_fine: float
+    gap_coarse: float
+    band: float
+    nodes: tuple[int, int]
+
+    @property
+    def factor(self) -> float:
+        return richardson_factor(self.used)
+
+    def describe(self) -> str:
+        return (
+            f"discretization x {self.factor:.3g} = 1/(2^p - 1) for the ESTIMATED order p = {self.used:.3g} "
+            f"(observed {self.observed:.3g} in the max norm on the band |V - level| <= {self.band:.3g}, "
+            f"boundary node layer left out: "
+            f"gaps fine-half {self.gap_fine:.4g} at {self.nodes[0]} nodes, half-quarter "
+            f"{self.gap_coarse:.4g} at {self.nodes[1]} nodes; an estimate from three resolutions, not "
+            f"a proof, tested by the audit)"
+        )
+
+
+def _interior(shape: tuple[int, ...], layers: int) -> np.ndarray:
+    m = np.zeros(shape, bool)
+    m[tuple(slice(layers, n - layers) for n in shape)] = True
+    return m
+
+
+def _band_gap(
+    fine: np.ndarray, coarse: np.ndarray, levels: np.ndarray, width: float, layers: int
+) -> tuple[float, int]:
+    """max |fine[shared] - coarse| over the coarse nodes within `width` of a level (either table),
+    leaving out `layers` node layers at the grid boundary."""
+    sl = tuple(slice(None, None, 2) for _ in range(coarse.ndim))
+    f = fine[sl]
+    near = np.zeros(coarse.shape, bool)
+    for c in levels:
+        near |= (np.abs(coarse - c) <= width) | (np.abs(f - c) <= width)
+    near &= _interior(coarse.shape, layers)
+    if not near.any():
+        return 0.0, 0
+    return float(np.max(np.abs(f - coarse)[near])), int(near.sum())
+
+
+def observed_order(
+    fine: np.ndarray,
+    half: np.ndarray,
+    quarter: np.ndarray,
+    *,
+    level: float | Sequence[float] = 0.0,
+    band: float | None = None,
+    table: str = "table",
+    min_order: float = 0.3,
+    max_order: float = 1.0,
+    boundary_layers: int = 1,
+) -> OrderEstimate:
+    """Estimate the convergence order on the band the DM reads, from three nested resolutions.
+
+    fine (n points per axis, n - 1 divisible by 4), half ((n - 1)/2 + 1) and quarter
+    ((n - 1)/4 + 1) are the same problem solved at three spacings. The band: the shared nodes
+    within `band` of a level in either table of the pair (default: the largest half-quarter gap,
+    the widest region where the coarse solves' sign can differ, widened if need be to hold the 2^d
+    quarter nodes nearest the level), less `boundary_layers` node
+    layers at the grid's faces, whose values the ghost-cell extrapolation rather than the scheme
+    sets (their own gaps still enter e(x) node by node in `node_error_bound`). Raises ConfigError
+    naming `table` if the order is below `min_order` (the gaps do not shrink as the grid is
+    refined, so a Richardson bound would be meaningless) or cannot be measured.
+    """
+    v = np.asarray(fine, float)
+    h = np.asarray(half, float)
+    q = np.asarray(quarter, float)
+    want_h = tuple((n - 1) // 2 + 1 for n in v.shape)
+    want_q = tuple((n - 1) // 2 + 1 for n in want_h)
+    if any((n - 1) % 4 for n in v.shape) or h.shape != want_h or q.shape != want_q:
+        raise ConfigError(
+            table,
+            f"the order estimate needs nested grids with n - 1 divisible by 4: fine {v.shape}, "
+            f"half {h.shape} (want {want_h}), quarter {q.shape} (want {want_q})",
+        )
+    levels = np.atleast_1d(np.asarray(level, dtype=float))
+    if band is None:
+        d = np.abs(h[tuple(slice(None, None, 2) for _ in h.shape)] - q)
+        inner = _interior(q.shape, boundary_layers)
+        band = float(np.max(d[inner], initial=0.0))
+        # at least the 2^d interior quarter nodes nearest the level (one cell's worth) are in it
+        dist = np.min(np.abs(q[inner][:, None] - levels[None]), axis=1)
+        if dist.size:
+            band = max(band, float(np.sort(dist)[min(2**q.ndim, dist.size) - 1]))
+    g_f, n_f = _band_gap(v, h, levels, band, boundary_layers)
+    g_c, n_c = _band_gap(h, q, levels, band, boundary_layers)
+    if n_f == 0 or n_c == 0:
+        raise ConfigError(
+            table, f"no node within {band:.3g} of the level {levels.tolist()}: no order to estimate"
+        )
+    if g_f <= 0.0:
+        observed = np.inf if g_c > 0 else 0.0
+    else:
+        observed = float(np.log2(g_c / g_f)) if g_c > 0 else -np.inf
+    if not observed >= min_order:
+        raise ConfigError(
+            table,
+            f"refused: the observed convergence order on the band |V - level| <= {band:.3g} is "
+            f"{observed:.3g} < {min_order:g} (max gap fine-half {g_f:.4g}, half-quarter {g_c:.4g}); "
+            "the solve is not converging there, so no discretization bound can be derived. Refine the "
+            "grid or change the scheme.",
+        )
+    return OrderEstimate(
+        table, float(observed), float(min(observed, max_order)), g_f, g_c, float(band), (n_f, n_c)
+    )
+
+
 @dataclass(frozen=True)
 class NodeBound:
     """A per-node error bound e(x) (value units, shape of the table) and its named parts."""
@@ -248,8 +379,9 @@ def node_error_bound(
     coarse: np.ndarray | None = None,
     f_bound: Sequence[float] | None = None,
     period: float | None = None,
+    order: OrderEstimate | float = 1.0,
 ) -> NodeBound:
-    """Per-node sound error bound e(x) for shipping a table as V - e (FORMAT.md "Margins").
+    """Per-node error bound e(x) for shipping a table as V - e (FORMAT.md "Margins").
 
     Every part is a per-cell bound b(C) put on the nodes as e(x) = max over the cells C at x; then
     every corner of C carries at least b(C), and for s in C the shipped interpolant satisfies
@@ -260,7 +392,11 @@ def node_error_bound(
       over C and its neighbours (`cell_lipschitz(neighbours=True)`), since a state held for T moves
       at most |f_i|max T <= dx_i along axis i and so stays within the neighbouring cells;
     - discretization (with `coarse`, the same problem at half resolution, (n - 1)/2 + 1 points per
-      axis): b(C) = max |V - V_half| over the corners of the half-resolution cell holding C.
+      axis): b(C) = max |V - V_half| over the corners of the half-resolution cell holding C, times
+      the Richardson factor 1 / (2^p - 1) of the convergence order p (`order`: an `OrderEstimate`
+      from `observed_order`, or a number). An error C h^p gives V_half - V = C h^p (2^p - 1), so
+      the fine table's error is the gap / (2^p - 1): the gap itself only for p = 1, and
+      2.4 x the gap at p = 0.5. The order is an estimate from three resolutions, not a proof.
 
     The parts add (triangle inequality) in `total`. A selection of "cells near the level" by one part
     only would be unsound: a cell whose corners clear the level by more than the interpolation term
@@ -307,7 +443,8 @@ def node_error_bound(
         for j in range(v.ndim):  # coarse nodes -> fine nodes (max of the enclosing coarse nodes)
             idx = np.arange(v.shape[j])
             disc = np.maximum(disc.take(idx // 2, axis=j), disc.take((idx + 1) // 2, axis=j))
-        parts["discretization"] = disc
+        factor = order.factor if isinstance(order, OrderEstimate) else richardson_factor(order)
+        parts["discretization"] = disc * factor
     return NodeBound(sum(parts.values()), parts)
 
 
