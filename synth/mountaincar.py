@@ -115,6 +115,8 @@ SPEC = PipelineSpec(
 #: Grid padding beyond the physical bounds (|v| ≤ 0.07, x ≤ 0.6): float32(0.07) and float32(0.6)
 #: exceed the float64 bounds by ~3e-9 and 2.4e-8, and the runtime calls out-of-grid unsafe.
 GRID_PAD = 1e-5
+#: Run-time seconds of one plant step: the study steps gymnasium's env as a node of period 1 s.
+PLANT_STEP = 1.0
 NEVER = 1.0e6  # value of N on uncertified cells (the tables must be finite)
 
 
@@ -444,7 +446,8 @@ def to_artifact(sol: MountainCarSolution, params: Mapping[str, Any], *, resoluti
     return Artifact(model=MODEL, delta=float(d), params=full_params, command=command,
                     input_set={**Box([-1.0], [1.0]).to_dict(), "topic": "action"},
                     ac_period=float(ac_period), sc_period=float(sc_period), tables=tables,
-                    scalars=scalars, meta=meta, state_axes=("x", "v"))
+                    scalars=scalars, meta=meta, state_axes=("x", "v"), time_unit="step",
+                    plant_step=PLANT_STEP)
 
 
 # ---------------------------------------------------------------------------------------------

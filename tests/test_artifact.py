@@ -144,7 +144,7 @@ def test_sets_default_their_conservative_answer():
 def test_file_is_plain_hdf5_with_documented_layout(written):
     path, _ = written
     with h5py.File(path, "r") as f:
-        assert f.attrs["format"] == FORMAT_NAME and int(f.attrs["format_version"]) == 1
+        assert f.attrs["format"] == FORMAT_NAME and int(f.attrs["format_version"]) == FORMAT_VERSION
         assert json.loads(f.attrs["tables"]) == ["v_2delta", "v_kdelta", "ttf", "control"]
         g = f["tables/v_2delta"]
         assert g["values"].dtype == np.dtype("<f4") and g["values"].shape == (5, 6, 7, 8)
@@ -232,7 +232,7 @@ def test_wrong_version_refused(written):
     with h5py.File(path, "r+") as f:
         f.attrs["format_version"] = np.int64(FORMAT_VERSION + 1)
     e = _refused(path, "unsupported version")
-    assert "format_version 2" in str(e)
+    assert f"format_version {FORMAT_VERSION + 1}" in str(e)
 
 
 def test_missing_table_refused(written):

@@ -38,13 +38,13 @@ def _nodes(art, box):
 
 def test_from_artifact_checks_and_runs(art):
     _, Act, ac, sc = _nodes(art, Box([-1.0], [1.0]))
-    m = rta.from_artifact("car", ac, sc, art)
+    m = rta("car", ac, sc, artifact=art)
     assert m.delta == art.delta and m.phi_safe is not None
     with pytest.raises(WellFormednessError, match="artifact Δ"):
         rta("car", ac, sc, 2 * art.delta, artifact=art)
     _, _, ac2, sc2 = _nodes(art, Box([-1.5], [1.5]))
     with pytest.raises(WellFormednessError, match="not inside the artifact's input set"):
-        rta.from_artifact("car", ac2, sc2, art)
+        rta("car", ac2, sc2, artifact=art)
     gym = pytest.importorskip("gymnasium")
     env = gym.make("MountainCarContinuous-v0")
     plant = gym_node(env, action_topic=Act.name, obs_topic="State", seed=1)

@@ -265,32 +265,32 @@ class FakeArtifact:
 def test_artifact_consistency_checked():
     ac = node(period=0.01, subscribes=[State], publishes=[Accel], name="AC")(lambda s, i: (s, {}))
     sc = node(period=0.02, subscribes=[State], publishes=[Accel], name="SC")(lambda s, i: (s, {}))
-    ok = rta.from_artifact("Mod", ac, sc, FakeArtifact(sc_period=0.02))
+    ok = rta("Mod", ac, sc, artifact=FakeArtifact(sc_period=0.02))
     assert ok.delta == 0.1
     with pytest.raises(WellFormednessError, match="artifact Δ"):
         rta("Mod", ac, sc, 0.3, artifact=FakeArtifact())   # run with a larger Δ than synthesized
     with pytest.raises(WellFormednessError, match="artifact SC period"):
-        rta.from_artifact("Mod", ac, sc, FakeArtifact(sc_period=0.01))
+        rta("Mod", ac, sc, artifact=FakeArtifact(sc_period=0.01))
     with pytest.raises(WellFormednessError, match="artifact AC period"):
-        rta.from_artifact("Mod", ac, sc, FakeArtifact(ac_period=0.005, sc_period=0.02))
+        rta("Mod", ac, sc, artifact=FakeArtifact(ac_period=0.005, sc_period=0.02))
     with pytest.raises(WellFormednessError, match="artifact Δ"):
         rta("Mod", ac, sc, 0.1 + 1e-6, artifact=FakeArtifact(sc_period=0.02))  # equal means equal
     # a raw record's input set (to_dict() plus "topic") is understood too
     raw = FakeArtifact(sc_period=0.02, input_set={"type": "box", "lo": [-0.5], "hi": [0.5],
                                                   "topic": "Accel"})
     with pytest.raises(WellFormednessError, match="not inside"):
-        rta.from_artifact("Mod", ac, sc, raw)
+        rta("Mod", ac, sc, artifact=raw)
     # an artifact that encodes no phi_safe set gives the module none (instead of a predicate that
     # raises and so refuses every start)
     no_safe = FakeArtifact(sc_period=0.02)
     no_safe.sets = ("phi_safer", "ttf2d")
-    assert rta.from_artifact("Mod", ac, sc, no_safe).phi_safe is None
+    assert rta("Mod", ac, sc, artifact=no_safe).phi_safe is None
     assert ok.phi_safe is not None
     with pytest.raises(WellFormednessError, match="not inside the artifact's input set"):
-        rta.from_artifact("Mod", ac, sc, FakeArtifact(sc_period=0.02, input_set=Box([-0.5], [0.5])))
+        rta("Mod", ac, sc, artifact=FakeArtifact(sc_period=0.02, input_set=Box([-0.5], [0.5])))
     # names only: the set check waits for the system, which knows the Topic
     ac2, sc2 = _pair(sc_period=0.02)
-    m = rta.from_artifact("Mod", ac2, sc2, FakeArtifact(sc_period=0.02, input_set=Ball([0.0], 0.5)))
+    m = rta("Mod", ac2, sc2, artifact=FakeArtifact(sc_period=0.02, input_set=Ball([0.0], 0.5)))
     with pytest.raises(WellFormednessError, match="not inside"):
         RTASystem([m], topics=[State, Accel])
 

@@ -69,12 +69,12 @@ def test_mcap_export_reads_back(run, tmp_path):
 
 def test_csv_and_rows(run, tmp_path):
     rows = run.to_rows()
-    assert len(rows) == len(run.events) and rows[0]["kind"] == "switch"
+    assert len(rows) == len(run.events) and rows[0]["kind"] == "start_check" and rows[1]["kind"] == "switch"
     path = run.to_csv(tmp_path / "events.csv")
     with open(path) as fh:
         back = list(csv.DictReader(fh))
     assert len(back) == len(rows)
-    assert json.loads(back[0]["data"])["to"] == AC and float(back[1]["time"]) == rows[1]["time"]
+    assert json.loads(back[1]["data"])["to"] == AC and float(back[2]["time"]) == rows[2]["time"]
     assert "switch" in run.format()
 
 

@@ -28,8 +28,11 @@ from hjreach.artifact._h5 import (
 from hjreach.artifact.provenance import _git_revision, _hjreach_version
 
 FORMAT_NAME = "hjreach-artifact"
-FORMAT_VERSION = 1
-SUPPORTED_VERSIONS = frozenset({1})
+FORMAT_VERSION = 2
+#: 1: no time unit (read as seconds; a format-1 mountain-car file, whose Δ counted plant steps, is
+#:    refused); 2: root attributes `time_unit` ("s" | "step") and, for "step", `plant_step` [s].
+SUPPORTED_VERSIONS = frozenset({1, 2})
+TIME_UNITS = ("s", "step")
 
 #: Table kinds with a documented meaning. Other kinds (identifiers) are allowed and must be finite.
 KNOWN_KINDS = ("value", "control", "time_to_failure")
@@ -432,7 +435,8 @@ _REQUIRED_ROOT = (
 class Artifact:
     """Everything the runtime needs for one model: tables, Delta, periods, input set, parameters.
 
-    delta: the DM period Delta [s] (mountain car: plant steps). params: every model/pipeline
+    delta: the DM period Delta in `time_unit` ("s", or "step" for a discrete plant, whose step
+    lasts `plant_step` seconds of run time). params: every model/pipeline
     parameter (JSON). command: the command line that made it. input_set: the set Reach(s, *, t)
     ranged over, `Box.to_dict()`/`Ball.to_dict()` plus "topic" (the actuator topic's name).
     ac_period, sc_period: controller periods the margins assume [s]. scalars: named floats (TEB,
@@ -452,11 +456,25 @@ class Artifact:
     scalars: Mapping[str, float] = field(default_factory=dict)
     meta: Mapping[str, Any] = field(default_factory=dict)
     state_axes: tuple[str, ...] = ()
+    time_unit: str = "s"
+    plant_step: float | None = None
 
     def __post_init__(self) -> None:
         if not isinstance(self.model, str) or not self.model:
             raise _Invalid(
                 "bad attribute", "Artifact.model", f"must be a non-empty string, got {self.model!r}"
+            )
+        if self.time_unit not in TIME_UNITS:
+            raise _Invalid(
+                "bad attribute", "Artifact.time_unit", f"must be one of {TIME_UNITS}, got {self.time_unit!r}"
+            )
+        if self.time_unit == "step":
+            object.__setattr__(
+                self, "plant_step", _float("Artifact.plant_step", self.plant_step, positive=True)
+            )
+        elif self.plant_step is not None:
+            raise _Invalid(
+                "bad attribute", "Artifact.plant_step", "is only meaningful with time_unit 'step'"
             )
         object.__setattr__(self, "delta", _float("Artifact.delta", self.delta, positive=True))
         object.__setattr__(
@@ -560,6 +578,8 @@ class Artifact:
             and self.sc_period == other.sc_period
             and self.scalars == other.scalars
             and self.state_axes == other.state_axes
+            and self.time_unit == other.time_unit
+            and self.plant_step == other.plant_step
             and list(self.tables) == list(other.tables)
             and all(self.tables[k] == other.tables[k] for k in self.tables)
             and mine == theirs
@@ -576,6 +596,9 @@ class Artifact:
         a["format_version"] = np.int64(FORMAT_VERSION)
         a["model"] = self.model
         a["delta"] = np.float64(self.delta)
+        a["time_unit"] = self.time_unit
+        if self.plant_step is not None:
+            a["plant_step"] = np.float64(self.plant_step)
         import datetime as _dt
 
         a["created"] = (
@@ -665,9 +688,24 @@ class Artifact:
         meta.update({"format": fmt, "format_version": int(ver)})
         for k in WRITER_META_KEYS:
             meta[k] = _read_str(f, k, path, where)
+        model = _read_str(f, "model", path, where)
+        if int(ver) >= 2:
+            time_unit = _read_str(f, "time_unit", path, where)
+            plant_step = _read_scalar(f, "plant_step", path, where) if "plant_step" in f.attrs else None
+        elif model == "mountaincar":
+            raise ArtifactError(
+                path,
+                "unsupported version",
+                "a format-1 mountain-car artifact counts Δ in plant steps without saying so; "
+                "re-synthesize it (format 2 records the time unit)",
+            )
+        else:
+            time_unit, plant_step = "s", None
         try:
             return cls(
-                model=_read_str(f, "model", path, where),
+                model=model,
+                time_unit=time_unit,
+                plant_step=plant_step,
                 delta=_read_scalar(f, "delta", path, where),
                 params=_read_json(f, "params", path, where, want=dict),
                 command=_read_str(f, "command", path, where),

@@ -33,7 +33,6 @@ from hjreach.rta.module import AC as AC
 from hjreach.rta.module import SC as SC
 from hjreach.rta.module import RTAModule as RTAModule
 from hjreach.rta.module import rta as rta
-from hjreach.rta.module import rta_from_artifact as rta_from_artifact
 from hjreach.rta.node import Node as Node
 from hjreach.rta.node import NodeError as NodeError
 from hjreach.rta.node import node as node
@@ -64,7 +63,6 @@ __all__ = [
     "load_artifact",
     "node",
     "rta",
-    "rta_from_artifact",
     "simulate",
     "topic",
 ]

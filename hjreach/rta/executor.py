@@ -17,8 +17,11 @@ time (integer ns), the nodes still to fire at ct, and the topic values. Transiti
 Same-instant order (Figure 5 allows any). Default: nodes with role "plant"/"sensor", then DMs,
 then controllers (AC, SC) and "app" nodes, each group in declaration order, so the DM decides on
 the state the controllers act on. `Executor(..., rng=np.random.default_rng(seed))` instead draws a
-uniformly random order of FN at every instant (for tests). At t = 0 plant/sensor nodes always fire
-first, then the start check: the run refuses to start (`UnsafeStartError`) if a module's φ_safe
+uniformly random order of the DMs, controllers and app nodes due at an instant (for tests);
+plant/sensor nodes still fire first, in declaration order, at every instant: they are the world
+the others observe, and a DM or SC acting before the plant's step would decide on the previous
+step's state (Figure 5 interleaves the program's nodes, not the environment). At t = 0 the start
+check follows the plant/sensor nodes: the run refuses to start (`UnsafeStartError`) if a module's φ_safe
 (or the plant's) does not hold, or if the plant's first observation is refused by its topic's
 contract (the DMs would decide on topic defaults). φ_safe is judged on the continuous plant's
 true observation, never on a stale topic value left by a refused one. An observation from a
@@ -76,6 +79,7 @@ from hjreach.rta.trace import (
     SC_FAULT,
     SWITCH,
     VIOLATION,
+    START_CHECK,
     VIOLATION_END,
     Trace,
 )
@@ -104,7 +108,8 @@ class Executor:
     Args:
         system: the RTA system.
         plant: a continuous plant integrated between events (None: no continuous plant).
-        rng: a numpy Generator; when given, nodes due at the same instant fire in random order.
+        rng: a numpy Generator; when given, the DMs, controllers and app nodes due at the same
+            instant fire in random order (plant/sensor nodes first, always).
         record_topics: keep every accepted topic value in the trace (for MCAP export / plots).
     """
 
@@ -340,7 +345,8 @@ class _Run:
                 self.trace.add(self.ct, CONTAINED_FAULT, m.dm_name, d.fault, d.state,
                                node=m.dm_name, module=m.name, in_control=False)
             return
-        inputs = {t: self.topics[t] for t in e.node.subscribes}
+        # copies: a node can change only its own outputs, never another node's view of a topic
+        inputs = {t: self.topics[t].copy() for t in e.node.subscribes}
         try:
             new_state, outputs = e.node.step(self.L[name], inputs)
         except Exception as exc:  # noqa: BLE001 (fault containment: any error counts as unsafe)
@@ -426,9 +432,14 @@ class _Run:
                 self._set_mode(e.module, SC, "dm_deadline_miss", _try_state(e.module, self.topics))
 
     def _order(self, fn: list[int]) -> list[int]:
-        if self.ex.rng is None:
-            return fn
-        return [fn[i] for i in self.ex.rng.permutation(len(fn))]
+        """Plant/sensor nodes (group 0) first in declaration order; the rest in group order, or
+        uniformly permuted among themselves when the executor has an rng."""
+        ents = self.ex._entries
+        world = [i for i in fn if ents[i].group == 0]
+        rest = [i for i in fn if ents[i].group != 0]
+        if self.ex.rng is not None:
+            rest = [rest[i] for i in self.ex.rng.permutation(len(rest))]
+        return world + rest
 
     def _instant(self, first: bool) -> None:
         ents = self.ex._entries
@@ -457,6 +468,15 @@ class _Run:
                                    f"has an initial observation on '{t}' that the topic contract "
                                    "refuses")
         view = self._true_view()
+        checked = [m.name for m in self.sys.modules if m.phi_safe is not None]
+        skipped = [m.name for m in self.sys.modules if m.phi_safe is None]
+        if p is not None:
+            (checked if p.phi_safe is not None else skipped).append(p.name)
+        self.trace.checked, self.trace.unchecked = tuple(checked), tuple(skipped)
+        self.trace.add(0, START_CHECK, "executor",
+                       "φ_safe checked at t = 0 for " + (", ".join(checked) or "nothing")
+                       + ("; skipped (no φ_safe): " + ", ".join(skipped) if skipped else ""),
+                       checked=checked, skipped=skipped)
         for m in self.sys.modules:
             if m.phi_safe is not None:
                 try:

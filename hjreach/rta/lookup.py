@@ -77,6 +77,8 @@ class LoadedArtifact:
         self.artifact = artifact
         self.model = artifact.model
         self.delta = artifact.delta
+        self.time_unit = artifact.time_unit
+        self.plant_step = artifact.plant_step
         self.ac_period = artifact.ac_period
         self.sc_period = artifact.sc_period
         self.params = dict(artifact.params)

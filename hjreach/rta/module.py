@@ -19,7 +19,7 @@ switches to SC, and the executor traces the fault either way.
 
 Well-formedness checked at construction (a violation raises `WellFormednessError` naming the
 module): P1a  δ(N_ac) ≤ Δ and δ(N_sc) ≤ Δ (Δ = δ(N_dm)); P1b  O(N_ac) = O(N_sc) (non-empty).
-With `artifact=` (or `rta_from_artifact`): the artifact's Δ equals the module's Δ (exactly, in
+With `artifact=` (the one way to build a module from an artifact): the artifact's Δ equals the module's Δ (exactly, in
 ns); its recorded AC/SC periods are not shorter than the nodes' periods (its hold-drift margin
 assumed at most that long a hold); and the declared set of the output topic lies inside the input
 set the artifact's Reach(s, *, t) ranged over (checked once the output `Topic` is known: at
@@ -184,17 +184,39 @@ def _unsafe(mode: str, state: np.ndarray | None, fault: str) -> Decision:
 
 
 def _check_artifact(name: str, art: Any, delta_ns: int, ac: Node, sc: Node) -> None:
+    """The artifact's Δ and periods, converted from its time unit, against the module's nodes.
+
+    An artifact in plant steps (`time_unit == "step"`) states how long a step lasts at run time
+    (`plant_step`, seconds): Δ must be that many steps, and every controller period a whole number
+    of steps no longer than the hold the margins assumed."""
     for attr in ("delta", "ac_period", "sc_period"):
         if getattr(art, attr, None) is None:
             raise WellFormednessError(name, "artifact", f"artifact has no '{attr}'")
-    if to_ns(art.delta, "artifact.delta") != delta_ns:
-        raise WellFormednessError(name, "artifact Δ", f"artifact was synthesized for Δ = {art.delta} s "
+    unit = getattr(art, "time_unit", "s")
+    if unit == "s":
+        scale, what = 1.0, "s"
+    elif unit == "step":
+        step = getattr(art, "plant_step", None)
+        if step is None or not step > 0:
+            raise WellFormednessError(name, "artifact time unit",
+                                      "the artifact counts time in plant steps but states no plant_step")
+        scale, what = float(step), f"plant steps of {step:g} s"
+    else:
+        raise WellFormednessError(name, "artifact time unit", f"unknown time unit {unit!r}")
+    if to_ns(art.delta * scale, "artifact.delta") != delta_ns:
+        raise WellFormednessError(name, "artifact Δ", f"artifact was synthesized for Δ = {art.delta:g} {what} "
                                   f"but the module runs its DM every Δ = {delta_ns / 1e9} s")
     for role, nd, rec in (("AC", ac, art.ac_period), ("SC", sc, art.sc_period)):
-        if nd.period_ns > to_ns(rec, f"artifact.{role.lower()}_period"):
+        if unit == "step":
+            step_ns = to_ns(scale, "artifact.plant_step")
+            if nd.period_ns % step_ns:
+                raise WellFormednessError(name, f"artifact {role} period",
+                                          f"{role} '{nd.name}' runs every {nd.period} s, not a whole number "
+                                          f"of the artifact's plant steps ({scale:g} s)")
+        if nd.period_ns > to_ns(rec * scale, f"artifact.{role.lower()}_period"):
             raise WellFormednessError(name, f"artifact {role} period",
                                       f"{role} '{nd.name}' runs every {nd.period} s but the artifact's "
-                                      f"margins assume a command is held at most {rec} s")
+                                      f"margins assume a command is held at most {rec:g} {what}")
 
 
 def rta(name: str, ac: Node, sc: Node, delta: float | None = None,
@@ -224,7 +246,8 @@ def rta(name: str, ac: Node, sc: Node, delta: float | None = None,
     if ac.name == sc.name:
         raise WellFormednessError(name, "distinct nodes", f"AC and SC are the same node '{ac.name}'")
     if artifact is not None:
-        delta = artifact.delta if delta is None else delta
+        if delta is None:
+            delta = artifact.delta * (getattr(artifact, "plant_step", None) or 1.0)
         phi_safer = artifact.phi_safer if phi_safer is None else phi_safer
         ttf2d = artifact.ttf2d if ttf2d is None else ttf2d
         if phi_safe is None and "phi_safe" in getattr(artifact, "sets", ("phi_safe",)):
@@ -269,11 +292,3 @@ def rta(name: str, ac: Node, sc: Node, delta: float | None = None,
     if artifact is not None and all(o in decls for o in mod.outputs):
         mod.check_topics(decls)
     return mod
-
-
-def rta_from_artifact(name: str, ac: Node, sc: Node, artifact: Any, **kwargs: Any) -> RTAModule:
-    """`rta` with Δ, PhiSafer, TTF2D and φ_safe taken from a loaded artifact (all checks applied)."""
-    return rta(name, ac, sc, artifact=artifact, **kwargs)
-
-
-rta.from_artifact = rta_from_artifact  # type: ignore[attr-defined]

@@ -15,7 +15,12 @@ Event kinds (`Event.kind`):
 "sc_fault"          the SC raised or published out of contract: the run stopped
 "violation"         φ_safe left (recorded on entry; data: module, where = "trajectory"|"event")
 "violation_end"     back inside φ_safe
+"start_check"       the t = 0 check of φ_safe: data: checked (names), skipped (names with no φ_safe)
 ==================  ===========================================================================
+
+A check that is off says so: `Trace.unchecked` names the modules (and the plant) that have no φ_safe;
+`summary()["violations"]` is None when nothing was checked, and `safety_line()` says
+"φ_safe not checked" instead of "0 violations".
 
 Times are integer nanoseconds of (simulated or wall-clock) run time; `Event.time` is seconds.
 Optionally the trace also holds every accepted topic value (`Trace.samples`, for MCAP export).
@@ -41,8 +46,9 @@ CONTAINED_FAULT = "contained_fault"
 SC_FAULT = "sc_fault"
 VIOLATION = "violation"
 VIOLATION_END = "violation_end"
+START_CHECK = "start_check"
 KINDS = (SWITCH, DROPPED_PUBLISH, REFUSED_INPUT, DEADLINE_MISS, CONTAINED_FAULT, SC_FAULT,
-         VIOLATION, VIOLATION_END)
+         VIOLATION, VIOLATION_END, START_CHECK)
 
 
 def _plain(x: Any) -> Any:
@@ -97,6 +103,8 @@ class Trace:
     steps: dict[str, int] = field(default_factory=dict)
     final_topics: dict[str, np.ndarray] = field(default_factory=dict)
     final_states: dict[str, Any] = field(default_factory=dict)
+    checked: tuple[str, ...] = ()
+    unchecked: tuple[str, ...] = ()
 
     def add(self, time_ns: int, kind: str, source: str, detail: str,
             state: Any = None, **data: Any) -> Event:
@@ -143,10 +151,22 @@ class Trace:
                       "switches": len(sw), "to_ac": sum(e.data["to"] == "AC" for e in sw),
                       "to_sc": sum(e.data["to"] == "SC" for e in sw)}
         return {"duration_s": dur, "modules": per,
-                "violations": len(self.of(VIOLATION)), "dropped_publishes": len(self.of(DROPPED_PUBLISH)),
+                "violations": len(self.of(VIOLATION)) if self.checked else None,
+                "phi_safe_checked": list(self.checked), "phi_safe_unchecked": list(self.unchecked), "dropped_publishes": len(self.of(DROPPED_PUBLISH)),
                 "refused_inputs": len(self.of(REFUSED_INPUT)), "deadline_misses": len(self.of(DEADLINE_MISS)),
                 "contained_faults": len(self.of(CONTAINED_FAULT)), "sc_faults": len(self.of(SC_FAULT)),
                 "ignored_publishes": dict(self.ignored_publishes)}
+
+    def safety_line(self) -> str:
+        """One line on φ_safe that never claims a check that did not run."""
+        if not self.checked:
+            who = ", ".join(self.unchecked) or "this run"
+            return f"φ_safe not checked (no φ_safe given for {who})"
+        n = len(self.of(VIOLATION))
+        line = f"{n} violation{'s' if n != 1 else ''} of φ_safe (checked: {', '.join(self.checked)})"
+        if self.unchecked:
+            line += f"; not checked: {', '.join(self.unchecked)}"
+        return line
 
     def to_rows(self) -> list[dict]:
         """The events as a plain table: one dict per event (time, kind, source, detail, state, data)."""
