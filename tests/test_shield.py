@@ -3,6 +3,7 @@ safe-exploration training study (a tiny budget). Uses the shipped mountain-car a
 
 from __future__ import annotations
 
+import json
 import math
 import subprocess
 import sys
@@ -441,3 +442,15 @@ def test_short_training_comparison_no_falls_with_the_shield(capsys):
         )
         == 0
     )
+
+
+def test_gym_layer_brings_gymnasium_only():
+    """hjreach.gym sits on the runtime and gymnasium: no jax, scipy or matplotlib behind it."""
+    code = (
+        "import hjreach.gym, hjreach.studies.shield.train, sys, json;"
+        "print(json.dumps(sorted({m.split('.')[0] for m in sys.modules})))"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    loaded = set(json.loads(out.stdout.strip().splitlines()[-1]))
+    assert "gymnasium" in loaded
+    assert not loaded & {"jax", "scipy", "casadi", "matplotlib", "torch", "rotorpy", "zenoh"}

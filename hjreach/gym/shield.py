@@ -51,6 +51,7 @@ from hjreach.rta.trace import (
     CONTAINED_FAULT,
     DROPPED_PUBLISH,
     SC_FAULT,
+    START_CHECK,
     SWITCH,
     VIOLATION,
     VIOLATION_END,
@@ -70,9 +71,11 @@ class RTAShield(gymnasium.Wrapper):
             control).
         sc: the safe controller: None (the artifact's control table), a callable
             `state -> action`, or a `Node` subscribing to "obs" and publishing the action topic.
-        ac_period: seconds (artifact time units) per env step; default the artifact's.
-        delta: the DM period Δ, a multiple of ac_period; default the artifact's.
-        sc_period: the SC's period, a multiple of ac_period and <= Δ; default ac_period.
+        ac_period: run-time seconds per env step (the agent acts every step); default the
+            artifact's AC period (converted to seconds: an artifact in plant steps,
+            `time_unit == "step"`, states `plant_step`, its step's length in seconds).
+        delta: the DM period Δ in seconds, a multiple of ac_period; default the artifact's.
+        sc_period: the SC's period in seconds, a multiple of ac_period and <= Δ; default ac_period.
         state_of: obs -> the DM's state vector (default: the observation itself).
         phi_safe: the safe set (default: the artifact's, if it encodes one); checked on every
             observation, reported in info["rta"]["safe"] and traced as violations.
@@ -128,8 +131,9 @@ class RTAShield(gymnasium.Wrapper):
             default=np.asarray(input_set.center, dtype=float).reshape(aspace.shape),
             assumes=input_set,
         )
-        ac_period = float(getattr(artifact, "ac_period", None) if ac_period is None else ac_period)
-        delta = float(artifact.delta if delta is None else delta)
+        scale = _seconds_per_unit(artifact)
+        ac_period = float(artifact.ac_period * scale if ac_period is None else ac_period)
+        delta = float(artifact.delta * scale if delta is None else delta)
         sc_period = ac_period if sc_period is None else float(sc_period)
         self._ac_ns = to_ns(ac_period, "RTAShield.ac_period")
         self._delta_ns = to_ns(delta, "RTAShield.delta")
@@ -327,6 +331,24 @@ class RTAShield(gymnasium.Wrapper):
         self._reset_state()
         self.trace = Trace(modules=(self.name,))
         self.episodes += 1
+        checked = self.module.phi_safe is not None
+        self.trace.checked = (self.name,) if checked else ()
+        self.trace.unchecked = () if checked else (self.name,)
+        self.trace.add(
+            0,
+            START_CHECK,
+            "shield",
+            f"φ_safe checked at t = 0 for {self.name}"
+            + (
+                ""
+                if self.check_start
+                else " (a start outside it is not refused: check_start=False)"
+            )
+            if checked
+            else f"φ_safe checked at t = 0 for nothing; skipped (no φ_safe): {self.name}",
+            checked=list(self.trace.checked),
+            skipped=list(self.trace.unchecked),
+        )
         safe, x = self._observe(obs)
         if OBS in self._unknown:
             raise UnsafeStartError(
@@ -367,7 +389,7 @@ class RTAShield(gymnasium.Wrapper):
         self._pending = action
         proposal, ac_fault = None, None
         try:
-            _, out = m.ac.step(None, {OBS: self._topics[OBS]})
+            _, out = m.ac.step(None, {OBS: self._topics[OBS].copy()})
             proposal = out[self.action_topic]
         except Exception as exc:  # noqa: BLE001 (fault containment: the agent's code raised)
             ac_fault = f"raised {type(exc).__name__}: {exc}"
@@ -433,7 +455,7 @@ class RTAShield(gymnasium.Wrapper):
     def _sc_fire(self, t: int) -> None:
         m = self.module
         try:
-            self._sc_state, out = m.sc.step(self._sc_state, {OBS: self._topics[OBS]})
+            self._sc_state, out = m.sc.step(self._sc_state, {OBS: self._topics[OBS].copy()})
             value = dict(out or {})[self.action_topic]
         except Exception as exc:  # noqa: BLE001 (an SC fault stops the run loudly)
             self._sc_failed(t, f"raised {type(exc).__name__}: {exc}", exc)
@@ -496,6 +518,18 @@ class RTAShield(gymnasium.Wrapper):
             (e.time_ns // self._ac_ns, e.data["to"], e.data["reason"])
             for e in self.trace.switches(self.name)
         ]
+
+
+def _seconds_per_unit(artifact: Any) -> float:
+    """Run-time seconds per unit of the artifact's times (1 for "s"; plant_step for "step")."""
+    if getattr(artifact, "time_unit", "s") == "step":
+        step = getattr(artifact, "plant_step", None)
+        if step is None or not step > 0:
+            raise ConfigError(
+                "RTAShield.artifact", "counts time in plant steps but states no plant_step"
+            )
+        return float(step)
+    return 1.0
 
 
 def _admit(topic: Topic, value: Any) -> tuple[np.ndarray | None, str | None]:

@@ -149,34 +149,31 @@ HEAD = (
 )
 
 
-def make_env(config: ShieldTrainConfig, shielded: bool):
-    """The training env: the cliff env, wrapped in the shield when `shielded` (no topic recording)."""
-    from hjreach.gym.envs import make_cliff_env
-    from hjreach.gym.shield import mountaincar_shield
+def load(config: ShieldTrainConfig):
+    """The mountain-car artifact of the study (loaded once per comparison)."""
     from hjreach.resources import data_file
     from hjreach.rta import load_artifact
 
-    art = load_artifact(config.artifact or data_file("mountaincar_default.h5"))
+    return load_artifact(config.artifact or data_file("mountaincar_default.h5"))
+
+
+def make_env(config: ShieldTrainConfig, shielded: bool, art=None, max_steps: int | None = None):
+    """The cliff env (edge from the artifact), behind the shield when `shielded` (no recording)."""
+    from hjreach.gym.envs import make_cliff_env
+    from hjreach.gym.shield import RTAShield
+
+    art = load(config) if art is None else art
     env = make_cliff_env(
         cliff=float(art.params["cliff"]),
         fall_penalty=config.fall_penalty,
-        max_episode_steps=config.search.max_steps,
+        max_episode_steps=config.search.max_steps if max_steps is None else max_steps,
     )
-    return mountaincar_shield(env, config.artifact, record=False) if shielded else env
+    return RTAShield(env, art, record=False) if shielded else env
 
 
-def evaluate(weights: tuple[float, ...], config: ShieldTrainConfig) -> list[Episode]:
+def evaluate(weights: tuple[float, ...], config: ShieldTrainConfig, art=None) -> list[Episode]:
     """The final policy WITHOUT the shield, from reset(seed=10000+i), 999 steps each."""
-    from hjreach.gym.envs import make_cliff_env
-    from hjreach.resources import data_file
-    from hjreach.rta import load_artifact
-
-    art = load_artifact(config.artifact or data_file("mountaincar_default.h5"))
-    env = make_cliff_env(
-        cliff=float(art.params["cliff"]),
-        fall_penalty=config.fall_penalty,
-        max_episode_steps=EVAL_MAX_STEPS,
-    )
+    env = make_env(config, False, art, EVAL_MAX_STEPS)
     return [
         run_episode(env, weights, EVAL_SEED0 + i, EVAL_MAX_STEPS)
         for i in range(config.search.eval_episodes)
@@ -193,11 +190,12 @@ def training_score(e: Episode, config: ShieldTrainConfig) -> float:
 
 
 def train_arm(
-    config: ShieldTrainConfig, seed: int, shielded: bool, *, verbose: bool = False
+    config: ShieldTrainConfig, seed: int, shielded: bool, *, art=None, verbose: bool = False
 ) -> ArmResult:
     """Cross-entropy search as in hjreach.studies.mountaincar.train.train, on the cliff env."""
     s = config.search
-    env = make_env(config, shielded)
+    art = load(config) if art is None else art
+    env = make_env(config, shielded, art)
     rng = np.random.default_rng(seed)
     mean, std = np.zeros(N_WEIGHTS), np.full(N_WEIGHTS, s.init_std)
     history, n_eps, falls, unsafe, sc_steps, steps = [], 0, 0, 0, 0, 0
@@ -227,7 +225,7 @@ def train_arm(
             )
     t_train = time.perf_counter() - t0
     weights = tuple(float(x) for x in mean)
-    ev = evaluate(weights, config)
+    ev = evaluate(weights, config, art)
     return ArmResult(
         seed,
         shielded,
@@ -249,11 +247,12 @@ def compare(
     config: ShieldTrainConfig, seeds: list[int], *, verbose: bool = False, out=sys.stdout
 ) -> dict:
     """Train every seed unshielded and shielded; print the table and totals; return them as a dict."""
+    art = load(config)
     print(HEAD, file=out, flush=True)
     arms: list[ArmResult] = []
     for sd in seeds:
         for shielded in (False, True):
-            r = train_arm(config, sd, shielded, verbose=verbose)
+            r = train_arm(config, sd, shielded, art=art, verbose=verbose)
             arms.append(r)
             print(r.line(), file=out, flush=True)
     tot = {}
