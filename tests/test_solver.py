@@ -324,7 +324,7 @@ def test_local_lax_friedrichs_uses_the_nodes_own_gradient_box():
     common = {"dtype": "float64", "scheme": "upwind1", "integrator": "euler"}
     sol_g = solve(DriftBox(), g, l, [0.01], kind="brs", settings=SolverSettings(**common))
     sol_l = solve(DriftBox(), g, l, [0.01], kind="brs",
-                  settings=SolverSettings(dissipation="local", **common))
+                  settings=SolverSettings(dissipation="local_local", **common))
     assert sol_l.dt == sol_g.dt == pytest.approx(0.75 * dx / 1.75)  # CFL from the global bound
     assert sol_l.steps == sol_g.steps == 1
     xi, pp, pm = x[1:-1], (l[2:] - l[1:-1]) / dx, (l[1:-1] - l[:-2]) / dx

@@ -32,8 +32,10 @@ def _ramp(k: int, axis: int, ndim: int, dtype) -> Array:
 
 def periodic(v: Array, axis: int, width: int) -> Array:
     n = v.shape[axis]
-    return jnp.concatenate([lax.slice_in_dim(v, n - width, n, axis=axis), v,
-                            lax.slice_in_dim(v, 0, width, axis=axis)], axis=axis)
+    return jnp.concatenate(
+        [lax.slice_in_dim(v, n - width, n, axis=axis), v, lax.slice_in_dim(v, 0, width, axis=axis)],
+        axis=axis,
+    )
 
 
 def _extrap(v: Array, axis: int, width: int, away: bool) -> Array:
@@ -49,8 +51,8 @@ def _extrap(v: Array, axis: int, width: int, away: bool) -> Array:
         s_lo = v0 - v1
         s_hi = vn - vm
     r = _ramp(width, axis, v.ndim, v.dtype)
-    left = v0 + jnp.flip(r, axis=axis) * s_lo   # ghost -width .. -1
-    right = vn + r * s_hi                        # ghost n .. n+width-1
+    left = v0 + jnp.flip(r, axis=axis) * s_lo  # ghost -width .. -1
+    right = vn + r * s_hi  # ghost n .. n+width-1
     return jnp.concatenate([left, v, right], axis=axis)
 
 

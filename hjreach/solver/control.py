@@ -26,7 +26,9 @@ Array = Any
 
 def _check(dynamics: Dynamics, grid: Grid, values: Array) -> np.ndarray:
     if not isinstance(dynamics, Dynamics):
-        raise ConfigError("dynamics", f"expected an hjreach Dynamics, got {type(dynamics).__name__}")
+        raise ConfigError(
+            "dynamics", f"expected an hjreach Dynamics, got {type(dynamics).__name__}"
+        )
     v = np.asarray(values)
     grid.check_values(v, "values")
     return v
@@ -58,16 +60,20 @@ def optimal_control_at(dynamics: Dynamics, grid: Grid, values: Array, xs: Array)
     ``values``; shape ``(..., m)``; NaN rows outside the domain."""
     v = _check(dynamics, grid, values)
     dtype = v.dtype if v.dtype in (np.float32, np.float64) else np.float32
+    xs_in = xs
     with jax.enable_x64(dtype == np.float64):
         xs = jnp.asarray(xs, dtype)
         if xs.shape[-1:] != (grid.ndim,):
             raise ConfigError("xs", f"expected states of shape (..., {grid.ndim}), got {xs.shape}")
-        u = _at(dynamics, grid, jnp.asarray(v, dtype), xs.reshape(-1, grid.ndim))
+        valid = jnp.asarray(
+            grid_ops.inside(grid, np.asarray(xs_in, np.float64).reshape(-1, grid.ndim))
+        )
+        u = _at(dynamics, grid, jnp.asarray(v, dtype), xs.reshape(-1, grid.ndim), valid)
         return np.asarray(u.reshape(*xs.shape[:-1], u.shape[-1]))
 
 
-def _at_impl(dynamics, grid, v, flat_x):
-    flat_p = grid_ops.interpolate_gradient(grid, v, flat_x)
+def _at_impl(dynamics, grid, v, flat_x, valid):
+    flat_p = grid_ops.interpolate_gradient(grid, v, flat_x, valid)
     u = jax.vmap(dynamics.optimal_control)(flat_x, flat_p)
     bad = jnp.any(jnp.isnan(flat_p), axis=-1, keepdims=True)
     return jnp.where(bad, jnp.nan, u)

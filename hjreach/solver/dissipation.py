@@ -13,10 +13,19 @@ Monotone and stable when ``alpha_i >= max |dH/dp_i|`` over the gradients it is a
 * ``"global"`` (GLF, as ToolboxLS ``artificialDissipationGLF`` and hj_reachability's
   ``global_lax_friedrichs``): ``alpha_i(x) = dynamics.partial_bounds(x)_i``, the bound over all
   gradients, evaluated at each node; it depends on ``x`` only, so it is computed once per solve.
-* ``"local"`` (LLF, ToolboxLS ``artificialDissipationLLF``): the bound over the node's own
-  gradient box ``[min(p^-, p^+), max(p^-, p^+)]`` (``dynamics.local_partial_bounds``); less
-  dissipation near switching surfaces, recomputed every stage. Never larger than the global
-  one, so the CFL step from the global bound stays valid.
+* ``"local"`` (LLF, ToolboxLS ``artificialDissipationLLF`` and hj_reachability's
+  ``local_lax_friedrichs``): the bound at the node's own state ``x`` over the gradient box of the
+  whole grid, ``[min_grid min(p^-, p^+), max_grid max(p^-, p^+)]`` per axis
+  (``dynamics.local_partial_bounds``), recomputed every stage. Every gradient the scheme meets is
+  in that box, so the scheme stays monotone.
+* ``"local_local"`` (LLLF, ToolboxLS ``artificialDissipationLLLF``, hj_reachability's
+  ``local_local_lax_friedrichs``): the bound over the node's own gradient box
+  ``[min(p^-, p^+), max(p^-, p^+)]``; least dissipation near switching surfaces, but a
+  neighbour's stencil may see gradients outside the node's box, so ToolboxLS calls it
+  not guaranteed monotone.
+
+Both local variants are never larger than the global one, so the CFL step from the global bound
+stays valid.
 """
 
 from __future__ import annotations
@@ -26,11 +35,12 @@ from typing import Any
 
 Array = Any
 
-DISSIPATIONS = ("global", "local")
+DISSIPATIONS = ("global", "local", "local_local")
 
 
-def lax_friedrichs(h_avg: Array, left: Sequence[Array], right: Sequence[Array],
-                   alpha: Sequence[Array]) -> Array:
+def lax_friedrichs(
+    h_avg: Array, left: Sequence[Array], right: Sequence[Array], alpha: Sequence[Array]
+) -> Array:
     """``Hhat = H(avg) + sum_i alpha_i (p^+_i - p^-_i) / 2`` (arrays of the grid's shape)."""
     out = h_avg
     for a, pl, pr in zip(alpha, left, right):

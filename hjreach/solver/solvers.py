@@ -78,12 +78,12 @@ import jax.numpy as jnp
 import numpy as np
 from jax import lax
 
-from hjreach.solver import boundary as _bc
-from hjreach.solver.dissipation import DISSIPATIONS, cfl_step, lax_friedrichs
 from hjreach.errors import ConfigError, SolverError
 from hjreach.grid import Grid
+from hjreach.solver import boundary as _bc
 from hjreach.solver import grid_ops
-from hjreach.solver.system import Dynamics
+from hjreach.solver.dissipation import DISSIPATIONS, lax_friedrichs
+from hjreach.solver.system import AffineDynamics, Dynamics, check_partial_bounds
 from hjreach.solver.time_integration import INTEGRATORS
 from hjreach.solver.upwind import SCHEMES
 
@@ -112,7 +112,8 @@ class SolverSettings:
     """Numerical scheme of a solve.
 
     scheme: ``"weno5"`` (5th order), ``"eno2"``, ``"upwind1"`` (`hjreach.solver.upwind`).
-    dissipation: ``"global"`` or ``"local"`` Lax-Friedrichs (`hjreach.solver.dissipation`).
+    dissipation: ``"global"`` (GLF), ``"local"`` (LLF: node's state, whole grid's gradient box) or
+        ``"local_local"`` (LLLF: node's own gradient box) Lax-Friedrichs (`hjreach.solver.dissipation`).
     integrator: ``"rk3"``, ``"rk2"`` (TVD Runge-Kutta) or ``"euler"``.
     cfl: Courant number, ``0 < cfl <= 1`` (0.75 as ToolboxLS and hj_reachability).
     dtype: ``"float32"`` (default) or ``"float64"`` (enabled for the solve only).
@@ -128,12 +129,18 @@ class SolverSettings:
     boundary: str = "extrapolate_away"
 
     def __post_init__(self):
-        for name, valid in (("scheme", tuple(SCHEMES)), ("dissipation", DISSIPATIONS),
-                            ("integrator", tuple(INTEGRATORS)), ("dtype", _DTYPES),
-                            ("boundary", tuple(_bc.BOUNDARIES))):
+        for name, valid in (
+            ("scheme", tuple(SCHEMES)),
+            ("dissipation", DISSIPATIONS),
+            ("integrator", tuple(INTEGRATORS)),
+            ("dtype", _DTYPES),
+            ("boundary", tuple(_bc.BOUNDARIES)),
+        ):
             if getattr(self, name) not in valid:
-                raise ConfigError(f"SolverSettings.{name}",
-                                  f"got {getattr(self, name)!r}; valid: {', '.join(valid)}")
+                raise ConfigError(
+                    f"SolverSettings.{name}",
+                    f"got {getattr(self, name)!r}; valid: {', '.join(valid)}",
+                )
         cfl = float(self.cfl)
         if not (0.0 < cfl <= 1.0):
             raise ConfigError("SolverSettings.cfl", f"must be in (0, 1], got {self.cfl}")
@@ -186,10 +193,10 @@ class _Program:
     dissipation: str
     integrator: str
     boundary: str
-    tube: bool            # min(0, Hhat)
-    obstacle: bool        # V <- max(V, -o)
-    cost: bool            # V <- max(V, cost)
-    track_ttr: bool       # carry T(x)
+    tube: bool  # min(0, Hhat)
+    obstacle: bool  # V <- max(V, -o)
+    cost: bool  # V <- max(V, cost)
+    track_ttr: bool  # carry T(x)
     dtype: str
 
 
@@ -223,10 +230,15 @@ def _make_rhs(dynamics: Dynamics, grid: Grid, prog: _Program, alpha):
             right.append(pr)
         pavg = jnp.stack([(a + b) * 0.5 for a, b in zip(left, right)], axis=-1)
         h = ham(xs, pavg).astype(dtype)
-        if prog.dissipation == "local":
-            lo = jnp.stack([jnp.minimum(a, b) for a, b in zip(left, right)], -1)
-            hi = jnp.stack([jnp.maximum(a, b) for a, b in zip(left, right)], -1)
-            b = _gridmap(dynamics.local_partial_bounds, nd)(xs, lo, hi).astype(dtype)
+        if prog.dissipation in ("local", "local_local"):
+            lo = [jnp.minimum(a, b) for a, b in zip(left, right)]
+            hi = [jnp.maximum(a, b) for a, b in zip(left, right)]
+            if prog.dissipation == "local":  # LLF: the whole grid's gradient box at every node
+                lo = [jnp.broadcast_to(jnp.min(a), a.shape) for a in lo]
+                hi = [jnp.broadcast_to(jnp.max(a), a.shape) for a in hi]
+            b = _gridmap(dynamics.local_partial_bounds, nd)(
+                xs, jnp.stack(lo, -1), jnp.stack(hi, -1)
+            ).astype(dtype)
             alphas = [b[..., i] for i in range(nd)]
         else:
             alphas = alpha
@@ -238,20 +250,14 @@ def _make_rhs(dynamics: Dynamics, grid: Grid, prog: _Program, alpha):
     return rhs
 
 
-def _advance_impl(dynamics, grid, prog, v, ttr, tau0, tau1, dt_max, aux):
-    """Step from tau0 to tau1 exactly: full CFL steps dt_max, then one shorter step to land on tau1
-    (the schedule of ToolboxLS and hj_reachability)."""
+def _advance_impl(dynamics, grid, prog, v, ttr, tau0, n, dt_max, last, aux):
+    """``n`` steps from tau0: ``n - 1`` full CFL steps ``dt_max`` and a last one of ``last`` (the
+    schedule of ToolboxLS and hj_reachability; `_schedule` computes ``n`` and ``last`` on the host
+    in float64, so no step count is formed in the solve's dtype or in int32 arithmetic)."""
     dtype = jnp.dtype(prog.dtype)
     alpha = _alpha_grid(dynamics, grid, dtype) if prog.dissipation == "global" else None
     rhs = _make_rhs(dynamics, grid, prog, alpha)
     integrate = INTEGRATORS[prog.integrator]
-    span = jnp.maximum(tau1 - tau0, 0)
-    n_full = jnp.floor(span / dt_max).astype(jnp.int32)
-    rest = (span - n_full.astype(dtype) * dt_max).astype(dtype)
-    has_rest = (rest > dt_max * 1e-4) | ((n_full == 0) & (span > 0))
-    # a remainder below 1e-4 dt_max (round-off of tau1 - tau0) is merged into the last full step
-    n = n_full + has_rest.astype(jnp.int32)
-    last = jnp.where(has_rest, rest, dt_max + rest).astype(dtype)
 
     def body(k, carry):
         v, ttr = carry
@@ -269,39 +275,66 @@ def _advance_impl(dynamics, grid, prog, v, ttr, tau0, tau1, dt_max, aux):
         return v_new, ttr
 
     v, ttr = lax.fori_loop(0, n, body, (v, ttr))
-    return v, ttr, n
+    return v, ttr
 
 
 _advance = jax.jit(_advance_impl, static_argnums=(0, 1, 2))
 
 
-def _converge_impl(dynamics, grid, prog, v, step0, dt, n_total, check_every, tol, margin,
-                   max_checks, aux):
-    """Chunks of `check_every` steps until the interior rate < tol, n_total steps or max_checks."""
+def _converge_impl(
+    dynamics,
+    grid,
+    prog,
+    v,
+    step0,
+    dt,
+    n_total,
+    check_every,
+    tol,
+    rtol,
+    peak0,
+    margin,
+    max_checks,
+    aux,
+):
+    """Chunks of `check_every` steps until the interior rate is below both ``tol`` and ``rtol``
+    times the largest rate seen so far (``peak``), or n_total steps, or max_checks chunks."""
     dtype = jnp.dtype(prog.dtype)
     dummy = jnp.zeros((), dtype)
-    sl = tuple(slice(None) if p else slice(margin, n - margin)
-               for p, n in zip(grid.periodic, grid.shape))
+    sl = tuple(
+        slice(None) if p else slice(margin, n - margin) for p, n in zip(grid.periodic, grid.shape)
+    )
 
     def cond(c):
-        _, step, rate, checks = c
-        return (rate >= tol) & (step < n_total) & (checks < max_checks)
+        _, step, _, _, done, checks = c
+        return ~done & (step < n_total) & (checks < max_checks)
 
     def body(c):
-        v, step, rate, checks = c
+        v, step, rate, peak, done, checks = c
         k = jnp.minimum(check_every, n_total - step)
         tau0 = step.astype(dtype) * dt
-        v1, _, _ = _advance_impl(dynamics, grid, prog, v, dummy, tau0, tau0 + k.astype(dtype) * dt,
-                                 dt, aux)
-        rate = jnp.max(jnp.abs(v1[sl] - v[sl])) / (k.astype(dtype) * dt)
-        return v1, step + k, rate, checks + 1
+        v1, _ = _advance_impl(dynamics, grid, prog, v, dummy, tau0, k, dt, dt, aux)
+        span = k.astype(dtype) * dt
+        rate = jnp.max(jnp.abs(v1[sl] - v[sl])) / span
+        peak = jnp.maximum(peak, rate)
+        # below the dtype's round-off of the values over the span: as stopped as it can be
+        floor = 16 * jnp.finfo(dtype).eps * jnp.max(jnp.abs(v1[sl])) / span
+        done = (rate < tol) & ((rate <= rtol * peak) | (rate <= floor))
+        return v1, step + k, rate, peak, done, checks + 1
 
-    init = (v, step0, jnp.asarray(jnp.inf, dtype), jnp.asarray(0, jnp.int32))
-    v, step, rate, _ = lax.while_loop(cond, body, init)
-    return v, step, rate
+    init = (
+        v,
+        step0,
+        jnp.asarray(jnp.inf, dtype),
+        peak0,
+        jnp.asarray(False),
+        jnp.asarray(0, jnp.int32),
+    )
+    v, step, rate, peak, done, _ = lax.while_loop(cond, body, init)
+    return v, step, rate, peak, done
 
 
-_converge = jax.jit(_converge_impl, static_argnums=(0, 1, 2, 9))
+_converge = jax.jit(_converge_impl, static_argnums=(0, 1, 2, 11))
 
 
 # ------------------------------------------------------------------------------------------------
@@ -309,8 +342,11 @@ def _prepare(dynamics, grid, l, kind, settings, obstacle, cost, track_ttr=False)
     if not isinstance(grid, Grid):
         raise ConfigError("grid", f"expected hjreach.grid.Grid, got {type(grid).__name__}")
     if not isinstance(dynamics, Dynamics):
-        raise ConfigError("dynamics", "expected an hjreach.solver.system.Dynamics (or AffineDynamics) "
-                          f"subclass instance, got {type(dynamics).__name__}")
+        raise ConfigError(
+            "dynamics",
+            "expected an hjreach.solver.system.Dynamics (or AffineDynamics) "
+            f"subclass instance, got {type(dynamics).__name__}",
+        )
     if settings is None:
         settings = SolverSettings()
     if not isinstance(settings, SolverSettings):
@@ -318,19 +354,31 @@ def _prepare(dynamics, grid, l, kind, settings, obstacle, cost, track_ttr=False)
     if kind not in KINDS:
         raise ConfigError("kind", f"got {kind!r}; valid: {', '.join(KINDS)}")
     dynamics.check(grid.ndim)
+    if not _derived_bounds(dynamics):
+        check_partial_bounds(dynamics, grid)
     npdt = np.dtype(settings.dtype)
 
     def arr(name, a):
+        if np.asarray(a).dtype == np.bool_:
+            raise ConfigError(
+                name,
+                "is a boolean array; the solver needs a signed function, < 0 "
+                "inside the set (e.g. a signed distance, or np.where(mask, -1.0, 1.0))",
+            )
         a = np.asarray(a, dtype=np.float64)
         grid.check_values(a, name)
         if not np.all(np.isfinite(a)):
-            raise ConfigError(name, f"must be finite everywhere ({np.sum(~np.isfinite(a))} non-finite entries)")
+            raise ConfigError(
+                name, f"must be finite everywhere ({np.sum(~np.isfinite(a))} non-finite entries)"
+            )
         return a.astype(npdt)
 
     l = arr("l", l)
     aux = {}
     if kind == "reach_avoid" and obstacle is None:
-        raise ConfigError("obstacle", "kind='reach_avoid' needs an obstacle function o(x) (< 0 inside)")
+        raise ConfigError(
+            "obstacle", "kind='reach_avoid' needs an obstacle function o(x) (< 0 inside)"
+        )
     if obstacle is not None:
         aux["neg_obstacle"] = -arr("obstacle", obstacle)
     if kind == "max_cost":
@@ -342,19 +390,72 @@ def _prepare(dynamics, grid, l, kind, settings, obstacle, cost, track_ttr=False)
         v0 = np.maximum(v0, aux["neg_obstacle"])
     if "cost" in aux:
         v0 = np.maximum(v0, aux["cost"])
-    prog = _Program(settings.scheme, settings.dissipation, settings.integrator, settings.boundary,
-                    tube=kind in ("brt", "reach_avoid"), obstacle="neg_obstacle" in aux,
-                    cost="cost" in aux, track_ttr=track_ttr, dtype=settings.dtype)
+    prog = _Program(
+        settings.scheme,
+        settings.dissipation,
+        settings.integrator,
+        settings.boundary,
+        tube=kind in ("brt", "reach_avoid"),
+        obstacle="neg_obstacle" in aux,
+        cost="cost" in aux,
+        track_ttr=track_ttr,
+        dtype=settings.dtype,
+    )
     return settings, prog, v0, aux
 
 
-def _cfl_dt(dynamics, grid, prog, cfl) -> float:
+def _derived_bounds(dynamics: Dynamics) -> bool:
+    """True when the Hamiltonian and its partial bounds are both `AffineDynamics`' closed forms
+    (bounds that hold by construction; any other pair is checked by `check_partial_bounds`)."""
+    t = type(dynamics)
+    return isinstance(dynamics, AffineDynamics) and all(
+        getattr(t, name) is getattr(AffineDynamics, name)
+        for name in ("hamiltonian", "partial_bounds", "local_partial_bounds")
+    )
+
+
+def _cfl_dt(dynamics, grid, prog, cfl, zero_step: float) -> float:
+    """The CFL step (s); ``zero_step`` where every partial bound is zero (H does not depend on
+    grad V, so V is constant and any step is exact); NaN where a bound is not finite."""
     dtype = jnp.dtype(prog.dtype)
     alpha = jax.jit(_alpha_grid, static_argnums=(0, 1, 2))(dynamics, grid, dtype)
-    dt = float(cfl_step(alpha, grid.spacing, cfl))
-    if not np.isfinite(dt) or dt <= 0:
-        raise SolverError(f"CFL step is {dt}: partial_bounds of {type(dynamics).__name__} are not finite")
-    return dt
+    alpha = [np.asarray(a, dtype=np.float64) for a in alpha]
+    if not all(np.all(np.isfinite(a)) for a in alpha):
+        return float("nan")
+    if any(np.any(a < 0) for a in alpha):
+        raise ConfigError(
+            f"{type(dynamics).__name__}.partial_bounds",
+            "returned negative values (they bound |dH/dp_i| and must be >= 0)",
+        )
+    rate = np.max(sum(a / d for a, d in zip(alpha, grid.spacing)))
+    if rate == 0.0:
+        return float(zero_step)
+    return float(cfl / rate)
+
+
+MAX_STEPS = 2**31 - 1
+
+
+def _schedule(span: float, dt_max: float) -> tuple[int, float]:
+    """Steps ``n`` and last step length over ``span`` (float64, host): ``n - 1`` full CFL steps
+    and one shorter last step landing on the end of the span; a remainder below 1e-4 dt_max
+    (round-off of the requested times) is merged into the last full step."""
+    if span <= 0:
+        return 0, dt_max
+    n_full = math.floor(span / dt_max)
+    rest = span - n_full * dt_max
+    if rest > dt_max * 1e-4 or n_full == 0:
+        return n_full + 1, rest
+    return n_full, dt_max + rest
+
+
+def _check_steps(n: int, what: str, dt: float) -> None:
+    if n > MAX_STEPS:
+        raise ConfigError(
+            what,
+            f"needs {n:.3g} CFL steps of {dt:.3g} s, more than the {MAX_STEPS} "
+            "one solve can count; shorten the horizon or use solve_to_convergence",
+        )
 
 
 def _x64(settings):
@@ -364,7 +465,9 @@ def _x64(settings):
 def _check_times(times) -> np.ndarray:
     t = np.atleast_1d(np.asarray(times, dtype=np.float64))
     if t.ndim != 1 or t.size == 0:
-        raise ConfigError("times", f"expected a non-empty 1-D list of horizons, got shape {t.shape}")
+        raise ConfigError(
+            "times", f"expected a non-empty 1-D list of horizons, got shape {t.shape}"
+        )
     if not np.all(np.isfinite(t)) or np.any(t < 0):
         raise ConfigError("times", f"horizons must be finite and >= 0, got {t.tolist()}")
     if np.any(np.diff(t) < 0):
@@ -377,24 +480,58 @@ def _progress_bar(progress, total, desc):
         return None
     from tqdm.auto import tqdm
 
-    return tqdm(total=total, desc=desc, unit="s", bar_format="{l_bar}{bar}| {n:.3f}/{total:.3f} s "
-                "[{elapsed}<{remaining}]")
+    return tqdm(
+        total=total,
+        desc=desc,
+        unit="s",
+        bar_format="{l_bar}{bar}| {n:.3f}/{total:.3f} s [{elapsed}<{remaining}]",
+    )
+
+
+def _nan_solution(grid, times, kind, dynamics, dt, throw):
+    msg = (
+        f"the CFL step of the {kind} solve is {dt}: partial_bounds of {type(dynamics).__name__} "
+        f"are not finite at some node of grid {grid.shape}"
+    )
+    if throw:
+        raise SolverError(msg)
+    return np.full((len(times), *grid.shape), np.nan)
 
 
 def _run_intervals(dynamics, grid, prog, settings, v0, aux, times, progress, throw, kind):
     t_start = _time.perf_counter()
     dtype = jnp.dtype(prog.dtype)
-    dt = _cfl_dt(dynamics, grid, prog, settings.cfl)
+    spans = np.diff(np.concatenate([[0.0], times]))
+    dt = _cfl_dt(dynamics, grid, prog, settings.cfl, zero_step=max(float(spans.max()), 1.0))
+    if not np.isfinite(dt):
+        values = _nan_solution(grid, times, kind, dynamics, dt, throw)
+        ttr = np.full(grid.shape, np.nan) if prog.track_ttr else None
+        return values, ttr, dt, 0, "nan", _time.perf_counter() - t_start
+    plan = [_schedule(float(sp), dt) for sp in spans]
+    _check_steps(sum(n for n, _ in plan), "times", dt)
     v = jnp.asarray(v0, dtype)
-    ttr = jnp.where(v <= 0, jnp.asarray(0, dtype), jnp.asarray(jnp.inf, dtype)) if prog.track_ttr \
+    ttr = (
+        jnp.where(v <= 0, jnp.asarray(0, dtype), jnp.asarray(jnp.inf, dtype))
+        if prog.track_ttr
         else jnp.zeros((), dtype)
+    )
     aux_j = {k: jnp.asarray(a, dtype) for k, a in aux.items()}
     outs, steps, tau, status = [], 0, 0.0, "ok"
     bar = _progress_bar(progress, float(times[-1]), f"{kind} {grid.shape}")
-    for t in times:
-        v, ttr, n = _advance(dynamics, grid, prog, v, ttr, jnp.asarray(tau, dtype),
-                             jnp.asarray(t, dtype), jnp.asarray(dt, dtype), aux_j)
-        steps = steps + n
+    for t, (n, last) in zip(times, plan):
+        v, ttr = _advance(
+            dynamics,
+            grid,
+            prog,
+            v,
+            ttr,
+            jnp.asarray(tau, dtype),
+            jnp.asarray(n, jnp.int32),
+            jnp.asarray(dt, dtype),
+            jnp.asarray(last, dtype),
+            aux_j,
+        )
+        steps += n
         outs.append(v)
         tau = float(t)
         if bar is not None:
@@ -402,21 +539,38 @@ def _run_intervals(dynamics, grid, prog, settings, v0, aux, times, progress, thr
     if bar is not None:
         bar.close()
     values = np.stack([np.asarray(o) for o in outs])
-    steps = int(steps)
     if not np.all(np.isfinite(values)):
         bad = times[np.flatnonzero(~np.all(np.isfinite(values.reshape(len(times), -1)), axis=1))[0]]
         status = "nan"
         if throw:
-            raise SolverError(f"non-finite values appeared in the {kind} solve by tau = {bad} "
-                              f"(grid {grid.shape}, dt {dt:.3g}); check the dynamics for NaN/inf")
-    return values, (np.asarray(ttr) if prog.track_ttr else None), dt, steps, status, \
-        _time.perf_counter() - t_start
+            raise SolverError(
+                f"non-finite values appeared in the {kind} solve by tau = {bad} "
+                f"(grid {grid.shape}, dt {dt:.3g}); check the dynamics for NaN/inf"
+            )
+    return (
+        values,
+        (np.asarray(ttr) if prog.track_ttr else None),
+        dt,
+        steps,
+        status,
+        _time.perf_counter() - t_start,
+    )
 
 
-def solve(dynamics: Dynamics, grid: Grid, l: Array, times: Sequence[float], *, kind: str = "brt",
-          settings: SolverSettings | None = None, obstacle: Array | None = None,
-          cost: Array | None = None, progress: bool = False, throw: bool = True,
-          with_time_to_reach: bool = False) -> Solution:
+def solve(
+    dynamics: Dynamics,
+    grid: Grid,
+    l: Array,
+    times: Sequence[float],
+    *,
+    kind: str = "brt",
+    settings: SolverSettings | None = None,
+    obstacle: Array | None = None,
+    cost: Array | None = None,
+    progress: bool = False,
+    throw: bool = True,
+    with_time_to_reach: bool = False,
+) -> Solution:
     """Solve ``dV/dtau = H`` (see the module docstring) and return ``V`` at each horizon in ``times``.
 
     **Main arguments**: ``l`` (grid-shaped, ``< 0`` inside the target), ``times`` (non-decreasing
@@ -432,25 +586,47 @@ def solve(dynamics: Dynamics, grid: Grid, l: Array, times: Sequence[float], *, k
     """
     times = _check_times(times)
     if with_time_to_reach and kind not in ("brt", "reach_avoid"):
-        raise ConfigError("with_time_to_reach", f"T(x) is defined for 'brt' and 'reach_avoid', not {kind!r}")
-    settings, prog, v0, aux = _prepare(dynamics, grid, l, kind, settings, obstacle, cost,
-                                       track_ttr=with_time_to_reach)
+        raise ConfigError(
+            "with_time_to_reach", f"T(x) is defined for 'brt' and 'reach_avoid', not {kind!r}"
+        )
+    settings, prog, v0, aux = _prepare(
+        dynamics, grid, l, kind, settings, obstacle, cost, track_ttr=with_time_to_reach
+    )
     with _x64(settings):
         values, ttr, dt, steps, status, wall = _run_intervals(
-            dynamics, grid, prog, settings, v0, aux, times, progress, throw, kind)
+            dynamics, grid, prog, settings, v0, aux, times, progress, throw, kind
+        )
     if with_time_to_reach:
         horizon = float(times[-1])
         ttr = np.asarray(ttr, dtype=np.float64)
         ttr = np.where(ttr <= horizon * (1 + 1e-6), np.minimum(ttr, horizon), np.inf)
     else:
         ttr = None
-    return Solution(times=times, values=values, status=status, kind=kind, grid=grid,
-                    settings=settings, dt=dt, steps=steps, wall_time=wall, time_to_reach=ttr)
+    return Solution(
+        times=times,
+        values=values,
+        status=status,
+        kind=kind,
+        grid=grid,
+        settings=settings,
+        dt=dt,
+        steps=steps,
+        wall_time=wall,
+        time_to_reach=ttr,
+    )
 
 
-def time_to_reach(dynamics: Dynamics, grid: Grid, l: Array, horizon: float, *,
-                  settings: SolverSettings | None = None, obstacle: Array | None = None,
-                  progress: bool = False, return_solution: bool = False):
+def time_to_reach(
+    dynamics: Dynamics,
+    grid: Grid,
+    l: Array,
+    horizon: float,
+    *,
+    settings: SolverSettings | None = None,
+    obstacle: Array | None = None,
+    progress: bool = False,
+    return_solution: bool = False,
+):
     """``T(x) = inf {tau <= horizon : V_brt(x, tau) <= 0}`` (``np.inf`` where never reached).
 
     The BRT (reach-avoid if ``obstacle`` is given) is solved to ``horizon``; the first crossing
@@ -461,76 +637,148 @@ def time_to_reach(dynamics: Dynamics, grid: Grid, l: Array, horizon: float, *,
     if not (np.isfinite(horizon) and horizon > 0):
         raise ConfigError("horizon", f"must be finite and > 0, got {horizon}")
     kind = "reach_avoid" if obstacle is not None else "brt"
-    settings, prog, v0, aux = _prepare(dynamics, grid, l, kind, settings, obstacle, None,
-                                       track_ttr=True)
+    settings, prog, v0, aux = _prepare(
+        dynamics, grid, l, kind, settings, obstacle, None, track_ttr=True
+    )
     times = np.array([horizon])
     with _x64(settings):
         values, ttr, dt, steps, status, wall = _run_intervals(
-            dynamics, grid, prog, settings, v0, aux, times, progress, True, kind)
+            dynamics, grid, prog, settings, v0, aux, times, progress, True, kind
+        )
     ttr = np.asarray(ttr, dtype=np.float64)
     ttr = np.where(ttr <= horizon * (1 + 1e-6), np.minimum(ttr, horizon), np.inf)
     if not return_solution:
         return ttr
-    return ttr, Solution(times=times, values=values, status=status, kind=kind, grid=grid,
-                         settings=settings, dt=dt, steps=steps, wall_time=wall, time_to_reach=ttr)
+    return ttr, Solution(
+        times=times,
+        values=values,
+        status=status,
+        kind=kind,
+        grid=grid,
+        settings=settings,
+        dt=dt,
+        steps=steps,
+        wall_time=wall,
+        time_to_reach=ttr,
+    )
 
 
-def solve_to_convergence(dynamics: Dynamics, grid: Grid, l: Array, *, kind: str = "brt",
-                         tol: float = 1e-3, max_time: float = 100.0, interior_margin: int = 3,
-                         check_every: int = 10, settings: SolverSettings | None = None,
-                         obstacle: Array | None = None, cost: Array | None = None,
-                         progress: bool = False, throw: bool = True) -> Solution:
-    """Run ``kind`` until ``max |dV/dtau| < tol`` over the interior, or ``tau = max_time``.
+def solve_to_convergence(
+    dynamics: Dynamics,
+    grid: Grid,
+    l: Array,
+    *,
+    kind: str = "brt",
+    tol: float = 1e-3,
+    rtol: float = 1e-2,
+    max_time: float = 100.0,
+    interior_margin: int = 3,
+    check_every: int = 10,
+    settings: SolverSettings | None = None,
+    obstacle: Array | None = None,
+    cost: Array | None = None,
+    progress: bool = False,
+    throw: bool = True,
+) -> Solution:
+    """Run ``kind`` until the interior rate ``max |dV/dtau|`` has stopped, or ``tau = max_time``.
 
     The rate is ``max |V(tau + D) - V(tau)| / D`` over the cells at least ``interior_margin``
-    nodes from every non-periodic boundary, with ``D`` = ``check_every`` CFL steps. Returns a
-    `Solution` with ``times = [0, tau_end]``, ``values = [V(0), V(tau_end)]``, ``converged``
-    (True iff the rate fell under ``tol`` before ``max_time``), ``residual`` (the last rate) and
-    status ``"ok"`` or ``"not_converged"``.
+    nodes from every non-periodic boundary, with ``D`` = ``check_every`` CFL steps. It counts as
+    stopped when it is below ``tol`` (absolute, value units per second) **and** below ``rtol``
+    times the largest rate seen in the solve (the problem's own scale: a front that moves at
+    1e-4 m/s for ever has rate 1e-4 at every check and never passes ``rtol``, whatever ``tol``)
+    or below the dtype's round-off (``16 eps max|V| / D``: a value that is already steady).
+    Returns a `Solution` with ``times = [0, tau_end]``, ``values = [V(0), V(tau_end)]``,
+    ``converged`` (True iff the test passed before ``max_time``), ``residual`` (the last rate) and
+    status ``"ok"``, ``"not_converged"`` or ``"nan"``.
     """
-    tol, max_time = float(tol), float(max_time)
+    tol, rtol, max_time = float(tol), float(rtol), float(max_time)
     if not (tol > 0 and np.isfinite(tol)):
         raise ConfigError("tol", f"must be finite and > 0, got {tol}")
+    if not (0 < rtol <= 1):
+        raise ConfigError("rtol", f"must be in (0, 1], got {rtol}")
     if not (max_time > 0 and np.isfinite(max_time)):
         raise ConfigError("max_time", f"must be finite and > 0, got {max_time}")
     settings, prog, v0, aux = _prepare(dynamics, grid, l, kind, settings, obstacle, cost)
     margin, check_every = int(interior_margin), int(check_every)
     if margin < 0 or any(not p and n <= 2 * margin for p, n in zip(grid.periodic, grid.shape)):
-        raise ConfigError("interior_margin", f"{interior_margin} leaves no interior on grid {grid.shape}")
+        raise ConfigError(
+            "interior_margin", f"{interior_margin} leaves no interior on grid {grid.shape}"
+        )
     if check_every < 1:
         raise ConfigError("check_every", f"must be >= 1, got {check_every}")
     t_start = _time.perf_counter()
     with _x64(settings):
         dtype = jnp.dtype(prog.dtype)
-        dt_max = _cfl_dt(dynamics, grid, prog, settings.cfl)
+        dt_max = _cfl_dt(dynamics, grid, prog, settings.cfl, zero_step=max_time)
+        if not np.isfinite(dt_max):
+            values = _nan_solution(grid, [0.0, 0.0], kind, dynamics, dt_max, throw)
+            return Solution(
+                times=np.array([0.0, 0.0]),
+                values=values,
+                status="nan",
+                kind=kind,
+                grid=grid,
+                settings=settings,
+                dt=dt_max,
+                steps=0,
+                wall_time=_time.perf_counter() - t_start,
+                converged=False,
+                residual=float("nan"),
+            )
         n_total = math.ceil(max_time / dt_max * (1 - 1e-6))
+        _check_steps(n_total + check_every, "max_time", dt_max)
         dt = max_time / n_total
         aux_j = {k: jnp.asarray(a, dtype) for k, a in aux.items()}
         v = jnp.asarray(v0, dtype)
-        step, rate = 0, float("inf")
+        step, rate, peak = 0, float("inf"), 0.0
         bar = _progress_bar(progress, max_time, f"{kind} to convergence {grid.shape}")
         block = max(1, n_total // (check_every * 100)) if progress else n_total
         while True:
-            v, step_j, rate_j = _converge(dynamics, grid, prog, v, jnp.asarray(step, jnp.int32),
-                                          jnp.asarray(dt, dtype), jnp.asarray(n_total, jnp.int32),
-                                          jnp.asarray(check_every, jnp.int32), jnp.asarray(tol, dtype),
-                                          margin, jnp.asarray(block, jnp.int32), aux_j)
-            step, rate = int(step_j), float(rate_j)
+            v, step_j, rate_j, peak_j, done_j = _converge(
+                dynamics,
+                grid,
+                prog,
+                v,
+                jnp.asarray(step, jnp.int32),
+                jnp.asarray(dt, dtype),
+                jnp.asarray(n_total, jnp.int32),
+                jnp.asarray(check_every, jnp.int32),
+                jnp.asarray(tol, dtype),
+                jnp.asarray(rtol, dtype),
+                jnp.asarray(peak, dtype),
+                margin,
+                jnp.asarray(block, jnp.int32),
+                aux_j,
+            )
+            step, rate, peak, done = int(step_j), float(rate_j), float(peak_j), bool(done_j)
             if bar is not None:
                 bar.update(step * dt - bar.n)
                 bar.set_postfix_str(f"rate {rate:.2e}")
-            if rate < tol or step >= n_total or not np.isfinite(rate):
+            if done or step >= n_total or not np.isfinite(rate):
                 break
         if bar is not None:
             bar.close()
         final = np.asarray(v)
-    converged = bool(rate < tol)
+    converged = done
     status = "ok" if converged else "not_converged"
     if not np.all(np.isfinite(final)):
-        status = "nan"
+        status, converged = "nan", False
         if throw:
-            raise SolverError(f"non-finite values appeared in the {kind} convergence solve by "
-                              f"tau = {step * dt:.4g} (grid {grid.shape})")
-    return Solution(times=np.array([0.0, step * dt]), values=np.stack([np.asarray(v0), final]),
-                    status=status, kind=kind, grid=grid, settings=settings, dt=dt, steps=step,
-                    wall_time=_time.perf_counter() - t_start, converged=converged, residual=rate)
+            raise SolverError(
+                f"non-finite values appeared in the {kind} convergence solve by "
+                f"tau = {step * dt:.4g} (grid {grid.shape})"
+            )
+    return Solution(
+        times=np.array([0.0, step * dt]),
+        values=np.stack([np.asarray(v0), final]),
+        status=status,
+        kind=kind,
+        grid=grid,
+        settings=settings,
+        dt=dt,
+        steps=step,
+        wall_time=_time.perf_counter() - t_start,
+        converged=converged,
+        residual=rate,
+    )

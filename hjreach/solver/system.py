@@ -66,7 +66,8 @@ class Dynamics:
     def optimal_control(self, x: Array, p: Array) -> Array:
         raise NotImplementedError(
             f"{type(self).__name__} does not define optimal_control(x, p); a Dynamics subclass "
-            "that supplies its own hamiltonian must also supply optimal_control for control extraction")
+            "that supplies its own hamiltonian must also supply optimal_control for control extraction"
+        )
 
     # --- hooks the solver uses; AffineDynamics overrides them with cheaper closed forms -------
     def local_partial_bounds(self, x: Array, p_lo: Array, p_hi: Array) -> Array:
@@ -81,25 +82,114 @@ class Dynamics:
         """Refuse a model the solver cannot use (called by the solver before tracing)."""
         for name in ("hamiltonian", "partial_bounds"):
             if getattr(type(self), name) is getattr(Dynamics, name):
-                raise ConfigError(f"{type(self).__name__}.{name}",
-                                  "a Dynamics subclass must define it (or derive from AffineDynamics)")
+                raise ConfigError(
+                    f"{type(self).__name__}.{name}",
+                    "a Dynamics subclass must define it (or derive from AffineDynamics)",
+                )
         try:
             hash(self)
         except TypeError as e:
-            raise ConfigError(type(self).__name__,
-                              "dynamics must be hashable (use @dataclass(frozen=True)); the solver "
-                              f"passes it to jax.jit as a static argument ({e})") from None
+            raise ConfigError(
+                type(self).__name__,
+                "dynamics must be hashable (use @dataclass(frozen=True)); the solver "
+                f"passes it to jax.jit as a static argument ({e})",
+            ) from None
+        self._check_shapes(ndim)
+
+    def _check_shapes(self, ndim: int) -> None:
+        """hamiltonian -> scalar, partial_bounds -> (ndim,): a scalar bound would broadcast
+        silently over every axis."""
+        name = type(self).__name__
+        x = jax.ShapeDtypeStruct((ndim,), jnp.float32)
+        h = jax.eval_shape(self.hamiltonian, x, x)
+        if h.shape != ():
+            raise ConfigError(
+                f"{name}.hamiltonian", f"must return a scalar per point, got shape {h.shape}"
+            )
+        b = jax.eval_shape(self.partial_bounds, x)
+        if b.shape != (ndim,):
+            raise ConfigError(
+                f"{name}.partial_bounds",
+                f"must return shape ({ndim},) (one bound per axis of the {ndim}-D grid), "
+                f"got {b.shape}",
+            )
+        lb = jax.eval_shape(self.local_partial_bounds, x, x, x)
+        if lb.shape != (ndim,):
+            raise ConfigError(
+                f"{name}.local_partial_bounds", f"must return shape ({ndim},), got {lb.shape}"
+            )
+
+
+def _sample_slopes_impl(dynamics, xs, p, h):
+    """H at (x, p), the bounds at x, and H at (x, p + h_i e_i) for each axis i (one program per
+    model and sample shape: the check traces the model once, not once per solve)."""
+    ham = jax.vmap(jax.vmap(dynamics.hamiltonian, in_axes=(None, 0)), in_axes=(0, 0))
+    hq = [ham(xs, p.at[..., i].add(h[..., i])) for i in range(xs.shape[-1])]
+    return ham(xs, p), jax.vmap(dynamics.partial_bounds)(xs), jnp.stack(hq)
+
+
+_sample_slopes = jax.jit(_sample_slopes_impl, static_argnums=(0,))
+
+
+def check_partial_bounds(
+    dynamics: Dynamics, grid, *, nodes: int = 256, pairs: int = 8, seed: int = 0
+) -> None:
+    """Sampled check that ``partial_bounds(x)_i >= |dH/dp_i|`` (a model's own claim).
+
+    At up to ``nodes`` grid nodes (a fixed pseudo-random choice) and ``pairs`` random gradients
+    ``p`` per node and axis, with ``q = p + h e_i``: ``|H(x, q) - H(x, p)| <= b_i(x) |h|`` must
+    hold (float64, relative slack 1e-6). Bounds that understate the slope make the
+    Lax-Friedrichs scheme non-monotone and the CFL step too long, with no error otherwise, so a
+    violation raises `ConfigError` naming the axis and the state.
+    """
+    import numpy as np
+
+    name = type(dynamics).__name__
+    rng = np.random.default_rng(seed)
+    k = min(nodes, grid.size)
+    idx = rng.choice(grid.size, size=k, replace=False) if k < grid.size else np.arange(grid.size)
+    sub = np.stack(np.unravel_index(idx, grid.shape), axis=-1)
+    xs = np.asarray(grid.lo) + sub * np.asarray(grid.spacing)
+    nd = grid.ndim
+    scale = 10.0 ** rng.uniform(-2, 2, size=(k, pairs, 1))
+    p = rng.standard_normal((k, pairs, nd)) * scale
+    h = rng.standard_normal((k, pairs, nd)) * scale
+    with jax.enable_x64(True):
+        hp, b, hqs = (
+            np.asarray(a, dtype=np.float64)
+            for a in _sample_slopes(dynamics, jnp.asarray(xs), jnp.asarray(p), jnp.asarray(h))
+        )
+        for i in range(nd):
+            hq = hqs[i]
+            change = np.abs(hq - hp)
+            allowed = b[:, None, i] * np.abs(h[..., i])
+            slack = 1e-6 * (allowed + np.abs(hp) + np.abs(hq)) + 1e-12
+            bad = change > allowed + slack
+            if np.any(bad):
+                j, m = np.argwhere(bad)[0]
+                raise ConfigError(
+                    f"{name}.partial_bounds",
+                    f"understates |dH/dp_{i}| at x = {np.round(xs[j], 6).tolist()}: H changes by "
+                    f"{change[j, m]:.4g} for a change of p_{i} by {abs(h[j, m, i]):.4g}, so the slope "
+                    f"is at least {change[j, m] / abs(h[j, m, i]):.4g}, but the bound is {b[j, i]:.4g} "
+                    "(the CFL step and the Lax-Friedrichs dissipation rely on it)",
+                )
 
 
 def _set_info(s: Box | Ball | None, field: str, owner: str):
     if s is None:
         return None
     if isinstance(s, Box):
-        return ("box", tuple((a + b) / 2 for a, b in zip(s.lo, s.hi)),
-                tuple((b - a) / 2 for a, b in zip(s.lo, s.hi)))
+        return (
+            "box",
+            tuple((a + b) / 2 for a, b in zip(s.lo, s.hi)),
+            tuple((b - a) / 2 for a, b in zip(s.lo, s.hi)),
+        )
     if isinstance(s, Ball):
         return ("ball", tuple(s.center), float(s.radius))
-    raise ConfigError(f"{owner}.{field}", f"expected hjreach.sets.Box or Ball, got {type(s).__name__}")
+    raise ConfigError(
+        f"{owner}.{field}", f"expected hjreach.sets.Box or Ball, got {type(s).__name__}"
+    )
 
 
 def _support(s: list, info, mode: str):
@@ -154,13 +244,16 @@ class AffineDynamics(Dynamics):
 
     def disturbance_matrix(self, x: Array) -> Array:
         raise NotImplementedError(
-            f"{type(self).__name__} has a disturbance_set but no disturbance_matrix(x) -> (n, q)")
+            f"{type(self).__name__} has a disturbance_set but no disturbance_matrix(x) -> (n, q)"
+        )
 
     # ----------------------------------------------------------------------------------------
     def _infos(self):
         name = type(self).__name__
-        return (_set_info(getattr(self, "control_set", None), "control_set", name),
-                _set_info(getattr(self, "disturbance_set", None), "disturbance_set", name))
+        return (
+            _set_info(getattr(self, "control_set", None), "control_set", name),
+            _set_info(getattr(self, "disturbance_set", None), "disturbance_set", name),
+        )
 
     def check(self, ndim: int) -> None:
         """Refuse a model with missing roles, sets or wrong matrix shapes (before tracing)."""
@@ -168,32 +261,44 @@ class AffineDynamics(Dynamics):
         try:
             hash(self)
         except TypeError as e:
-            raise ConfigError(name, "dynamics must be hashable (use @dataclass(frozen=True)); "
-                              f"the solver passes it to jax.jit as a static argument ({e})") from None
+            raise ConfigError(
+                name,
+                "dynamics must be hashable (use @dataclass(frozen=True)); "
+                f"the solver passes it to jax.jit as a static argument ({e})",
+            ) from None
         for role in ("control_mode", "disturbance_mode"):
             mode = getattr(self, role, None)
             if mode not in _MODES:
-                raise ConfigError(f"{name}.{role}",
-                                  f"must be 'min' or 'max' (stated explicitly), got {mode!r}")
+                raise ConfigError(
+                    f"{name}.{role}", f"must be 'min' or 'max' (stated explicitly), got {mode!r}"
+                )
         if getattr(self, "control_set", None) is None:
-            raise ConfigError(f"{name}.control_set", "an AffineDynamics needs a control set (Box or Ball)")
+            raise ConfigError(
+                f"{name}.control_set", "an AffineDynamics needs a control set (Box or Ball)"
+            )
         cinfo, dinfo = self._infos()
         x = jax.ShapeDtypeStruct((ndim,), jnp.float32)
         f = jax.eval_shape(self.drift, x)
         if f.shape != (ndim,):
-            raise ConfigError(f"{name}.drift", f"must return shape ({ndim},) for a {ndim}-D grid, got {f.shape}")
+            raise ConfigError(
+                f"{name}.drift", f"must return shape ({ndim},) for a {ndim}-D grid, got {f.shape}"
+            )
         g = jax.eval_shape(self.control_matrix, x)
         m = self.control_set.ndim
         if g.shape != (ndim, m):
-            raise ConfigError(f"{name}.control_matrix",
-                              f"must return shape ({ndim}, {m}) (state dim, control_set dim), got {g.shape}")
+            raise ConfigError(
+                f"{name}.control_matrix",
+                f"must return shape ({ndim}, {m}) (state dim, control_set dim), got {g.shape}",
+            )
         if dinfo is not None:
             dm = jax.eval_shape(self.disturbance_matrix, x)
             q = self.disturbance_set.ndim
             if dm.shape != (ndim, q):
-                raise ConfigError(f"{name}.disturbance_matrix",
-                                  f"must return shape ({ndim}, {q}) (state dim, disturbance_set dim), "
-                                  f"got {dm.shape}")
+                raise ConfigError(
+                    f"{name}.disturbance_matrix",
+                    f"must return shape ({ndim}, {q}) (state dim, disturbance_set dim), "
+                    f"got {dm.shape}",
+                )
         del cinfo
 
     def hamiltonian(self, x: Array, p: Array) -> Array:
@@ -214,9 +319,10 @@ class AffineDynamics(Dynamics):
         n = f.shape[0]
         center = [f[i] for i in range(n)]
         spread = [0.0] * n
-        for info, mat, mode, srange in ((cinfo, self.control_matrix(x), self.control_mode, s_u),
-                                        (dinfo, self.disturbance_matrix(x) if dinfo else None,
-                                         self.disturbance_mode, s_d)):
+        for info, mat, mode, srange in (
+            (cinfo, self.control_matrix(x), self.control_mode, s_u),
+            (dinfo, self.disturbance_matrix(x) if dinfo else None, self.disturbance_mode, s_d),
+        ):
             if info is None:
                 continue
             kind, c, h = info
@@ -239,7 +345,9 @@ class AffineDynamics(Dynamics):
                 for i in range(n):
                     center[i] = center[i] + sum(mat[i, j] * c[j] for j in range(len(c)))
                     if h != 0.0:
-                        spread[i] = spread[i] + h * jnp.sqrt(sum(mat[i, j] ** 2 for j in range(len(c))))
+                        spread[i] = spread[i] + h * jnp.sqrt(
+                            sum(mat[i, j] ** 2 for j in range(len(c)))
+                        )
         return jnp.stack([jnp.abs(center[i]) + spread[i] for i in range(n)])
 
     def partial_bounds(self, x: Array) -> Array:
@@ -261,7 +369,9 @@ class AffineDynamics(Dynamics):
             return [a - b for a, b in zip(mid, rad)], [a + b for a, b in zip(mid, rad)]
 
         s_u = srange(self.control_matrix(x)) if cinfo[0] == "box" else None
-        s_d = srange(self.disturbance_matrix(x)) if dinfo is not None and dinfo[0] == "box" else None
+        s_d = (
+            srange(self.disturbance_matrix(x)) if dinfo is not None and dinfo[0] == "box" else None
+        )
         return self._bounds(x, s_u, s_d)
 
     def optimal_control(self, x: Array, p: Array) -> Array:

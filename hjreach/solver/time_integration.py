@@ -34,4 +34,8 @@ def rk3(rhs: Rhs, v: Array, dt) -> Array:
     return v / 3 + (2 / 3) * (v2 + dt * rhs(v2))
 
 
-INTEGRATORS: dict[str, Callable[[Rhs, Array, Any], Array]] = {"euler": euler, "rk2": rk2, "rk3": rk3}
+INTEGRATORS: dict[str, Callable[[Rhs, Array, Any], Array]] = {
+    "euler": euler,
+    "rk2": rk2,
+    "rk3": rk3,
+}

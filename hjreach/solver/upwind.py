@@ -30,7 +30,9 @@ WENO_EPS = 1e-6
 
 def _diffs(padded: Array, axis: int, dx: float) -> Array:
     n = padded.shape[axis]
-    return (lax.slice_in_dim(padded, 1, n, axis=axis) - lax.slice_in_dim(padded, 0, n - 1, axis=axis)) / dx
+    return (
+        lax.slice_in_dim(padded, 1, n, axis=axis) - lax.slice_in_dim(padded, 0, n - 1, axis=axis)
+    ) / dx
 
 
 def _shift(d: Array, axis: int, k: int, n: int) -> Array:
@@ -49,9 +51,9 @@ def eno2(padded: Array, axis: int, dx: float) -> tuple[Array, Array]:
     d = _diffs(padded, axis, dx)  # node i <-> padded i+2; D^- phi_i = d_{i+1}, D^+ phi_i = d_{i+2}
     dm, dp = _shift(d, axis, 1, n), _shift(d, axis, 2, n)
     # second differences (times dx): c_j = d_j - d_{j-1} at padded node j
-    c_im1 = dm - _shift(d, axis, 0, n)      # D^-D^+ phi_{i-1} * dx
-    c_i = dp - dm                            # D^-D^+ phi_i * dx
-    c_ip1 = _shift(d, axis, 3, n) - dp       # D^-D^+ phi_{i+1} * dx
+    c_im1 = dm - _shift(d, axis, 0, n)  # D^-D^+ phi_{i-1} * dx
+    c_i = dp - dm  # D^-D^+ phi_i * dx
+    c_ip1 = _shift(d, axis, 3, n) - dp  # D^-D^+ phi_{i+1} * dx
     left = dm + 0.5 * jnp.where(jnp.abs(c_im1) <= jnp.abs(c_i), c_im1, c_i)
     right = dp - 0.5 * jnp.where(jnp.abs(c_i) <= jnp.abs(c_ip1), c_i, c_ip1)
     return left, right
