@@ -421,27 +421,6 @@ def test_short_training_comparison_no_falls_with_the_shield(capsys):
     assert un["train_falls"] > 0  # the same candidates and starts fall without the shield
     out = capsys.readouterr().out
     assert "total shielded  : training falls 0" in out and "final return (no shield)" in out
-    assert (
-        st.main(
-            [
-                "--seeds",
-                "1",
-                "--iterations",
-                "1",
-                "--population",
-                "3",
-                "--elite",
-                "1",
-                "--episodes",
-                "1",
-                "--max-steps",
-                "50",
-                "--eval-episodes",
-                "1",
-            ]
-        )
-        == 0
-    )
 
 
 def test_gym_layer_brings_gymnasium_only():
@@ -454,3 +433,44 @@ def test_gym_layer_brings_gymnasium_only():
     loaded = set(json.loads(out.stdout.strip().splitlines()[-1]))
     assert "gymnasium" in loaded
     assert not loaded & {"jax", "scipy", "casadi", "matplotlib", "torch", "rotorpy", "zenoh"}
+    code = (
+        "import argparse, sys, json; from hjreach.studies.shield import add_arguments;"
+        "add_arguments(argparse.ArgumentParser());"
+        "print(json.dumps(sorted({m.split('.')[0] for m in sys.modules})))"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert "gymnasium" not in json.loads(
+        out.stdout.strip().splitlines()[-1]
+    )  # a CLI parser stays light
+
+
+def test_cli_wiring_through_add_arguments_and_run(capsys):
+    import argparse
+
+    from hjreach.studies.shield import add_arguments
+    from hjreach.studies.shield.train import run
+
+    ap = add_arguments(argparse.ArgumentParser(prog="hjreach train-shield"))
+    args = ap.parse_args(
+        [
+            "--seeds",
+            "1",
+            "--iterations",
+            "1",
+            "--population",
+            "3",
+            "--elite",
+            "1",
+            "--episodes",
+            "1",
+            "--max-steps",
+            "30",
+            "--eval-episodes",
+            "1",
+        ]
+    )
+    assert run(args) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert lines[0].split()[:2] == ["seed", "shield"] and len(lines) == 7
+    with pytest.raises(ConfigError, match="seeds"):
+        run(ap.parse_args(["--seeds", "0"]))

@@ -244,9 +244,10 @@ def train_arm(
 
 
 def compare(
-    config: ShieldTrainConfig, seeds: list[int], *, verbose: bool = False, out=sys.stdout
+    config: ShieldTrainConfig, seeds: list[int], *, verbose: bool = False, out=None
 ) -> dict:
     """Train every seed unshielded and shielded; print the table and totals; return them as a dict."""
+    out = sys.stdout if out is None else out
     art = load(config)
     print(HEAD, file=out, flush=True)
     arms: list[ArmResult] = []
@@ -295,41 +296,33 @@ def compare(
     }
 
 
-def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+def run(args: argparse.Namespace) -> int:
+    """Run the comparison for parsed options (`hjreach.studies.shield.add_arguments`)."""
+    if args.seeds < 1:
+        raise ConfigError("--seeds", f"must be >= 1, got {args.seeds}")
     d = TrainConfig()
-    ap.add_argument("--seeds", type=int, default=3, help="number of seeds (0 .. N-1)")
-    ap.add_argument("--first-seed", type=int, default=0)
-    ap.add_argument("--iterations", type=int, default=d.iterations)
-    ap.add_argument("--population", type=int, default=d.population)
-    ap.add_argument("--elite", type=int, default=d.elite)
-    ap.add_argument("--episodes", type=int, default=d.episodes, help="starts per candidate")
-    ap.add_argument("--max-steps", type=int, default=d.max_steps)
-    ap.add_argument("--eval-episodes", type=int, default=d.eval_episodes)
-    ap.add_argument("--fall-penalty", type=float, default=ShieldTrainConfig.fall_penalty)
-    ap.add_argument("--intervention-cost", type=float, default=ShieldTrainConfig.intervention_cost)
-    ap.add_argument(
-        "--artifact", default=None, help="mountain-car artifact (default: the shipped one)"
-    )
-    ap.add_argument("--json", type=Path, default=None, help="also write the results as JSON")
-    ap.add_argument("--verbose", action="store_true")
-    a = ap.parse_args(argv)
-    if a.seeds < 1:
-        ap.error("--seeds must be >= 1")
-    search = replace(
-        d,
-        iterations=a.iterations,
-        population=a.population,
-        elite=a.elite,
-        episodes=a.episodes,
-        max_steps=a.max_steps,
-        eval_episodes=a.eval_episodes,
-    )
-    config = ShieldTrainConfig(search, a.fall_penalty, a.intervention_cost, a.artifact)
-    res = compare(config, list(range(a.first_seed, a.first_seed + a.seeds)), verbose=a.verbose)
-    if a.json is not None:
-        a.json.write_text(json.dumps(res, indent=1) + "\n")
+    given = {
+        "iterations": args.iterations,
+        "population": args.population,
+        "elite": args.elite,
+        "episodes": args.episodes,
+        "max_steps": args.max_steps,
+        "eval_episodes": args.eval_episodes,
+    }
+    search = replace(d, **{k: v for k, v in given.items() if v is not None})
+    config = ShieldTrainConfig(search, args.fall_penalty, args.intervention_cost, args.artifact)
+    seeds = list(range(args.first_seed, args.first_seed + args.seeds))
+    res = compare(config, seeds, verbose=args.verbose)
+    if args.json is not None:
+        Path(args.json).write_text(json.dumps(res, indent=1) + "\n")
     return 0
+
+
+def main(argv: list[str] | None = None, prog: str | None = None) -> int:
+    from hjreach.studies.shield import add_arguments
+
+    ap = argparse.ArgumentParser(prog=prog, description=__doc__.splitlines()[0])
+    return run(add_arguments(ap).parse_args(argv))
 
 
 if __name__ == "__main__":
