@@ -1,13 +1,16 @@
 """Independent checks of a quad10d artifact (P3 rollouts, cell bounds, TEB, margins) and its summary."""
 
 from __future__ import annotations
+
+import itertools
 import math
+
 import numpy as np
+
 from synth.checks import CheckResult
 from synth.quad10d import rollouts as ro
-from synth.workspace import SafeSetSpec, WorkspaceMap, map_from_dict, planar_margin, vertical_margin
 from synth.quad10d.reach import reach_f_bounds, safe_set_spec
-
+from synth.workspace import SafeSetSpec, WorkspaceMap, map_from_dict, planar_margin, vertical_margin
 
 # ---------------------------------------------------------------------------------------------
 # check and summary
@@ -69,8 +72,9 @@ def handover_states(p: dict, n_side: int = 7) -> np.ndarray:
 
 
 def check(artifact, *, ac_period: float | None = None, sc_period: float | None = None,
-          samples: int = 600, seed: int = 0) -> list[CheckResult]:
-    """P3 and the TEB level, checked independently of the tables' own set logic."""
+          samples: int = 600, seed: int = 0, full: bool = False) -> list[CheckResult]:
+    """P3 and the TEB level, checked independently of the tables' own set logic, then the audit
+    (`consistency_checks`, `audit`: `full` runs the fuller counterexample search)."""
     art = _load(artifact)
     p = art.params
     ac = ac_period if ac_period is not None else art.ac_period
@@ -126,6 +130,9 @@ def check(artifact, *, ac_period: float | None = None, sc_period: float | None =
     worst_z = float(rz["max_err"].max())
     results.append(CheckResult("TEB z level", worst_z <= art.scalars["teb_z"] + 1e-9,
                                f"from (0, 0): max |z_r| {worst_z:.4f} m <= TEB_z {art.scalars['teb_z']:.4f} m"))
+    # the audit (issue 10): closed forms re-derived, counterexample search on every DM table
+    results += consistency_checks(art)
+    results += [a.result() for a in audit(art, ac_period=ac, full=full, seed=seed)]
     return results
 
 
@@ -248,3 +255,142 @@ def summary(artifact) -> str:
          f"{s['planar_dx']:.3f} m (TEB / {s['teb_xy'] / s['planar_dx']:.2f}); PhiSafer = T > {int(s['k'])} Delta"),
     ]
     return "\n".join(lines)
+
+
+# ---------------------------------------------------------------------------------------------
+# the audit (issue 10): counterexample search on every DM table, closed forms re-derived
+
+
+#: (table, set, direction the semantics needs): PhiSafer/phi_safe claim safety inside, TTF2D outside
+DM_SETS = (("v_2delta_planar", "ttf2d", "le"), ("v_kdelta_planar", "phi_safer", "gt"),
+           ("phi_safe_planar", "phi_safe", "gt"), ("v_2delta_vertical", "ttf2d", "le"),
+           ("v_kdelta_vertical", "phi_safer", "gt"), ("phi_safe_vertical", "phi_safe", "gt"))
+
+
+def expected_input_set(p: dict) -> dict:
+    """The reach problems' input box, re-derived from the parameters (pitch, roll, thrust)."""
+    th = math.radians(p["ac_theta_max_deg"])
+    return {"lo": [-th, -th, (p["g"] - p["ac_az_max"]) / p["kT"]],
+            "hi": [th, th, (p["g"] + p["ac_az_max"]) / p["kT"]]}
+
+
+def consistency_checks(art) -> list[CheckResult]:
+    """What is a closed form or a table function of the stored data, re-derived: the input set from
+    the parameters, the AC acceleration, the TEB levels from the tracking tables, the TEBs from the
+    levels, the inflated obstacles from the TEBs, and the sets' directions."""
+    from synth.audit import consistency
+    from synth.quad10d.tracking import handover_level
+
+    p, s = art.params, art.scalars
+    out = []
+    want = expected_input_set(p)
+    got = art.input_set or {}
+    pairs = [(f"input_set.{k}[{i}]", float(np.asarray(got.get(k, [np.nan] * 3), float)[i]), float(want[k][i]))
+             for k in ("lo", "hi") for i in range(3)]
+    pairs.append(("a_ac_xy = g tan(ac_theta_max)", s["a_ac_xy"], p["g"] * math.tan(math.radians(p["ac_theta_max_deg"]))))
+    out.append(consistency("input set from the parameters", pairs, rtol=1e-9))
+    tv, tz = art.tables["tracking_value_xy"], art.tables["tracking_value_z"]
+    c_xy, _ = handover_level(tv.grid, np.asarray(tv.values, float), math.radians(p["ac_theta_max_deg"]),
+                             p["ac_omega_max"])
+    c_z = max(float(tz.grid.interpolate(np.asarray(tz.values, float), np.zeros((1, 2)))[0]), 0.0)
+    f = p["teb_hold_factor"]
+    teb_xy = math.sqrt(c_xy + f * s["hold_allowance_xy"])
+    teb_z_formula = math.sqrt(c_z + f * s["hold_allowance_z"])
+    pairs = [("handover_level_xy (max of the tracking table over the AC contract)", s["handover_level_xy"], c_xy),
+             ("handover_level_z (tracking table at 0)", s["handover_level_z"], c_z),
+             ("teb_xy = sqrt(c + f hold)", s["teb_xy"], teb_xy),
+             # TEB_z may exceed the formula: synthesis raises it to the largest error the audit reached
+             ("teb_z >= sqrt(c_z + f hold_z)", s["teb_z"], max(s["teb_z"], teb_z_formula)),
+             ("teb_z_audited <= teb_z", s["teb_z"], max(s["teb_z"], s.get("teb_z_audited", 0.0)))]
+    out.append(consistency("TEB levels from the tracking tables", pairs, rtol=1e-6))
+    wmap = map_from_dict(art.meta["map"])
+    pairs = []
+    for key, pad in (("phi_safe_inflated_obstacles", s["teb_xy"]),
+                     ("planner_obstacles", max(s["planner_padding_xy"], s["planner_padding_z"]))):
+        stored = art.meta.get(key, [])
+        for o_s, o_w in itertools.zip_longest(stored, wmap.inflated(pad), fillvalue=None):
+            if o_s is None or o_w is None:
+                pairs.append((f"{key}: obstacle count", float(len(stored)), float(len(wmap.obstacles))))
+                break
+            for k in ("min", "max"):
+                for i in range(3):
+                    pairs.append((f"{key} {o_w['name']}.{k}[{i}]", float(o_s[k][i]), float(o_w[k][i])))
+    out.append(consistency("map inflation from the TEBs", pairs, rtol=1e-9))
+    bad = []
+    for name, set_name, holds in DM_SETS:
+        t = art.tables.get(name)
+        if t is None or set_name not in t.sets:
+            bad.append(f"{name}: no set {set_name}")
+        elif t.sets[set_name].holds != holds:
+            bad.append(f"{name}.{set_name}: holds {t.sets[set_name].holds!r}, its meaning needs {holds!r}")
+    out.append(CheckResult("set directions", not bad,
+                           "; ".join(bad) if bad else f"{len(DM_SETS)} DM sets in the direction their meaning needs"))
+    return out
+
+
+def audit(artifact, *, ac_period: float | None = None, full: bool = False, seed: int = 0,
+          tables: tuple[str, ...] | None = None) -> list:
+    """Counterexample search on every DM table (`synth.audit`), in the direction the file states,
+    at the artifact's command hold. Returns `TableAudit`s (planar/vertical TTF2D, PhiSafer, phi_safe).
+
+    Adversaries. Planar: the value gradient's inputs (held per AC period), every constant corner of
+    the acceleration box, reversals, a greedy corner adversary, then on the 64 worst states every
+    one-switch signal between any two corners at every hold boundary (`full`: two switches too and
+    4x the states). Vertical: exact (two constant bang signals, `ro.vertical_exact_slack`).
+    phi_safe tables: the closed form at the state (horizon 0). `tables`: audit only these.
+    """
+    from synth.audit import audit_table
+
+    art = _load(artifact)
+    p = art.params
+    ac = ac_period if ac_period is not None else art.ac_period
+    wmap, spec = spec_from_artifact(art)
+    rng = np.random.default_rng(seed)
+    inputs = planar_inputs(p)
+    a_rng = (-p["ac_az_max"], p["ac_az_max"])
+    n_worst = 256 if full else 32
+    out = []
+    for part in ("planar", "vertical"):
+        for name, set_name in ((f"v_2delta_{part}", "ttf2d"), (f"v_kdelta_{part}", "phi_safer"),
+                               (f"phi_safe_{part}", "phi_safe")):
+            if tables is not None and name not in tables:
+                continue
+            t = art.tables[name]
+            # horizons from the DM's semantics (2 Delta, k Delta), not from the tables' attributes
+            H = {"ttf2d": 2 * art.delta, "phi_safer": int(p["k"]) * art.delta, "phi_safe": 0.0}[set_name]
+            if set_name == "phi_safe":
+                fn = (lambda X: planar_margin(X, wmap, spec)) if part == "planar" else (
+                    lambda X: vertical_margin(X, wmap, spec))
+                adv = "none needed (the closed form at the state)"
+            elif part == "vertical":
+                fn = (lambda X, H=H: ro.vertical_exact_slack(X, wmap, spec, a_rng, p["d_x_max"], p["d_v_max"],
+                                                            horizon=H))
+                adv = "exact (constant full thrust up or down, disturbance aligned)"
+            else:
+                fn = (lambda X, H=H, t=t: _planar_slack(X, t, wmap, spec, inputs, H, ac, n_worst, full))
+                adv = (f"value gradient, 9 constant corners, 8 reversals, then one switch between any "
+                       f"two corners at {'every' if full else 'every other'} of the "
+                       f"{max(1, round(H / ac)) - 1} hold boundaries on the {n_worst} worst"
+                       + (", two switches" if full else "") + f"; AC hold {ac:g} s")
+            band = 0.5 if part == "planar" else 0.25
+            res = audit_table(t, set_name, fn, horizon=H, band=band, adversaries=adv,
+                              refine=1 if part == "planar" else 4, n_random=4000 if part == "planar" else 2000,
+                              max_lattice=(4000 if full else 1000) if part == "planar" else 20000,
+                              max_states=(12000 if full else 3000) if part == "planar" else None, rng=rng)
+            out.append(res)
+    return out
+
+
+def _planar_slack(X, table, wmap, spec, inputs, horizon, ac, n_worst, full):
+    """Stage 1 on every state: value-gradient feedback, constant corners and reversals. Stage 2 on
+    the `n_worst` states: one switch between any two corners at every hold boundary (every other
+    boundary unless `full`; `full` adds two-switch signals)."""
+    periods = max(1, round(horizon / ac))
+    seg = horizon / periods
+    m = ro.planar_signals_margin(X, ro.planar_constant_signals(periods), wmap, spec, inputs, seg).min(axis=1)
+    m = np.minimum(m, ro.planar_gradient_adversary(X, table.grid, np.asarray(table.values, float), wmap, spec,
+                                                   inputs, horizon=horizon, ac_period=ac))
+    worst = np.argsort(m)[:n_worst]
+    sw = ro.planar_switch_signals(periods, stride=1 if full else 2, two_switches=full)
+    m[worst] = np.minimum(m[worst], ro.planar_signals_margin(X[worst], sw, wmap, spec, inputs, seg).min(axis=1))
+    return m

@@ -350,3 +350,114 @@ __all__ = [
     "vertical_cell_bound",
     "vertical_worst_case_rollouts",
 ]
+
+
+# ---------------------------------------------------------------------------------------------
+# adversaries for the audit (`synth.audit`): value-gradient feedback and switch-time search
+
+
+def planar_gradient_adversary(x0: np.ndarray, grid: Grid, values: np.ndarray, wmap: WorkspaceMap,
+                              spec: SafeSetSpec, inputs: PlanarInputs, *, horizon: float, ac_period: float,
+                              samples_per_period: int = 2) -> np.ndarray:
+    """Min phi_safe margin under the value-gradient adversary: at each command hold the AC input
+    a_i = -a_max sign(dV/dv_i) (held for `ac_period`), the disturbance d_v aligned with it and
+    d_p_i = -d_p sign(dV/dp_i) (the inputs that decrease the table's V fastest)."""
+    grad = grid.gradient(values)
+    x = np.asarray(x0, float).copy()
+    periods = max(1, round(horizon / ac_period))
+    seg = horizon / periods
+    worst = planar_margin(x, wmap, spec)
+    for _ in range(periods):
+        gk = grid.interpolate(grad, np.clip(x, grid.lo, grid.hi))
+        sa = np.where(gk[:, 2:] > 0, -1.0, 1.0)
+        sp = np.where(gk[:, :2] > 0, -1.0, 1.0)
+        path = _planar_path(x, (sa * (inputs.a_max + inputs.d_v_max))[:, None], (sp * inputs.d_p_max)[:, None],
+                            seg, samples_per_period)
+        worst = np.minimum(worst, planar_margin(path, wmap, spec).min(axis=1))
+        x = path[:, -1]
+    return worst
+
+
+def planar_signals_margin(x0: np.ndarray, sigs: np.ndarray, wmap: WorkspaceMap, spec: SafeSetSpec,
+                          inputs: PlanarInputs, seg: float, chunk: int = 1 << 19) -> np.ndarray:
+    """Min phi_safe margin at the hold boundaries along bang-bang signals, all at once.
+
+    x0 (N, 4); sigs (S, P, 2) corner signs per command hold of length `seg` (acceleration
+    sig * (a_max + d_v), position disturbance sig * d_p). Exact integration; the margin is read at
+    the P + 1 hold boundaries (between them the state moves at most |v| seg). Returns (N, S)."""
+    x0 = np.asarray(x0, float)
+    A, dpm = inputs.a_max + inputs.d_v_max, inputs.d_p_max
+    a = sigs * A  # (S, P, 2)
+    dv = np.concatenate([np.zeros((sigs.shape[0], 1, 2)), np.cumsum(a * seg, axis=1)], axis=1)  # (S, P+1, 2)
+    # position increment over hold j: (v_j + dp_j) seg + a_j seg^2 / 2, with v_j = v0 + dv_j
+    inc = (dv[:, :-1] + sigs * dpm) * seg + 0.5 * a * seg**2
+    dpos = np.concatenate([np.zeros((sigs.shape[0], 1, 2)), np.cumsum(inc, axis=1)], axis=1)
+    tk = np.arange(sigs.shape[1] + 1) * seg  # (P+1,)
+    out = np.empty((x0.shape[0], sigs.shape[0]))
+    per = max(1, chunk // (sigs.shape[0] * tk.size))
+    for i in range(0, x0.shape[0], per):
+        x = x0[i:i + per]
+        pos = x[:, None, None, :2] + x[:, None, None, 2:] * tk[None, None, :, None] + dpos[None]
+        vel = x[:, None, None, 2:] + dv[None]
+        out[i:i + per] = planar_margin(np.concatenate([pos, vel], -1), wmap, spec).min(axis=-1)
+    return out
+
+
+#: the acceleration box's corners (sign per axis, 0 = no acceleration on that axis)
+CORNERS = np.array(list(itertools.product((-1.0, 0.0, 1.0), repeat=2)))
+
+
+def planar_constant_signals(periods: int) -> np.ndarray:
+    """The 9 constant corners and the 8 reversals (c, then -c, at half the horizon)."""
+    sigs = [np.repeat(c[None], periods, 0) for c in CORNERS]
+    k = max(1, periods // 2)
+    for c in CORNERS:
+        if c.any():
+            sigs.append(np.concatenate([np.repeat(c[None], k, 0), np.repeat(-c[None], periods - k, 0)]))
+    return np.stack(sigs)
+
+
+def planar_switch_signals(periods: int, *, stride: int = 1, two_switches: bool = False) -> np.ndarray:
+    """One switch between any two distinct corners at every `stride`-th hold boundary (two switches
+    with `two_switches`, on a stride of 3 holds): bang-bang with the switch times searched."""
+    sigs = []
+    for c1, c2 in itertools.permutations(range(len(CORNERS)), 2):
+        for k in range(1, periods, stride):
+            sigs.append(np.concatenate([np.repeat(CORNERS[c1][None], k, 0),
+                                        np.repeat(CORNERS[c2][None], periods - k, 0)]))
+    if two_switches:
+        for c1, c2, c3 in itertools.product(range(len(CORNERS)), repeat=3):
+            if c1 == c2 or c2 == c3:
+                continue
+            for k1 in range(1, periods - 1, 3):
+                for k2 in range(k1 + 1, periods, 3):
+                    sigs.append(np.concatenate([np.repeat(CORNERS[c1][None], k1, 0),
+                                                np.repeat(CORNERS[c2][None], k2 - k1, 0),
+                                                np.repeat(CORNERS[c3][None], periods - k2, 0)]))
+    return np.stack(sigs)
+
+
+def vertical_exact_slack(x0: np.ndarray, wmap: WorkspaceMap, spec: SafeSetSpec, a_range: tuple[float, float],
+                         d_p_max: float, d_v_max: float, *, horizon: float, samples: int = 400) -> np.ndarray:
+    """The exact min over admissible inputs of the vertical phi_safe margin over [0, horizon].
+
+    Every term of `vertical_margin` is monotone in (z, v_z) along the flow: z - ground and the stop
+    point z + v|v|/(2a) - ground are increasing in z and in v, so full downward thrust with the
+    disturbance aligned (z' = v - d_p, v' = a_lo - d_v) minimises both at every t at once (the
+    comparison principle for x' = v, v' = a); ceiling terms are minimised by the mirror signal, and
+    v_max - |v| by one of the two. Hence the min over all measurable inputs is the min over these
+    two constant signals, held over any command period. Times: `samples` + 1 points and the
+    vertices of z(t) (exact for the z terms; the stop point and speed terms are monotone in t).
+    """
+    x0 = np.asarray(x0, float)
+    lo, hi = a_range
+    ts = np.linspace(0.0, horizon, samples + 1)
+    worst = np.full(x0.shape[0], np.inf)
+    for a, dp in ((lo - d_v_max, -d_p_max), (hi + d_v_max, d_p_max)):
+        z, v = x0[:, :1], x0[:, 1:] + dp
+        tv = np.clip(-v / a, 0.0, horizon) if a != 0 else np.zeros_like(v)
+        tt = np.concatenate([np.broadcast_to(ts, (x0.shape[0], ts.size)), tv], axis=1)
+        zz = z + v * tt + 0.5 * a * tt**2
+        vv = x0[:, 1:] + a * tt
+        worst = np.minimum(worst, vertical_margin(np.stack([zz, vv], -1), wmap, spec).min(axis=1))
+    return worst
