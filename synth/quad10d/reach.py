@@ -43,6 +43,10 @@ def planar_grid_shape(wmap: WorkspaceMap, teb: float, spacing_per_teb: float, n_
     return (counts[0], counts[1], n_v, n_v)
 
 
+#: fewest vertical cells per axis (see `solve_vertical`)
+MIN_VERTICAL_CELLS = 160
+
+
 def _up4(cells: int) -> int:
     return int(cells + (-cells) % 4)
 
@@ -161,7 +165,10 @@ def solve_vertical(cfg: Config, wmap: WorkspaceMap, spec: SafeSetSpec, progress:
     p, pre = cfg.p, cfg.preset
     vertical = models(p)[5]
     vmax = p["v_max_z"] * 1.1
-    shape = tuple(n + (1 - n % 2) for n in pre["vertical"])
+    # at least 161 nodes per axis (cheap in 2D): on coarser vertical grids the quarter-resolution
+    # solve of the order estimate does not resolve the band around the level (the coarse preset's
+    # 41 x 41 gave an observed order of -0.9 on V_2Delta); n - 1 divisible by 4 for the nesting
+    shape = tuple(max(_up4(n - 1), MIN_VERTICAL_CELLS) + 1 for n in pre["vertical"])
     lo, hi = (wmap.lo[2], -vmax), (wmap.hi[2], vmax)
     return _solve_part(vertical, lo, hi, shape, lambda X: vertical_margin(X, wmap, spec), "vertical", cfg,
                        pre["reach_scheme"], False)
