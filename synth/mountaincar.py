@@ -95,16 +95,16 @@ _UNITS: dict[str, tuple[str, str]] = {
     "max_iterations": ("1", "cap on reach-avoid DP sweeps"),
 }
 
-#: Δ is counted in plant steps; the leave-time DP costs one sweep per step of its horizon (k Δ + 1),
-#: linear in Δ, and the check's rollouts are per step: 50 steps (2 s of gymnasium's 50 Hz clock is
-#: 100 steps) keeps the default grid's synthesis under a minute.
+#: Δ is counted in plant steps; the leave-time DP costs one sweep per step of its horizon (k Δ + 1)
+#: and the check's rollouts grow linearly with Δ (`ENUMERATE_STEPS`).
 SPEC = PipelineSpec(
     name=MODEL,
     title="mountain car with a cliff (SOTER appendix B)",
     time_unit="step",
-    delta_range=(1, 50),
-    delta_reason="the car's swing takes about 100 plant steps; with a DM period above 50 steps the "
-    "TTF2D band covers most of the hill and the tables' horizon k*delta exceeds the swing",
+    delta_range=(1, 20),
+    delta_reason="a swing of the car up the hill takes about 100 plant steps; past 20 steps the "
+    "k*delta hand-back horizon (60 steps at k = 3) exceeds half a swing and PhiSafer shrinks to "
+    "the states near the goal",
     default_period=1,
     params={k: Param(v, *_UNITS[k]) for k, v in DEFAULT_PARAMS.items()},
     presets={"coarse": "301 x 300 cells, tests (< 10 s)", "default": "601 x 600 cells (about 20 s)",
@@ -506,6 +506,28 @@ def _sample_in_cells(grid: CellGrid, mask: np.ndarray, per_cell: int, rng: np.ra
     return xs, vs
 
 
+#: Above this many steps (2Δ) the rollout check stops enumerating {-1, 0, 1}^{2Δ} (3^8 = 6561
+#: sequences) and takes every sequence with at most one switch (any two levels, any switch time)
+#: plus random ones instead: a number that grows like 2Δ, not 3^{2Δ}. The per-cell forward bound
+#: covers every input sequence anyway; the rollouts are its independent witness.
+ENUMERATE_STEPS = 8
+
+
+def _action_sequences(n: int, rng: np.random.Generator, n_random: int = 200) -> np.ndarray:
+    """Action sequences of length n in {-1, 0, 1}: all of them when n <= ENUMERATE_STEPS, else the
+    piecewise-constant ones with at most one switch (any levels) and `n_random` random ones."""
+    levels = np.array([-1.0, 0.0, 1.0])
+    if n <= ENUMERATE_STEPS:
+        return np.array(np.meshgrid(*([levels] * n), indexing="ij")).reshape(n, -1).T
+    out = set()
+    for a in levels:
+        for b in levels:
+            for i in range(n + 1):
+                out.add((a,) * i + (b,) * (n - i))
+    seqs = np.array(sorted(out))
+    return np.concatenate([seqs, rng.choice(levels, size=(n_random, n))])
+
+
 def check(artifact, *, ac_period: float | None = None, sc_period: float | None = None,
           samples: int = 4000, seed: int = 0) -> list[CheckResult]:
     """Well-formedness of a mountain car artifact, checked against the step map, not the DP.
@@ -535,8 +557,7 @@ def check(artifact, *, ac_period: float | None = None, sc_period: float | None =
 
     # P3 by rollouts with extreme and zero actions
     xs, vs = _sample_in_cells(g, safer, 1, rng, samples)
-    levels = np.array([-1.0, 0.0, 1.0])
-    seqs = np.array(np.meshgrid(*([levels] * (2 * d)), indexing="ij")).reshape(2 * d, -1).T
+    seqs = _action_sequences(2 * d, rng)
     worst = 0
     for seq in seqs:
         x, v = xs.copy(), vs.copy()
@@ -546,9 +567,10 @@ def check(artifact, *, ac_period: float | None = None, sc_period: float | None =
             out = ~done & ~(tab.phi_safe(x, v) | m.at_goal(x, v))
             worst += int(out.sum())
             done |= m.at_goal(x, v) | out
+    kind = "every sequence" if len(seqs) == 3 ** (2 * d) else "sequences with <= 1 switch + random"
     results.append(CheckResult("P3 rollouts: Reach(PhiSafer, *, 2Δ) ⊂ φ_safe", worst == 0,
-                               f"{xs.size} states × {len(seqs)} input sequences in {{-1,0,1}}^{2 * d}: "
-                               f"{worst} left φ_safe"))
+                               f"{worst} left φ_safe: {xs.size} states × {len(seqs)} input sequences in "
+                               f"{{-1,0,1}}^{2 * d} ({kind})"))
 
     # P3 per-cell bound: forward cell sets
     img = _image(m, g, -1.0, 1.0, float(artifact.params.get("rounding_slack", DEFAULT_PARAMS["rounding_slack"])))
