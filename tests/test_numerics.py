@@ -202,3 +202,45 @@ def test_local_lax_friedrichs_uses_the_grids_gradient_box_and_local_local_the_no
         for d in ("local", "local_local")
     )
     np.testing.assert_allclose(a, b, atol=1e-14)
+
+
+# ------------------------------------------------------------------------------------------------
+# float32 drift under refinement (issue 11): double-integrator avoid tube, failure |p| >= 1, T = 3
+@dataclass(frozen=True)
+class AvoidDI(AffineDynamics):
+    """p' = v, v' = u, |u| <= 1; the control keeps away from the failure set."""
+
+    control_mode = "max"
+    disturbance_mode = "min"
+    control_set = Box([-1.0], [1.0])
+
+    def drift(self, x):
+        return jnp.array([x[1], 0.0 * x[0]])
+
+    def control_matrix(self, x):
+        return jnp.array([[0.0], [1.0]], dtype=x.dtype)
+
+
+def _normalized_gap(n: int, boundary: str) -> tuple[float, np.ndarray]:
+    g = Grid((-2.0, -2.0), (2.0, 2.0), (n, n))
+    l = 1.0 - np.abs(g.states[..., 0])
+    s32, s64 = (
+        solve(AvoidDI(), g, l, [3.0], settings=SolverSettings(dtype=d, boundary=boundary))
+        for d in ("float32", "float64")
+    )
+    v64 = s64.final
+    gap = np.abs(s32.final.astype(np.float64) - v64).max()
+    return gap / (s32.steps * 2.0**-24 * np.abs(v64).max()), v64
+
+
+def test_float32_gap_does_not_grow_under_refinement_with_the_monotone_boundary():
+    # the gap over what a stable scheme accumulates (steps * 2^-24 * max|V|) stays below 2 and
+    # does not grow on three refinements (measured 1.30, 0.73, 0.57; with extrapolate_away
+    # 16, 16, 26 at 101^2, 201^2, 401^2)
+    norms = [_normalized_gap(n, "constant")[0] for n in (51, 101, 201)]
+    assert max(norms) < 2.0, norms
+    assert norms[2] <= norms[0], norms
+    # the avoid set itself is the one of the default closure (float64, 101^2)
+    _, a = _normalized_gap(101, "constant")
+    _, b = _normalized_gap(101, "extrapolate_away")
+    assert np.array_equal(a <= 0, b <= 0)

@@ -6,6 +6,14 @@ concatenations only, so XLA fuses the ghost cells into the stencil loop.
 
 * `periodic`: ghost values wrap around (``v[-k] = v[n-k]``).
 * `extrapolate`: linear extrapolation with the end slope, ``v[-k] = v[0] + k (v[0] - v[1])``.
+* `constant`: zero-slope (Neumann) ghost cells, ``v[-k] = v[0]``. The only closure here that is
+  monotone (every ghost value a non-negative combination of the values), so the scheme stays an
+  L-infinity contraction up to the edge and float32 round-off is not amplified there: on the
+  double-integrator avoid tube the float32-float64 gap over ``steps * 2^-24 * max|V|`` is
+  0.73, 0.57, 0.37 at 101^2, 201^2, 401^2 against 16, 16, 26 with `extrapolate_away`, whose
+  negative weights (``v[-2] = 3 v[0] - 2 v[1]`` for a slope away from zero) amplify the
+  round-off of outflow edges (issue 11). It treats the state outside the domain as the edge
+  state: use it when the sets of interest do not depend on what lies beyond the edge.
 * `extrapolate_away`: ToolboxLS ``addGhostExtrapolate`` (default) and hj_reachability's
   ``extrapolate_away_from_zero``: the end slope's magnitude, directed away from zero,
   ``v[-k] = v[0] + k sign(v[0]) |v[1] - v[0]|``; ghost values never change sign, so a level set
@@ -64,7 +72,15 @@ def extrapolate_away(v: Array, axis: int, width: int) -> Array:
     return _extrap(v, axis, width, away=True)
 
 
+def constant(v: Array, axis: int, width: int) -> Array:
+    n = v.shape[axis]
+    v0 = lax.slice_in_dim(v, 0, 1, axis=axis)
+    vn = lax.slice_in_dim(v, n - 1, n, axis=axis)
+    return jnp.concatenate([v0] * width + [v] + [vn] * width, axis=axis)
+
+
 BOUNDARIES: dict[str, BoundaryCondition] = {
+    "constant": constant,
     "extrapolate": extrapolate,
     "extrapolate_away": extrapolate_away,
 }

@@ -118,7 +118,8 @@ class SolverSettings:
     cfl: Courant number, ``0 < cfl <= 1`` (0.75 as ToolboxLS and hj_reachability).
     dtype: ``"float32"`` (default) or ``"float64"`` (enabled for the solve only).
     boundary: non-periodic ghost cells, ``"extrapolate_away"`` (ToolboxLS and hj_reachability
-        default) or ``"extrapolate"`` (plain linear), see `hjreach.solver.boundary`.
+        default), ``"extrapolate"`` (plain linear) or ``"constant"`` (zero slope: the monotone closure,
+        float32 round-off not amplified at outflow edges), see `hjreach.solver.boundary`.
     """
 
     scheme: str = "weno5"
