@@ -1,30 +1,117 @@
 """Assembling and writing the quad10d artifact (tables, sets, margins, TEBs, map)."""
 
 from __future__ import annotations
+
 import json
 import math
 import resource
 import time
 from pathlib import Path
-import numpy as np
-from synth.workspace import WorkspaceMap, load_map
-from synth.pipeline import validate_run
-from synth.quad10d.config import SPEC, Config, INPUT_TOPIC, MODEL, _say, make_config
-from synth.quad10d.tracking import Tracking, solve_tracking
-from synth.quad10d.reach import PLANAR_AXES, PLANAR_UNITS, STATE_AXES, VERTICAL_AXES, VERTICAL_UNITS, _gridspec, ReachResult, planar_grid_shape, reach_f_bounds, safe_set_spec, solve_planar, solve_vertical
 
+import numpy as np
+
+from synth.pipeline import validate_run
+from synth.quad10d.config import INPUT_TOPIC, MODEL, SPEC, Config, _say, make_config
+from synth.quad10d.reach import (
+    PLANAR_AXES,
+    PLANAR_UNITS,
+    STATE_AXES,
+    VERTICAL_AXES,
+    VERTICAL_UNITS,
+    ReachResult,
+    _gridspec,
+    planar_grid_shape,
+    reach_f_bounds,
+    safe_set_spec,
+    solve_planar,
+    solve_vertical,
+)
+from synth.quad10d.tracking import Tracking, solve_tracking
+from synth.workspace import WorkspaceMap, load_map
 
 # ---------------------------------------------------------------------------------------------
 # 3. the artifact
 
 
+def tebs(cfg: Config, track: Tracking, audited: dict | None = None) -> tuple[float, float]:
+    """TEB = max(sqrt(c + f hold), TEB_AUDIT_FACTOR x the largest error the tracker audit reached
+    with the shipped tables), per axis group (x/y, z)."""
+    from synth.quad10d.checks import TEB_AUDIT_FACTOR
+
+    f = cfg.p["teb_hold_factor"]
+    a = audited or {"xy": 0.0, "z": 0.0}
+    return (max(math.sqrt(track.c_xy + f * track.hold_xy), TEB_AUDIT_FACTOR * a["xy"]),
+            max(math.sqrt(track.c_z + f * track.hold_z), TEB_AUDIT_FACTOR * a["z"]))
+
+
+#: why nodes of the shipped tracking tables command what they do where dV vanishes
+CENTRE_REASON_XY = ("where dV/d omega = 0 the table commands the box centre, 0 rad: level attitude "
+                    "(any command is optimal for the game there; level adds no acceleration)")
+RESTORING_REASON_Z = ("where dV/dv_zr = 0 (flat V: beyond the cost cap, or the flat bottom) the table "
+                      "commands the time-optimal law toward zero error for the authority left after the "
+                      "disturbance (synth.quad10d.rollouts.restoring_thrust), not the box centre (a "
+                      "descent of g - kT (u_min + u_max)/2)")
+
+
+def restore_z_table(cfg: Config, track: Tracking) -> tuple[Tracking, int]:
+    """Replace the z table's box-centre commands (zero gradient) by `ro.restoring_thrust`."""
+    import dataclasses
+
+    from synth.quad10d.checks import tracker_z_params
+    from synth.quad10d.rollouts import restoring_thrust
+
+    p = cfg.p
+    u = np.asarray(track.control_z, float).copy()
+    centre = np.isclose(u[..., 0], 0.5 * (p["u_T_min"] + p["u_T_max"]))
+    u[..., 0] = np.where(centre, restoring_thrust(track.grid_z, tracker_z_params(p)), u[..., 0])
+    return dataclasses.replace(track, control_z=u.astype(np.asarray(track.control_z).dtype)), int(centre.sum())
+
+
+def audit_tracker(cfg: Config, track: Tracking) -> dict:
+    """The tracker audit (`checks.tracker_errors`) on the tables as they will be shipped."""
+    from synth.quad10d.checks import tracker_errors
+
+    t = _tracking_tables(cfg, track)
+    return tracker_errors(t["tracking_control_xy"], t["tracking_value_xy"], t["tracking_control_z"],
+                          t["tracking_value_z"], cfg.p, sc_period=cfg.sc_period)
+
+
+def _tracking_tables(cfg: Config, track: Tracking) -> dict:
+    from hjreach.artifact import Table
+
+    p = cfg.p
+    tables = {}
+    gx = track.grid_x
+    tables["tracking_value_xy"] = Table(
+        "tracking_value_xy", _gridspec(gx, ("x_r", "v_r", "theta", "omega"), ("m", "m/s", "rad", "rad/s")),
+        track.value_x, "value", {}, 0.0, "not a set table",
+        {"value_units": "m^2 (sup_t x_r^2 under the optimal tracker)", "cost_cap_m2": (0.8 * gx.hi[0]) ** 2,
+         "reference": "double integrator |a_ref| <= a_ref_max", "axes_apply_to": "x and y"})
+    tables["tracking_control_xy"] = Table(
+        "tracking_control_xy", tables["tracking_value_xy"].grid, track.control_x, "control", {}, 0.0,
+        "bang-bang table", {"control_set": {"type": "box", "lo": [-math.radians(p["u_max_deg"])],
+                                            "hi": [math.radians(p["u_max_deg"])]}, "units": "rad",
+                            "centre_reason": CENTRE_REASON_XY},
+        channels=("u",), interpolation="nearest")
+    gz = track.grid_z
+    tables["tracking_value_z"] = Table(
+        "tracking_value_z", _gridspec(gz, ("z_r", "v_zr"), ("m", "m/s")), track.value_z, "value", {}, 0.0,
+        "not a set table", {"value_units": "m^2", "cost_cap_m2": (0.8 * gz.hi[0]) ** 2})
+    tables["tracking_control_z"] = Table(
+        "tracking_control_z", tables["tracking_value_z"].grid, track.control_z, "control", {}, 0.0,
+        "bang-bang table", {"control_set": {"type": "box", "lo": [p["u_T_min"]], "hi": [p["u_T_max"]]},
+                            "units": "thrust command (kT u_T = acceleration)",
+                            "zero_gradient_rule": RESTORING_REASON_Z},
+        channels=("u_T",), interpolation="nearest")
+    return tables
+
+
 def to_artifact(cfg: Config, wmap: WorkspaceMap, track: Tracking, planar: ReachResult,
-                   vertical: ReachResult, *, command: str):
+                   vertical: ReachResult, *, command: str, audited: dict | None = None):
     from hjreach.artifact import Artifact, SetSpec, Table
 
     p, k, d = cfg.p, cfg.k, cfg.delta
-    f = p["teb_hold_factor"]
-    teb_xy, teb_z = math.sqrt(track.c_xy + f * track.hold_xy), math.sqrt(track.c_z + f * track.hold_z)
+    teb_xy, teb_z = tebs(cfg, track, audited)
     pad_xy, pad_z = math.sqrt(max(track.planner_min_xy, 0.0)), math.sqrt(max(track.planner_min_z, 0.0))
     tables = {}
     for part, res, axes, units in (("planar", planar, PLANAR_AXES, PLANAR_UNITS),
@@ -59,33 +146,15 @@ def to_artifact(cfg: Config, wmap: WorkspaceMap, track: Tracking, planar: ReachR
         tables[f"ttf_{part}"] = Table(
             f"ttf_{part}", gs, res.T, "time_to_failure", {}, 0.0, "for plots only (not a DM table)",
             {"horizon_s": k * d, "output_times_s": [float(t) for t in res.times]})
-    gx = track.grid_x
-    tables["tracking_value_xy"] = Table(
-        "tracking_value_xy", _gridspec(gx, ("x_r", "v_r", "theta", "omega"), ("m", "m/s", "rad", "rad/s")),
-        track.value_x, "value", {}, 0.0, "not a set table",
-        {"value_units": "m^2 (sup_t x_r^2 under the optimal tracker)", "cost_cap_m2": (0.8 * gx.hi[0]) ** 2,
-         "reference": "double integrator |a_ref| <= a_ref_max", "axes_apply_to": "x and y"})
-    tables["tracking_control_xy"] = Table(
-        "tracking_control_xy", tables["tracking_value_xy"].grid, track.control_x, "control", {}, 0.0,
-        "bang-bang table", {"control_set": {"type": "box", "lo": [-math.radians(p["u_max_deg"])],
-                                            "hi": [math.radians(p["u_max_deg"])]}, "units": "rad"},
-        channels=("u",), interpolation="nearest")
-    gz = track.grid_z
-    tables["tracking_value_z"] = Table(
-        "tracking_value_z", _gridspec(gz, ("z_r", "v_zr"), ("m", "m/s")), track.value_z, "value", {}, 0.0,
-        "not a set table", {"value_units": "m^2", "cost_cap_m2": (0.8 * gz.hi[0]) ** 2})
-    tables["tracking_control_z"] = Table(
-        "tracking_control_z", tables["tracking_value_z"].grid, track.control_z, "control", {}, 0.0,
-        "bang-bang table", {"control_set": {"type": "box", "lo": [p["u_T_min"]], "hi": [p["u_T_max"]]},
-                            "units": "thrust command (kT u_T = acceleration)"},
-        channels=("u_T",), interpolation="nearest")
+    tables.update(_tracking_tables(cfg, track))
     th = math.radians(p["ac_theta_max_deg"])
     scalars = {"teb_xy": teb_xy, "teb_z": teb_z, "handover_level_xy": track.c_xy, "handover_level_z": track.c_z,
                "hold_allowance_xy": track.hold_xy, "hold_allowance_z": track.hold_z,
                "teb_xy_without_hold": math.sqrt(track.c_xy),
                "teb_origin_xy": math.sqrt(max(track.v0_xy, 0.0)),
                "planner_padding_xy": pad_xy, "planner_padding_z": pad_z, "k": float(k),
-               "a_ac_xy": p["g"] * math.tan(th), "planar_dx": planar.grid.spacing[0]}
+               "a_ac_xy": p["g"] * math.tan(th), "planar_dx": planar.grid.spacing[0],
+               "teb_xy_audited": (audited or {}).get("xy", 0.0), "teb_z_audited": (audited or {}).get("z", 0.0)}
     from synth.workspace import default_map_path
 
     source = "artifacts/maps/city.json (default map)" if Path(wmap.source) == default_map_path() else wmap.source
@@ -130,9 +199,13 @@ def make_artifact(*, delta: float, resolution: str = "default", params: dict | N
     wmap = load_map(map_file)
     t0 = time.perf_counter()
     track = solve_tracking(cfg, progress)
+    track, n_restored = restore_z_table(cfg, track)
+    audited = audit_tracker(cfg, track)
     t1 = time.perf_counter()
-    f = cfg.p["teb_hold_factor"]
-    teb_xy, teb_z = math.sqrt(track.c_xy + f * track.hold_xy), math.sqrt(track.c_z + f * track.hold_z)
+    teb_xy, teb_z = tebs(cfg, track, audited)
+    _say(progress, f"tracker audit with the shipped tables ({n_restored} z nodes at the box centre now "
+                   f"command the restoring law): largest errors x/y {audited['xy']:.4f} m ({audited['xy_how']}), "
+                   f"z {audited['z']:.4f} m ({audited['z_how']})")
     _say(progress, f"TEB x/y {teb_xy:.3f} m (hand-over level {track.c_xy:.3f} m^2 + hold {track.hold_xy:.3f}), "
                    f"z {teb_z:.3f} m (level {track.c_z:.4f} + hold {track.hold_z:.4f}); "
                    f"planner padding {math.sqrt(max(track.planner_min_xy, 0)):.3f} m")
@@ -144,4 +217,22 @@ def make_artifact(*, delta: float, resolution: str = "default", params: dict | N
                "vertical": round(vertical.wall, 2), "total_solve": round(t2 - t0, 2),
                "peak_rss_mib": round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, 1)}
     _say(progress, f"solved in {t2 - t0:.1f} s; timings {json.dumps(timings)}")
-    return to_artifact(cfg, wmap, track, planar, vertical, command=command)
+    art = to_artifact(cfg, wmap, track, planar, vertical, command=command, audited=audited)
+    refuse_refuted(art, progress)
+    return art
+
+
+def refuse_refuted(art, progress: bool = False) -> None:
+    """Run the audit (closed forms re-derived, counterexample search on every DM table, TEBs with
+    the shipped tracker) and raise ConfigError naming the first refuted table instead of shipping."""
+    from hjreach.errors import ConfigError
+    from synth.quad10d.checks import audit, consistency_checks, teb_checks
+
+    for r in consistency_checks(art) + teb_checks(art):
+        _say(progress, r.line())
+        if not r.passed:
+            raise ConfigError(r.name, f"refused by the audit: {r.detail}")
+    for a in audit(art):
+        _say(progress, a.result().line())
+        if not a.passed:
+            raise a.refusal()

@@ -130,6 +130,7 @@ def check(artifact, *, ac_period: float | None = None, sc_period: float | None =
     worst_z = float(rz["max_err"].max())
     results.append(CheckResult("TEB z level", worst_z <= art.scalars["teb_z"] + 1e-9,
                                f"from (0, 0): max |z_r| {worst_z:.4f} m <= TEB_z {art.scalars['teb_z']:.4f} m"))
+    results += teb_checks(art, sc_period=sc, full=full)
     # the audit (issue 10): closed forms re-derived, counterexample search on every DM table
     results += consistency_checks(art)
     results += [a.result() for a in audit(art, ac_period=ac, full=full, seed=seed)]
@@ -296,12 +297,14 @@ def consistency_checks(art) -> list[CheckResult]:
     f = p["teb_hold_factor"]
     teb_xy = math.sqrt(c_xy + f * s["hold_allowance_xy"])
     teb_z_formula = math.sqrt(c_z + f * s["hold_allowance_z"])
+    # a TEB may exceed its formula: synthesis raises it to TEB_AUDIT_FACTOR x the largest error the
+    # tracker audit reached (scalars teb_*_audited)
     pairs = [("handover_level_xy (max of the tracking table over the AC contract)", s["handover_level_xy"], c_xy),
              ("handover_level_z (tracking table at 0)", s["handover_level_z"], c_z),
-             ("teb_xy = sqrt(c + f hold)", s["teb_xy"], teb_xy),
-             # TEB_z may exceed the formula: synthesis raises it to the largest error the audit reached
-             ("teb_z >= sqrt(c_z + f hold_z)", s["teb_z"], max(s["teb_z"], teb_z_formula)),
-             ("teb_z_audited <= teb_z", s["teb_z"], max(s["teb_z"], s.get("teb_z_audited", 0.0)))]
+             ("teb_xy = max(sqrt(c + f hold), factor x audited)", s["teb_xy"],
+              max(teb_xy, TEB_AUDIT_FACTOR * s.get("teb_xy_audited", 0.0))),
+             ("teb_z = max(sqrt(c_z + f hold_z), factor x audited)", s["teb_z"],
+              max(teb_z_formula, TEB_AUDIT_FACTOR * s.get("teb_z_audited", 0.0)))]
     out.append(consistency("TEB levels from the tracking tables", pairs, rtol=1e-6))
     wmap = map_from_dict(art.meta["map"])
     pairs = []
@@ -394,3 +397,70 @@ def _planar_slack(X, table, wmap, spec, inputs, horizon, ac, n_worst, full):
     sw = ro.planar_switch_signals(periods, stride=1 if full else 2, two_switches=full)
     m[worst] = np.minimum(m[worst], ro.planar_signals_margin(X[worst], sw, wmap, spec, inputs, seg).min(axis=1))
     return m
+
+
+# ---------------------------------------------------------------------------------------------
+# TEBs that hold: the shipped tracker tables against searched disturbances
+
+#: horizons of the tracker audit (s): the nearest-node z loop creeps to its worst error over ~20 s
+TEB_AUDIT_HORIZON_Z = 30.0
+TEB_AUDIT_HORIZON_XY = 20.0
+#: the TEB is at least this factor times the largest tracking error the audit reached
+TEB_AUDIT_FACTOR = 1.05
+
+
+def handover_corners(p: dict) -> np.ndarray:
+    """The 3 x 3 lattice of the AC contract box (corners, edge midpoints, centre)."""
+    return handover_states(p, n_side=3)
+
+
+def tracker_errors(control_xy, value_xy, control_z, value_z, p: dict, *, sc_period: float,
+                   full: bool = False) -> dict:
+    """The largest tracking errors the audit's adversaries reach with the shipped nearest-node tables
+    (`ro.tracked_error_z`, `ro.tracked_error_x`; `full` adds the (mu + lambda) schedule search on z
+    and all 49 hand-over states on x/y). Arguments are `hjreach.artifact.Table`s."""
+    rz = ro.tracked_error_z(control_z.grid, np.asarray(control_z.values)[..., 0], value_z.grid,
+                            np.asarray(value_z.values, float), np.zeros((1, 2)), tracker_z_params(p),
+                            horizon=TEB_AUDIT_HORIZON_Z, sc_period=sc_period)
+    z, z_how = rz["max_err"], rz["worst"]
+    if full:
+        s = ro.search_disturbance_z(control_z.grid, np.asarray(control_z.values)[..., 0], np.zeros(2),
+                                    tracker_z_params(p), horizon=3.0, sc_period=sc_period)
+        if s["max_err"] > z:
+            z, z_how = s["max_err"], "searched schedule (3 s)"
+    x0 = handover_states(p) if full else handover_corners(p)
+    rx = ro.tracked_error_x(control_xy.grid, np.asarray(control_xy.values)[..., 0], value_xy.grid,
+                            np.asarray(value_xy.values, float), x0, tracker_params(p),
+                            horizon=TEB_AUDIT_HORIZON_XY, sc_period=sc_period)
+    return {"z": z, "z_how": z_how, "xy": rx["max_err"], "xy_how": rx["worst"], "xy_states": x0.shape[0],
+            "strategies": len(rx["names"])}
+
+
+def teb_checks(art, *, sc_period: float | None = None, full: bool = False) -> list[CheckResult]:
+    """Every stated TEB is at least the largest tracking error the audit reaches with the shipped
+    tables, and no control node commands its box centre without a stated reason."""
+    p, s = art.params, art.scalars
+    sc = sc_period if sc_period is not None else art.sc_period
+    t = art.tables
+    e = tracker_errors(t["tracking_control_xy"], t["tracking_value_xy"], t["tracking_control_z"],
+                       t["tracking_value_z"], p, sc_period=sc, full=full)
+    out = []
+    for axis, key, H in (("z", "teb_z", TEB_AUDIT_HORIZON_Z), ("xy", "teb_xy", TEB_AUDIT_HORIZON_XY)):
+        out.append(CheckResult(
+            f"TEB {axis} holds with the shipped tracker", e[axis] <= s[key],
+            f"nearest-node table held {sc:g} s, {e['strategies']} disturbance strategies (constant, one switch, "
+            f"square waves, feedback, value gradient) over {H:g} s"
+            + (f" from {e['xy_states']} hand-over states" if axis == "xy" else " from (0, 0)")
+            + f": largest error {e[axis]:.4f} m ({e[axis + '_how']}) <= {key} {s[key]:.4f} m",
+            tried=e["strategies"], worst_slack=float(s[key] - e[axis])))
+    bad = []
+    for name in ("tracking_control_xy", "tracking_control_z"):
+        tab = t[name]
+        cs = tab.attrs.get("control_set", {})
+        centre = (np.asarray(cs.get("lo", [np.nan]), float) + np.asarray(cs.get("hi", [np.nan]), float)) / 2
+        n_c = int(np.sum(np.isclose(np.asarray(tab.values, float), centre)))
+        if n_c and not tab.attrs.get("centre_reason"):
+            bad.append(f"{name}: {n_c} nodes command the box centre {centre.tolist()} with no reason stated")
+    out.append(CheckResult("tracking tables: no unexplained centre commands", not bad,
+                           "; ".join(bad) if bad else "every centre command has its reason in the table's attrs"))
+    return out

@@ -40,15 +40,28 @@ class TrackerParams:
 
 def track_x_rhs(x: np.ndarray, u: np.ndarray, dist: np.ndarray, p: TrackerParams) -> np.ndarray:
     """(x_r, v_r, theta, omega) rates; dist = (a_ref, d_x, d_v)."""
-    return np.stack([x[:, 1] + dist[:, 1],
-                     p.g * np.tan(x[:, 2]) - dist[:, 0] + dist[:, 2],
-                     -p.d1 * x[:, 2] + x[:, 3],
-                     -p.d0 * x[:, 2] + p.n0 * u], axis=-1)
+    return np.stack(
+        [
+            x[:, 1] + dist[:, 1],
+            p.g * np.tan(x[:, 2]) - dist[:, 0] + dist[:, 2],
+            -p.d1 * x[:, 2] + x[:, 3],
+            -p.d0 * x[:, 2] + p.n0 * u,
+        ],
+        axis=-1,
+    )
 
 
-def tracker_rollouts_x(grid: Grid, values: np.ndarray, x0: np.ndarray, p: TrackerParams, *,
-                       horizon: float, sc_period: float, dt: float = 1e-3,
-                       disturbance: str = "worst") -> dict:
+def tracker_rollouts_x(
+    grid: Grid,
+    values: np.ndarray,
+    x0: np.ndarray,
+    p: TrackerParams,
+    *,
+    horizon: float,
+    sc_period: float,
+    dt: float = 1e-3,
+    disturbance: str = "worst",
+) -> dict:
     """Roll out the bang-bang tracker (sign of dV/d omega, held for sc_period) against the worst-case
     reference acceleration and disturbance from the value gradient (re-chosen every dt).
 
@@ -67,9 +80,14 @@ def tracker_rollouts_x(grid: Grid, values: np.ndarray, x0: np.ndarray, p: Tracke
         if k % hold == 0:
             u = np.where(gk[:, 3] > 0, -p.u_max, p.u_max)
         if disturbance == "worst":
-            dist = np.stack([np.where(-gk[:, 1] > 0, p.a_ref_max, -p.a_ref_max),
-                             np.where(gk[:, 0] > 0, p.d_x_max, -p.d_x_max),
-                             np.where(gk[:, 1] > 0, p.d_v_max, -p.d_v_max)], axis=-1)
+            dist = np.stack(
+                [
+                    np.where(-gk[:, 1] > 0, p.a_ref_max, -p.a_ref_max),
+                    np.where(gk[:, 0] > 0, p.d_x_max, -p.d_x_max),
+                    np.where(gk[:, 1] > 0, p.d_v_max, -p.d_v_max),
+                ],
+                axis=-1,
+            )
         else:  # "push": the reference and disturbance push x_r away from zero regardless of V
             s = np.where(x[:, 0] >= 0, 1.0, -1.0)
             dist = np.stack([-s * p.a_ref_max, s * p.d_x_max, s * p.d_v_max], axis=-1)
@@ -94,8 +112,16 @@ class TrackerZParams:
     d_v_max: float
 
 
-def tracker_rollouts_z(grid: Grid, values: np.ndarray, x0: np.ndarray, p: TrackerZParams, *,
-                       horizon: float, sc_period: float, dt: float = 1e-3) -> dict:
+def tracker_rollouts_z(
+    grid: Grid,
+    values: np.ndarray,
+    x0: np.ndarray,
+    p: TrackerZParams,
+    *,
+    horizon: float,
+    sc_period: float,
+    dt: float = 1e-3,
+) -> dict:
     """z tracker (thrust bang-bang on dV/dv_zr, held for sc_period) against the worst case."""
     grad = grid.gradient(values)
     x = np.array(x0, dtype=float)
@@ -112,7 +138,9 @@ def tracker_rollouts_z(grid: Grid, values: np.ndarray, x0: np.ndarray, p: Tracke
         dv = np.where(gk[:, 1] > 0, p.d_v_max, -p.d_v_max)
         # exact for constant inputs over dt (double integrator)
         acc = p.kT * u - p.g - a_ref + dv
-        x = np.stack([x[:, 0] + (x[:, 1] + dz) * dt + 0.5 * acc * dt**2, x[:, 1] + acc * dt], axis=-1)
+        x = np.stack(
+            [x[:, 0] + (x[:, 1] + dz) * dt + 0.5 * acc * dt**2, x[:, 1] + acc * dt], axis=-1
+        )
         max_err = np.maximum(max_err, np.abs(x[:, 0]))
         left |= ~grid.inside(x)
     return {"max_err": max_err, "left_grid": left, "final": x}
@@ -124,12 +152,14 @@ def tracker_rollouts_z(grid: Grid, values: np.ndarray, x0: np.ndarray, p: Tracke
 
 @dataclass(frozen=True)
 class PlanarInputs:
-    a_max: float      # |a_i| <= a_max (AC acceleration per axis)
+    a_max: float  # |a_i| <= a_max (AC acceleration per axis)
     d_p_max: float
     d_v_max: float
 
 
-def _planar_path(x0: np.ndarray, accs: np.ndarray, dps: np.ndarray, seg: float, samples: int) -> np.ndarray:
+def _planar_path(
+    x0: np.ndarray, accs: np.ndarray, dps: np.ndarray, seg: float, samples: int
+) -> np.ndarray:
     """States along piecewise-constant (a, d_v, d_p) segments of length seg, exact integration.
 
     x0 (N, 4); accs, dps (N, S, 2) total acceleration and position disturbance per segment.
@@ -146,9 +176,16 @@ def _planar_path(x0: np.ndarray, accs: np.ndarray, dps: np.ndarray, seg: float, 
     return np.stack(out, axis=1)
 
 
-def planar_worst_case_rollouts(x0: np.ndarray, wmap: WorkspaceMap, spec: SafeSetSpec,
-                               inputs: PlanarInputs, *, horizon: float, ac_period: float,
-                               samples_per_period: int = 2) -> dict:
+def planar_worst_case_rollouts(
+    x0: np.ndarray,
+    wmap: WorkspaceMap,
+    spec: SafeSetSpec,
+    inputs: PlanarInputs,
+    *,
+    horizon: float,
+    ac_period: float,
+    samples_per_period: int = 2,
+) -> dict:
     """Min closed-form phi_safe margin along bang-bang input signals over [0, horizon].
 
     Signals: every constant corner of the acceleration box (a_i in {-a, 0, a}) with the
@@ -179,7 +216,9 @@ def planar_worst_case_rollouts(x0: np.ndarray, wmap: WorkspaceMap, spec: SafeSet
             for c2 in nonzero:
                 if np.array_equal(c1, c2) or (frac != 0.5 and not np.array_equal(c1, -c2)):
                     continue
-                sig = np.concatenate([np.repeat(c1[None], k, 0), np.repeat(c2[None], periods - k, 0)])[:periods]
+                sig = np.concatenate(
+                    [np.repeat(c1[None], k, 0), np.repeat(c2[None], periods - k, 0)]
+                )[:periods]
                 worst = np.minimum(worst, signal_margin(sig))
     # greedy adversary (state feedback, closed-form lookahead)
     x = x0.copy()
@@ -190,22 +229,43 @@ def planar_worst_case_rollouts(x0: np.ndarray, wmap: WorkspaceMap, spec: SafeSet
         best = np.zeros((n, 2))
         for c in corners:
             a = c * (A + dvm)
-            ends = np.stack([_planar_path(x, np.broadcast_to(a, (n, 1, 2)), np.broadcast_to(c * dpm, (n, 1, 2)),
-                                          remaining, samples_per_period)[:, -1]], axis=1)
+            ends = np.stack(
+                [
+                    _planar_path(
+                        x,
+                        np.broadcast_to(a, (n, 1, 2)),
+                        np.broadcast_to(c * dpm, (n, 1, 2)),
+                        remaining,
+                        samples_per_period,
+                    )[:, -1]
+                ],
+                axis=1,
+            )
             val = planar_margin(ends, wmap, spec)[:, 0]
             better = val < best_val
             best_val = np.where(better, val, best_val)
             best = np.where(better[:, None], c, best)
-        path = _planar_path(x, (best * (A + dvm))[:, None], (best * dpm)[:, None], seg, samples_per_period)
+        path = _planar_path(
+            x, (best * (A + dvm))[:, None], (best * dpm)[:, None], seg, samples_per_period
+        )
         greedy = np.minimum(greedy, planar_margin(path, wmap, spec).min(axis=1))
         x = path[:, -1]
     worst = np.minimum(worst, greedy)
     return {"min_margin": worst, "signals": len(corners) + 12 + 8 + 1}
 
 
-def vertical_worst_case_rollouts(x0: np.ndarray, wmap: WorkspaceMap, spec: SafeSetSpec,
-                                 a_range: tuple[float, float], d_p_max: float, d_v_max: float, *,
-                                 horizon: float, ac_period: float, samples: int = 40) -> dict:
+def vertical_worst_case_rollouts(
+    x0: np.ndarray,
+    wmap: WorkspaceMap,
+    spec: SafeSetSpec,
+    a_range: tuple[float, float],
+    d_p_max: float,
+    d_v_max: float,
+    *,
+    horizon: float,
+    ac_period: float,
+    samples: int = 40,
+) -> dict:
     """Min vertical phi_safe margin along constant and one-switch bang-bang thrust signals."""
     x0 = np.asarray(x0, float)
     lo, hi = a_range
@@ -222,12 +282,20 @@ def vertical_worst_case_rollouts(x0: np.ndarray, wmap: WorkspaceMap, spec: SafeS
             v1 = v + a1 * t1
             zz = z1 + (v1 + dp2) * t2 + 0.5 * a2 * t2**2
             vv = v1 + a2 * t2
-            worst = np.minimum(worst, vertical_margin(np.stack([zz, vv], -1), wmap, spec).min(axis=1))
+            worst = np.minimum(
+                worst, vertical_margin(np.stack([zz, vv], -1), wmap, spec).min(axis=1)
+            )
     return {"min_margin": worst}
 
 
-def _planar_box_in_phi_safe(plo: np.ndarray, phi: np.ndarray, vlo: np.ndarray, vhi: np.ndarray,
-                            wmap: WorkspaceMap, spec: SafeSetSpec) -> np.ndarray:
+def _planar_box_in_phi_safe(
+    plo: np.ndarray,
+    phi: np.ndarray,
+    vlo: np.ndarray,
+    vhi: np.ndarray,
+    wmap: WorkspaceMap,
+    spec: SafeSetSpec,
+) -> np.ndarray:
     """Sound test that every (p, v) in the box [plo, phi] x [vlo, vhi] is in phi_safe (planar).
 
     Every braking segment [p, p + s(v)] lies in P + conv({0} u S) with S the box hull of the stop
@@ -295,8 +363,16 @@ def planar_reach_box(plo, phi, vlo, vhi, t0: float, t1: float, inputs: PlanarInp
     return rp_lo, rp_hi, vlo - A * t1, vhi + A * t1
 
 
-def planar_cell_bound(cells_lo: np.ndarray, cells_hi: np.ndarray, wmap: WorkspaceMap, spec: SafeSetSpec,
-                      inputs: PlanarInputs, *, horizon: float, windows: int = 20) -> np.ndarray:
+def planar_cell_bound(
+    cells_lo: np.ndarray,
+    cells_hi: np.ndarray,
+    wmap: WorkspaceMap,
+    spec: SafeSetSpec,
+    inputs: PlanarInputs,
+    *,
+    horizon: float,
+    windows: int = 20,
+) -> np.ndarray:
     """True where every state of the cell provably stays in phi_safe for [0, horizon] (any input)."""
     ok = np.ones(cells_lo.shape[0], bool)
     edges = np.linspace(0.0, horizon, windows + 1)
@@ -316,9 +392,18 @@ def _quad_extreme(z, v, a, t0, t1, pick):
     return pick.reduce(vals)
 
 
-def vertical_cell_bound(cells_lo: np.ndarray, cells_hi: np.ndarray, wmap: WorkspaceMap, spec: SafeSetSpec,
-                        a_range: tuple[float, float], d_p_max: float, d_v_max: float, *, horizon: float,
-                        windows: int = 20) -> np.ndarray:
+def vertical_cell_bound(
+    cells_lo: np.ndarray,
+    cells_hi: np.ndarray,
+    wmap: WorkspaceMap,
+    spec: SafeSetSpec,
+    a_range: tuple[float, float],
+    d_p_max: float,
+    d_v_max: float,
+    *,
+    horizon: float,
+    windows: int = 20,
+) -> np.ndarray:
     """Vertical analogue of `planar_cell_bound` (stop point z + v|v|/(2a) is monotone in z and v)."""
     lo_a, hi_a = a_range[0] - d_v_max, a_range[1] + d_v_max
     ok = np.ones(cells_lo.shape[0], bool)
@@ -356,9 +441,18 @@ __all__ = [
 # adversaries for the audit (`synth.audit`): value-gradient feedback and switch-time search
 
 
-def planar_gradient_adversary(x0: np.ndarray, grid: Grid, values: np.ndarray, wmap: WorkspaceMap,
-                              spec: SafeSetSpec, inputs: PlanarInputs, *, horizon: float, ac_period: float,
-                              samples_per_period: int = 2) -> np.ndarray:
+def planar_gradient_adversary(
+    x0: np.ndarray,
+    grid: Grid,
+    values: np.ndarray,
+    wmap: WorkspaceMap,
+    spec: SafeSetSpec,
+    inputs: PlanarInputs,
+    *,
+    horizon: float,
+    ac_period: float,
+    samples_per_period: int = 2,
+) -> np.ndarray:
     """Min phi_safe margin under the value-gradient adversary: at each command hold the AC input
     a_i = -a_max sign(dV/dv_i) (held for `ac_period`), the disturbance d_v aligned with it and
     d_p_i = -d_p sign(dV/dp_i) (the inputs that decrease the table's V fastest)."""
@@ -371,15 +465,27 @@ def planar_gradient_adversary(x0: np.ndarray, grid: Grid, values: np.ndarray, wm
         gk = grid.interpolate(grad, np.clip(x, grid.lo, grid.hi))
         sa = np.where(gk[:, 2:] > 0, -1.0, 1.0)
         sp = np.where(gk[:, :2] > 0, -1.0, 1.0)
-        path = _planar_path(x, (sa * (inputs.a_max + inputs.d_v_max))[:, None], (sp * inputs.d_p_max)[:, None],
-                            seg, samples_per_period)
+        path = _planar_path(
+            x,
+            (sa * (inputs.a_max + inputs.d_v_max))[:, None],
+            (sp * inputs.d_p_max)[:, None],
+            seg,
+            samples_per_period,
+        )
         worst = np.minimum(worst, planar_margin(path, wmap, spec).min(axis=1))
         x = path[:, -1]
     return worst
 
 
-def planar_signals_margin(x0: np.ndarray, sigs: np.ndarray, wmap: WorkspaceMap, spec: SafeSetSpec,
-                          inputs: PlanarInputs, seg: float, chunk: int = 1 << 19) -> np.ndarray:
+def planar_signals_margin(
+    x0: np.ndarray,
+    sigs: np.ndarray,
+    wmap: WorkspaceMap,
+    spec: SafeSetSpec,
+    inputs: PlanarInputs,
+    seg: float,
+    chunk: int = 1 << 19,
+) -> np.ndarray:
     """Min phi_safe margin at the hold boundaries along bang-bang signals, all at once.
 
     x0 (N, 4); sigs (S, P, 2) corner signs per command hold of length `seg` (acceleration
@@ -388,7 +494,9 @@ def planar_signals_margin(x0: np.ndarray, sigs: np.ndarray, wmap: WorkspaceMap, 
     x0 = np.asarray(x0, float)
     A, dpm = inputs.a_max + inputs.d_v_max, inputs.d_p_max
     a = sigs * A  # (S, P, 2)
-    dv = np.concatenate([np.zeros((sigs.shape[0], 1, 2)), np.cumsum(a * seg, axis=1)], axis=1)  # (S, P+1, 2)
+    dv = np.concatenate(
+        [np.zeros((sigs.shape[0], 1, 2)), np.cumsum(a * seg, axis=1)], axis=1
+    )  # (S, P+1, 2)
     # position increment over hold j: (v_j + dp_j) seg + a_j seg^2 / 2, with v_j = v0 + dv_j
     inc = (dv[:, :-1] + sigs * dpm) * seg + 0.5 * a * seg**2
     dpos = np.concatenate([np.zeros((sigs.shape[0], 1, 2)), np.cumsum(inc, axis=1)], axis=1)
@@ -396,10 +504,10 @@ def planar_signals_margin(x0: np.ndarray, sigs: np.ndarray, wmap: WorkspaceMap, 
     out = np.empty((x0.shape[0], sigs.shape[0]))
     per = max(1, chunk // (sigs.shape[0] * tk.size))
     for i in range(0, x0.shape[0], per):
-        x = x0[i:i + per]
+        x = x0[i : i + per]
         pos = x[:, None, None, :2] + x[:, None, None, 2:] * tk[None, None, :, None] + dpos[None]
         vel = x[:, None, None, 2:] + dv[None]
-        out[i:i + per] = planar_margin(np.concatenate([pos, vel], -1), wmap, spec).min(axis=-1)
+        out[i : i + per] = planar_margin(np.concatenate([pos, vel], -1), wmap, spec).min(axis=-1)
     return out
 
 
@@ -413,51 +521,336 @@ def planar_constant_signals(periods: int) -> np.ndarray:
     k = max(1, periods // 2)
     for c in CORNERS:
         if c.any():
-            sigs.append(np.concatenate([np.repeat(c[None], k, 0), np.repeat(-c[None], periods - k, 0)]))
+            sigs.append(
+                np.concatenate([np.repeat(c[None], k, 0), np.repeat(-c[None], periods - k, 0)])
+            )
     return np.stack(sigs)
 
 
-def planar_switch_signals(periods: int, *, stride: int = 1, two_switches: bool = False) -> np.ndarray:
+def planar_switch_signals(
+    periods: int, *, stride: int = 1, two_switches: bool = False
+) -> np.ndarray:
     """One switch between any two distinct corners at every `stride`-th hold boundary (two switches
     with `two_switches`, on a stride of 3 holds): bang-bang with the switch times searched."""
     sigs = []
     for c1, c2 in itertools.permutations(range(len(CORNERS)), 2):
         for k in range(1, periods, stride):
-            sigs.append(np.concatenate([np.repeat(CORNERS[c1][None], k, 0),
-                                        np.repeat(CORNERS[c2][None], periods - k, 0)]))
+            sigs.append(
+                np.concatenate(
+                    [
+                        np.repeat(CORNERS[c1][None], k, 0),
+                        np.repeat(CORNERS[c2][None], periods - k, 0),
+                    ]
+                )
+            )
     if two_switches:
         for c1, c2, c3 in itertools.product(range(len(CORNERS)), repeat=3):
             if c1 == c2 or c2 == c3:
                 continue
             for k1 in range(1, periods - 1, 3):
                 for k2 in range(k1 + 1, periods, 3):
-                    sigs.append(np.concatenate([np.repeat(CORNERS[c1][None], k1, 0),
-                                                np.repeat(CORNERS[c2][None], k2 - k1, 0),
-                                                np.repeat(CORNERS[c3][None], periods - k2, 0)]))
+                    sigs.append(
+                        np.concatenate(
+                            [
+                                np.repeat(CORNERS[c1][None], k1, 0),
+                                np.repeat(CORNERS[c2][None], k2 - k1, 0),
+                                np.repeat(CORNERS[c3][None], periods - k2, 0),
+                            ]
+                        )
+                    )
     return np.stack(sigs)
 
 
-def vertical_exact_slack(x0: np.ndarray, wmap: WorkspaceMap, spec: SafeSetSpec, a_range: tuple[float, float],
-                         d_p_max: float, d_v_max: float, *, horizon: float, samples: int = 400) -> np.ndarray:
+def vertical_exact_slack(
+    x0: np.ndarray,
+    wmap: WorkspaceMap,
+    spec: SafeSetSpec,
+    a_range: tuple[float, float],
+    d_p_max: float,
+    d_v_max: float,
+    *,
+    horizon: float,
+    samples: int = 50,
+) -> np.ndarray:
     """The exact min over admissible inputs of the vertical phi_safe margin over [0, horizon].
 
     Every term of `vertical_margin` is monotone in (z, v_z) along the flow: z - ground and the stop
     point z + v|v|/(2a) - ground are increasing in z and in v, so full downward thrust with the
     disturbance aligned (z' = v - d_p, v' = a_lo - d_v) minimises both at every t at once (the
-    comparison principle for x' = v, v' = a); ceiling terms are minimised by the mirror signal, and
-    v_max - |v| by one of the two. Hence the min over all measurable inputs is the min over these
-    two constant signals, held over any command period. Times: `samples` + 1 points and the
-    vertices of z(t) (exact for the z terms; the stop point and speed terms are monotone in t).
+    comparison principle for x' = v + d_p, v' = a); ceiling terms are minimised by the mirror
+    signal, and v_max - |v| by one of the two. Hence the min over all measurable inputs is the min
+    over these two constant signals, held over any command period. In time, along a constant
+    signal each term is minimised at an endpoint or a critical time, all evaluated: the vertex of
+    z(t) (v = -d_p), v = 0 (the kink of v|v|), and the zeros of the stop point's rate
+    v + d_p + a |v| / a_brake on either side of v = 0 (plus `samples` uniform times).
     """
     x0 = np.asarray(x0, float)
     lo, hi = a_range
+    ab = spec.a_brake_z
     ts = np.linspace(0.0, horizon, samples + 1)
     worst = np.full(x0.shape[0], np.inf)
+    z, v0 = x0[:, :1], x0[:, 1:]
     for a, dp in ((lo - d_v_max, -d_p_max), (hi + d_v_max, d_p_max)):
-        z, v = x0[:, :1], x0[:, 1:] + dp
-        tv = np.clip(-v / a, 0.0, horizon) if a != 0 else np.zeros_like(v)
-        tt = np.concatenate([np.broadcast_to(ts, (x0.shape[0], ts.size)), tv], axis=1)
-        zz = z + v * tt + 0.5 * a * tt**2
-        vv = x0[:, 1:] + a * tt
+        crit = [-dp]  # velocities at which some term turns: z vertex, v = 0, stop-point rate zeros
+        crit.append(0.0)
+        for side, coef in ((1.0, 1.0 + a / ab), (-1.0, 1.0 - a / ab)):
+            if coef != 0 and side * (-dp / coef) >= 0:
+                crit.append(-dp / coef)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            tc = [
+                np.clip((c - v0) / a, 0.0, horizon) if a != 0 else np.zeros_like(v0) for c in crit
+            ]
+        tt = np.concatenate([np.broadcast_to(ts, (x0.shape[0], ts.size)), *tc], axis=1)
+        zz = z + (v0 + dp) * tt + 0.5 * a * tt**2
+        vv = v0 + a * tt
         worst = np.minimum(worst, vertical_margin(np.stack([zz, vv], -1), wmap, spec).min(axis=1))
     return worst
+
+
+# ---------------------------------------------------------------------------------------------
+# the shipped tracker (nearest-node control tables) against searched disturbances (issue 10)
+
+
+def nearest_lookup(grid: Grid, table: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """The node value nearest to each state (states clipped to the grid), as the SC's lookup."""
+    idx = np.rint(
+        (np.clip(x, grid.lo, grid.hi) - np.asarray(grid.lo)) / np.asarray(grid.spacing)
+    ).astype(int)
+    idx = np.clip(idx, 0, np.asarray(grid.shape) - 1)
+    return table[tuple(idx.T)]
+
+
+def push_schedules(horizon: float, dt: float) -> tuple[np.ndarray, list[str]]:
+    """Open-loop disturbance directions sigma(t) in {-1, +1} per step: constant, one switch at
+    t1 in {0.1 .. 3} s, and square waves of half-period 0.05 .. 2 s, each in both phases."""
+    t = np.arange(math.ceil(horizon / dt)) * dt
+    rows, names = [], []
+    for s in (1.0, -1.0):
+        rows.append(np.full(t.size, s))
+        names.append(f"constant {s:+g}")
+        for t1 in (0.1, 0.2, 0.3, 0.5, 0.7, 1.0, 1.5, 2.0, 3.0):
+            rows.append(np.where(t < t1, s, -s))
+            names.append(f"{s:+g} then switch at {t1:g} s")
+        for tau in (0.05, 0.1, 0.15, 0.2, 0.3, 0.4, 0.6, 0.8, 1.2, 2.0):
+            rows.append(s * np.where(np.floor(t / tau) % 2 == 0, 1.0, -1.0))
+            names.append(f"{s:+g} square wave half-period {tau:g} s")
+    return np.stack(rows), names
+
+
+def tracked_error_z(
+    grid_c: Grid,
+    control: np.ndarray,
+    grid_v: Grid,
+    values: np.ndarray,
+    x0: np.ndarray,
+    p: TrackerZParams,
+    *,
+    horizon: float,
+    sc_period: float,
+    dt: float = 1e-3,
+) -> dict:
+    """Max |z_r| with the shipped nearest-node thrust table (held `sc_period`) against every
+    disturbance of `push_schedules`, the feedback pushes sigma = sign(z_r), sign(v_r), and the
+    value-gradient disturbance (a_ref, d_z, d_v maximising dV/dt). Exact per step (double
+    integrator with constant inputs over dt). Returns the worst error, per-strategy maxima, names."""
+    sched, names = push_schedules(horizon, dt)
+    names = names + ["feedback sign(z_r)", "feedback sign(v_r)", "value gradient"]
+    S = len(names)
+    x = np.repeat(np.asarray(x0, float), S, axis=0)  # (N*S, 2)
+    n = x.shape[0]
+    strat = np.tile(np.arange(S), np.asarray(x0).shape[0])
+    grad = grid_v.gradient(values)
+    hold = max(1, round(sc_period / dt))
+    u = np.zeros(n)
+    err = np.abs(x[:, 0]).copy()
+    ctl = np.asarray(control, float).reshape(grid_c.shape)
+    for k in range(sched.shape[1]):
+        if k % hold == 0:
+            u = nearest_lookup(grid_c, ctl, x)
+        sig = np.empty(n)
+        sz = np.empty(n)
+        open_loop = strat < sched.shape[0]
+        sig[open_loop] = sched[strat[open_loop], k]
+        sz[open_loop] = sig[open_loop]
+        fb = strat == S - 3
+        sig[fb] = np.where(x[fb, 0] >= 0, 1.0, -1.0)
+        sz[fb] = sig[fb]
+        fb = strat == S - 2
+        sig[fb] = np.where(x[fb, 1] >= 0, 1.0, -1.0)
+        sz[fb] = sig[fb]
+        gr = strat == S - 1
+        if gr.any():
+            gk = grid_v.interpolate(grad, np.clip(x[gr], grid_v.lo, grid_v.hi))
+            sig[gr] = np.where(gk[:, 1] > 0, 1.0, -1.0)
+            sz[gr] = np.where(gk[:, 0] > 0, 1.0, -1.0)
+        acc = p.kT * u - p.g + sig * (p.a_ref_max + p.d_v_max)
+        vz = x[:, 1] + sz * p.d_z_max
+        x = np.stack([x[:, 0] + vz * dt + 0.5 * acc * dt**2, x[:, 1] + acc * dt], axis=-1)
+        err = np.maximum(err, np.abs(x[:, 0]))
+    per = err.reshape(-1, S).max(axis=0)
+    return {
+        "max_err": float(err.max()),
+        "per_strategy": per,
+        "names": names,
+        "worst": names[int(np.argmax(per))],
+    }
+
+
+def tracked_error_x(
+    grid_c: Grid,
+    control: np.ndarray,
+    grid_v: Grid,
+    values: np.ndarray,
+    x0: np.ndarray,
+    p: TrackerParams,
+    *,
+    horizon: float,
+    sc_period: float,
+    dt: float = 2e-3,
+) -> dict:
+    """Max |x_r| with the shipped nearest-node tilt table (held `sc_period`) from the states `x0`
+    (x_r, v_r, theta, omega) against the disturbances of `tracked_error_z` (reference acceleration
+    -sigma a_ref_max, d_v = sigma d_v, d_x = sigma d_x), RK4 with step dt."""
+    sched, names = push_schedules(horizon, dt)
+    names = names + ["feedback sign(x_r)", "feedback sign(v_r)", "value gradient"]
+    S = len(names)
+    x0 = np.asarray(x0, float)
+    x = np.repeat(x0, S, axis=0)
+    n = x.shape[0]
+    strat = np.tile(np.arange(S), x0.shape[0])
+    grad = grid_v.gradient(values)
+    hold = max(1, round(sc_period / dt))
+    ctl = np.asarray(control, float).reshape(grid_c.shape)
+    u = np.zeros(n)
+    err = np.abs(x[:, 0]).copy()
+    open_loop = strat < sched.shape[0]
+    for k in range(sched.shape[1]):
+        if k % hold == 0:
+            u = nearest_lookup(grid_c, ctl, x)
+        sig = np.empty(n)
+        sx = np.empty(n)
+        sig[open_loop] = sched[strat[open_loop], k]
+        sx[open_loop] = sig[open_loop]
+        for j, col in ((S - 3, 0), (S - 2, 1)):
+            fb = strat == j
+            sig[fb] = np.where(x[fb, col] >= 0, 1.0, -1.0)
+            sx[fb] = sig[fb]
+        gr = strat == S - 1
+        gk = grid_v.interpolate(grad, np.clip(x[gr], grid_v.lo, grid_v.hi))
+        sig[gr] = np.where(gk[:, 1] > 0, 1.0, -1.0)
+        sx[gr] = np.where(gk[:, 0] > 0, 1.0, -1.0)
+        dist = np.stack([-sig * p.a_ref_max, sx * p.d_x_max, sig * p.d_v_max], axis=-1)
+        k1 = track_x_rhs(x, u, dist, p)
+        k2 = track_x_rhs(x + dt / 2 * k1, u, dist, p)
+        k3 = track_x_rhs(x + dt / 2 * k2, u, dist, p)
+        k4 = track_x_rhs(x + dt * k3, u, dist, p)
+        x = x + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        err = np.maximum(err, np.abs(x[:, 0]))
+    per = err.reshape(-1, S).max(axis=0)
+    return {
+        "max_err": float(err.max()),
+        "per_strategy": per,
+        "names": names,
+        "worst": names[int(np.argmax(per))],
+    }
+
+
+def restoring_thrust(grid: Grid, p: TrackerZParams) -> np.ndarray:
+    """Per node of the z tracking grid: the time-optimal law toward zero error for the worst
+    authority left after the disturbance (u_T_min if the error's stop point z_r + v_r|v_r|/(2a) is
+    above zero, else u_T_max; a the braking authority on the side the error moves)."""
+    X = grid.states
+    a_up = p.kT * p.u_T_max - p.g - p.a_ref_max - p.d_v_max
+    a_dn = p.g - p.kT * p.u_T_min - p.a_ref_max - p.d_v_max
+    zr, vr = X[..., 0], X[..., 1]
+    stop = np.where(vr > 0, zr + vr**2 / (2 * max(a_dn, 1e-9)), zr - vr**2 / (2 * max(a_up, 1e-9)))
+    return np.where(stop > 0, p.u_T_min, p.u_T_max)
+
+
+def _rollout_z(
+    grid_c: Grid,
+    ctl: np.ndarray,
+    x0: np.ndarray,
+    sig: np.ndarray,
+    sz: np.ndarray,
+    p: TrackerZParams,
+    *,
+    sc_period: float,
+    dt: float,
+) -> np.ndarray:
+    """Max |z_r| per rollout: x0 (B, 2), per-step disturbance directions sig, sz (B, steps)."""
+    x = np.array(x0, float)
+    hold = max(1, round(sc_period / dt))
+    err = np.abs(x[:, 0]).copy()
+    u = np.zeros(x.shape[0])
+    for k in range(sig.shape[1]):
+        if k % hold == 0:
+            u = nearest_lookup(grid_c, ctl, x)
+        acc = p.kT * u - p.g + sig[:, k] * (p.a_ref_max + p.d_v_max)
+        vz = x[:, 1] + sz[:, k] * p.d_z_max
+        x = np.stack([x[:, 0] + vz * dt + 0.5 * acc * dt**2, x[:, 1] + acc * dt], axis=-1)
+        err = np.maximum(err, np.abs(x[:, 0]))
+    return err
+
+
+def search_disturbance_z(
+    grid_c: Grid,
+    control: np.ndarray,
+    x0: np.ndarray,
+    p: TrackerZParams,
+    *,
+    horizon: float = 2.0,
+    sc_period: float,
+    dt: float = 1e-3,
+    block: float = 0.02,
+    population: int = 48,
+    generations: int = 25,
+    seed: int = 0,
+) -> dict:
+    """Search the bang-bang disturbance (a_ref, d_v direction and d_z direction switched every
+    `block` s, independently) that maximises max |z_r| with the shipped table from `x0` (2,):
+    seeded with every `push_schedules` pattern, then a (mu + lambda) search flipping random runs of
+    blocks. Returns the largest error reached and its schedule."""
+    rng = np.random.default_rng(seed)
+    steps = math.ceil(horizon / dt)
+    per_block = max(1, round(block / dt))
+    nb = math.ceil(steps / per_block)
+    ctl = np.asarray(control, float).reshape(grid_c.shape)
+    sched, _ = push_schedules(horizon, dt)
+    seeds = sched[:, ::per_block][:, :nb]
+    pop_s = np.concatenate([seeds, seeds])
+    pop_z = np.concatenate([seeds, np.sign(seeds[:, :1]) * np.ones_like(seeds)])  # d_z constant too
+
+    def score(bs, bz):
+        sig = np.repeat(bs, per_block, axis=1)[:, :steps]
+        sz = np.repeat(bz, per_block, axis=1)[:, :steps]
+        return _rollout_z(
+            grid_c,
+            ctl,
+            np.repeat(np.asarray(x0, float)[None], bs.shape[0], 0),
+            sig,
+            sz,
+            p,
+            sc_period=sc_period,
+            dt=dt,
+        )
+
+    fit = score(pop_s, pop_z)
+    keep = np.argsort(-fit)[:population]
+    pop_s, pop_z, fit = pop_s[keep], pop_z[keep], fit[keep]
+    for _ in range(generations):
+        kids_s, kids_z = pop_s.copy(), pop_z.copy()
+        for i in range(kids_s.shape[0]):
+            a = rng.integers(0, nb)
+            b = min(nb, a + rng.integers(1, max(2, nb // 4)))
+            target = kids_s if rng.random() < 0.7 else kids_z
+            target[i, a:b] *= -1
+        kf = score(kids_s, kids_z)
+        all_s, all_z, all_f = (
+            np.concatenate([pop_s, kids_s]),
+            np.concatenate([pop_z, kids_z]),
+            np.concatenate([fit, kf]),
+        )
+        keep = np.argsort(-all_f)[:population]
+        pop_s, pop_z, fit = all_s[keep], all_z[keep], all_f[keep]
+    return {"max_err": float(fit[0]), "sigma": pop_s[0], "sigma_z": pop_z[0], "block_s": block}
