@@ -244,3 +244,44 @@ def test_float32_gap_does_not_grow_under_refinement_with_the_monotone_boundary()
     _, a = _normalized_gap(101, "constant")
     _, b = _normalized_gap(101, "extrapolate_away")
     assert np.array_equal(a <= 0, b <= 0)
+
+
+# ------------------------------------------------------------------------------------------------
+@pytest.mark.slow
+def test_uncapped_fastrack_max_cost_converges_with_the_monotone_boundary():
+    # quad x-subsystem relative to the double-integrator reference, cost x_r^2 uncapped, 21^4:
+    # with extrapolate_away the ghost cells keep raising V at the x edges and the creep never
+    # stops (not converged by tau = 60 s); with the zero-slope closure V <= max cost on the grid
+    # and it converges under the interior test (measured tau = 6.8 s, sqrt(c) = 0.650 m; the
+    # capped-cost solve gives 0.652 m).
+    import math
+
+    from synth.quad10d.config import make_config, models
+    from synth.quad10d.tracking import _track_grid, handover_level
+
+    cfg = make_config(delta=0.1, resolution="default", params=None, ac_period=0.01, sc_period=0.01)
+    p = cfg.p
+    ranges = (
+        p["track_x_range"],
+        p["track_v_range"],
+        p["track_theta_range"],
+        p["track_omega_range"],
+    )
+    g = _track_grid((21, 21, 21, 21), ranges)
+    sol = solve_to_convergence(
+        models(p)[0],
+        g,
+        g.states[..., 0] ** 2,
+        kind="max_cost",
+        tol=0.025,
+        max_time=30.0,
+        interior_margin=2,
+        check_every=100,
+        settings=SolverSettings(scheme="eno2", integrator="rk2", boundary="constant"),
+    )
+    assert sol.converged is True and sol.times[-1] < 15.0
+    assert sol.final.max() <= p["track_x_range"] ** 2 * (1 + 1e-5)  # bounded by the max cost
+    c, _ = handover_level(
+        g, sol.final.astype(float), math.radians(p["ac_theta_max_deg"]), p["ac_omega_max"]
+    )
+    assert 0.55 < math.sqrt(c) < 0.75
