@@ -114,6 +114,11 @@ SPEC = PipelineSpec(
     default_period=0.01,
     params={k: Param(v, *_UNITS[k]) for k, v in DEFAULT_PARAMS.items()},
     presets={"coarse": "tests (about 10 s)", "default": "about 20 s on 2 cores", "fine": "about 1 min"},
+    # measured on the coarse default artifact: phi_safe 95 %, PhiSafer 19 % of phi_safe
+    min_phi_safe_share=0.5,
+    min_phi_safer_share=0.05,
+    levers={"phi_safe": "the landing reserve T_max(h) (vehicle power model, h_max)",
+            "phi_safer": "--set safer_level (PhiSafer = {b > safer_level})"},
 )
 
 B_LO, B_HI = -0.05, 1.05  # charge axis of the tables (a little beyond [0, 1]: sensor noise)
@@ -238,9 +243,9 @@ def t_max_profile(model: BatteryQuad, altitudes: np.ndarray, intervals: int,
     gap = np.zeros(altitudes.shape)
     bar = None
     if progress:
-        from tqdm import tqdm
+        from hjreach.progress import Bar
 
-        bar = tqdm(total=int((altitudes > 0).sum()), desc="T_max(h) landing OCPs", unit="altitude", leave=False)
+        bar = Bar(int((altitudes > 0).sum()), "T_max(h) landing OCPs", unit="altitude")
     for i, h in enumerate(altitudes):
         if h <= 0:
             continue

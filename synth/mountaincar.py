@@ -52,10 +52,10 @@ from typing import Any
 import numpy as np
 
 from dynamics.mountaincar import MountainCar
-from synth.checks import CheckResult
 from hjreach.errors import ConfigError
 from hjreach.grid import Grid
 from synth._params import merge_params
+from synth.checks import CheckResult
 from synth.pipeline import Param, PipelineSpec, validate_run
 from synth.pipeline import synthesize as pipeline_synthesize
 
@@ -110,6 +110,11 @@ SPEC = PipelineSpec(
     presets={"coarse": "301 x 300 cells, tests (< 10 s)", "default": "601 x 600 cells (about 20 s)",
              "fine": "1201 x 1200 cells (about 90 s)"},
     integer_time=True,
+    # measured on the coarse default artifact (delta 1): phi_safe 76 %, PhiSafer 92 % of phi_safe
+    min_phi_safe_share=0.2,
+    min_phi_safer_share=0.05,
+    levers={"phi_safe": "the cliff (--set cliff) and the SC's action set (--set action_levels)",
+            "phi_safer": "the k*delta look-ahead (--delta, --set k)"},
 )
 
 #: Grid padding beyond the physical bounds (|v| ≤ 0.07, x ≤ 0.6): float32(0.07) and float32(0.6)
@@ -302,11 +307,9 @@ def leave_times(model: MountainCar, grid: CellGrid, safe: np.ndarray, horizon: i
 def _bar(progress: bool, desc: str):
     if not progress:
         return None
-    try:
-        from tqdm import tqdm
-    except ImportError:  # pragma: no cover - tqdm is a dependency
-        return None
-    return tqdm(desc=desc, unit="sweep", leave=False)
+    from hjreach.progress import Bar
+
+    return Bar(None, desc, unit="sweep")
 
 
 # ---------------------------------------------------------------------------------------------
@@ -528,13 +531,52 @@ def _action_sequences(n: int, rng: np.random.Generator, n_random: int = 200) -> 
     return np.concatenate([seqs, rng.choice(levels, size=(n_random, n))])
 
 
+def _paint(mask: np.ndarray, i0: np.ndarray, i1: np.ndarray, j0: np.ndarray, j1: np.ndarray) -> np.ndarray:
+    """Union of the index rectangles [i0, i1] × [j0, j1] (inclusive) of the cells where `mask` holds.
+
+    A 2-D difference array (+1/-1 at the corners, then cumulative sums): the same cells as painting
+    each rectangle, in O(cells) instead of a Python loop over the masked cells.
+    """
+    a, b, c, e = (x[mask] for x in (i0, i1 + 1, j0, j1 + 1))
+    diff = np.zeros((mask.shape[0] + 1, mask.shape[1] + 1), np.int64)
+    np.add.at(diff, (a, c), 1)
+    np.add.at(diff, (a, e), -1)
+    np.add.at(diff, (b, c), -1)
+    np.add.at(diff, (b, e), 1)
+    return np.cumsum(np.cumsum(diff, axis=0), axis=1)[:-1, :-1] > 0
+
+
+def p3_rollouts(tab: Tables, xs: np.ndarray, vs: np.ndarray, seqs: np.ndarray) -> np.ndarray:
+    """Per sequence: how many of the start states (xs, vs) leave φ_safe (or fall) before the goal.
+
+    The goal {x ≥ 0.45, v ≥ 0} is absorbing, as in the plant (gymnasium's `terminated` ends the
+    episode) and in the leave-time DP: a start already in the goal, or a state once it reaches the
+    goal, is done and never counted. (Rolling on from a goal start, as the check did before, counts
+    trajectories that do not exist: from the goal state x = 0.4611, v = 0.0015, a = -1 leaves
+    φ_safe after 14 steps, which failed Δ ≥ 10 artifacts whose DP was right.)
+    """
+    m = tab.model
+    counts = np.zeros(len(seqs), np.int64)
+    for k, seq in enumerate(seqs):
+        x, v = np.array(xs, np.float64), np.array(vs, np.float64)
+        done = m.at_goal(x, v)
+        for a in seq:
+            x, v = m.step(x, v, np.where(done, 1.0, a))
+            at_goal = m.at_goal(x, v)
+            out = ~done & ~(tab.phi_safe(x, v) | at_goal)
+            counts[k] += int(out.sum())
+            done |= at_goal | out
+    return counts
+
+
 def check(artifact, *, ac_period: float | None = None, sc_period: float | None = None,
           samples: int = 4000, seed: int = 0) -> list[CheckResult]:
     """Well-formedness of a mountain car artifact, checked against the step map, not the DP.
 
     - nested: PhiSafer ⊂ ¬TTF2D ⊂ φ_safe on every node.
-    - P3 (rollouts): from points sampled in PhiSafer cells (and their corners), every action sequence
-      in {-1, 0, +1}^{2Δ} stays in φ_safe (or reaches the goal) for 2Δ steps.
+    - P3 (rollouts, `p3_rollouts`): from points sampled in non-goal PhiSafer cells (and their
+      corners), every action sequence in `_action_sequences(2Δ)` (all of {-1, 0, +1}^{2Δ} up to
+      ENUMERATE_STEPS) stays in φ_safe for 2Δ steps or until it reaches the (absorbing) goal.
     - P3 (per-cell bound): forward cell reachability over 2Δ steps under [-1, 1] from every PhiSafer
       cell stays in φ_safe ∪ goal (a forward propagation, independent of the backward DP).
     - P2a/P2b (SC rollouts): from points sampled in φ_safe cells, the table SC (nearest node, one
@@ -555,34 +597,26 @@ def check(artifact, *, ac_period: float | None = None, sc_period: float | None =
                                f"{int(safer.sum())} ⊂ {int(not_ttf.sum())} ⊂ {int(safe.sum())} cells; "
                                f"{bad_nest} violations"))
 
-    # P3 by rollouts with extreme and zero actions
-    xs, vs = _sample_in_cells(g, safer, 1, rng, samples)
+    # P3 by rollouts with extreme and zero actions. The goal is absorbing (the episode ends there),
+    # so goal cells (T = +inf, hence in PhiSafer) have nothing to roll out: sample the others.
+    goal = goal_cells(m, g)
+    xs, vs = _sample_in_cells(g, safer & ~goal, 1, rng, samples)
     seqs = _action_sequences(2 * d, rng)
-    worst = 0
-    for seq in seqs:
-        x, v = xs.copy(), vs.copy()
-        done = np.zeros(x.shape, bool)
-        for a in seq:
-            x, v = m.step(x, v, np.where(done, 1.0, a))
-            out = ~done & ~(tab.phi_safe(x, v) | m.at_goal(x, v))
-            worst += int(out.sum())
-            done |= m.at_goal(x, v) | out
+    worst = int(p3_rollouts(tab, xs, vs, seqs).sum())
     kind = "every sequence" if len(seqs) == 3 ** (2 * d) else "sequences with <= 1 switch + random"
     results.append(CheckResult("P3 rollouts: Reach(PhiSafer, *, 2Δ) ⊂ φ_safe", worst == 0,
                                f"{worst} left φ_safe: {xs.size} states × {len(seqs)} input sequences in "
-                               f"{{-1,0,1}}^{2 * d} ({kind})"))
+                               f"{{-1,0,1}}^{2 * d} ({kind}); goal cells not rolled out (absorbing)"))
 
     # P3 per-cell bound: forward cell sets
     img = _image(m, g, -1.0, 1.0, float(artifact.params.get("rounding_slack", DEFAULT_PARAMS["rounding_slack"])))
-    goal = goal_cells(m, g)
     front = safer & ~goal
     escaped = 0
     for _ in range(2 * d):
         escaped += int((front & img.falls).sum())
         nxt = np.zeros_like(front)
         for active, i0, i1, j0, j1 in img.parts:
-            for i, j in np.argwhere(front & active):
-                nxt[i0[i, j]:i1[i, j] + 1, j0[i, j]:j1[i, j] + 1] = True
+            nxt |= _paint(front & active, i0, i1, j0, j1)
         escaped += int((nxt & ~safe).sum())
         front = nxt & safe & ~goal
     results.append(CheckResult("P3 per-cell bound (forward interval reach, 2Δ steps)", escaped == 0,

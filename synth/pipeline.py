@@ -64,6 +64,13 @@ class PipelineSpec:
     presets: Mapping[str, str]
     has_map: bool = False
     integer_time: bool = False
+    #: An artifact is useless (synth refuses to write it without --allow-degenerate) when φ_safe
+    #: covers less than `min_phi_safe_share` of the tables' box or PhiSafer less than
+    #: `min_phi_safer_share` of φ_safe (`LoadedArtifact.region_shares`).
+    min_phi_safe_share: float = 0.01
+    min_phi_safer_share: float = 0.05
+    #: what shrinks φ_safe and PhiSafer, for the refusal message: {"phi_safe": ..., "phi_safer": ...}
+    levers: Mapping[str, str] = field(default_factory=dict)
     extra: Mapping[str, Any] = field(default_factory=dict)
 
     @property

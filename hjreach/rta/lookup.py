@@ -173,6 +173,45 @@ class LoadedArtifact:
         """TTF2D = {T <= 2 Delta}: False only where the state is surely outside (else switch to SC)."""
         return self.holds("ttf2d", state)
 
+    # ------------------------------------------------------------------ region sizes
+
+    def domain(self) -> tuple[np.ndarray, np.ndarray]:
+        """(lo, hi) per state axis: the box where every table of the DM's sets (phi_safe, phi_safer,
+        ttf2d) that reads the axis has its grid."""
+        lo = np.full(self._n, -np.inf)
+        hi = np.full(self._n, np.inf)
+        pos = {a: i for i, a in enumerate(self.axes)}
+        for t in self.tables.values():
+            if not set(t.sets) & {"phi_safe", "phi_safer", "ttf2d"}:
+                continue
+            for a, l, h in zip(t.grid.axes, t.grid.lo, t.grid.hi):
+                i = pos[a]
+                lo[i], hi[i] = max(lo[i], l), min(hi[i], h)
+        return lo, hi
+
+    def region_shares(self, samples: int = 200_000, seed: int = 0) -> dict[str, float | None]:
+        """Sizes of the DM's regions, estimated by the runtime's own predicates on uniform samples of
+        `domain()`: "phi_safe" (share of the box), and as shares of φ_safe "phi_safer" (hand back),
+        "ttf2d_band" (switch to SC) and "ac_keeps" (¬TTF2D: the AC may stay). None: set absent."""
+        lo, hi = self.domain()
+        X = np.random.default_rng(seed).uniform(lo, hi, size=(int(samples), self._n))
+        have = set(self.sets)
+        safe = self.holds("phi_safe", X) if "phi_safe" in have else np.ones(len(X), bool)
+        n_safe = int(safe.sum())
+        out: dict[str, float | None] = {"phi_safe": float(safe.mean()) if "phi_safe" in have else None}
+
+        def within(mask: np.ndarray) -> float:
+            return float((mask & safe).sum() / n_safe) if n_safe else 0.0
+
+        out["phi_safer"] = within(self.holds("phi_safer", X)) if "phi_safer" in have else None
+        if "ttf2d" in have:
+            t = self.holds("ttf2d", X)
+            out["ttf2d_band"], out["ac_keeps"] = within(t), within(~t)
+        else:
+            out["ttf2d_band"] = out["ac_keeps"] = None
+        out["samples"] = float(samples)
+        return out
+
     # ------------------------------------------------------------------ raw lookups
 
     def _table(self, table: str) -> Interpolator:

@@ -477,16 +477,12 @@ def _check_times(times) -> np.ndarray:
 
 
 def _progress_bar(progress, total, desc):
+    """`hjreach.progress.Bar` over the horizon in seconds (tqdm on a terminal, plain lines else)."""
     if not progress:
         return None
-    from tqdm.auto import tqdm
+    from hjreach.progress import Bar
 
-    return tqdm(
-        total=total,
-        desc=desc,
-        unit="s",
-        bar_format="{l_bar}{bar}| {n:.3f}/{total:.3f} s [{elapsed}<{remaining}]",
-    )
+    return Bar(total, desc, unit="s")
 
 
 def _nan_solution(grid, times, kind, dynamics, dt, throw):
@@ -759,7 +755,10 @@ def solve_to_convergence(
             if done or step >= n_total or not np.isfinite(rate):
                 break
         if bar is not None:
-            bar.close()
+            if done and step < n_total:
+                bar.finish(f"converged at tau = {step * dt:.3g} s (rate {rate:.2e} below the interior test)")
+            else:
+                bar.close()
         final = np.asarray(v)
     converged = done
     status = "ok" if converged else "not_converged"

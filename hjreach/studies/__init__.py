@@ -8,5 +8,8 @@ over randomized, seeded, resumable episodes; `faults` injects AC faults. The `hj
 
 from __future__ import annotations
 
-#: study name -> module with `main(args)` for `hjreach demo`
-STUDIES: dict[str, str] = {"mountaincar": "hjreach.studies.mountaincar.scenario"}
+#: study name -> module with `demo_main(args)` (or `main(args)`) for `hjreach demo`
+STUDIES: dict[str, str] = {
+    "mountaincar": "hjreach.studies.mountaincar.scenario",
+    "quad10d": "hjreach.studies.quad10d.scenario",
+}

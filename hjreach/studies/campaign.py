@@ -363,10 +363,12 @@ def run_campaign(config: CampaignConfig) -> Summary:
     out.parent.mkdir(parents=True, exist_ok=True)
     _truncate_partial_line(out)
     t0 = time.perf_counter()
-    from tqdm import tqdm
+    from hjreach.progress import Bar, say
 
-    bar = tqdm(total=len(todo), disable=not config.progress, desc=f"campaign {scenario.name}",
-               unit="ep", file=sys.stderr)
+    if done and config.progress:
+        say(f"campaign {scenario.name}: resumed {len(done)} of {config.episodes} episodes from {out}; "
+            f"{len(todo)} to run")
+    bar = Bar(len(todo), f"campaign {scenario.name}", unit="ep", enabled=config.progress)
     with open(out, "a") as fh:
         def emit(line: dict[str, Any]) -> None:
             rec = {"campaign": header, **line}

@@ -99,6 +99,16 @@ SPEC = PipelineSpec(
     params={k: Param(v, *PARAM_UNITS[k]) for k, v in DEFAULT_PARAMS.items()},
     presets={k: v["note"] for k, v in PRESETS.items()},
     has_map=True,
+    # shares over the whole (p, v) box of the tables, velocities up to the speed limit included:
+    # the coarse default artifact measured phi_safe 5.9 %, PhiSafer 1.0 % of phi_safe
+    min_phi_safe_share=0.01,
+    min_phi_safer_share=0.004,
+    levers={
+        "phi_safe": "the TEB inflates every obstacle (AC contract --set ac_theta_max_deg/ac_omega_max, "
+        "a_ref_max, d_x_max/d_v_max) and the map's free space (--map)",
+        "phi_safer": "the k*delta look-ahead (--delta, --set k) at the AC's acceleration "
+        "g tan(ac_theta_max_deg)",
+    },
 )
 
 

@@ -374,6 +374,11 @@ def main(argv=None) -> int:
     return 0
 
 
+def demo_main(args) -> int:
+    """`hjreach demo quad10d [--artifact F]`: the comparison table on the default horizon."""
+    return main(["--artifact", args.artifact] if getattr(args, "artifact", None) else [])
+
+
 if __name__ == "__main__":
     raise SystemExit(main())
 
