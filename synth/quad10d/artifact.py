@@ -106,8 +106,54 @@ def _tracking_tables(cfg: Config, track: Tracking) -> dict:
     return tables
 
 
+#: the value a certified node gets where the HJ value is not positive (m): any positive value is sound
+CERT_FLOOR = 1e-3
+
+
+def _cell_bound_fn_cfg(p: dict, part: str, wmap, spec, H: float):
+    from synth.quad10d import rollouts as ro
+    from synth.quad10d.checks import planar_inputs
+
+    if part == "planar":
+        return lambda lo, hi: ro.planar_cell_bound(lo, hi, wmap, spec, planar_inputs(p), horizon=H)
+    return lambda lo, hi: ro.vertical_cell_bound(lo, hi, wmap, spec, (-p["ac_az_max"], p["ac_az_max"]),
+                                                 p["d_x_max"], p["d_v_max"], horizon=H)
+
+
+def certify_reach(cfg: Config, wmap: WorkspaceMap, spec, res: ReachResult, part: str):
+    """Grant the sets where a proof independent of the HJ solve says so (issue 10, "tight enough").
+
+    Every grid cell whose worst-case reach box over the set's horizon (2 Delta for TTF2D, k Delta for
+    PhiSafer; any measurable input, `rollouts.planar_cell_bound` / `vertical_cell_bound`) stays in
+    the closed-form phi_safe is certified. A node all of whose cells are certified gets
+    max(V - e, V, CERT_FLOOR): inside a certified cell every state is proven safe, whatever the
+    interpolant says; a cell that is not certified has no certified corner, so there the table is
+    V - e and the HJ bound argues as before. Returns the updated result and the node masks.
+    """
+    import dataclasses
+
+    from synth.quad10d import rollouts as ro
+
+    p = cfg.p
+    masks, shipped, margins = {}, {}, dict(res.margins)
+    for key, H in (("v2", 2 * cfg.delta), ("vk", cfg.k * cfg.delta)):
+        bound = _cell_bound_fn_cfg(p, part, wmap, spec, H)
+        cells = ro.certify_cells(res.grid, bound)
+        mask = ro.certified_nodes(res.grid, cells)
+        t = getattr(res, key)
+        raw = res.raw[key]
+        shipped[key] = np.where(mask, np.maximum(t, np.maximum(raw, CERT_FLOOR)), t)
+        masks[key] = mask
+        m, src = margins[key]
+        margins[key] = (m, src + f"; certified: {int(cells.sum())} of {cells.size} cells proven safe over "
+                              f"{H:g} s by the reach-box bound (any input), {int(mask.sum())} nodes whose cells "
+                              f"are all certified hold max(V - e, V, {CERT_FLOOR:g}) (table {{name}}_certified)")
+    return dataclasses.replace(res, v2=shipped["v2"], vk=shipped["vk"], margins=margins), masks
+
+
 def to_artifact(cfg: Config, wmap: WorkspaceMap, track: Tracking, planar: ReachResult,
-                   vertical: ReachResult, *, command: str, audited: dict | None = None):
+                   vertical: ReachResult, *, command: str, audited: dict | None = None,
+                   certified: dict | None = None):
     from hjreach.artifact import Artifact, SetSpec, Table
 
     p, k, d = cfg.p, cfg.k, cfg.delta
@@ -131,6 +177,14 @@ def to_artifact(cfg: Config, wmap: WorkspaceMap, track: Tracking, planar: ReachR
                                              f"within k Delta = {k * d:g} s (k = {k})")},
             mk, sk, {**common, "horizon_s": k * d, "k": k})
         for key, name in (("v2", f"v_2delta_{part}"), ("vk", f"v_kdelta_{part}")):
+            t_ = tables[name]
+            tables[name] = Table(t_.name, t_.grid, t_.values, t_.kind, t_.sets, t_.margin,
+                                 t_.margin_source.replace("{name}", name), t_.attrs)
+            if certified and part in certified:
+                tables[f"{name}_certified"] = Table(
+                    f"{name}_certified", gs, certified[part][key].astype(np.float32), "certificate", {}, 0.0,
+                    f"1 at the nodes of {name} all of whose cells the reach-box bound proves safe (not a DM table)",
+                    {"horizon_s": 2 * d if key == "v2" else k * d})
             b = res.bounds[key]
             tables[f"{name}_error_bound"] = Table(
                 f"{name}_error_bound", gs, b.total, "error_bound", {}, 0.0,
@@ -212,12 +266,16 @@ def make_artifact(*, delta: float, resolution: str = "default", params: dict | N
     spec = safe_set_spec(cfg.p, teb_xy, teb_z)
     planar = solve_planar(cfg, wmap, spec, progress)
     vertical = solve_vertical(cfg, wmap, spec, progress)
+    certified = {}
+    planar, certified["planar"] = certify_reach(cfg, wmap, spec, planar, "planar")
+    vertical, certified["vertical"] = certify_reach(cfg, wmap, spec, vertical, "vertical")
     t2 = time.perf_counter()
     timings = {"tracking": round(t1 - t0, 2), "planar": round(planar.wall, 2),
                "vertical": round(vertical.wall, 2), "total_solve": round(t2 - t0, 2),
                "peak_rss_mib": round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, 1)}
     _say(progress, f"solved in {t2 - t0:.1f} s; timings {json.dumps(timings)}")
-    art = to_artifact(cfg, wmap, track, planar, vertical, command=command, audited=audited)
+    art = to_artifact(cfg, wmap, track, planar, vertical, command=command, audited=audited,
+                      certified=certified)
     refuse_refuted(art, progress)
     return art
 

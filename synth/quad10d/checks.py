@@ -134,6 +134,7 @@ def check(artifact, *, ac_period: float | None = None, sc_period: float | None =
     # the audit (issue 10): closed forms re-derived, counterexample search on every DM table
     results += consistency_checks(art)
     results += [a.result() for a in audit(art, ac_period=ac, full=full, seed=seed)]
+    results.append(share_result(art, ac_period=ac))
     return results
 
 
@@ -170,7 +171,19 @@ def _margin_checks(art, wmap: WorkspaceMap, spec: SafeSetSpec, *, period: float,
                 detail.append(f"{name}: {exc}")
                 continue
             tol = 2.0**-20 * (np.abs(raw).max() + np.abs(e).max())
-            slack = float(np.min(e - need))
+            away = np.ones(raw.shape, bool)
+            cert = art.tables.get(f"{name}_certified")
+            if cert is not None:
+                mask = np.asarray(cert.values) > 0.5
+                H = 2 * art.delta if name.startswith("v_2delta") else int(art.params["k"]) * art.delta
+                redo = ro.certified_nodes(t.grid, ro.certify_cells(t.grid, _cell_bound_fn(art, part, wmap, spec, H)))
+                n_bad = int(np.sum(mask & ~redo))
+                ok &= n_bad == 0
+                detail.append(f"{name}: {int(mask.sum())} certified nodes, {n_bad} not re-certified")
+                # the recomputed bound reads slopes from table + e, which is V only off the certified
+                # nodes: compare where no certified node is within 2 nodes (the audit covers the rest)
+                away = ~_dilate_mask(mask, 2)
+            slack = float(np.min((e - need)[away])) if away.any() else 0.0
             ok &= slack >= -tol
             f32 = float32_term(t.values).value
             ok &= t.margin >= f32 * (1 - 1e-6)
@@ -187,6 +200,25 @@ def _margin_checks(art, wmap: WorkspaceMap, spec: SafeSetSpec, *, period: float,
                                f"recomputed with synth.margins for a controller period {period:g} s: "
                                + "; ".join(detail)))
     return out
+
+
+def _dilate_mask(mask: np.ndarray, r: int) -> np.ndarray:
+    out = mask.copy()
+    for _ in range(r):
+        for j in range(out.ndim):
+            n = out.shape[j]
+            up = np.concatenate([out.take(range(1, n), axis=j), out.take([n - 1], axis=j)], axis=j)
+            dn = np.concatenate([out.take([0], axis=j), out.take(range(n - 1), axis=j)], axis=j)
+            out = out | up | dn
+    return out
+
+
+def _cell_bound_fn(art, part: str, wmap: WorkspaceMap, spec: SafeSetSpec, horizon: float):
+    p = art.params
+    if part == "planar":
+        return lambda lo, hi: ro.planar_cell_bound(lo, hi, wmap, spec, planar_inputs(p), horizon=horizon)
+    return lambda lo, hi: ro.vertical_cell_bound(lo, hi, wmap, spec, (-p["ac_az_max"], p["ac_az_max"]),
+                                                 p["d_x_max"], p["d_v_max"], horizon=horizon)
 
 
 def _cell_check(art, part: str, wmap: WorkspaceMap, spec: SafeSetSpec, horizon: float) -> CheckResult:
@@ -464,3 +496,65 @@ def teb_checks(art, *, sc_period: float | None = None, full: bool = False) -> li
     out.append(CheckResult("tracking tables: no unexplained centre commands", not bad,
                            "; ".join(bad) if bad else "every centre command has its reason in the table's attrs"))
     return out
+
+
+# ---------------------------------------------------------------------------------------------
+# how much of the exactly-safe set PhiSafer grants
+
+
+def phi_safer_share(art, *, n: int = 4000, seed: int = 0, ac_period: float | None = None) -> dict:
+    """The share of the truly safe states (no admissible input leaves phi_safe within k Delta) that
+    the PhiSafer tables grant, per part.
+
+    Vertical: exact (`ro.vertical_exact_slack` on a 201 x 201 lattice). Planar, on `n` uniform
+    states: `lower` = granted / not refuted (the rollouts of `_planar_slack`'s first stage find no
+    exit: a superset of the safe set, so this under-states the share) and `certified` = the share
+    of the states the point reach bound (`ro.planar_cell_bound`, sound) proves safe that the table
+    grants.
+    """
+    from synth.audit import called_safe
+
+    p = art.params
+    ac = ac_period if ac_period is not None else art.ac_period
+    wmap, spec = spec_from_artifact(art)
+    H = int(p["k"]) * art.delta
+    out = {}
+    tz = art.tables["v_kdelta_vertical"]
+    g = tz.grid
+    Z, V = np.meshgrid(np.linspace(g.lo[0], g.hi[0], 201), np.linspace(g.lo[1], g.hi[1], 201), indexing="ij")
+    X = np.stack([Z.ravel(), V.ravel()], -1)
+    safe = ro.vertical_exact_slack(X, wmap, spec, (-p["ac_az_max"], p["ac_az_max"]), p["d_x_max"], p["d_v_max"],
+                                   horizon=H) > 0
+    granted = called_safe(tz, "phi_safer", X)
+    out["vertical"] = {"share": float(np.sum(granted & safe) / max(1, safe.sum())), "safe": int(safe.sum()),
+                       "granted": int(granted.sum()), "false_safe": int(np.sum(granted & ~safe)), "states": X.shape[0]}
+    tp = art.tables["v_kdelta_planar"]
+    g = tp.grid
+    rng = np.random.default_rng(seed)
+    X = rng.uniform(g.lo, g.hi, (n, 4))
+    granted = called_safe(tp, "phi_safer", X)
+    periods = max(1, round(H / ac))
+    m = ro.planar_signals_margin(X, ro.planar_constant_signals(periods), wmap, spec, planar_inputs(p),
+                                 H / periods).min(axis=1)
+    m = np.minimum(m, ro.planar_gradient_adversary(X, g, np.asarray(tp.values, float), wmap, spec, planar_inputs(p),
+                                                   horizon=H, ac_period=ac))
+    open_ = m > 0
+    cert = ro.planar_cell_bound(X, X, wmap, spec, planar_inputs(p), horizon=H)
+    out["planar"] = {"lower": float(np.sum(granted & open_) / max(1, open_.sum())),
+                     "certified": float(np.sum(granted & cert) / max(1, cert.sum())),
+                     "not_refuted": int(open_.sum()), "certified_states": int(cert.sum()),
+                     "granted": int(granted.sum()), "refuted_granted": int(np.sum(granted & ~open_)), "states": n}
+    return out
+
+
+def share_result(art, **kw) -> CheckResult:
+    s = phi_safer_share(art, **kw)
+    v, pl = s["vertical"], s["planar"]
+    ok = v["false_safe"] == 0 and pl["refuted_granted"] == 0 and v["granted"] > 0 and pl["granted"] > 0
+    return CheckResult(
+        "PhiSafer share of the safe set", ok,
+        f"vertical (exact, {v['states']} lattice states): grants {v['share']:.1%} of the {v['safe']} safe states, "
+        f"{v['false_safe']} false-safe; planar ({pl['states']} uniform states): {pl['granted']} granted, "
+        f"{pl['lower']:.1%} of the {pl['not_refuted']} that no adversary drives out (a lower bound) and "
+        f"{pl['certified']:.1%} of the {pl['certified_states']} the point reach bound certifies, "
+        f"{pl['refuted_granted']} granted states refuted")

@@ -854,3 +854,47 @@ def search_disturbance_z(
         keep = np.argsort(-all_f)[:population]
         pop_s, pop_z, fit = all_s[keep], all_z[keep], all_f[keep]
     return {"max_err": float(fit[0]), "sigma": pop_s[0], "sigma_z": pop_z[0], "block_s": block}
+
+
+def certified_nodes(grid: Grid, cell_ok: np.ndarray) -> np.ndarray:
+    """Nodes all of whose grid cells are certified (`cell_ok`, the cell array shape n_i - 1)."""
+    out = np.pad(cell_ok, 1, constant_values=True)
+    for j in range(cell_ok.ndim):
+        n = out.shape[j]
+        out = np.logical_and(out.take(range(n - 1), axis=j), out.take(range(1, n), axis=j))
+    return out
+
+
+def certify_cells(grid: Grid, bound, *, chunk: int = 1 << 16) -> np.ndarray:
+    """`bound(lo, hi) -> bool` on every cell of the grid (cell array of shape n_i - 1)."""
+    shape = tuple(n - 1 for n in grid.shape)
+    idx = np.indices(shape).reshape(grid.ndim, -1).T
+    dx = np.asarray(grid.spacing)
+    lo = np.asarray(grid.lo) + idx * dx
+    ok = np.empty(idx.shape[0], bool)
+    for i in range(0, idx.shape[0], chunk):
+        ok[i:i + chunk] = bound(lo[i:i + chunk], lo[i:i + chunk] + dx)
+    return ok.reshape(shape)
+
+
+def certify_cells_refined(grid: Grid, bound, candidates: np.ndarray | None = None, *, splits: int = 2) -> np.ndarray:
+    """`certify_cells`, then each uncertified cell among `candidates` (bool, cell shape) is split into
+    `splits`^d subcells and certified if every subcell is."""
+    ok = certify_cells(grid, bound)
+    todo = ~ok if candidates is None else (~ok & candidates)
+    idx = np.argwhere(todo)
+    if idx.size == 0:
+        return ok
+    d = grid.ndim
+    dx = np.asarray(grid.spacing)
+    offs = np.array(list(itertools.product(range(splits), repeat=d)), float) / splits
+    sub_ok = np.ones(idx.shape[0], bool)
+    lo = np.asarray(grid.lo) + idx * dx
+    for o in offs:
+        slo = lo + o * dx
+        rem = np.flatnonzero(sub_ok)
+        if rem.size == 0:
+            break
+        sub_ok[rem] = bound(slo[rem], slo[rem] + dx / splits)
+    ok[tuple(idx[sub_ok].T)] = True
+    return ok
