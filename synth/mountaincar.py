@@ -17,7 +17,8 @@ interpolated). Ties on a cell boundary are covered because certificates hold on 
 widened by `rounding_slack` (gymnasium stores its state in float32; measured deviation from the
 float64 map < 1e-7 per step, slack 1e-6).
 
-**φ_safe (reach-avoid, least fixed point).** N(c) = 0 on cells inside the goal {x ≥ 0.45, v ≥ 0};
+**φ_safe (reach-avoid, least fixed point).** N(c) = 0 on cells inside the goal {x ≥ 0.45, v ≥ 0}
+(with a margin: `goal_cells`, so that every state the lookup sends to such a cell is a goal state);
 N(c) = k for the first k at which some action a in `action_levels` (bang-bang plus coast) maps the
 whole cell into goal ∪ {cells with N ≤ k - 1} without any point going left of the cliff. So from
 every point of a cell with finite N the tabulated action reaches the goal within N steps without
@@ -250,10 +251,22 @@ def _lands_outside(img: _Image, sat: np.ndarray) -> np.ndarray:
     return out
 
 
+#: A goal cell must lie inside the goal by this fraction of a cell on each axis. The runtime's
+#: nearest-node lookup puts the boundary between two cells within ~1e-16 of a cell of the box
+#: edge computed here, so a cell whose box starts exactly on the goal's edge (v = 0 is a cell
+#: boundary for even nv) also receives states just outside the goal: at the coarse preset every
+#: v in [-6.9e-18, 0) with x >= 0.45 (float32-representable, and a non-goal state that a = -1 takes
+#: out of φ_safe in 15 steps) was looked up in a goal cell, i.e. in PhiSafer with T = +inf.
+GOAL_CELL_MARGIN = 1e-9
+
+
 def goal_cells(model: MountainCar, grid: CellGrid) -> np.ndarray:
-    """Cells entirely inside the goal {x ≥ 0.45, v ≥ 0}."""
+    """Cells whose lookup region lies inside the goal {x ≥ 0.45, v ≥ 0}: the closed box starts at
+    least GOAL_CELL_MARGIN of a cell inside it (so the cells on the goal's edge are not goal cells;
+    the DP certifies them like any other cell, with N = 1 and a finite T)."""
     x0, _, v0, _ = grid.cells()
-    return (x0 >= model.goal_position) & (v0 >= model.goal_velocity)
+    return (x0 >= model.goal_position + GOAL_CELL_MARGIN * grid.dx) & (
+        v0 >= model.goal_velocity + GOAL_CELL_MARGIN * grid.dv)
 
 
 def reach_avoid(model: MountainCar, grid: CellGrid, actions: np.ndarray, slack: float,
@@ -574,6 +587,8 @@ def check(artifact, *, ac_period: float | None = None, sc_period: float | None =
     """Well-formedness of a mountain car artifact, checked against the step map, not the DP.
 
     - nested: PhiSafer ⊂ ¬TTF2D ⊂ φ_safe on every node.
+    - goal cells: no state just outside the goal is looked up in a cell with N = 0 (such cells are
+      absorbing in the DPs, T = +inf; `goal_cells`).
     - P3 (rollouts, `p3_rollouts`): from points sampled in non-goal PhiSafer cells (and their
       corners), every action sequence in `_action_sequences(2Δ)` (all of {-1, 0, +1}^{2Δ} up to
       ENUMERATE_STEPS) stays in φ_safe for 2Δ steps or until it reaches the (absorbing) goal.
@@ -596,6 +611,16 @@ def check(artifact, *, ac_period: float | None = None, sc_period: float | None =
     results.append(CheckResult("nested PhiSafer ⊂ ¬TTF2D ⊂ φ_safe", bad_nest == 0,
                                f"{int(safer.sum())} ⊂ {int(not_ttf.sum())} ⊂ {int(safe.sum())} cells; "
                                f"{bad_nest} violations"))
+
+    # goal cells (N = 0, absorbing in both DPs) must receive goal states only: probe the lookup
+    # just outside the goal's two edges, once per row and once per column
+    xe, ve = np.nextafter(m.goal_position, -np.inf), np.nextafter(m.goal_velocity, -np.inf)
+    px = np.concatenate([np.full(g.vs.size, xe), g.xs])
+    pv = np.concatenate([g.vs, np.full(g.xs.size, ve)])
+    leaks = (tab.lookup(tab.steps, px, pv, NEVER) == 0) & ~m.at_goal(px, pv)
+    results.append(CheckResult("goal cells hold goal states only (lookup at the goal's edges)", not leaks.any(),
+                               f"{int(leaks.sum())} of {px.size} states just outside the goal (x = {float(xe)!r} or "
+                               f"v = {float(ve)!r}) are looked up in a goal cell (N = 0, T = +inf)"))
 
     # P3 by rollouts with extreme and zero actions. The goal is absorbing (the episode ends there),
     # so goal cells (T = +inf, hence in PhiSafer) have nothing to roll out: sample the others.

@@ -6,6 +6,11 @@ starts that were already in the goal. The goal is absorbing (gymnasium's `termin
 episode; the DP and the per-cell bound exclude it), and goal cells have T = +inf, so they are in
 PhiSafer; from the goal state below, a = -1 for 14 steps leaves φ_safe, a trajectory the plant
 never runs. Coarse grid, one synthesis (about 4 s), whole test file well under 60 s.
+
+The hunt also found one genuine, float-thin hole on the DP side, fixed in `goal_cells`: v = 0 is a
+cell boundary, the lookup's boundary between the rows below and above it sits at v = -6.9e-18,
+and the row above was a goal cell (N = 0, T = +inf): the non-goal states x ≥ 0.45,
+v ∈ [-6.9e-18, 0) were in PhiSafer though a = -1 takes them out of φ_safe in 15 steps.
 """
 
 from __future__ import annotations
@@ -15,8 +20,11 @@ import dataclasses
 import numpy as np
 import pytest
 
+from dynamics.mountaincar import MountainCar
 from synth.mountaincar import (
+    GRID_PAD,
     NEVER,
+    CellGrid,
     Tables,
     _action_sequences,
     check,
@@ -150,3 +158,78 @@ def test_paint_equals_rectangle_loop():
         ref[i0[i, j] : i1[i, j] + 1, j0[i, j] : j1[i, j] + 1] = True
     assert ref.any() and not ref.all()
     assert np.array_equal(_paint(mask, i0, i1, j0, j1), ref)
+
+
+def _goal_leaks(model: MountainCar, grid: CellGrid, goal: np.ndarray) -> int:
+    """States just outside the goal's two edges (one per row / column) that the nearest lookup puts in a goal cell."""
+    xe, ve = np.nextafter(model.goal_position, -np.inf), np.nextafter(model.goal_velocity, -np.inf)
+    px = np.concatenate([np.full(grid.vs.size, xe), grid.xs])
+    pv = np.concatenate([grid.vs, np.full(grid.xs.size, ve)])
+    got = grid.grid.interpolate(goal.astype(np.float64), np.stack([px, pv], axis=-1), nearest=True)
+    assert not model.at_goal(px, pv).any()
+    return int((got == 1.0).sum())
+
+
+def _cliff_with_x_boundary_at_goal(nx: int, i: int) -> float:
+    """A cliff for which the boundary between x cells i and i + 1 is at x = 0.45 (in exact arithmetic)."""
+    hi, r = 0.6 + GRID_PAD, (i + 0.5) / (nx - 1)
+    return (0.45 - hi * r) / (1 - r)
+
+
+@pytest.mark.parametrize(
+    ("cliff", "nx", "nv", "old_leaks"),
+    [
+        (-0.95, 301, 300, 29),  # coarse: v = 0 is a row boundary, the lookup's sits at -6.9e-18
+        (-0.95, 601, 600, 0),  # default preset: rounding happened to fall on the goal side
+        (-0.95, 1201, 1200, 116),  # fine preset
+        (_cliff_with_x_boundary_at_goal(301, 270), 301, 300, 30),  # x = 0.45 a column boundary too
+        (_cliff_with_x_boundary_at_goal(601, 541), 601, 600, 300),
+    ],
+)
+def test_goal_cells_hold_goal_states_only(cliff, nx, nv, old_leaks):
+    """Every state the lookup sends to a goal cell is a goal state; the old rule (box starts on the edge) leaked."""
+    m = MountainCar(cliff=cliff)
+    g = CellGrid.make(m, nx, nv)
+    goal = goal_cells(m, g)
+    assert goal.any()
+    assert _goal_leaks(m, g, goal) == 0
+    x0, _, v0, _ = g.cells()
+    old = (x0 >= m.goal_position) & (v0 >= m.goal_velocity)
+    assert _goal_leaks(m, g, old) == old_leaks  # the probe sees the hole the margin closes
+
+
+def test_goal_edge_state_is_not_phi_safer(tab):
+    """x ≥ 0.45, v = float32(-1e-18): not a goal state, leaves φ_safe within 2Δ under a = -1, so not PhiSafer."""
+    m = tab.model
+    x, v = 0.4940926499999999, float(np.float32(-1e-18))
+    assert v < 0 and not m.at_goal(x, v)
+    seq = -np.ones(2 * DELTA)
+    t = _leave_step(tab, x, v, seq, absorbing=True)
+    assert t is not None and t <= 2 * DELTA
+    assert not tab.phi_safer(x, v) and tab.ttf2d(x, v)
+    assert p3_rollouts(tab, np.array([x]), np.array([v]), seq[None, :]).tolist() == [1]
+    # the cell above v = 0 is certified like any other: one +1 step to the goal, finite T
+    i, j = _cell(tab, x, float(np.float32(1e-18)))
+    assert tab.steps[i, j] == 1 and tab.v2[i, j] <= 0
+
+
+def test_check_refuses_goal_edge_cells_marked_as_goal(art):
+    """An artifact with the old goal row (N = 0, T = +inf on the cells above v = 0) fails the goal-cell check."""
+    tab = Tables.from_artifact(art)
+    m, g = tab.model, tab.grid
+    x0, _, v0, _ = g.cells()
+    edge = (x0 >= m.goal_position) & (v0 >= m.goal_velocity) & ~goal_cells(m, g)
+    assert edge.sum() == g.shape[0] - int(np.argmax(x0[:, 0] >= m.goal_position))
+    tables = dict(art.tables)
+    tables["phi_safe"] = dataclasses.replace(
+        art.tables["phi_safe"], values=np.where(edge, 0.0, tab.steps)
+    )
+    for name in ("v_2delta", "v_kdelta"):
+        t = art.tables[name]
+        top = float(np.max(t.values))
+        tables[name] = dataclasses.replace(t, values=np.where(edge, top, np.asarray(t.values)))
+    res = {r.name: r for r in check(dataclasses.replace(art, tables=tables), samples=200)}
+    goal_check = next(r for n, r in res.items() if n.startswith("goal cells"))
+    bound = next(r for n, r in res.items() if n.startswith("P3 per-cell bound"))
+    assert not goal_check.passed and f"{int(edge.sum())} of" in goal_check.detail
+    assert not bound.passed
