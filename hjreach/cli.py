@@ -6,6 +6,7 @@
     hjreach plot FILE [--table NAME] [--axes A B] [--at NAME=VALUE ...] [--trace TRACE] -o out.png
     hjreach demo STUDY [--out fig.png]
     hjreach campaign STUDY --episodes N [--workers K] [--seed S] [--out results.jsonl]
+    hjreach train-shield --seeds N [--intervention-cost C] [--json out.json]
 
 Exit codes: 0 ok; 1 a check failed (or synthesis made a useless artifact); 2 usage or input
 error (the message names the option or file); 3 internal error (a bug: the traceback is printed);
@@ -347,8 +348,7 @@ def cmd_check(args: argparse.Namespace) -> int:
         print(f"PASS  {path}: all {len(results)} checks passed (AC period {periods['AC']:g} {unit}, "
               f"SC period {periods['SC']:g} {unit})")
     for r in sorted(results, key=lambda r: r.passed):
-        text = f"{r.detail} [{r.name}]" if not r.passed else f"{r.name}: {r.detail}"
-        print(_wrap(text, "      ", "FAIL  " if not r.passed else "PASS  "))
+        print(_wrap(f"{r.name}: {r.detail}", "      ", "FAIL  " if not r.passed else "PASS  "))
     print(f"{len(results) - len(failed)} passed, {len(failed)} failed")
     return EXIT_CHECK if failed else EXIT_OK
 
@@ -368,6 +368,12 @@ def cmd_demo(args: argparse.Namespace) -> int:
 def cmd_campaign(args: argparse.Namespace) -> int:
     campaign = importlib.import_module("hjreach.studies.campaign")
     return int(campaign.main(args) or 0)
+
+
+def cmd_train_shield(args: argparse.Namespace) -> int:
+    from hjreach.studies.shield.train import run
+
+    return int(run(args) or 0)
 
 
 def _synth_epilog() -> str:
@@ -460,6 +466,13 @@ def build_parser(with_epilog: bool = True) -> argparse.ArgumentParser:
     k.add_argument("--mcap", help="with --replay: write the episode's trace to this MCAP file")
     k.add_argument("--quiet", action="store_true", help="no progress output (default: progress on stderr)")
     k.set_defaults(func=cmd_campaign)
+
+    from hjreach.studies.shield import add_arguments as shield_arguments
+
+    t = verbs.add_parser("train-shield", help="safe exploration: train the mountain-car policy with and "
+                         "without the RTA shield and compare")
+    shield_arguments(t)
+    t.set_defaults(func=cmd_train_shield)
     return parser
 
 

@@ -157,7 +157,7 @@ def validate_run(
             raise ConfigError("--map", f"{spec.name} has no map")
         p = Path(map_file)
         if not p.is_file():
-            raise ConfigError("--map", "file does not exist or is not a file", source=p)
+            raise ConfigError("--map", "file does not exist or is not readable", source=p)
         try:
             p.open("rb").close()
         except OSError as e:

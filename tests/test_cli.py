@@ -60,7 +60,7 @@ def test_synth_info_check_mountaincar(tmp_path):
     art = read_artifact(out)
     assert art.command.startswith("hjreach ") and art.params["resolution"] == "coarse"
     rc, stdout, _ = run(["info", out])
-    assert rc == 0 and "model mountaincar" in stdout and "φ_safe" in stdout
+    assert rc == 0 and stdout.startswith("OK  ") and "for 'mountaincar'" in stdout and "φ_safe" in stdout
     rc, stdout, _ = run(["check", out])
     assert rc == 0 and stdout.rstrip().endswith("0 failed")
     for name in ("P1a AC period <= delta", "nested PhiSafer ⊂ ¬TTF2D ⊂ φ_safe",

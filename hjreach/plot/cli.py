@@ -72,7 +72,7 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     p.add_argument("--trace-topic", help="the state topic in the trace (default: 'state')")
     p.add_argument("--module", help="the RTA module whose mode colours the trace")
     p.add_argument("-o", "--out", required=True, help="output image (.png, .pdf or .svg)")
-    p.add_argument("--dpi", type=int, default=130)
+    p.add_argument("--dpi", type=int, default=130, help="resolution of a PNG (default 130)")
     p.set_defaults(func=cmd_plot)
     return p
 

@@ -18,7 +18,7 @@ def add_arguments(ap: argparse.ArgumentParser) -> argparse.ArgumentParser:
     ap.add_argument(
         "--seeds", type=int, default=3, help="number of seeds, trained each way (default 3)"
     )
-    ap.add_argument("--first-seed", type=int, default=0)
+    ap.add_argument("--first-seed", type=int, default=0, help="first seed of the range (default 0)")
     ap.add_argument("--iterations", type=int, default=None, help="cross-entropy iterations")
     ap.add_argument("--population", type=int, default=None, help="candidates per iteration")
     ap.add_argument("--elite", type=int, default=None, help="candidates the refit keeps")
