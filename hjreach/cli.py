@@ -251,10 +251,18 @@ def cmd_synth(args: argparse.Namespace) -> int:
 
 
 # -------------------------------------------------------------------------------------------- info
+def _round(v: Any) -> Any:
+    if isinstance(v, float):
+        return float(f"{v:.6g}")
+    if isinstance(v, list):
+        return [_round(x) for x in v]
+    return v
+
+
 def _set_text(d: dict) -> str:
     kind = d.get("kind", d.get("type", "set"))
     rest = {k: v for k, v in d.items() if k not in ("kind", "type", "topic")}
-    body = ", ".join(f"{k} {json.dumps(v, separators=(',', ':'))}" for k, v in rest.items())
+    body = ", ".join(f"{k} {json.dumps(_round(v), separators=(',', ':'))}" for k, v in rest.items())
     topic = f" on topic '{d['topic']}'" if "topic" in d else ""
     return f"{kind} {body}{topic}"
 
@@ -270,8 +278,8 @@ def _describe(path: Path) -> tuple[list[str], dict]:
     art = read_artifact(path)
     unit = "steps" if art.time_unit == "step" else "s"
     step = f" (a plant step is {art.plant_step:g} s at run time)" if art.plant_step else ""
-    lines = [f"OK  {path}: hjreach artifact for '{art.model}' (format {art.meta.get('format_version')}, "
-             "verified: checksums, shapes, sets)",
+    lines = [_wrap(f"OK  {path}: hjreach artifact for '{art.model}' (format {art.meta.get('format_version')}, "
+                   "verified: checksums, shapes, sets)", "  ", ""),
              f"  delta {art.delta:g} {unit}, AC period {art.ac_period:g} {unit}, SC period "
              f"{art.sc_period:g} {unit}{step}",
              _wrap(f"made by: {art.command or '(unknown)'}", "  ", "  "),
