@@ -80,7 +80,11 @@ def test_check_passes(art):
     results = q.check(art, samples=200)
     assert all(r.passed for r in results), "\n".join(r.line() for r in results)
     names = {r.name for r in results}
-    assert {"P3 planar rollouts", "P3 planar per-cell bound", "TEB x/y level", "TEB z level"} <= names
+    assert {"P3 planar rollouts", "P3 planar per-cell bound", "TEB x/y level", "TEB z level",
+            "TEB z holds with the shipped tracker", "input set from the parameters", "set directions",
+            "PhiSafer share of the safe set"} <= names
+    audits = [r for r in results if r.name.startswith("audit ")]
+    assert len(audits) == 6 and all(r.tried > 100 and r.worst_slack >= 0 for r in audits)
 
 
 def test_check_fails_when_the_teb_is_understated(art):
@@ -90,8 +94,10 @@ def test_check_fails_when_the_teb_is_understated(art):
     scalars["teb_xy"] = 0.5 * scalars["teb_xy_without_hold"]
     bad = Artifact(art.model, art.delta, art.params, art.command, art.input_set, art.ac_period, art.sc_period,
                    art.tables, scalars, art.meta, art.state_axes)
-    res = {r.name: r for r in q.check(bad, samples=50)}
+    res = {r.name: r for r in q.check(bad, samples=50, audit_tables=False)}
     assert not res["TEB x/y level"].passed
+    assert not res["TEB xy holds with the shipped tracker"].passed
+    assert not res["TEB levels from the tracking tables"].passed
 
 
 def test_check_fails_when_phi_safer_is_too_large(art):
@@ -104,9 +110,11 @@ def test_check_fails_when_phi_safer_is_too_large(art):
     tables = dict(art.tables, v_kdelta_planar=grown)
     bad = Artifact(art.model, art.delta, art.params, art.command, art.input_set, art.ac_period, art.sc_period,
                    tables, art.scalars, art.meta, art.state_axes)
-    res = {r.name: r for r in q.check(bad, samples=300)}
+    res = {r.name: r for r in q.check(bad, samples=300, audit_tables=False)}
     assert not res["P3 planar rollouts"].passed
     assert not res["P3 planar per-cell bound"].passed
+    (audited,) = qcheck.audit(bad, tables=("v_kdelta_planar",))
+    assert not audited.passed and audited.worst_slack < 0
 
 
 def test_worst_case_planner_keeps_error_within_teb_from_every_handover_state(art):

@@ -72,9 +72,10 @@ def handover_states(p: dict, n_side: int = 7) -> np.ndarray:
 
 
 def check(artifact, *, ac_period: float | None = None, sc_period: float | None = None,
-          samples: int = 600, seed: int = 0, full: bool = False) -> list[CheckResult]:
+          samples: int = 600, seed: int = 0, full: bool = False, audit_tables: bool = True) -> list[CheckResult]:
     """P3 and the TEB level, checked independently of the tables' own set logic, then the audit
-    (`consistency_checks`, `audit`: `full` runs the fuller counterexample search)."""
+    (`consistency_checks`, `audit`: `full` runs the fuller counterexample search; `audit_tables`
+    False skips the table audit and the PhiSafer share, the two slow parts)."""
     art = _load(artifact)
     p = art.params
     ac = ac_period if ac_period is not None else art.ac_period
@@ -133,8 +134,9 @@ def check(artifact, *, ac_period: float | None = None, sc_period: float | None =
     results += teb_checks(art, sc_period=sc, full=full)
     # the audit (issue 10): closed forms re-derived, counterexample search on every DM table
     results += consistency_checks(art)
-    results += [a.result() for a in audit(art, ac_period=ac, full=full, seed=seed)]
-    results.append(share_result(art, ac_period=ac))
+    if audit_tables:
+        results += [a.result() for a in audit(art, ac_period=ac, full=full, seed=seed)]
+        results.append(share_result(art, ac_period=ac))
     return results
 
 

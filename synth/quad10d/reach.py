@@ -1,14 +1,16 @@
 """The workspace reach problems the DM reads: planar (p_x, p_y, v_x, v_y) and vertical (p_z, v_z)."""
 
 from __future__ import annotations
+
 import math
 import time
 from dataclasses import dataclass
 from typing import Any
-import numpy as np
-from synth.workspace import SafeSetSpec, WorkspaceMap, planar_margin, vertical_margin
-from synth.quad10d.config import Config, _say, _settings, models
 
+import numpy as np
+
+from synth.quad10d.config import Config, _say, _settings, models
+from synth.workspace import SafeSetSpec, WorkspaceMap, planar_margin, vertical_margin
 
 PLANAR_AXES, PLANAR_UNITS = ("p_x", "p_y", "v_x", "v_y"), ("m", "m", "m/s", "m/s")
 VERTICAL_AXES, VERTICAL_UNITS = ("p_z", "v_z"), ("m", "m/s")
