@@ -60,7 +60,7 @@ def test_synth_info_check_mountaincar(tmp_path):
     art = read_artifact(out)
     assert art.command.startswith("hjreach ") and art.params["resolution"] == "coarse"
     rc, stdout, _ = run(["info", out])
-    assert rc == 0 and stdout.startswith("OK  ") and "for 'mountaincar'" in stdout and "φ_safe" in stdout
+    assert rc == 0 and stdout.startswith("OK  ") and "'mountaincar'" in stdout and "φ_safe" in stdout
     rc, stdout, _ = run(["check", out])
     assert rc == 0 and stdout.rstrip().endswith("0 failed")
     for name in ("P1a AC period <= delta", "nested PhiSafer ⊂ ¬TTF2D ⊂ φ_safe",
@@ -196,7 +196,7 @@ def _battery_violations(art):
         "P3: safer_level - cost* > T_max(h_max)": ({"scalars": {**s, "safer_level": 0.005}}, []),
         "nested φ_safer ⊂ ¬TTF2D ⊂ φ_safe": ({}, [("v_kdelta", {"sets": low})]),
         "margins (interpolation along h + float32)": ({}, [("phi_safe", {"margin": 0.0 * phi.margin})]),
-        "AC period covered by margins": ({}, []),  # a module period above the recorded one (argv)
+        "AC period covered by the margins": ({}, []),  # a module period above the recorded one (argv)
     }
 
 
@@ -214,7 +214,7 @@ def _mountaincar_violations(art):
     }
 
 
-_EXTRA_ARGV = {"AC period covered by margins": ["--ac-period", "0.05"], "SC period = 1 step": ["--sc-period", "2"]}
+_EXTRA_ARGV = {"AC period covered by the margins": ["--ac-period", "0.05"], "SC period = 1 step": ["--sc-period", "2"]}
 
 
 @pytest.mark.parametrize("model, violations", [("battery", _battery_violations),
