@@ -8,11 +8,10 @@ Two reference models, each split into an x subsystem (4D, reused for y) and a z 
 * A double-integrator reference with bounded acceleration |a_ref| <= a_ref_max
   (`ReferenceTrackingX`, `ReferenceTrackingZ`): the relative state per axis is (x_r, v_r, theta,
   omega), so resetting the reference to the drone's position and velocity at an SC takeover gives the
-  hand-over state (0, 0, theta, omega) (design notes, "The quadrotor, end to end").
+  hand-over state (0, 0, theta, omega).
 
 Sources: helperOC `dynSys/@Q10D_Q3D_Rel/dynamics.m` and fastrack `precomputation/Q10D_Q3D.m`
-(HJReachability on GitHub); parameter values are the first column of shared/reference/models.md
-(n0 = 10, d1 = 8, d0 = 10 from helperOC; kT = 0.91; tracker angle command +-20 deg and thrust
+(HJReachability on GitHub); the parameter values (n0 = 10, d1 = 8, d0 = 10 from helperOC; kT = 0.91; tracker angle command +-20 deg and thrust
 [0, 1.5 g] from fastrack; planner speed +-0.5 m/s; disturbance +-0.1 per axis from helperOC).
 The decomposition is exact (Chen, Herbert, Vashishtha, Bansal, Tomlin, IEEE TAC 2018): the
 subsystems share no state and no control.

@@ -14,7 +14,7 @@ G = 9.81
 
 #: Every overridable parameter (``--set name=value``). Angles in degrees where the name says so.
 DEFAULT_PARAMS: dict[str, float | int] = {
-    # 10D near-hover model (shared/reference/models.md, first column)
+    # 10D near-hover model (dynamics/quad10d.py gives the sources of these values)
     "n0": 10.0, "d1": 8.0, "d0": 10.0, "kT": 0.91, "g": G,
     "u_max_deg": 20.0,          # tracker pitch/roll command bound (fastrack)
     "u_T_min": 0.0, "u_T_max": 1.5 * G,  # thrust command range (fastrack)

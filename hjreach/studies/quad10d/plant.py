@@ -4,7 +4,7 @@
 (`rotorpy.vehicles.crazyflie_params`, 30 g) with RotorPy's ``cmd_ctatt`` abstraction (collective
 thrust + attitude quaternion, its on-board PD attitude loop kp_att = 310, kd_att = 57), ``aero=True``
 (rotor drag, induced inflow; the crazyflie has no parasitic drag terms). Why not the others:
-crazyflie + SE3 + ``cmd_ctbr`` diverges (shared/reference/thirdparty.md); the Hummingbird
+crazyflie + SE3 + ``cmd_ctbr`` diverges (measured: 16 m off after 3 s of hover); the Hummingbird
 (`hummingbird_params`, 0.5 kg) flies stably with ``cmd_ctatt`` but its rotor drag is a linear drag
 of 1.4 m/s² per m/s (4 k_d ω_hover / m), so a 10° tilt holds only 1.2 m/s and the drag at the
 φ_safe speed limit (2 m/s, 2.8 m/s²) exceeds what a ±10° tracker can command (g tan 10° = 1.73):
