@@ -338,15 +338,13 @@ def compare(setup: Setup, policy: Any, starts: Sequence[tuple[float, float]],
 # ---- Figure 10 ----------------------------------------------------------------------------------
 
 def region_masks(setup: Setup, nx: int = 361, nv: int = 201) -> dict[str, np.ndarray]:
-    """φ_safe, TTF2D and PhiSafer on an nx × nv mesh over x ∈ [-1.2, 0.6], v ∈ [-0.07, 0.07]."""
-    xs = np.linspace(-1.2, 0.6, nx)
-    vs = np.linspace(-0.07, 0.07, nv)
-    X, V = np.meshgrid(xs, vs)
-    pts = np.stack([X.ravel(), V.ravel()], axis=1)
-    art = setup.art
-    m = {name: np.asarray(getattr(art, name)(pts), dtype=bool).reshape(X.shape)
-         for name in ("phi_safe", "ttf2d", "phi_safer")}
-    return {"x": xs, "v": vs, **m}
+    """φ_safe, TTF2D and PhiSafer on an nx × nv mesh over x ∈ [-1.2, 0.6], v ∈ [-0.07, 0.07]
+    (`hjreach.plot.region_slice` with the runtime's interpolated predicates; indexed [v, x])."""
+    from hjreach.plot.regions import region_slice
+
+    sl = region_slice(setup.art, ("x", "v"), method="interpolate", resolution=(nx, nv),
+                      lims={"x": (-1.2, 0.6), "v": (-0.07, 0.07)})
+    return {"x": sl.x, "v": sl.y, **{k: sl.masks[k].T for k in ("phi_safe", "ttf2d", "phi_safer")}}
 
 
 def pick_s0(setup: Setup, policy: Any, candidates: Sequence[tuple[float, float]]) -> tuple[float, float]:
@@ -364,23 +362,21 @@ def pick_s0(setup: Setup, policy: Any, candidates: Sequence[tuple[float, float]]
 
 def figure10(setup: Setup, unprotected: Rollout, protected: Rollout, out_png: str | Path,
              masks: dict[str, np.ndarray] | None = None) -> Path:
-    """Figure 10: regions in (x, v) with the unprotected and the RTA trajectories; and x(t)."""
+    """Figure 10: regions in (x, v) with the unprotected and the RTA trajectories; and x(t).
+    (`masks` is accepted for old callers; the regions are drawn by `hjreach.plot.plot_regions`.)"""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    from matplotlib.colors import ListedColormap
     from matplotlib.lines import Line2D
     from matplotlib.patches import Patch
 
-    masks = masks or region_masks(setup)
-    xs, vs = masks["x"], masks["v"]
-    safe, ttf, safer = masks["phi_safe"], masks["ttf2d"], masks["phi_safer"]
-    # 0 unsafe, 1 φ_safe (hysteresis band), 2 TTF2D band inside φ_safe, 3 hand-back set
-    code = np.where(safe, np.where(safer, 3, np.where(ttf, 2, 1)), 0)
-    cmap = ListedColormap(["#bdbdbd", "#ffe9b3", "#f7b2a8", "#c7e9c0"])
+    from hjreach.plot.regions import plot_regions
+
     fig, (ax, bx) = plt.subplots(2, 1, figsize=(8.0, 8.2), gridspec_kw={"height_ratios": [3, 1.3]})
-    ax.pcolormesh(xs, vs, code, cmap=cmap, vmin=-0.5, vmax=3.5, shading="nearest", rasterized=True)
+    # the regions of Figure 6 from the shared plot functions (the runtime's own predicates)
+    plot_regions(setup.art, ("x", "v"), method="interpolate", resolution=(361, 201),
+                 lims={"x": (-1.2, 0.6), "v": (-0.07, 0.07)}, legend=False, contours=False, ax=ax)
     ax.axvspan(-1.2, setup.cliff, color="#555555", alpha=0.55, lw=0)
     ax.axvline(setup.cliff, color="k", lw=1.2)
     ax.text(setup.cliff - 0.01, 0.064, "cliff", ha="right", va="top", fontsize=9, color="white")
@@ -406,10 +402,12 @@ def figure10(setup: Setup, unprotected: Rollout, protected: Rollout, out_png: st
     ax.set_xlabel("position x")
     ax.set_ylabel("velocity v (per step)")
     ax.set_title(f"RTA-protected mountain car (Δ = {setup.delta:g} steps, cliff at x = {setup.cliff:g})")
-    handles = [Patch(color="#bdbdbd", label="outside φ_safe (will fall)"),
-               Patch(color="#ffe9b3", label="φ_safe"),
-               Patch(color="#f7b2a8", label="TTF2D: may leave φ_safe in 2Δ → SC"),
-               Patch(color="#c7e9c0", label="hand-back set φ_safer → AC"),
+    from hjreach.plot.regions import REGION_COLORS
+
+    handles = [Patch(color=REGION_COLORS[0], label="outside φ_safe (will fall)"),
+               Patch(color=REGION_COLORS[1], label="TTF2D: may leave φ_safe in 2Δ → SC"),
+               Patch(color=REGION_COLORS[2], label="φ_safe, AC keeps control"),
+               Patch(color=REGION_COLORS[3], label="hand-back set φ_safer → AC"),
                Line2D([], [], ls="--", color="k", label=f"AC alone ({unprotected.outcome})"),
                Line2D([], [], color="#1f77b4", lw=2, label="RTA, AC in control"),
                Line2D([], [], color="#00703c", lw=2.4, label="RTA, SC in control"),
