@@ -179,7 +179,13 @@ def test_local_lax_friedrichs_uses_the_grids_gradient_box_and_local_local_the_no
     # LLLF fixes u at nodes away from 0 (bound 0.5 + 0.25|x|) and differs.
     g = Grid((-1.0,), (1.0,), (41,))
     x = g.coordinates[0]
-    common = {"dtype": "float64", "scheme": "upwind1", "integrator": "euler"}
+    # linear ghost cells: the zero-slope default would put a zero gradient in every box
+    common = {
+        "dtype": "float64",
+        "scheme": "upwind1",
+        "integrator": "euler",
+        "boundary": "extrapolate",
+    }
     runs = {
         d: solve(
             DriftBox(),
@@ -221,11 +227,13 @@ class AvoidDI(AffineDynamics):
         return jnp.array([[0.0], [1.0]], dtype=x.dtype)
 
 
-def _normalized_gap(n: int, boundary: str) -> tuple[float, np.ndarray]:
+def _normalized_gap(n: int, boundary: str | None) -> tuple[float, np.ndarray]:
+    """(gap / (steps 2^-24 max|V|), float64 V); ``boundary=None``: the default settings."""
     g = Grid((-2.0, -2.0), (2.0, 2.0), (n, n))
     l = 1.0 - np.abs(g.states[..., 0])
+    extra = {} if boundary is None else {"boundary": boundary}
     s32, s64 = (
-        solve(AvoidDI(), g, l, [3.0], settings=SolverSettings(dtype=d, boundary=boundary))
+        solve(AvoidDI(), g, l, [3.0], settings=SolverSettings(dtype=d, **extra))
         for d in ("float32", "float64")
     )
     v64 = s64.final
@@ -233,17 +241,18 @@ def _normalized_gap(n: int, boundary: str) -> tuple[float, np.ndarray]:
     return gap / (s32.steps * 2.0**-24 * np.abs(v64).max()), v64
 
 
-def test_float32_gap_does_not_grow_under_refinement_with_the_monotone_boundary():
+def test_float32_gap_does_not_grow_under_refinement_with_the_default_settings():
     # the gap over what a stable scheme accumulates (steps * 2^-24 * max|V|) stays below 2 and
-    # does not grow on three refinements (measured 1.30, 0.73, 0.57; with extrapolate_away
-    # 16, 16, 26 at 101^2, 201^2, 401^2)
-    norms = [_normalized_gap(n, "constant")[0] for n in (51, 101, 201)]
+    # does not grow on three refinements with the DEFAULT settings (zero-slope ghost cells;
+    # measured 1.30, 0.73, 0.57; with extrapolate_away 16, 16, 26 at 101^2, 201^2, 401^2)
+    assert SolverSettings().boundary == "constant"
+    runs = {n: _normalized_gap(n, None) for n in (51, 101, 201)}
+    norms = [runs[n][0] for n in (51, 101, 201)]
     assert max(norms) < 2.0, norms
     assert norms[2] <= norms[0], norms
-    # the avoid set itself is the one of the default closure (float64, 101^2)
-    _, a = _normalized_gap(101, "constant")
+    # the avoid set itself is the one of ToolboxLS's and hj_reachability's closure (float64, 101^2)
     _, b = _normalized_gap(101, "extrapolate_away")
-    assert np.array_equal(a <= 0, b <= 0)
+    assert np.array_equal(runs[101][1] <= 0, b <= 0)
 
 
 # ------------------------------------------------------------------------------------------------

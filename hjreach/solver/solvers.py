@@ -117,9 +117,11 @@ class SolverSettings:
     integrator: ``"rk3"``, ``"rk2"`` (TVD Runge-Kutta) or ``"euler"``.
     cfl: Courant number, ``0 < cfl <= 1`` (0.75 as ToolboxLS and hj_reachability).
     dtype: ``"float32"`` (default) or ``"float64"`` (enabled for the solve only).
-    boundary: non-periodic ghost cells, ``"extrapolate_away"`` (ToolboxLS and hj_reachability
-        default), ``"extrapolate"`` (plain linear) or ``"constant"`` (zero slope: the monotone closure,
-        float32 round-off not amplified at outflow edges), see `hjreach.solver.boundary`.
+    boundary: non-periodic ghost cells, ``"constant"`` (default: zero slope, the monotone closure;
+        float32 round-off is not amplified at the edges: the float32 - float64 gap stays below
+        2 x steps x 2^-24 x max|V| under refinement), ``"extrapolate_away"`` (ToolboxLS and
+        hj_reachability default, for parity with them; its float32 gap grows with refinement) or
+        ``"extrapolate"`` (plain linear), see `hjreach.solver.boundary`.
     """
 
     scheme: str = "weno5"
@@ -127,7 +129,7 @@ class SolverSettings:
     integrator: str = "rk3"
     cfl: float = 0.75
     dtype: str = "float32"
-    boundary: str = "extrapolate_away"
+    boundary: str = "constant"
 
     def __post_init__(self):
         for name, valid in (
@@ -756,7 +758,9 @@ def solve_to_convergence(
                 break
         if bar is not None:
             if done and step < n_total:
-                bar.finish(f"converged at tau = {step * dt:.3g} s (rate {rate:.2e} below the interior test)")
+                bar.finish(
+                    f"converged at tau = {step * dt:.3g} s (rate {rate:.2e} below the interior test)"
+                )
             else:
                 bar.close()
         final = np.asarray(v)
