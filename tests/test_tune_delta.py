@@ -36,7 +36,7 @@ def cache(tmp_path_factory) -> Path:
 def dask_result(cache) -> T.TuneResult:
     distributed = pytest.importorskip("distributed")
     cluster = distributed.LocalCluster(
-        processes=False, n_workers=1, threads_per_worker=2, dashboard_address=None
+        processes=False, n_workers=1, threads_per_worker=2, dashboard_address=":0"
     )
     client = distributed.Client(cluster)
     try:

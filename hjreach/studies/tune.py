@@ -247,6 +247,9 @@ class SerialExecutor:
     def submit(self, fn: Callable[..., Any], *args: Any) -> _Done:
         return _Done(fn, args)
 
+    def watch(self, future: Any, label: str, note: Callable[[str], None]) -> None:
+        """Serial tasks are done at submission: `_collect` reports them in order."""
+
 
 class DaskExecutor:
     """Submits tasks to a `distributed.Client` (futures as arguments are resolved by Dask)."""
@@ -256,6 +259,10 @@ class DaskExecutor:
 
     def submit(self, fn: Callable[..., Any], *args: Any) -> Any:
         return self.client.submit(fn, *args, pure=False)
+
+    def watch(self, future: Any, label: str, note: Callable[[str], None]) -> None:
+        """Say when `future` finishes (in completion order; the rows are collected in Δ order)."""
+        future.add_done_callback(lambda f: note(f"{label}: {f.status}"))
 
 
 # --------------------------------------------------------------------------------------- results
@@ -568,6 +575,10 @@ def tune(config: TuneConfig, executor: Any | None = None, *, progress: bool = Fa
         entry["evaluated"] = ex.submit(
             evaluate_task, config.model, solved, run.ac_period, run.sc_period
         )
+        if progress and hasattr(ex, "watch"):
+            if not entry["cached"]:
+                ex.watch(solved, f"delta {run.delta:g} synthesis", note)
+            ex.watch(entry["evaluated"], f"delta {run.delta:g} checks", note)
         if scenario is not None:
             ids = list(range(config.episodes))
             entry["shards"] = [
@@ -907,7 +918,7 @@ def _dask_client(scheduler: str | None, workers: int) -> tuple[Any, Any]:
     if workers < 1:
         raise ConfigError("--workers", f"must be >= 1, got {workers}")
     cluster = LocalCluster(
-        processes=True, n_workers=workers, threads_per_worker=1, dashboard_address=None
+        processes=True, n_workers=workers, threads_per_worker=1, dashboard_address=":0"
     )
     return Client(cluster), cluster
 
