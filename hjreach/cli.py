@@ -136,8 +136,13 @@ def check_output_path(path: Path, *, force: bool, option: str = "--out", what: s
     parent = path.parent if str(path.parent) else Path(".")
     if not parent.is_dir():
         raise ConfigError(option, f"directory {parent} does not exist", source=path)
-    if not os.access(parent, os.W_OK):
-        raise ConfigError(option, f"directory {parent} is not writable", source=path)
+    try:  # a real write: os.access says yes to root on read-only mounts and /proc
+        import tempfile
+
+        with tempfile.NamedTemporaryFile(dir=parent, prefix=f".{path.name}.", suffix=".probe"):
+            pass
+    except OSError as e:
+        raise ConfigError(option, f"directory {parent} is not writable ({e.strerror})", source=path) from None
     if path.exists():
         if not force:
             raise ConfigError(option, "exists; pass --force to replace it (nothing was written)", source=path)
@@ -200,6 +205,9 @@ def cmd_synth(args: argparse.Namespace) -> int:
     run = validate_run(spec, delta=args.delta, ac_period=args.ac_period, sc_period=args.sc_period,
                        resolution=args.resolution, map_file=args.map)
     params = _parse_sets(args.model, args.set or [], spec.defaults)
+    resolve = getattr(pipeline, "resolve_params", None)
+    if resolve is not None:  # the pipeline's own rules on the values (ranges, k >= 2, ...), up front
+        resolve(params)
     out = Path(args.out) if args.out else Path.cwd() / f"{args.model}_delta{run.delta:g}.h5"
     out = check_output_path(out, force=args.force)
     # every pipeline estimates its peak memory from the preset (and map) before anything is solved

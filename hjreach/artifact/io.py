@@ -61,6 +61,8 @@ def read_artifact(path: str | Path, *, required_tables: tuple[str, ...] = ()) ->
     import h5py
 
     path = Path(path)
+    if path.is_dir():
+        raise ArtifactError(path, "open", "is a directory, not an artifact file")
     if not path.is_file():
         raise ArtifactError(path, "open", "no such file")
     try:
