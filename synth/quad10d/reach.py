@@ -57,10 +57,20 @@ def _half(shape):
     return tuple((n - 1) // 2 + 1 for n in shape)
 
 
+#: ghost cells of the workspace reach solves. Pinned: with the solver's default 'constant' ghosts the
+#: coarse planar solve shows no convergence near the level (observed order -0.47 on V_2Delta and
+#: -0.64 on V_kDelta, 33 x 33 x 13 x 13 / half / quarter, measured at 70ca146) and synthesis refuses it;
+#: with 'extrapolate_away' it shows 0.84 and 0.66 (the shipped artifact).
+REACH_BOUNDARY = "extrapolate_away"
+
+
 def _reach(model, grid, l, times, scheme, progress):
+    import dataclasses
+
     from hjreach.solver import solve
 
-    return solve(model, grid, l, times, kind="brt", settings=_settings(scheme), progress=progress,
+    settings = dataclasses.replace(_settings(scheme), boundary=REACH_BOUNDARY)
+    return solve(model, grid, l, times, kind="brt", settings=settings, progress=progress,
                  with_time_to_reach=True)
 
 
