@@ -256,17 +256,9 @@ def test_float32_gap_does_not_grow_under_refinement_with_the_default_settings():
 
 
 # ------------------------------------------------------------------------------------------------
-@pytest.mark.slow
-def test_uncapped_fastrack_max_cost_converges_with_the_monotone_boundary():
-    # quad x-subsystem relative to the double-integrator reference, cost x_r^2 uncapped, 21^4:
-    # with extrapolate_away the ghost cells keep raising V at the x edges and the creep never
-    # stops (not converged by tau = 60 s); with the zero-slope closure V <= max cost on the grid
-    # and it converges under the interior test (measured tau = 6.8 s, sqrt(c) = 0.650 m; the
-    # capped-cost solve gives 0.652 m).
-    import math
-
+def _quad_x(shape):
     from synth.quad10d.config import make_config, models
-    from synth.quad10d.tracking import _track_grid, handover_level
+    from synth.quad10d.tracking import _track_grid
 
     cfg = make_config(delta=0.1, resolution="default", params=None, ac_period=0.01, sc_period=0.01)
     p = cfg.p
@@ -276,19 +268,38 @@ def test_uncapped_fastrack_max_cost_converges_with_the_monotone_boundary():
         p["track_theta_range"],
         p["track_omega_range"],
     )
-    g = _track_grid((21, 21, 21, 21), ranges)
-    sol = solve_to_convergence(
-        models(p)[0],
-        g,
-        g.states[..., 0] ** 2,
-        kind="max_cost",
-        tol=0.025,
-        max_time=30.0,
-        interior_margin=2,
-        check_every=100,
-        settings=SolverSettings(scheme="eno2", integrator="rk2", boundary="constant"),
-    )
+    return models(p)[0], _track_grid(shape, ranges), p
+
+
+def test_tracking_solve_cut_off_by_the_safeguard_is_refused():
+    # the synthesis must not turn a still-rising max-cost value into a TEB: max_time is only a
+    # safeguard and a cut-off solve is an error that names it
+    from hjreach.errors import SolverError
+    from synth.quad10d.tracking import _max_cost, _require_converged
+
+    model, g, p = _quad_x((9, 9, 5, 7))
+    sol = _max_cost(model, g, dict(p, track_max_time=0.3), "eno2", False)
+    assert sol.converged is False and sol.final.max() <= p["track_x_range"] ** 2 * (1 + 1e-5)
+    with pytest.raises(SolverError, match="track_max_time"):
+        _require_converged({"ref_xy": sol}, p)
+
+
+@pytest.mark.slow
+def test_uncapped_fastrack_max_cost_converges_with_the_monotone_boundary():
+    # quad x-subsystem relative to the double-integrator reference, cost x_r^2 uncapped, 21^4,
+    # through the synthesis' own solve (synth.quad10d.tracking._max_cost: zero-slope ghost cells,
+    # tol + rtol test, max_time a 30 s safeguard): with extrapolate_away the ghost cells keep
+    # raising V at the x edges and the creep never stops (not converged by tau = 60 s); with
+    # the zero-slope closure V <= max cost on the grid and it converges under the interior test
+    # (measured tau = 6.8 s, sqrt(c) = 0.650 m; the capped-cost solve gave 0.652 m).
+    import math
+
+    from synth.quad10d.tracking import _max_cost, handover_level
+
+    model, g, p = _quad_x((21, 21, 21, 21))
+    sol = _max_cost(model, g, dict(p, track_max_time=30.0), "eno2", False)
     assert sol.converged is True and sol.times[-1] < 15.0
+    assert sol.settings.boundary == "constant"
     assert sol.final.max() <= p["track_x_range"] ** 2 * (1 + 1e-5)  # bounded by the max cost
     c, _ = handover_level(
         g, sol.final.astype(float), math.radians(p["ac_theta_max_deg"]), p["ac_omega_max"]

@@ -1,16 +1,20 @@
 """Tracking error bounds (FaSTrack max-cost games per axis) and the bang-bang tracking tables."""
 
 from __future__ import annotations
+
 import math
 from dataclasses import dataclass
 from typing import Any
-import numpy as np
-from synth.quad10d import rollouts as ro
-from synth.quad10d.config import Config, _say, _settings, models
 
+import numpy as np
+
+from synth.quad10d.config import Config, _say, _settings, models
 
 # ---------------------------------------------------------------------------------------------
 # 1. tracking
+
+#: The tracking solves stop when the interior rate is below this share of its largest value.
+TRACK_RTOL = 1e-2
 
 
 @dataclass(frozen=True)
@@ -41,20 +45,56 @@ def _track_grid(shape, halfwidths):
 
 
 def _max_cost(model, grid, p: dict, scheme: str, progress: bool):
-    """Converged FaSTrack value V = opt sup_t x_r^2 with the cost capped at (0.8 x_range)^2.
+    """Converged FaSTrack value V = opt sup_t x_r^2 (cost uncapped), run until V has stopped rising.
 
-    Capping the cost leaves every level set below the cap unchanged (a trajectory whose sup cost is
-    below the cap never sees it) and stops values creeping at the grid edge, so the solver's
-    interior convergence test can succeed.
+    Zero-slope ghost cells (`hjreach.solver.boundary.constant`, the monotone closure): the state
+    beyond the grid edge is treated as the edge state, so V never exceeds the largest cost on the
+    grid and nothing creeps in from the edge (with extrapolated ghosts the uncapped solve keeps
+    rising at the x edges and never passes the interior test). The solve stops when the interior
+    rate max |dV/dtau| is below ``track_tol`` and below 1 % of its largest value in the solve
+    (`solve_to_convergence`); ``track_max_time`` is only a safeguard, and a solve that reaches it
+    reports ``converged=False``.
     """
+    import dataclasses
+
     from hjreach.solver import solve_to_convergence
 
-    cap = (0.8 * grid.hi[0]) ** 2
-    l = np.minimum(grid.states[..., 0] ** 2, cap)
-    sol = solve_to_convergence(model, grid, l, kind="max_cost", tol=p["track_tol"],
-                               max_time=p["track_max_time"], interior_margin=2, check_every=100,
-                               settings=_settings(scheme), progress=progress)
-    return sol
+    l = grid.states[..., 0] ** 2
+    settings = dataclasses.replace(_settings(scheme), boundary="constant")
+    return solve_to_convergence(
+        model,
+        grid,
+        l,
+        kind="max_cost",
+        tol=p["track_tol"],
+        rtol=TRACK_RTOL,
+        max_time=p["track_max_time"],
+        interior_margin=2,
+        check_every=100,
+        settings=settings,
+        progress=progress,
+    )
+
+
+def _require_converged(sols: dict, p: dict) -> None:
+    """Refuse tracking values that were still rising when ``track_max_time`` cut the solve off.
+
+    A max-cost value below its limit gives a TEB that is too small, so a cut-off solve is an
+    error, not a warning (raise ``track_max_time`` or loosen ``track_tol``).
+    """
+    from hjreach.errors import SolverError
+
+    bad = {k: s for k, s in sols.items() if not s.converged}
+    if bad:
+        what = ", ".join(
+            f"{k} (interior rate {float(s.residual):.3g} m^2/s at tau = {float(s.times[-1]):.3g} s)"
+            for k, s in bad.items()
+        )
+        raise SolverError(
+            f"tracking max-cost solves still rising at track_max_time = {p['track_max_time']:g} s: "
+            f"{what}; the test is rate < track_tol = {p['track_tol']:g} m^2/s and < {TRACK_RTOL:g} "
+            "x its peak: raise it with --set track_max_time=... (a safeguard, not the horizon)"
+        )
 
 
 def handover_level(grid, values, theta_max: float, omega_max: float, samples: int = 81):
@@ -108,11 +148,15 @@ def solve_tracking(cfg: Config, progress: bool = False) -> Tracking:
     p = cfg.p
     ref_x, ref_z, plan_x, plan_z, _, _ = models(p)
     pre = cfg.preset
-    gx = _track_grid(pre["track_xy"], (p["track_x_range"], p["track_v_range"], p["track_theta_range"],
-                                       p["track_omega_range"]))
+    gx = _track_grid(
+        pre["track_xy"],
+        (p["track_x_range"], p["track_v_range"], p["track_theta_range"], p["track_omega_range"]),
+    )
     gz = _track_grid(pre["track_z"], (p["track_z_range"], p["track_vz_range"]))
-    gpx = _track_grid(pre["planner_xy"], (p["track_x_range"], p["track_v_range"], p["track_theta_range"],
-                                          p["track_omega_range"]))
+    gpx = _track_grid(
+        pre["planner_xy"],
+        (p["track_x_range"], p["track_v_range"], p["track_theta_range"], p["track_omega_range"]),
+    )
     _say(progress, f"tracking x/y (double-integrator reference) on {gx.shape}")
     sx = _max_cost(ref_x, gx, p, pre["track_scheme"], progress)
     _say(progress, f"tracking z (double-integrator reference) on {gz.shape}")
@@ -120,6 +164,7 @@ def solve_tracking(cfg: Config, progress: bool = False) -> Tracking:
     _say(progress, f"tracking x/y (kinematic planner) on {gpx.shape}")
     spx = _max_cost(plan_x, gpx, p, pre["track_scheme"], progress)
     spz = _max_cost(plan_z, gz, p, pre["track_scheme"], progress)
+    _require_converged({"ref_xy": sx, "ref_z": sz, "planner_xy": spx, "planner_z": spz}, p)
     vx, vz = np.asarray(sx.final, float), np.asarray(sz.final, float)
     c, arg = handover_level(gx, vx, math.radians(p["ac_theta_max_deg"]), p["ac_omega_max"])
     npz = gz
@@ -130,11 +175,31 @@ def solve_tracking(cfg: Config, progress: bool = False) -> Tracking:
     # bang-bang tracker: u*(x) from the central-difference gradient of V (float32, as solved)
     ux = optimal_control_table(ref_x, gx, vx.astype(np.float32))
     uz = optimal_control_table(ref_z, gz, vz.astype(np.float32))
-    return Tracking(grid_x=gx, value_x=vx, control_x=ux, grid_z=gz, value_z=vz,
-                    control_z=uz, c_xy=c, c_z=c_z, handover_argmax=arg,
-                    hold_xy=hold_xy, hold_z=hold_z,
-                    v0_xy=v0, planner_min_xy=float(np.min(spx.final)), planner_min_z=float(np.min(spz.final)),
-                    converged={"ref_xy": bool(sx.converged), "ref_z": bool(sz.converged),
-                               "planner_xy": bool(spx.converged), "planner_z": bool(spz.converged)},
-                    residual={"ref_xy": float(sx.residual), "ref_z": float(sz.residual),
-                              "planner_xy": float(spx.residual), "planner_z": float(spz.residual)})
+    return Tracking(
+        grid_x=gx,
+        value_x=vx,
+        control_x=ux,
+        grid_z=gz,
+        value_z=vz,
+        control_z=uz,
+        c_xy=c,
+        c_z=c_z,
+        handover_argmax=arg,
+        hold_xy=hold_xy,
+        hold_z=hold_z,
+        v0_xy=v0,
+        planner_min_xy=float(np.min(spx.final)),
+        planner_min_z=float(np.min(spz.final)),
+        converged={
+            "ref_xy": bool(sx.converged),
+            "ref_z": bool(sz.converged),
+            "planner_xy": bool(spx.converged),
+            "planner_z": bool(spz.converged),
+        },
+        residual={
+            "ref_xy": float(sx.residual),
+            "ref_z": float(sz.residual),
+            "planner_xy": float(spx.residual),
+            "planner_z": float(spz.residual),
+        },
+    )
