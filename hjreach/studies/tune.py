@@ -121,6 +121,33 @@ def parse_deltas(text: str) -> tuple[float, ...]:
 # Artifacts move as the .h5 file's bytes.
 
 
+#: glibc mallopt parameters (malloc.h): M_TRIM_THRESHOLD, M_MMAP_THRESHOLD
+_M_TRIM_THRESHOLD, _M_MMAP_THRESHOLD = -1, -3
+_MALLOPT_DONE: list[bool] = []  # once per process
+
+
+def _numpy_friendly_malloc() -> None:
+    """Undo Dask's `MALLOC_TRIM_THRESHOLD_=65536` in a worker process (distributed sets it for every
+    nanny-spawned worker). The fixed threshold switches off glibc's dynamic mmap threshold, so each
+    of the DPs' grid-sized temporaries is a fresh mmap with page faults: measured 4x slower (mountain
+    car Δ = 2 at coarse: solve 12.4 s in a default Dask worker, 3.2 s without the setting, 2.8 s in
+    this process). Raising both thresholds at run time (mallopt) restores the speed, also on a
+    user's cluster; nothing happens where the variable is not set or libc is not glibc."""
+    import ctypes
+    import ctypes.util
+    import os
+
+    if not os.environ.get("MALLOC_TRIM_THRESHOLD_") or _MALLOPT_DONE:
+        return
+    _MALLOPT_DONE.append(True)
+    try:
+        libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6")
+        libc.mallopt(_M_MMAP_THRESHOLD, 32 * 2**20)
+        libc.mallopt(_M_TRIM_THRESHOLD, 128 * 2**20)
+    except (OSError, AttributeError):  # not glibc: leave the allocator alone
+        pass
+
+
 def _to_bytes(art: Any) -> bytes:
     from hjreach.artifact import write_artifact
 
@@ -149,6 +176,7 @@ def solve_task(
     command: str,
 ) -> dict[str, Any]:
     """Synthesize one artifact; returns {"bytes": the .h5 file, "seconds": wall time}."""
+    _numpy_friendly_malloc()
     from synth.pipeline import get
 
     pipe = get(model)
@@ -175,6 +203,7 @@ def evaluate_task(
     model: str, solved: Mapping[str, Any], ac_period: float, sc_period: float
 ) -> dict[str, Any]:
     """Well-formedness of one artifact: the pipeline's checks, region shares, the CLI's assess rule."""
+    _numpy_friendly_malloc()
     from hjreach.cli import assess
     from hjreach.rta.lookup import LoadedArtifact
     from synth.pipeline import get
@@ -210,6 +239,7 @@ def campaign_shard_task(
 ) -> dict[str, Any]:
     """Episodes `ids` of the campaign (scenario, seed) with this artifact: their JSON lines and the
     campaign header (`hjreach.studies.campaign` results-file format)."""
+    _numpy_friendly_malloc()
     from hjreach.studies.campaign import make_scenario, run_one
 
     with tempfile.TemporaryDirectory(prefix="hjreach-tune-") as tmp:
