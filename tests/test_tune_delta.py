@@ -330,3 +330,34 @@ def test_module_is_light():
         [sys.executable, "-c", code], capture_output=True, text=True, check=True, cwd=ROOT
     )
     assert out.stdout.strip() == "[]"
+
+
+def test_cli_scheduler_address_runs_on_that_cluster(dask_result, cache, capsys):
+    """`--scheduler ADDRESS`: the CLI connects to a running cluster (here Dask's in-process one,
+    addressed like a remote one) and gives the table the serial path gives."""
+    distributed = pytest.importorskip("distributed")
+    cluster = distributed.LocalCluster(
+        processes=False, n_workers=1, threads_per_worker=2, dashboard_address=":0"
+    )
+    try:
+        ap = T.add_arguments(argparse.ArgumentParser())
+        argv = [
+            "mountaincar",
+            "--deltas",
+            "1,2",
+            "--episodes",
+            str(EPISODES),
+            "--shard",
+            "4",
+            "--cache",
+            str(cache),
+            "--quiet",
+        ]
+        assert T.run(ap.parse_args([*argv, "--scheduler", cluster.scheduler_address])) == 0
+        on_cluster = capsys.readouterr().out
+        assert T.run(ap.parse_args([*argv, "--serial"])) == 0
+        serial = capsys.readouterr().out
+        table = lambda text: text.split("wall time")[0]
+        assert table(on_cluster) == table(serial) and "recommended delta" in serial
+    finally:
+        cluster.close()

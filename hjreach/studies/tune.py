@@ -404,7 +404,7 @@ def format_table(res: TuneResult) -> str:
     u = res.time_unit
     head = (
         f"{'delta':>7} {'status':<10} {'P3 margin':>12} {'PhiSafer':>8} {'AC share':>8} "
-        f"{'mission':>9} {'sw/min':>7} {'violations':>10}"
+        f"{'mission':>9} {'goal':>7} {'sw/min':>7} {'violations':>10}"
     )
     out = [
         f"tune-delta {res.model}: delta in {u}; campaign "
@@ -425,6 +425,7 @@ def format_table(res: TuneResult) -> str:
         else:
             margin = f"gap {100 * r.p3_margin:.1f}%"
         mission = "-" if r.mission is None else f"{r.mission:.1f}"
+        goal = "-" if r.goal is None else f"{r.goal}/{r.episodes}"
         sw = "-" if r.switches_per_min is None else f"{r.switches_per_min:.2f}"
         if r.violation_episodes is None:
             viol = "-"
@@ -434,7 +435,7 @@ def format_table(res: TuneResult) -> str:
         status = r.status + ("(c)" if r.cached else "")
         out.append(
             f"{r.delta:>6g}{mark} {status:<10} {margin:>12} {_pct(r.phi_safer_share):>8} "
-            f"{_pct(r.ac_share):>8} {mission:>9} {sw:>7} {viol:>10}"
+            f"{_pct(r.ac_share):>8} {mission:>9} {goal:>7} {sw:>7} {viol:>10}"
         )
         for why in r.reasons:
             notes.append(f"  delta {r.delta:g} {r.status}: {why}")
@@ -442,7 +443,7 @@ def format_table(res: TuneResult) -> str:
     unit = "steps" if u == "step" else "s"
     out.append(
         f"PhiSafer: share of phi_safe; AC share: RTA time under the AC; mission: mean {unit} to the goal "
-        "(RTA); sw/min: DM switches per minute; violations: RTA episodes leaving phi_safe (+falls); "
+        "(RTA, over the episodes that reached it); goal: RTA episodes reaching it; sw/min: DM switches per minute; violations: RTA episodes leaving phi_safe (+falls); "
         "(c): artifact from the cache"
     )
     out += notes
