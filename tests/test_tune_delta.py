@@ -181,7 +181,8 @@ def test_a_failing_solve_is_its_rows_failure_not_the_sweeps(monkeypatch):
 
     monkeypatch.setattr(mc, "make_artifact", boom)
     res = T.tune(T.TuneConfig("mountaincar", (1, 2, 30), episodes=4))
-    assert [r.status for r in res.rows] == ["failed", "failed", "refused"]
+    # a pipeline's refusal (HjreachError) is "refused", a crash "failed"; 30 is not admissible
+    assert [r.status for r in res.rows] == ["refused", "failed", "refused"]
     assert "made to refuse" in res.rows[0].reasons[0]
     assert "RuntimeError: solver blew up" in res.rows[1].reasons[0]
     assert res.recommended is None and "no delta is well-formed" in res.table()

@@ -175,7 +175,8 @@ def solve_task(
     map_bytes: bytes | None,
     command: str,
 ) -> dict[str, Any]:
-    """Synthesize one artifact; returns {"bytes": the .h5 file, "seconds": wall time}."""
+    """Synthesize one artifact; returns {"bytes": the .h5 file, "seconds": wall time}, or
+    {"refused": why} when the pipeline refuses the run (an HjreachError naming its rule)."""
     _numpy_friendly_malloc()
     from synth.pipeline import get
 
@@ -186,23 +187,31 @@ def solve_task(
         if map_bytes is not None:
             map_file = str(Path(tmp) / "map.json")
             Path(map_file).write_bytes(map_bytes)
-        art = pipe.make_artifact(
-            delta=delta,
-            resolution=resolution,
-            params=dict(params),
-            ac_period=ac_period,
-            sc_period=sc_period,
-            map_file=map_file,
-            progress=False,
-            command=command,
-        )
+        try:
+            art = pipe.make_artifact(
+                delta=delta,
+                resolution=resolution,
+                params=dict(params),
+                ac_period=ac_period,
+                sc_period=sc_period,
+                map_file=map_file,
+                progress=False,
+                command=command,
+            )
+        except (
+            HjreachError
+        ) as exc:  # the pipeline refused (its own rule, named): a result, not a crash
+            return {"refused": f"{type(exc).__name__}: {exc}", "seconds": time.perf_counter() - t0}
     return {"bytes": _to_bytes(art), "seconds": time.perf_counter() - t0}
 
 
 def evaluate_task(
     model: str, solved: Mapping[str, Any], ac_period: float, sc_period: float
-) -> dict[str, Any]:
-    """Well-formedness of one artifact: the pipeline's checks, region shares, the CLI's assess rule."""
+) -> dict[str, Any] | None:
+    """Well-formedness of one artifact: the pipeline's checks, region shares, the CLI's assess rule
+    (None when the synthesis was refused)."""
+    if "refused" in solved:
+        return None
     _numpy_friendly_malloc()
     from hjreach.cli import assess
     from hjreach.rta.lookup import LoadedArtifact
@@ -236,9 +245,11 @@ def evaluate_task(
 
 def campaign_shard_task(
     scenario: str, solved: Mapping[str, Any], seed: int, ids: Sequence[int]
-) -> dict[str, Any]:
+) -> dict[str, Any] | None:
     """Episodes `ids` of the campaign (scenario, seed) with this artifact: their JSON lines and the
     campaign header (`hjreach.studies.campaign` results-file format)."""
+    if "refused" in solved:
+        return None
     _numpy_friendly_malloc()
     from hjreach.studies.campaign import make_scenario, run_one
 
@@ -300,8 +311,9 @@ class DaskExecutor:
 
 @dataclass(frozen=True)
 class DeltaRow:
-    """One Δ of the sweep. status: "ok" (well-formed), "ill-formed", "refused" (not admissible,
-    nothing solved) or "failed" (the solve or a check raised). Campaign fields are None when no
+    """One Δ of the sweep. status: "ok" (well-formed), "ill-formed", "refused" (not admissible, or
+    the pipeline refused the solve by one of its rules, e.g. a convergence order too low to bound
+    the discretization error; no artifact) or "failed" (a solve, check or campaign crashed: a bug). Campaign fields are None when no
     campaign ran. ac_share: RTA steps under the AC / all RTA steps; mission: mean RTA time to the
     goal (time unit); switches_per_min: DM switches per minute of RTA run time; violation_episodes:
     RTA episodes with a plant state outside φ_safe; falls: RTA episodes that fell (the model's
@@ -659,6 +671,9 @@ def _collect(
         note(f"delta {d:g} synthesis failed: {type(exc).__name__}: {exc}")
         return DeltaRow(run.delta, "failed", (f"synthesis: {type(exc).__name__}: {exc}",))
     wall["synth_s"] = round(float(solved["seconds"]), 2)
+    if "refused" in solved:
+        note(f"delta {d:g} refused by the pipeline: {solved['refused']}")
+        return DeltaRow(run.delta, "refused", (f"synthesis: {solved['refused']}",), wall=wall)
     artifact = None
     if entry["path"] is not None:
         artifact = str(entry["path"])
