@@ -7,6 +7,7 @@
     hjreach demo STUDY [--out fig.png]
     hjreach campaign STUDY --episodes N [--workers K] [--seed S] [--out results.jsonl]
     hjreach train-shield --seeds N [--intervention-cost C] [--json out.json]
+    hjreach tune-delta MODEL --deltas 1,2,4 [--resolution R] [--episodes N] [--scheduler ADDR]
 
 Exit codes: 0 ok; 1 a check failed (or synthesis made a useless artifact); 2 usage or input
 error (the message names the option or file); 3 internal error (a bug: the traceback is printed);
@@ -392,6 +393,12 @@ def cmd_train_shield(args: argparse.Namespace) -> int:
     return int(run(args) or 0)
 
 
+def cmd_tune_delta(args: argparse.Namespace) -> int:
+    from hjreach.studies.tune import run
+
+    return int(run(args) or 0)
+
+
 def _synth_epilog() -> str:
     """Each model's admissible delta, presets and parameters with units and defaults (from the
     pipelines' specs; no solver is imported)."""
@@ -489,6 +496,13 @@ def build_parser(with_epilog: bool = True) -> argparse.ArgumentParser:
                          "without the RTA shield and compare")
     shield_arguments(t)
     t.set_defaults(func=cmd_train_shield)
+
+    from hjreach.studies.tune import add_arguments as tune_arguments
+
+    u = verbs.add_parser("tune-delta", help="choose delta from evidence: synthesize, check and run a short "
+                         "fault campaign per delta, in parallel on Dask")
+    tune_arguments(u)
+    u.set_defaults(func=cmd_tune_delta)
     return parser
 
 
