@@ -77,6 +77,7 @@ def quad(tmp_path_factory):
     return out, stdout, err
 
 
+@pytest.mark.slow
 def test_quad_synth_shows_progress_with_eta_and_info_shows_the_tebs(quad):
     out, stdout, err = quad
     assert "max_cost to convergence" in err and "brt (" in err   # tqdm bars: tracking, reach
@@ -90,6 +91,7 @@ def test_quad_synth_shows_progress_with_eta_and_info_shows_the_tebs(quad):
         assert what in text, what
 
 
+@pytest.mark.slow
 def test_quad_check_lines_fail_on_a_file_built_to_violate_them(quad, tmp_path):
     from synth.margins import float32_term
 

@@ -15,6 +15,8 @@ from synth.audit import audit_table
 from synth.quad10d import rollouts as ro
 from synth.workspace import SafeSetSpec, load_map
 
+pytestmark = pytest.mark.slow  # pipeline-sized: kept out of the fast subset (-m "not slow")
+
 H = 0.3  # horizon (s)
 A_RANGE, DP, DV = (-2.0, 2.0), 0.1, 0.1
 

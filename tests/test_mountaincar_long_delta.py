@@ -33,6 +33,8 @@ from synth.mountaincar import (
     p3_rollouts,
 )
 
+pytestmark = pytest.mark.slow  # pipeline-sized: kept out of the fast subset (-m "not slow")
+
 DELTA = 10
 #: A point the old check sampled (seed 0) in a goal cell of the Δ = 10 coarse artifact.
 GOAL_START = (0.4610970392140854, 0.0014889685723022562)

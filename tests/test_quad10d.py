@@ -16,6 +16,8 @@ from synth.quad10d import checks as qcheck
 from synth.quad10d import tracking as qtrack
 from synth.workspace import braking_state_planar, planar_margin
 
+pytestmark = pytest.mark.slow  # pipeline-sized: kept out of the fast subset (-m "not slow")
+
 
 @pytest.fixture(scope="module")
 def made(tmp_path_factory):

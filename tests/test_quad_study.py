@@ -23,6 +23,8 @@ from hjreach.studies.quad10d.plant import (
 )
 from hjreach.studies.quad10d.scenario import EpisodeSpec, Study
 
+pytestmark = pytest.mark.slow  # pipeline-sized: kept out of the fast subset (-m "not slow")
+
 BOX_LO = np.array([[2.0, 2.0, 0.0]])
 BOX_HI = np.array([[6.0, 6.5, 4.0]])
 FAULT = Fault("max_tilt_to_building", 0.5)

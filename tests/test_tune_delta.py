@@ -22,6 +22,8 @@ from hjreach.errors import ConfigError
 from hjreach.studies import tune as T
 from synth.checks import CheckResult
 
+pytestmark = pytest.mark.slow  # pipeline-sized: kept out of the fast subset (-m "not slow")
+
 ROOT = Path(__file__).resolve().parents[1]
 DELTAS = (1, 2, 3, 25)
 EPISODES = 16
