@@ -179,7 +179,7 @@ def test_local_lax_friedrichs_uses_the_grids_gradient_box_and_local_local_the_no
     # LLLF fixes u at nodes away from 0 (bound 0.5 + 0.25|x|) and differs.
     g = Grid((-1.0,), (1.0,), (41,))
     x = g.coordinates[0]
-    # linear ghost cells: the zero-slope default would put a zero gradient in every box
+    # linear ghost cells: zero-slope ghosts would put a zero gradient in every box
     common = {
         "dtype": "float64",
         "scheme": "upwind1",
@@ -227,13 +227,12 @@ class AvoidDI(AffineDynamics):
         return jnp.array([[0.0], [1.0]], dtype=x.dtype)
 
 
-def _normalized_gap(n: int, boundary: str | None) -> tuple[float, np.ndarray]:
-    """(gap / (steps 2^-24 max|V|), float64 V); ``boundary=None``: the default settings."""
+def _normalized_gap(n: int, boundary: str) -> tuple[float, np.ndarray]:
+    """(gap / (steps 2^-24 max|V|), float64 V) of the float32 solve with ``boundary``."""
     g = Grid((-2.0, -2.0), (2.0, 2.0), (n, n))
     l = 1.0 - np.abs(g.states[..., 0])
-    extra = {} if boundary is None else {"boundary": boundary}
     s32, s64 = (
-        solve(AvoidDI(), g, l, [3.0], settings=SolverSettings(dtype=d, **extra))
+        solve(AvoidDI(), g, l, [3.0], settings=SolverSettings(dtype=d, boundary=boundary))
         for d in ("float32", "float64")
     )
     v64 = s64.final
@@ -241,18 +240,23 @@ def _normalized_gap(n: int, boundary: str | None) -> tuple[float, np.ndarray]:
     return gap / (s32.steps * 2.0**-24 * np.abs(v64).max()), v64
 
 
-def test_float32_gap_does_not_grow_under_refinement_with_the_default_settings():
+def test_float32_gap_does_not_grow_under_refinement_with_the_monotone_boundary():
     # the gap over what a stable scheme accumulates (steps * 2^-24 * max|V|) stays below 2 and
-    # does not grow on three refinements with the DEFAULT settings (zero-slope ghost cells;
-    # measured 1.30, 0.73, 0.57; with extrapolate_away 16, 16, 26 at 101^2, 201^2, 401^2)
-    assert SolverSettings().boundary == "constant"
-    runs = {n: _normalized_gap(n, None) for n in (51, 101, 201)}
+    # does not grow on three refinements with zero-slope ghost cells (measured 1.30, 0.73, 0.57;
+    # with extrapolate_away 16, 16, 26 at 101^2, 201^2, 401^2). It is not a cure everywhere
+    # (Air3D, the quad workspace BRTs: benchmarks/README.md), so the default is float64 and
+    # float32 is asked for: the default solve's answer is the float64 one.
+    runs = {n: _normalized_gap(n, "constant") for n in (51, 101, 201)}
     norms = [runs[n][0] for n in (51, 101, 201)]
     assert max(norms) < 2.0, norms
     assert norms[2] <= norms[0], norms
-    # the avoid set itself is the one of ToolboxLS's and hj_reachability's closure (float64, 101^2)
+    # the avoid set is the one of ToolboxLS's and hj_reachability's closure (float64, 101^2)
     _, b = _normalized_gap(101, "extrapolate_away")
     assert np.array_equal(runs[101][1] <= 0, b <= 0)
+    g = Grid((-2.0, -2.0), (2.0, 2.0), (101, 101))
+    default = solve(AvoidDI(), g, 1.0 - np.abs(g.states[..., 0]), [3.0])
+    assert default.settings.dtype == "float64"
+    np.testing.assert_array_equal(default.final, b)
 
 
 # ------------------------------------------------------------------------------------------------

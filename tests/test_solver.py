@@ -109,14 +109,20 @@ def test_2d_translation_ball_and_box_inputs(ball):
     X = g.states
     if ball:  # |u| <= 1: a disk of radius r grows into a disk of radius r + tau
         l, exact = np.linalg.norm(X, axis=-1) - 0.5, np.linalg.norm(X, axis=-1) - 1.2
-    else:     # |u_i| <= 1: a square grows into a square (L-infinity distance)
+    else:  # |u_i| <= 1: a square grows into a square (L-infinity distance)
         l, exact = np.max(np.abs(X), -1) - 0.5, np.max(np.abs(X), -1) - 1.2
     sol = solve(Translation(n=2, ball=ball), g, l, [0.7], kind="brt", settings=F64)
     band = np.abs(exact) < 0.3
     assert np.abs(sol.final - exact)[band].max() < 1.5 * g.spacing[0]
     # local Lax-Friedrichs dissipation agrees with the closed form as well
-    sol_l = solve(Translation(n=2, ball=ball), g, l, [0.7], kind="brt",
-                  settings=SolverSettings(dtype="float64", dissipation="local"))
+    sol_l = solve(
+        Translation(n=2, ball=ball),
+        g,
+        l,
+        [0.7],
+        kind="brt",
+        settings=SolverSettings(dtype="float64", dissipation="local"),
+    )
     assert np.abs(sol_l.final - exact)[band].max() < 1.5 * g.spacing[0]
 
 
@@ -128,8 +134,8 @@ def test_periodic_advection_wraps_and_converges_under_refinement():
         tau = 2.0  # travels about a third of the domain, through the periodic seam
         sol = solve(Advection(c=1.0), g, np.sin(x), [tau], kind="brs", settings=F64)
         errs.append(np.abs(sol.final - np.sin(x + tau)).max())
-    assert errs[0] < g.spacing[0] ** 2 * 4    # WENO5 + RK3: far below the O(dx) level
-    assert errs[1] < errs[0] / 4, errs        # at least second-order convergence
+    assert errs[0] < g.spacing[0] ** 2 * 4  # WENO5 + RK3: far below the O(dx) level
+    assert errs[1] < errs[0] / 4, errs  # at least second-order convergence
 
 
 def _di_exact(X):
@@ -158,7 +164,9 @@ def test_time_to_reach_2d_ball_and_consistency_with_the_tube():
     g = Grid((-2.0, -2.0), (2.0, 2.0), (51, 51))
     X = g.states
     l = np.linalg.norm(X, axis=-1) - 0.5
-    T, sol = time_to_reach(Translation(n=2, ball=True), g, l, 1.0, settings=F64, return_solution=True)
+    T, sol = time_to_reach(
+        Translation(n=2, ball=True), g, l, 1.0, settings=F64, return_solution=True
+    )
     exact = np.maximum(np.linalg.norm(X, axis=-1) - 0.5, 0.0)
     inside = exact < 0.9
     assert np.abs(T - exact)[inside].max() < 0.5 * g.spacing[0]
@@ -175,9 +183,9 @@ def test_reach_avoid_1d_blocked_by_an_obstacle():
     o = np.abs(x - 0.875) - 0.125  # obstacle [0.75, 1.0]
     sol = solve(Translation(), g, l, [1.2], kind="reach_avoid", obstacle=o, settings=F64)
     v, dx = sol.final, g.spacing[0]
-    assert np.all(v[(x > -1.45 + dx) & (x < 0.75 - dx)] <= 0)   # reachable, left of the obstacle
-    assert np.all(v[x < -1.45 - dx] > 0)                          # too far within 1.2 s
-    assert np.all(v[x > 0.75] > 0)                                # inside or behind the obstacle
+    assert np.all(v[(x > -1.45 + dx) & (x < 0.75 - dx)] <= 0)  # reachable, left of the obstacle
+    assert np.all(v[x < -1.45 - dx] > 0)  # too far within 1.2 s
+    assert np.all(v[x > 0.75] > 0)  # inside or behind the obstacle
 
 
 def test_infinite_horizon_converges_to_the_steady_state():
@@ -186,16 +194,32 @@ def test_infinite_horizon_converges_to_the_steady_state():
     # V_inf(x) = max(-0.25, |x| - 1.5) once tau > 1.25 (the farthest free state's reach time).
     g = Grid((-2.0, -2.0), (2.0, 2.0), (41, 41))
     r = np.linalg.norm(g.states, axis=-1)
-    sol = solve_to_convergence(Translation(n=2, ball=True), g, r - 0.25, kind="reach_avoid",
-                               obstacle=1.5 - r, tol=1e-3, max_time=10.0, interior_margin=3,
-                               settings=F64)
+    sol = solve_to_convergence(
+        Translation(n=2, ball=True),
+        g,
+        r - 0.25,
+        kind="reach_avoid",
+        obstacle=1.5 - r,
+        tol=1e-3,
+        max_time=10.0,
+        interior_margin=3,
+        settings=F64,
+    )
     assert sol.converged is True and sol.status == "ok" and sol.residual < 1e-3
     assert 1.25 <= sol.times[-1] < 3.0
     exact = np.maximum(-0.25, r - 1.5)
     assert np.abs(sol.final - exact).max() < 0.5 * g.spacing[0]
     # the same problem stopped early does not claim convergence
-    short = solve_to_convergence(Translation(n=2, ball=True), g, r - 0.25, kind="reach_avoid",
-                                 obstacle=1.5 - r, tol=1e-3, max_time=0.5, settings=F64)
+    short = solve_to_convergence(
+        Translation(n=2, ball=True),
+        g,
+        r - 0.25,
+        kind="reach_avoid",
+        obstacle=1.5 - r,
+        tol=1e-3,
+        max_time=0.5,
+        settings=F64,
+    )
     assert short.converged is False and short.status == "not_converged"
     assert short.times[-1] == pytest.approx(0.5)
 
@@ -203,14 +227,24 @@ def test_infinite_horizon_converges_to_the_steady_state():
 def test_outputs_hit_the_requested_times_and_dtypes():
     g = Grid((-2.0,), (2.0,), (41,))
     x = g.coordinates[0]
-    sol = solve(Translation(), g, np.abs(x) - 0.5, [0.0, 0.013, 0.5, 0.5, 0.77])
+    sol = solve(
+        Translation(),
+        g,
+        np.abs(x) - 0.5,
+        [0.0, 0.013, 0.5, 0.5, 0.77],
+        settings=SolverSettings(dtype="float32"),
+    )
     assert sol.values.dtype == np.float32
     np.testing.assert_array_equal(sol.times, [0.0, 0.013, 0.5, 0.5, 0.77])
     np.testing.assert_allclose(sol.values[0], np.abs(x) - 0.5, atol=1e-7)
     np.testing.assert_array_equal(sol.values[2], sol.values[3])
     for tau, v in zip(sol.times[1:], sol.values[1:]):
-        np.testing.assert_allclose(np.abs(_zero_crossings(x, v)), 0.5 + tau, atol=0.2 * g.spacing[0])
+        np.testing.assert_allclose(
+            np.abs(_zero_crossings(x, v)), 0.5 + tau, atol=0.2 * g.spacing[0]
+        )
     assert solve(Translation(), g, np.abs(x) - 0.5, [0.5], settings=F64).values.dtype == np.float64
+    # the default is float64: float32 round-off is amplified near non-periodic edges (issue 11)
+    assert solve(Translation(), g, np.abs(x) - 0.5, [0.5]).values.dtype == np.float64
 
 
 def test_escape_hatch_dynamics_with_its_own_hamiltonian():
@@ -299,8 +333,9 @@ class DriftBox(AffineDynamics):
         return 0.25 * x.reshape(1, 1)
 
 
-@pytest.mark.parametrize("control_mode,disturbance_mode,d_max", [("min", "max", 0.5),
-                                                                  ("max", "min", 1.5)])
+@pytest.mark.parametrize(
+    "control_mode,disturbance_mode,d_max", [("min", "max", 0.5), ("max", "min", 1.5)]
+)
 def test_1d_both_player_roles_of_the_disturbance(control_mode, disturbance_mode, d_max):
     # reach game (u reaches, d resists, |d| <= 0.5) and avoid game (u avoids, d attacks with
     # |d| <= 1.5): either way the winner's margin is 0.5, so the tube radius is 0.5 + 0.5 tau.
@@ -309,8 +344,9 @@ def test_1d_both_player_roles_of_the_disturbance(control_mode, disturbance_mode,
     dyn = Translation(control_mode=control_mode, disturbance_mode=disturbance_mode, d_max=d_max)
     sol = solve(dyn, g, np.abs(x) - 0.5, [0.6, 1.0], kind="brt", settings=F64)
     for tau, v in zip(sol.times, sol.values):
-        np.testing.assert_allclose(np.abs(_zero_crossings(x, v)), 0.5 + 0.5 * tau,
-                                   atol=0.2 * g.spacing[0])
+        np.testing.assert_allclose(
+            np.abs(_zero_crossings(x, v)), 0.5 + 0.5 * tau, atol=0.2 * g.spacing[0]
+        )
 
 
 def test_local_lax_friedrichs_uses_the_nodes_own_gradient_box():
@@ -323,8 +359,14 @@ def test_local_lax_friedrichs_uses_the_nodes_own_gradient_box():
     l = x + 0.3 * x**2
     common = {"dtype": "float64", "scheme": "upwind1", "integrator": "euler"}
     sol_g = solve(DriftBox(), g, l, [0.01], kind="brs", settings=SolverSettings(**common))
-    sol_l = solve(DriftBox(), g, l, [0.01], kind="brs",
-                  settings=SolverSettings(dissipation="local_local", **common))
+    sol_l = solve(
+        DriftBox(),
+        g,
+        l,
+        [0.01],
+        kind="brs",
+        settings=SolverSettings(dissipation="local_local", **common),
+    )
     assert sol_l.dt == sol_g.dt == pytest.approx(0.75 * dx / 1.75)  # CFL from the global bound
     assert sol_l.steps == sol_g.steps == 1
     xi, pp, pm = x[1:-1], (l[2:] - l[1:-1]) / dx, (l[1:-1] - l[:-2]) / dx
@@ -332,10 +374,12 @@ def test_local_lax_friedrichs_uses_the_nodes_own_gradient_box():
     h = pavg - 0.5 * np.abs(pavg) + 0.25 * np.abs(xi * pavg)
     a_loc = 0.5 + 0.25 * np.abs(xi)
     a_glob = 1.5 + 0.25 * np.abs(xi)
-    np.testing.assert_allclose(sol_l.final[1:-1], l[1:-1] + 0.01 * (h + a_loc * (pp - pm) / 2),
-                               atol=1e-12)
-    np.testing.assert_allclose(sol_g.final[1:-1], l[1:-1] + 0.01 * (h + a_glob * (pp - pm) / 2),
-                               atol=1e-12)
+    np.testing.assert_allclose(
+        sol_l.final[1:-1], l[1:-1] + 0.01 * (h + a_loc * (pp - pm) / 2), atol=1e-12
+    )
+    np.testing.assert_allclose(
+        sol_g.final[1:-1], l[1:-1] + 0.01 * (h + a_glob * (pp - pm) / 2), atol=1e-12
+    )
     assert np.abs(sol_l.final - sol_g.final)[1:-1].max() > 1e-5  # the two really differ
 
 
@@ -380,13 +424,31 @@ def test_convergence_test_ignores_the_boundary_cells():
     g = Grid((-1.0,), (1.0,), (41,))
     x = g.coordinates[0]
     l = x**2 - 0.25
-    ok = solve_to_convergence(EdgeAdvection(), g, l, kind="brs", tol=1e-6, max_time=2.0,
-                              interior_margin=3, check_every=5, settings=F64)
+    ok = solve_to_convergence(
+        EdgeAdvection(),
+        g,
+        l,
+        kind="brs",
+        tol=1e-6,
+        max_time=2.0,
+        interior_margin=3,
+        check_every=5,
+        settings=F64,
+    )
     assert ok.converged is True and ok.residual < 1e-12 and ok.steps == 5
     np.testing.assert_allclose(ok.final[3:-3], l[3:-3], atol=1e-13)
     assert np.abs(ok.final - l)[[0, 1, -2, -1]].max() > 1e-3
-    bad = solve_to_convergence(EdgeAdvection(), g, l, kind="brs", tol=1e-6, max_time=0.5,
-                               interior_margin=0, check_every=5, settings=F64)
+    bad = solve_to_convergence(
+        EdgeAdvection(),
+        g,
+        l,
+        kind="brs",
+        tol=1e-6,
+        max_time=0.5,
+        interior_margin=0,
+        check_every=5,
+        settings=F64,
+    )
     assert bad.converged is False and bad.status == "not_converged" and bad.residual > 1e-3
     assert bad.times[-1] == pytest.approx(0.5)
 
@@ -407,7 +469,7 @@ def test_float64_on_request_does_not_leak_x64_mode():
     # and a float32 solve under a globally enabled x64 leaves it enabled
     jax.config.update("jax_enable_x64", True)
     try:
-        sol32 = solve(Translation(), g, l, [0.2])
+        sol32 = solve(Translation(), g, l, [0.2], settings=SolverSettings(dtype="float32"))
         assert sol32.values.dtype == np.float32
         assert jax.config.jax_enable_x64 is True and jnp.asarray(1.0).dtype == jnp.float64
     finally:
@@ -440,7 +502,9 @@ def test_second_solve_of_the_same_shape_reuses_the_compiled_step():
     assert _TRACES["hamiltonian"] > first
 
 
-@pytest.mark.parametrize("integrator,order,ratio", [("euler", 1, 1.8), ("rk2", 2, 3.5), ("rk3", 3, 5.0)])
+@pytest.mark.parametrize(
+    "integrator,order,ratio", [("euler", 1, 1.8), ("rk2", 2, 3.5), ("rk3", 3, 5.0)]
+)
 def test_time_integrators_reach_their_order_in_a_solve(integrator, order, ratio):
     # periodic advection V(x, tau) = sin(x + tau) on 128 nodes: WENO5's spatial error (~1e-8) is
     # below the temporal one, so halving the Courant number divides the error by ~2^order
@@ -449,8 +513,14 @@ def test_time_integrators_reach_their_order_in_a_solve(integrator, order, ratio)
     x = g.coordinates[0]
     errs = []
     for cfl in (0.5, 0.25):
-        sol = solve(Advection(c=1.0), g, np.sin(x), [1.0], kind="brs",
-                    settings=SolverSettings(dtype="float64", integrator=integrator, cfl=cfl))
+        sol = solve(
+            Advection(c=1.0),
+            g,
+            np.sin(x),
+            [1.0],
+            kind="brs",
+            settings=SolverSettings(dtype="float64", integrator=integrator, cfl=cfl),
+        )
         errs.append(np.abs(sol.final - np.sin(x + 1.0)).max())
     assert errs[0] < (0.5 * g.spacing[0]) ** order, errs  # dt = cfl dx: error ~ dt^order
     assert errs[0] / errs[1] > ratio, errs
@@ -462,12 +532,18 @@ def test_spatial_schemes_converge_at_their_order_in_a_solve(scheme, ratio):
     for n in (32, 64):
         g = Grid((0.0,), (2 * math.pi,), (n,), (True,))
         x = g.coordinates[0]
-        sol = solve(Advection(c=1.0), g, np.sin(x), [1.0], kind="brs",
-                    settings=SolverSettings(dtype="float64", scheme=scheme, cfl=0.3))
+        sol = solve(
+            Advection(c=1.0),
+            g,
+            np.sin(x),
+            [1.0],
+            kind="brs",
+            settings=SolverSettings(dtype="float64", scheme=scheme, cfl=0.3),
+        )
         errs.append(np.abs(sol.final - np.sin(x + 1.0)).max())
         dxs.append(g.spacing[0])
-    assert errs[0] < dxs[0], errs                 # at worst first order in dx
-    assert errs[0] / errs[1] > ratio, errs        # halving dx: /2, /4 (ENO2 ~3.7), /32 (WENO5 ~20)
+    assert errs[0] < dxs[0], errs  # at worst first order in dx
+    assert errs[0] / errs[1] > ratio, errs  # halving dx: /2, /4 (ENO2 ~3.7), /32 (WENO5 ~20)
 
 
 @pytest.mark.parametrize("dtype", ["float32", "float64"])
@@ -505,8 +581,13 @@ def test_persistent_compilation_cache_is_reused_across_processes(tmp_path):
     env = {**os.environ, "JAX_PLATFORMS": "cpu"}
     entries = []
     for _ in range(2):
-        subprocess.run([sys.executable, "-c", script, str(tmp_path)], check=True, env=env,
-                       cwd=Path(__file__).resolve().parents[1], timeout=300)
+        subprocess.run(
+            [sys.executable, "-c", script, str(tmp_path)],
+            check=True,
+            env=env,
+            cwd=Path(__file__).resolve().parents[1],
+            timeout=300,
+        )
         entries.append(sorted(p.name for p in tmp_path.iterdir() if "advance" in p.name))
     assert len(entries[0]) == 1, entries
     assert entries[1] == entries[0]

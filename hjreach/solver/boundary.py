@@ -6,23 +6,25 @@ concatenations only, so XLA fuses the ghost cells into the stencil loop.
 
 * `periodic`: ghost values wrap around (``v[-k] = v[n-k]``).
 * `extrapolate`: linear extrapolation with the end slope, ``v[-k] = v[0] + k (v[0] - v[1])``.
-* `constant` (`SolverSettings`' default): zero-slope (Neumann) ghost cells, ``v[-k] = v[0]``.
-  The only closure here that is monotone (every ghost value a non-negative combination of the
-  values), so the scheme stays an
-  L-infinity contraction up to the edge and float32 round-off is not amplified there: on the
-  double-integrator avoid tube the float32-float64 gap over ``steps * 2^-24 * max|V|`` is
-  0.73, 0.57, 0.37 at 101^2, 201^2, 401^2 against 16, 16, 26 with `extrapolate_away`, whose
-  negative weights (``v[-2] = 3 v[0] - 2 v[1]`` for a slope away from zero) amplify the
-  round-off of outflow edges (issue 11). It treats the state outside the domain as the edge
-  state: use it when the sets of interest do not depend on what lies beyond the edge. Ghost
-  values keep the edge's sign, so, as with `extrapolate_away`, no level set leaks in from
-  outside. It is first order at an edge where characteristics enter the domain: on the battery
-  reach-avoid (float64, 121 x 125) the reserve differs from its closed form by 2.1e-4 against
-  1.5e-4 with `extrapolate_away` (0.4 % and 0.3 % of the reserve).
-* `extrapolate_away`: ToolboxLS ``addGhostExtrapolate`` (its default) and hj_reachability's
-  ``extrapolate_away_from_zero`` (its default; use it for parity with them): the end slope's
-  magnitude, directed away from zero, ``v[-k] = v[0] + k sign(v[0]) |v[1] - v[0]|``; ghost values never change sign, so a level set
-  never leaks in from outside the domain.
+* `constant`: zero-slope (Neumann) ghost cells, ``v[-k] = v[0]``. The only closure here that is
+  monotone (every ghost value a non-negative combination of the values), so the scheme stays an
+  L-infinity contraction up to the edge. On the double-integrator avoid tube (float32) the
+  float32-float64 gap over ``steps * 2^-24 * max|V|`` is 0.73, 0.57, 0.37 at 101^2, 201^2, 401^2
+  against 16, 16, 26 with `extrapolate_away`, whose negative weights
+  (``v[-2] = 3 v[0] - 2 v[1]``) amplify the round-off of outflow edges. It is not a cure
+  everywhere: on Air3D 51^3 the same ratio is 125 against 58, and the quad workspace BRTs lose
+  their convergence order near the level (observed order -0.47 against 0.84,
+  synth/quad10d/reach.py).
+  It treats the state outside the domain as the edge state: use it when the sets of interest do
+  not depend on what lies beyond the edge (the FaSTrack max-cost solves, where V then never
+  exceeds the largest cost on the grid and stops creeping in from the edge). Ghost values keep
+  the edge's sign, so no level set leaks in from outside. On the battery reach-avoid (float64,
+  121 x 125) the reserve differs from its closed form by 2.1e-4 against 1.5e-4 with
+  `extrapolate_away`.
+* `extrapolate_away` (`SolverSettings`' default): ToolboxLS ``addGhostExtrapolate`` and
+  hj_reachability's ``extrapolate_away_from_zero`` (both libraries' default): the end slope's
+  magnitude, directed away from zero, ``v[-k] = v[0] + k sign(v[0]) |v[1] - v[0]|``; ghost
+  values never change sign, so a level set never leaks in from outside the domain.
 """
 
 from __future__ import annotations

@@ -116,20 +116,24 @@ class SolverSettings:
         ``"local_local"`` (LLLF: node's own gradient box) Lax-Friedrichs (`hjreach.solver.dissipation`).
     integrator: ``"rk3"``, ``"rk2"`` (TVD Runge-Kutta) or ``"euler"``.
     cfl: Courant number, ``0 < cfl <= 1`` (0.75 as ToolboxLS and hj_reachability).
-    dtype: ``"float32"`` (default) or ``"float64"`` (enabled for the solve only).
-    boundary: non-periodic ghost cells, ``"constant"`` (default: zero slope, the monotone closure;
-        float32 round-off is not amplified at the edges: the float32 - float64 gap stays below
-        2 x steps x 2^-24 x max|V| under refinement), ``"extrapolate_away"`` (ToolboxLS and
-        hj_reachability default, for parity with them; its float32 gap grows with refinement) or
-        ``"extrapolate"`` (plain linear), see `hjreach.solver.boundary`.
+    dtype: ``"float64"`` (default; enabled for the solve only) or ``"float32"`` (about half the
+        memory, 1.4-1.9x faster on CPU; its round-off is amplified near non-periodic edges: the
+        float32 - float64 gap over ``steps * 2^-24 * max|V|`` is 16-26 on the double-integrator
+        avoid tube at 101^2-401^2 and 58 on Air3D 51^3, growing with refinement, hj_reachability
+        alike; see benchmarks/README.md, "float32 drift").
+    boundary: non-periodic ghost cells, ``"extrapolate_away"`` (default, ToolboxLS and
+        hj_reachability's), ``"constant"`` (zero slope, the monotone closure: with float32 it
+        keeps the double integrator's normalized gap below 1.3 under refinement, but it is worse
+        on Air3D and loses the convergence order of the quad workspace BRTs; used by the quad
+        FaSTrack max-cost solves) or ``"extrapolate"`` (plain linear), see `hjreach.solver.boundary`.
     """
 
     scheme: str = "weno5"
     dissipation: str = "global"
     integrator: str = "rk3"
     cfl: float = 0.75
-    dtype: str = "float32"
-    boundary: str = "constant"
+    dtype: str = "float64"
+    boundary: str = "extrapolate_away"
 
     def __post_init__(self):
         for name, valid in (

@@ -47,7 +47,8 @@ def _track_grid(shape, halfwidths):
 def _max_cost(model, grid, p: dict, scheme: str, progress: bool):
     """Converged FaSTrack value V = opt sup_t x_r^2 (cost uncapped), run until V has stopped rising.
 
-    Zero-slope ghost cells (`hjreach.solver.boundary.constant`, the monotone closure): the state
+    float32 (the tables ship in float32). Zero-slope ghost cells (`hjreach.solver.boundary.constant`,
+    the monotone closure, which also keeps float32 round-off from being amplified): the state
     beyond the grid edge is treated as the edge state, so V never exceeds the largest cost on the
     grid and nothing creeps in from the edge (with extrapolated ghosts the uncapped solve keeps
     rising at the x edges and never passes the interior test). The solve stops when the interior
@@ -60,7 +61,7 @@ def _max_cost(model, grid, p: dict, scheme: str, progress: bool):
     from hjreach.solver import solve_to_convergence
 
     l = grid.states[..., 0] ** 2
-    settings = dataclasses.replace(_settings(scheme), boundary="constant")
+    settings = dataclasses.replace(_settings(scheme), boundary="constant", dtype="float32")
     return solve_to_convergence(
         model,
         grid,
