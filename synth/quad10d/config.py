@@ -79,10 +79,14 @@ PRESETS: dict[str, dict[str, Any]] = {
                 "planar_spacing_per_teb": 3.0, "planar_v": 23, "vertical": (121, 101),
                 "track_scheme": "eno2", "reach_scheme": "eno2",
                 "note": "planar dx <= TEB/3 (design rule); target <= 5 min on 2 cores"},
-    "fine": {"track_xy": (25, 25, 13, 17), "track_z": (81, 81), "planner_xy": (17, 17, 9, 11),
+    # track_xy (33, 33, 17, 23): hand-over sqrt(c) 0.5745 m, 5 % above the 0.546 m Richardson
+    # extrapolation of 25/33/41 (the default's 25 x 25 x 13 x 17: 0.634 m, 16 % above);
+    # benchmarks/README.md, "TEB refinement study"
+    "fine": {"track_xy": (33, 33, 17, 23), "track_z": (81, 81), "planner_xy": (17, 17, 9, 11),
              "planar_spacing_per_teb": 4.0, "planar_v": 29, "vertical": (121, 101),
              "track_scheme": "eno2", "reach_scheme": "eno2",
-             "note": "planar dx <= TEB/4 (85x85x29x29); about 2.5 min and 2.2 GB on 2 cores"},
+             "note": "planar dx <= TEB/4, tracking grid 33x33x17x23 (TEB within about 6 % of the "
+                     "grid-converged figure); the x/y tracking solve alone took 9 min on 2 loaded cores"},
 }
 
 INPUT_TOPIC = "quad10d/attitude_thrust_cmd"
