@@ -22,6 +22,12 @@ round-off), with each float32 answer's error against the float64 one. ``--sensit
 float64 hjreach solves with ``l`` rounded to float32 everywhere / near the non-periodic edges /
 inside, which shows where round-off is amplified (see benchmarks/README.md).
 
+``--float32-gap`` prints only the float32 drift table: each library's float32 answer against its
+own float64 answer, with both ghost-cell closures (``extrapolate_away``, both libraries' default,
+and the zero-slope ``constant``; hj_reachability gets it as an ``"edge"`` pad), on the
+double-integrator avoid tube (failure |p| >= 1, T = 3 s) at 101^2, 201^2, 401^2 and on Air3D,
+normalized by ``steps * 2^-24 * max|V|`` (constant under refinement: round-off not amplified).
+
 ``--quick`` uses 51^3 and 21^4. Each (library, problem) runs in its own subprocess so that its peak
 memory (ru_maxrss, which includes the ~0.3 GB of a process that imported jax) is its own. For each
 library the compile time is measured apart from the run (hj_reachability: ``jit.lower().compile()``;
@@ -33,6 +39,7 @@ Usage::
     python benchmarks/solver_vs_hj_reachability.py --quick
     python benchmarks/solver_vs_hj_reachability.py            # full sizes (~20 min on 2 cores)
     python benchmarks/solver_vs_hj_reachability.py --float64  # full sizes + float64 agreement
+    python benchmarks/solver_vs_hj_reachability.py --float32-gap --gap-max-cells 2e5  # ~15 min
 """
 
 from __future__ import annotations
@@ -50,14 +57,34 @@ from pathlib import Path
 
 os.environ.setdefault("JAX_PLATFORMS", "cpu")
 
-SIZES = {"full": {"air3d": (101, 101, 101), "quad": (31, 31, 31, 31)},
-         "quick": {"air3d": (51, 51, 51), "quad": (21, 21, 21, 21)}}
-HORIZON = {"air3d": 2.8, "quad": 5.0}
-DOMAIN = {"air3d": ((-6.0, -10.0, 0.0), (20.0, 10.0, 2 * math.pi), (False, False, True)),
-          "quad": ((-1.0, -2.0, -0.6, -4.0), (1.0, 2.0, 0.6, 4.0), (False,) * 4)}
+SIZES = {
+    "full": {"air3d": (101, 101, 101), "quad": (31, 31, 31, 31), "di": (401, 401)},
+    "quick": {"air3d": (51, 51, 51), "quad": (21, 21, 21, 21), "di": (201, 201)},
+}
+HORIZON = {"air3d": 2.8, "quad": 5.0, "di": 3.0}
+DOMAIN = {
+    "air3d": ((-6.0, -10.0, 0.0), (20.0, 10.0, 2 * math.pi), (False, False, True)),
+    "di": ((-2.0, -2.0), (2.0, 2.0), (False, False)),
+    "quad": ((-1.0, -2.0, -0.6, -4.0), (1.0, 2.0, 0.6, 4.0), (False,) * 4),
+}
 EDGE_BAND = 5  # --sensitivity: cells from a non-periodic edge that count as the edge band
 CONV_TOL, CONV_MAX_TIME = 1e-2, 60.0  # max |dV/dtau| (m^2/s) over cells >= 3 from the boundary
-QUAD = {"n0": 10.0, "d1": 8.0, "d0": 10.0, "g": 9.81, "u_max": math.pi / 9, "b_max": 0.5, "d_max": 0.1}
+#: --float32-gap: grids per problem (the double integrator over three refinements, issue 11)
+GAP_SHAPES = {
+    "di": [(101, 101), (201, 201), (401, 401)],
+    "air3d": [(51, 51, 51), (101, 101, 101)],
+    "quad": [(21, 21, 21, 21)],
+}
+BOUNDARIES = ("extrapolate_away", "constant")
+QUAD = {
+    "n0": 10.0,
+    "d1": 8.0,
+    "d0": 10.0,
+    "g": 9.81,
+    "u_max": math.pi / 9,
+    "b_max": 0.5,
+    "d_max": 0.1,
+}
 
 
 def _peak_mb() -> float:
@@ -65,9 +92,18 @@ def _peak_mb() -> float:
 
 
 # ---------------------------------------------------------------------------------------------
-def run_hjreach(problem: str, shape, out: str, convergence: bool = False, dtype: str = "float32",
-                cap: float | None = None, horizon: float | None = None, round_l: str | None = None,
-                every: float | None = None) -> dict:
+def run_hjreach(
+    problem: str,
+    shape,
+    out: str,
+    convergence: bool = False,
+    dtype: str = "float32",
+    cap: float | None = None,
+    horizon: float | None = None,
+    round_l: str | None = None,
+    every: float | None = None,
+    boundary: str = "extrapolate_away",
+) -> dict:
     from dataclasses import dataclass
 
     import jax.numpy as jnp
@@ -80,9 +116,33 @@ def run_hjreach(problem: str, shape, out: str, convergence: bool = False, dtype:
 
     lo, hi, per = DOMAIN[problem]
     grid = Grid(lo, hi, shape, per)
-    settings = SolverSettings(scheme="weno5", integrator="rk3", cfl=0.75, dissipation="global",
-                              boundary="extrapolate_away", dtype=dtype)
-    if problem == "air3d":
+    settings = SolverSettings(
+        scheme="weno5",
+        integrator="rk3",
+        cfl=0.75,
+        dissipation="global",
+        boundary=boundary,
+        dtype=dtype,
+    )
+    if problem == "di":
+
+        @dataclass(frozen=True)
+        class AvoidDI(AffineDynamics):
+            control_mode = "max"
+            disturbance_mode = "min"
+            control_set = Box([-1.0], [1.0])
+
+            def drift(self, x):
+                return jnp.array([x[1], 0.0 * x[0]])
+
+            def control_matrix(self, x):
+                return jnp.array([[0.0], [1.0]], dtype=x.dtype)
+
+        dyn = AvoidDI()
+        l = 1.0 - np.abs(grid.states[..., 0])
+        kw = {"kind": "brt"}
+    elif problem == "air3d":
+
         @dataclass(frozen=True)
         class Air3D(AffineDynamics):
             control_mode = "max"
@@ -114,7 +174,9 @@ def run_hjreach(problem: str, shape, out: str, convergence: bool = False, dtype:
             disturbance_set = Box([-q["b_max"], -q["d_max"]], [q["b_max"], q["d_max"]])
 
             def drift(self, x):
-                return jnp.array([x[1], q["g"] * jnp.tan(x[2]), -q["d1"] * x[2] + x[3], -q["d0"] * x[2]])
+                return jnp.array(
+                    [x[1], q["g"] * jnp.tan(x[2]), -q["d1"] * x[2] + x[3], -q["d0"] * x[2]]
+                )
 
             def control_matrix(self, x):
                 return jnp.array([[0.0], [0.0], [0.0], [q["n0"]]], dtype=x.dtype)
@@ -132,7 +194,7 @@ def run_hjreach(problem: str, shape, out: str, convergence: bool = False, dtype:
         for i, (p, n) in enumerate(zip(per, shape)):
             if not p:
                 idx = [slice(None)] * grid.ndim
-                idx[i] = np.r_[0:EDGE_BAND, n - EDGE_BAND:n]
+                idx[i] = np.r_[0:EDGE_BAND, n - EDGE_BAND : n]
                 band[tuple(idx)] = True
         where = {"all": np.ones_like(band), "edge": band, "interior": ~band}[round_l]
         l = np.where(where, np.asarray(l).astype(np.float32).astype(np.float64), l)
@@ -146,9 +208,14 @@ def run_hjreach(problem: str, shape, out: str, convergence: bool = False, dtype:
         res.update(conv_compile_s=time.perf_counter() - t0)
         t0 = time.perf_counter()
         sol = solve_to_convergence(dyn, grid, l, max_time=CONV_MAX_TIME, **ckw)
-        res.update(conv_s=time.perf_counter() - t0, conv_tau=float(sol.times[-1]),
-                   converged=sol.converged, residual=sol.residual, conv_steps=sol.steps,
-                   v_origin=float(grid.interpolate(sol.final, np.zeros(grid.ndim))))
+        res.update(
+            conv_s=time.perf_counter() - t0,
+            conv_tau=float(sol.times[-1]),
+            converged=sol.converged,
+            residual=sol.residual,
+            conv_steps=sol.steps,
+            v_origin=float(grid.interpolate(sol.final, np.zeros(grid.ndim))),
+        )
         return res
     # compile: a solve over one tiny step traces and compiles the same program (same shapes)
     t0 = time.perf_counter()
@@ -167,7 +234,14 @@ def run_hjreach(problem: str, shape, out: str, convergence: bool = False, dtype:
     return res
 
 
-def run_peer(problem: str, shape, out: str, dtype: str = "float32", horizon: float | None = None) -> dict:
+def run_peer(
+    problem: str,
+    shape,
+    out: str,
+    dtype: str = "float32",
+    horizon: float | None = None,
+    boundary: str = "extrapolate_away",
+) -> dict:
     import jax
 
     if dtype == "float64":  # hj_reachability computes in the dtype of the arrays it is given
@@ -178,25 +252,70 @@ def run_peer(problem: str, shape, out: str, dtype: str = "float32", horizon: flo
 
     lo, hi, per = DOMAIN[problem]
     pdims = tuple(i for i, p in enumerate(per) if p) or None
-    grid = hj.Grid.from_lattice_parameters_and_boundary_conditions(
-        hj.sets.Box(np.array(lo), np.array(hi)), shape,
-        periodic_dims=pdims[0] if pdims and len(pdims) == 1 else pdims)
-    if problem == "air3d":
+    if boundary == "extrapolate_away":
+        grid = hj.Grid.from_lattice_parameters_and_boundary_conditions(
+            hj.sets.Box(np.array(lo), np.array(hi)),
+            shape,
+            periodic_dims=pdims[0] if pdims and len(pdims) == 1 else pdims,
+        )
+    else:  # zero-slope ghost cells, hjreach's "constant" (not built into hj_reachability)
+
+        def edge(x, w):
+            return jnp.pad(x, ((w, w),), "edge")
+
+        bcs = tuple(hj.boundary_conditions.periodic if p else edge for p in per)
+        grid = hj.Grid.from_lattice_parameters_and_boundary_conditions(
+            hj.sets.Box(np.array(lo), np.array(hi)), shape, boundary_conditions=bcs
+        )
+    if problem == "di":
+
+        class AvoidDI(hj.ControlAndDisturbanceAffineDynamics):
+            def __init__(self):
+                super().__init__(
+                    "max",
+                    "min",
+                    hj.sets.Box(jnp.array([-1.0]), jnp.array([1.0])),
+                    hj.sets.Box(jnp.zeros(1), jnp.zeros(1)),
+                )
+
+            def open_loop_dynamics(self, x, t):
+                return jnp.array([x[1], 0.0 * x[0]])
+
+            def control_jacobian(self, x, t):
+                return jnp.array([[0.0], [1.0]])
+
+            def disturbance_jacobian(self, x, t):
+                return jnp.zeros((2, 1))
+
+        dyn = AvoidDI()
+        values = 1.0 - jnp.abs(grid.states[..., 0])
+        settings = hj.SolverSettings.with_accuracy(
+            "very_high", hamiltonian_postprocessor=hj.solver.backwards_reachable_tube
+        )
+    elif problem == "air3d":
         dyn = hj.systems.Air3d()
         values = jnp.linalg.norm(grid.states[..., :2], axis=-1) - 5.0
         settings = hj.SolverSettings.with_accuracy(
-            "very_high", hamiltonian_postprocessor=hj.solver.backwards_reachable_tube)
+            "very_high", hamiltonian_postprocessor=hj.solver.backwards_reachable_tube
+        )
     else:
         q = QUAD
 
         class QuadX(hj.ControlAndDisturbanceAffineDynamics):
             def __init__(self):
-                super().__init__("min", "max", hj.sets.Box(jnp.array([-q["u_max"]]), jnp.array([q["u_max"]])),
-                                 hj.sets.Box(jnp.array([-q["b_max"], -q["d_max"]]),
-                                             jnp.array([q["b_max"], q["d_max"]])))
+                super().__init__(
+                    "min",
+                    "max",
+                    hj.sets.Box(jnp.array([-q["u_max"]]), jnp.array([q["u_max"]])),
+                    hj.sets.Box(
+                        jnp.array([-q["b_max"], -q["d_max"]]), jnp.array([q["b_max"], q["d_max"]])
+                    ),
+                )
 
             def open_loop_dynamics(self, x, t):
-                return jnp.array([x[1], q["g"] * jnp.tan(x[2]), -q["d1"] * x[2] + x[3], -q["d0"] * x[2]])
+                return jnp.array(
+                    [x[1], q["g"] * jnp.tan(x[2]), -q["d1"] * x[2] + x[3], -q["d0"] * x[2]]
+                )
 
             def control_jacobian(self, x, t):
                 return jnp.array([[0.0], [0.0], [0.0], [q["n0"]]])
@@ -208,11 +327,17 @@ def run_peer(problem: str, shape, out: str, dtype: str = "float32", horizon: flo
         values = grid.states[..., 0] ** 2
         cost = values
         settings = hj.SolverSettings.with_accuracy(
-            "very_high", value_postprocessor=lambda t, v: jnp.maximum(v, cost))
+            "very_high", value_postprocessor=lambda t, v: jnp.maximum(v, cost)
+        )
     horizon = HORIZON[problem] if horizon is None else horizon
     times = jnp.array([0.0, -horizon])
-    res = {"lib": "hj_reachability", "version": hj.__version__ if hasattr(hj, "__version__") else "0.7.0",
-           "problem": problem, "shape": list(shape), "rss_setup_mb": _peak_mb()}
+    res = {
+        "lib": "hj_reachability",
+        "version": hj.__version__ if hasattr(hj, "__version__") else "0.7.0",
+        "problem": problem,
+        "shape": list(shape),
+        "rss_setup_mb": _peak_mb(),
+    }
     t0 = time.perf_counter()
     compiled = hj.solve.lower(settings, dyn, grid, times, values, progress_bar=False).compile()
     res["compile_s"] = time.perf_counter() - t0
@@ -232,20 +357,59 @@ def run_peer(problem: str, shape, out: str, dtype: str = "float32", horizon: flo
 def _child(args) -> None:
     dtype = "float64" if args.child.endswith("64") else "float32"
     if args.child.startswith("hjreach"):
-        res = run_hjreach(args.problem, tuple(args.shape), args.out, convergence=args.convergence,
-                          dtype=dtype, cap=args.cap, horizon=args.horizon, round_l=args.round_l,
-                          every=args.every)
+        res = run_hjreach(
+            args.problem,
+            tuple(args.shape),
+            args.out,
+            convergence=args.convergence,
+            dtype=dtype,
+            cap=args.cap,
+            horizon=args.horizon,
+            round_l=args.round_l,
+            every=args.every,
+            boundary=args.boundary,
+        )
     else:
-        res = run_peer(args.problem, tuple(args.shape), args.out, dtype=dtype, horizon=args.horizon)
+        res = run_peer(
+            args.problem,
+            tuple(args.shape),
+            args.out,
+            dtype=dtype,
+            horizon=args.horizon,
+            boundary=args.boundary,
+        )
     print("RESULT " + json.dumps(res), flush=True)
 
 
-def _spawn(lib: str, problem: str, shape, out: str, convergence: bool = False,
-           cap: float | None = None, round_l: str | None = None) -> dict:
-    cmd = [sys.executable, __file__, "--child", lib, "--problem", problem, "--out", out,
-           "--shape", *map(str, shape)] + (["--convergence"] if convergence else []) \
-        + (["--cap", str(cap)] if cap is not None else []) \
+def _spawn(
+    lib: str,
+    problem: str,
+    shape,
+    out: str,
+    convergence: bool = False,
+    cap: float | None = None,
+    round_l: str | None = None,
+    boundary: str = "extrapolate_away",
+) -> dict:
+    cmd = (
+        [
+            sys.executable,
+            __file__,
+            "--child",
+            lib,
+            "--problem",
+            problem,
+            "--out",
+            out,
+            "--boundary",
+            boundary,
+            "--shape",
+            *map(str, shape),
+        ]
+        + (["--convergence"] if convergence else [])
+        + (["--cap", str(cap)] if cap is not None else [])
         + (["--round-l", round_l] if round_l is not None else [])
+    )
     proc = subprocess.run(cmd, capture_output=True, text=True, check=False)
     for line in proc.stdout.splitlines():
         if line.startswith("RESULT "):
@@ -256,21 +420,57 @@ def _spawn(lib: str, problem: str, shape, out: str, convergence: bool = False,
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--quick", action="store_true", help="51^3 and 21^4 instead of 101^3 and 31^4")
-    ap.add_argument("--problems", nargs="+", default=["air3d", "quad"], choices=["air3d", "quad"])
+    ap.add_argument(
+        "--problems",
+        nargs="+",
+        default=None,
+        choices=["air3d", "quad", "di"],
+        help="default: air3d quad (with --float32-gap: di air3d)",
+    )
+    ap.add_argument(
+        "--float32-gap",
+        action="store_true",
+        help="only the float32 drift table: both libraries, both ghost-cell closures, each "
+        "float32 answer against the same library's float64 answer, over refinements",
+    )
+    ap.add_argument(
+        "--gap-max-cells",
+        type=float,
+        default=2e6,
+        help="--float32-gap: skip grids with more nodes than this",
+    )
+    ap.add_argument(
+        "--boundary", choices=BOUNDARIES, default="extrapolate_away", help=argparse.SUPPRESS
+    )
     ap.add_argument("--no-convergence", action="store_true", help="skip the convergence run")
-    ap.add_argument("--no-reference", action="store_true",
-                    help="skip hjreach's float64 reference solve (when the float64 agreement is off)")
-    ap.add_argument("--float64", action="store_true",
-                    help="also solve with both libraries in float64 and print their same-scheme agreement "
-                         "(on by default with --quick; adds ~2 min at quick sizes)")
-    ap.add_argument("--no-float64", action="store_true", help="skip the float64 agreement with --quick")
-    ap.add_argument("--child", choices=["hjreach", "hjreach64", "peer", "peer64"], help=argparse.SUPPRESS)
+    ap.add_argument(
+        "--no-reference",
+        action="store_true",
+        help="skip hjreach's float64 reference solve (when the float64 agreement is off)",
+    )
+    ap.add_argument(
+        "--float64",
+        action="store_true",
+        help="also solve with both libraries in float64 and print their same-scheme agreement "
+        "(on by default with --quick; adds ~2 min at quick sizes)",
+    )
+    ap.add_argument(
+        "--no-float64", action="store_true", help="skip the float64 agreement with --quick"
+    )
+    ap.add_argument(
+        "--child", choices=["hjreach", "hjreach64", "peer", "peer64"], help=argparse.SUPPRESS
+    )
     ap.add_argument("--horizon", type=float, default=None, help=argparse.SUPPRESS)
     ap.add_argument("--every", type=float, default=None, help=argparse.SUPPRESS)
-    ap.add_argument("--round-l", choices=["all", "edge", "interior"], default=None, help=argparse.SUPPRESS)
-    ap.add_argument("--sensitivity", action="store_true",
-                    help="float64 hjreach: effect of rounding l to float32 (everywhere / only within "
-                         f"{EDGE_BAND} cells of the non-periodic edges / only inside them), per problem")
+    ap.add_argument(
+        "--round-l", choices=["all", "edge", "interior"], default=None, help=argparse.SUPPRESS
+    )
+    ap.add_argument(
+        "--sensitivity",
+        action="store_true",
+        help="float64 hjreach: effect of rounding l to float32 (everywhere / only within "
+        f"{EDGE_BAND} cells of the non-periodic edges / only inside them), per problem",
+    )
     ap.add_argument("--problem", help=argparse.SUPPRESS)
     ap.add_argument("--shape", nargs="+", type=int, help=argparse.SUPPRESS)
     ap.add_argument("--out", help=argparse.SUPPRESS)
@@ -283,16 +483,25 @@ def main() -> None:
 
     import numpy as np
 
+    if args.float32_gap:
+        float32_gap_table(args.problems or ["di", "air3d"], args.gap_max_cells)
+        return
+    args.problems = args.problems or ["air3d", "quad"]
     size = "quick" if args.quick else "full"
     float64 = args.float64 or (args.quick and not args.no_float64)
     agree: list[float] = []
-    print(f"hjreach vs hj_reachability, {size} sizes, WENO5 + TVD-RK3 + CFL 0.75 + global LF, float32, "
-          f"{os.cpu_count()} CPU cores")
+    print(
+        f"hjreach vs hj_reachability, {size} sizes, WENO5 + TVD-RK3 + CFL 0.75 + global LF, float32, "
+        f"{os.cpu_count()} CPU cores"
+    )
     ratios = []
     with tempfile.TemporaryDirectory() as tmp:
         for problem in args.problems:
             shape = SIZES[size][problem]
-            a_out, b_out = str(Path(tmp) / f"{problem}_hjreach.npy"), str(Path(tmp) / f"{problem}_peer.npy")
+            a_out, b_out = (
+                str(Path(tmp) / f"{problem}_hjreach.npy"),
+                str(Path(tmp) / f"{problem}_peer.npy"),
+            )
             r_out = str(Path(tmp) / f"{problem}_ref64.npy")
             a = _spawn("hjreach", problem, shape, a_out)
             b = _spawn("peer", problem, shape, b_out)
@@ -305,15 +514,23 @@ def main() -> None:
             ratio = b["run_s"] / a["run_s"]
             ratios.append(ratio)
             grid_s = "x".join(map(str, shape))
-            print(f"\n{problem} {grid_s}, horizon {HORIZON[problem]} s ({a['steps']} steps of <= {a['dt']:.4g} s)")
-            print(f"  hjreach          run {a['run_s']:8.2f} s   compile {a['compile_s']:6.2f} s   "
-                  f"peak RSS {a['peak_mb']:7.0f} MB")
-            print(f"  hj_reachability  run {b['run_s']:8.2f} s   compile {b['compile_s']:6.2f} s   "
-                  f"peak RSS {b['peak_mb']:7.0f} MB")
+            print(
+                f"\n{problem} {grid_s}, horizon {HORIZON[problem]} s ({a['steps']} steps of <= {a['dt']:.4g} s)"
+            )
+            print(
+                f"  hjreach          run {a['run_s']:8.2f} s   compile {a['compile_s']:6.2f} s   "
+                f"peak RSS {a['peak_mb']:7.0f} MB"
+            )
+            print(
+                f"  hj_reachability  run {b['run_s']:8.2f} s   compile {b['compile_s']:6.2f} s   "
+                f"peak RSS {b['peak_mb']:7.0f} MB"
+            )
             print(f"  ratio (hj_reachability / hjreach run time): {ratio:.2f}x")
-            print(f"  max |V_hjreach - V_hj_reachability| = {diff:.3e}  "
-                  f"(value range {vrange:.3g}; relative {diff / vrange:.2e}); "
-                  f">= 3 cells from non-periodic edges: {diff_in:.3e} (relative {diff_in / vrange:.2e})")
+            print(
+                f"  max |V_hjreach - V_hj_reachability| = {diff:.3e}  "
+                f"(value range {vrange:.3g}; relative {diff / vrange:.2e}); "
+                f">= 3 cells from non-periodic edges: {diff_in:.3e} (relative {diff_in / vrange:.2e})"
+            )
             if float64 or not args.no_reference:
                 a64 = _spawn("hjreach64", problem, shape, r_out)
                 ref = np.load(r_out)
@@ -324,40 +541,105 @@ def main() -> None:
                     d64 = float(np.max(np.abs(ref - ref_b)))
                     r64 = float(ref_b.max() - ref_b.min())
                     agree.append(d64 / r64)
-                    print(f"  SAME SCHEME, float64 (both libraries, jax_enable_x64): max |V_hjreach - "
-                          f"V_hj_reachability| = {d64:.3e} (relative {d64 / r64:.2e} of the value range; "
-                          f"criterion 1e-4: {'met' if d64 / r64 <= 1e-4 else 'NOT met'}); float64 run "
-                          f"{a64['run_s']:.2f} s vs {b64['run_s']:.2f} s")
+                    print(
+                        f"  SAME SCHEME, float64 (both libraries, jax_enable_x64): max |V_hjreach - "
+                        f"V_hj_reachability| = {d64:.3e} (relative {d64 / r64:.2e} of the value range; "
+                        f"criterion 1e-4: {'met' if d64 / r64 <= 1e-4 else 'NOT met'}); float64 run "
+                        f"{a64['run_s']:.2f} s vs {b64['run_s']:.2f} s"
+                    )
                 ea, eb = float(np.max(np.abs(va - ref))), float(np.max(np.abs(vb - ref)))
-                ea_in, eb_in = float(np.max(np.abs(va - ref)[inner])), float(np.max(np.abs(vb - ref)[inner]))
+                ea_in, eb_in = (
+                    float(np.max(np.abs(va - ref)[inner])),
+                    float(np.max(np.abs(vb - ref)[inner])),
+                )
                 if args.sensitivity:
                     parts = []
                     for w in ("all", "edge", "interior"):
                         s_out = str(Path(tmp) / f"{problem}_round_{w}.npy")
                         _spawn("hjreach64", problem, shape, s_out, round_l=w)
                         ds = np.abs(np.load(s_out) - ref)
-                        parts.append(f"{w} {float(ds.max()) / vrange:.2e} (>= 3 cells: "
-                                     f"{float(ds[inner].max()) / vrange:.2e})")
-                    print(f"  float64 sensitivity, l rounded to float32 in cells [all | within {EDGE_BAND} of "
-                          f"non-periodic edges | the rest], relative change: " + ", ".join(parts))
-                print(f"  float32 error against the float64 answer: hjreach {ea:.3e}, hj_reachability "
-                      f"{eb:.3e} (relative {ea / vrange:.2e}, {eb / vrange:.2e}); >= 3 cells from "
-                      f"non-periodic edges: relative {ea_in / vrange:.2e}, {eb_in / vrange:.2e}")
+                        parts.append(
+                            f"{w} {float(ds.max()) / vrange:.2e} (>= 3 cells: "
+                            f"{float(ds[inner].max()) / vrange:.2e})"
+                        )
+                    print(
+                        f"  float64 sensitivity, l rounded to float32 in cells [all | within {EDGE_BAND} of "
+                        f"non-periodic edges | the rest], relative change: " + ", ".join(parts)
+                    )
+                print(
+                    f"  float32 error against the float64 answer: hjreach {ea:.3e}, hj_reachability "
+                    f"{eb:.3e} (relative {ea / vrange:.2e}, {eb / vrange:.2e}); >= 3 cells from "
+                    f"non-periodic edges: relative {ea_in / vrange:.2e}, {eb_in / vrange:.2e}"
+                )
         if "quad" in args.problems and not args.no_convergence:
             shape = SIZES[size]["quad"]
             for cap in (None, 0.8):
-                c = _spawn("hjreach", "quad", shape, str(Path(tmp) / "conv.npy"), convergence=True, cap=cap)
-                what = "cost x_r^2" if cap is None else f"cost min(x_r^2, {cap}^2) as synth/quad10d.py"
-                print(f"\nquad {'x'.join(map(str, shape))} to convergence, {what} (hjreach; max |dV/dtau| < "
-                      f"{CONV_TOL:g} m^2/s over cells >= 3 from the boundary, checked every 20 steps, max "
-                      f"{CONV_MAX_TIME:g} s): converged={c['converged']} at tau = {c['conv_tau']:.2f} s "
-                      f"({c['conv_steps']} steps, last rate {c['residual']:.2e}) in {c['conv_s']:.2f} s "
-                      f"(+ compile {c['conv_compile_s']:.2f} s); V(0) = {c['v_origin']:.4f} m^2 -> sqrt = "
-                      f"{math.sqrt(max(c['v_origin'], 0)):.3f} m")
+                c = _spawn(
+                    "hjreach", "quad", shape, str(Path(tmp) / "conv.npy"), convergence=True, cap=cap
+                )
+                what = (
+                    "cost x_r^2" if cap is None else f"cost min(x_r^2, {cap}^2) as synth/quad10d.py"
+                )
+                print(
+                    f"\nquad {'x'.join(map(str, shape))} to convergence, {what} (hjreach; max |dV/dtau| < "
+                    f"{CONV_TOL:g} m^2/s over cells >= 3 from the boundary, checked every 20 steps, max "
+                    f"{CONV_MAX_TIME:g} s): converged={c['converged']} at tau = {c['conv_tau']:.2f} s "
+                    f"({c['conv_steps']} steps, last rate {c['residual']:.2e}) in {c['conv_s']:.2f} s "
+                    f"(+ compile {c['conv_compile_s']:.2f} s); V(0) = {c['v_origin']:.4f} m^2 -> sqrt = "
+                    f"{math.sqrt(max(c['v_origin'], 0)):.3f} m"
+                )
     if agree:
-        print(f"\nsame-scheme agreement in float64: max relative difference {max(agree):.2e} "
-              f"(criterion 1e-4: {'met' if max(agree) <= 1e-4 else 'NOT met'})")
+        print(
+            f"\nsame-scheme agreement in float64: max relative difference {max(agree):.2e} "
+            f"(criterion 1e-4: {'met' if max(agree) <= 1e-4 else 'NOT met'})"
+        )
     print(f"\nspeedup vs hj_reachability: min {min(ratios):.2f}x")
+
+
+def float32_gap_table(problems, max_cells: float) -> None:
+    """Each library's float32 answer against its own float64 answer, per ghost-cell closure and grid.
+
+    ``rel`` is the max gap over the value range; ``norm`` divides the gap by what a stable scheme
+    accumulates, ``steps * 2^-24 * max|V|`` (steps of hjreach's schedule, which hj_reachability
+    shares): a constant ``norm`` under refinement is round-off that is not amplified.
+    """
+    import numpy as np
+
+    print(
+        f"float32 - float64 gap per library (WENO5 + TVD-RK3 + CFL 0.75 + global LF), "
+        f"{os.cpu_count()} CPU cores; rel = gap / value range, norm = gap / (steps 2^-24 max|V|)"
+    )
+    print(
+        f"{'problem':>8} {'grid':>12} {'boundary':>17} {'steps':>6} | {'hjreach rel':>11} {'norm':>7} | "
+        f"{'hj_reach. rel':>13} {'norm':>7} | wall s (hjreach f32, hj_reach. f32)"
+    )
+    with tempfile.TemporaryDirectory() as tmp:
+        for problem in problems:
+            for shape in GAP_SHAPES[problem]:
+                if math.prod(shape) > max_cells:
+                    continue
+                for bnd in BOUNDARIES:
+                    out = {
+                        k: str(Path(tmp) / f"{k}.npy")
+                        for k in ("hjreach", "hjreach64", "peer", "peer64")
+                    }
+                    res = {k: _spawn(k, problem, shape, out[k], boundary=bnd) for k in out}
+                    steps = res["hjreach"]["steps"]
+                    row = []
+                    for lib in ("hjreach", "peer"):
+                        v32 = np.load(out[lib]).astype(np.float64)
+                        v64 = np.load(out[lib + "64"])
+                        gap = float(np.max(np.abs(v32 - v64)))
+                        row += [
+                            gap / float(v64.max() - v64.min()),
+                            gap / (steps * 2.0**-24 * float(np.abs(v64).max())),
+                        ]
+                    print(
+                        f"{problem:>8} {'x'.join(map(str, shape)):>12} {bnd:>17} {steps:>6} | "
+                        f"{row[0]:11.2e} {row[1]:7.2f} | {row[2]:13.2e} {row[3]:7.2f} | "
+                        f"{res['hjreach']['run_s']:.1f}, {res['peer']['run_s']:.1f}",
+                        flush=True,
+                    )
 
 
 if __name__ == "__main__":
