@@ -53,15 +53,22 @@ def periodic(v: Array, axis: int, width: int) -> Array:
     )
 
 
-def _extrap(v: Array, axis: int, width: int, away: bool) -> Array:
+def _extrap(v: Array, axis: int, width: int, mode: str) -> Array:
     n = v.shape[axis]
     v0 = lax.slice_in_dim(v, 0, 1, axis=axis)
     v1 = lax.slice_in_dim(v, 1, 2, axis=axis)
     vn = lax.slice_in_dim(v, n - 1, n, axis=axis)
     vm = lax.slice_in_dim(v, n - 2, n - 1, axis=axis)
-    if away:
+    if mode == "away":
         s_lo = jnp.sign(v0) * jnp.abs(v1 - v0)
         s_hi = jnp.sign(vn) * jnp.abs(vn - vm)
+    elif mode == "zero":
+        # exactly zero (the values are finite), written as a product so that XLA:CPU keeps the
+        # ghost layer in the stencil's fusion: the broadcast or repeated-slice forms of the same
+        # ghost values made the stepping loop 3.6-8x slower (quad tracking 25 x 25 x 13 x 17,
+        # ENO2 + RK2, 196 steps: 3.4 s and 6.9 s against 0.94 s)
+        s_lo = 0.0 * (v0 - v1)
+        s_hi = 0.0 * (vn - vm)
     else:
         s_lo = v0 - v1
         s_hi = vn - vm
@@ -72,18 +79,15 @@ def _extrap(v: Array, axis: int, width: int, away: bool) -> Array:
 
 
 def extrapolate(v: Array, axis: int, width: int) -> Array:
-    return _extrap(v, axis, width, away=False)
+    return _extrap(v, axis, width, "linear")
 
 
 def extrapolate_away(v: Array, axis: int, width: int) -> Array:
-    return _extrap(v, axis, width, away=True)
+    return _extrap(v, axis, width, "away")
 
 
 def constant(v: Array, axis: int, width: int) -> Array:
-    n = v.shape[axis]
-    v0 = lax.slice_in_dim(v, 0, 1, axis=axis)
-    vn = lax.slice_in_dim(v, n - 1, n, axis=axis)
-    return jnp.concatenate([v0] * width + [v] + [vn] * width, axis=axis)
+    return _extrap(v, axis, width, "zero")
 
 
 BOUNDARIES: dict[str, BoundaryCondition] = {
