@@ -3,7 +3,7 @@ checks included) and the import time of the runtime, which must not load jax.
 
     python benchmarks/dm_lookup.py [--n 41] [--decisions 20000]
 
-Targets (issue 4): decision p99 <= 50 us warm; `import hjreach.rta` < 0.3 s in a fresh process.
+Targets: decision p99 <= 50 us warm; `import hjreach.rta` < 0.3 s in a fresh process.
 """
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""Refinement study of the quad x-subsystem's tracking error bound (issue 11).
+"""Refinement study of the quad x-subsystem's tracking error bound.
 
 For each tracking grid, the FaSTrack max-cost solve of `synth.quad10d.tracking._max_cost` (cost
 x_r^2 uncapped, zero-slope ghost cells, run until the interior rate has stopped) against the

@@ -4,7 +4,7 @@ Scheme for both: WENO5, TVD-RK3, CFL 0.75, global Lax-Friedrichs (node-wise coef
 partial bounds over all gradients, as ToolboxLS and hj_reachability define GLF), ghost cells
 extrapolated away from zero (both libraries' default), float32, fixed horizon.
 
-Problems (issue 2):
+Problems:
 
 * Air3D: two Dubins cars (speed 5, turn rate 1, collision radius 5), evader controls (max),
   pursuer disturbs (min); grid 101^3 over [-6, 20] x [-10, 10] x [0, 2 pi) periodic in theta;
@@ -69,7 +69,7 @@ DOMAIN = {
 }
 EDGE_BAND = 5  # --sensitivity: cells from a non-periodic edge that count as the edge band
 CONV_TOL, CONV_MAX_TIME = 1e-2, 60.0  # max |dV/dtau| (m^2/s) over cells >= 3 from the boundary
-#: --float32-gap: grids per problem (the double integrator over three refinements, issue 11)
+#: --float32-gap: grids per problem (the double integrator over three refinements)
 GAP_SHAPES = {
     "di": [(101, 101), (201, 201), (401, 401)],
     "air3d": [(51, 51, 51), (101, 101, 101)],

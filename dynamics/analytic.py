@@ -147,8 +147,13 @@ class Air3D(AffineDynamics):
         return Box([-self.pursuer_turn_rate], [self.pursuer_turn_rate])
 
     def drift(self, x):
-        return jnp.array([-self.evader_speed + self.pursuer_speed * jnp.cos(x[2]),
-                          self.pursuer_speed * jnp.sin(x[2]), 0.0 * x[0]])
+        return jnp.array(
+            [
+                -self.evader_speed + self.pursuer_speed * jnp.cos(x[2]),
+                self.pursuer_speed * jnp.sin(x[2]),
+                0.0 * x[0],
+            ]
+        )
 
     def control_matrix(self, x):
         return jnp.array([[x[1]], [-x[0]], [-1.0 + 0.0 * x[0]]])

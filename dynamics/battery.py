@@ -95,26 +95,39 @@ class BatteryQuad:
     def __post_init__(self) -> None:
         for f in fields(self):
             v = getattr(self, f.name)
-            if isinstance(v, (int, float)) and not isinstance(v, bool) and (
-                    not math.isfinite(v) or v < 0 or (v == 0 and f.name != "avionics_power")):
-                raise ConfigError(f"battery.{f.name}", f"must be finite and > 0 (avionics_power >= 0), got {v}")
+            if (
+                isinstance(v, (int, float))
+                and not isinstance(v, bool)
+                and (not math.isfinite(v) or v < 0 or (v == 0 and f.name != "avionics_power"))
+            ):
+                raise ConfigError(
+                    f"battery.{f.name}", f"must be finite and > 0 (avionics_power >= 0), got {v}"
+                )
         if self.efficiency > 1:
             raise ConfigError("battery.efficiency", f"must be in (0, 1], got {self.efficiency}")
         if not self.landing_thrust_min < 1 < self.landing_thrust_max <= self.thrust_to_weight:
-            raise ConfigError("battery.landing_thrust_min/max",
-                              f"need landing_thrust_min < 1 < landing_thrust_max <= thrust_to_weight, got "
-                              f"{self.landing_thrust_min}, {self.landing_thrust_max}, {self.thrust_to_weight}")
+            raise ConfigError(
+                "battery.landing_thrust_min/max",
+                f"need landing_thrust_min < 1 < landing_thrust_max <= thrust_to_weight, got "
+                f"{self.landing_thrust_min}, {self.landing_thrust_max}, {self.thrust_to_weight}",
+            )
         if self.landing_accel > (1 - self.landing_thrust_min) * self.g:
-            raise ConfigError("battery.landing_accel",
-                              f"the ramp needs downward acceleration {self.landing_accel} m/s², more than the "
-                              f"thrust band allows ({(1 - self.landing_thrust_min) * self.g:.3g} m/s²)")
+            raise ConfigError(
+                "battery.landing_accel",
+                f"the ramp needs downward acceleration {self.landing_accel} m/s², more than the "
+                f"thrust band allows ({(1 - self.landing_thrust_min) * self.g:.3g} m/s²)",
+            )
         if not self.min_descent_rate <= self.max_descent_rate:
-            raise ConfigError("battery.min_descent_rate",
-                              f"must be <= max_descent_rate {self.max_descent_rate}, got {self.min_descent_rate}")
+            raise ConfigError(
+                "battery.min_descent_rate",
+                f"must be <= max_descent_rate {self.max_descent_rate}, got {self.min_descent_rate}",
+            )
         if self.touchdown_speed < self.min_descent_rate:
-            raise ConfigError("battery.touchdown_speed",
-                              f"must be >= min_descent_rate {self.min_descent_rate} (else no admissible landing "
-                              f"touches down), got {self.touchdown_speed}")
+            raise ConfigError(
+                "battery.touchdown_speed",
+                f"must be >= min_descent_rate {self.min_descent_rate} (else no admissible landing "
+                f"touches down), got {self.touchdown_speed}",
+            )
 
     # --------------------------------------------------------------------------------- physics
     @property
@@ -144,7 +157,7 @@ class BatteryQuad:
         T = np.asarray(thrust, dtype=float)
         vc = np.maximum(np.asarray(climb_rate, dtype=float), 0.0)
         vh2 = T / (2 * self.air_density * self.disk_area)
-        ideal = T * (vc / 2 + np.sqrt(vc ** 2 / 4 + vh2))
+        ideal = T * (vc / 2 + np.sqrt(vc**2 / 4 + vh2))
         return ideal / self.efficiency + self.avionics_power
 
     def cost(self, thrust: Any, duration: Any, climb_rate: Any = 0.0) -> np.ndarray:
@@ -170,7 +183,9 @@ class BatteryQuad:
         V, a = self.min_descent_rate, self.landing_accel
         t_ramp = np.minimum(V / a, np.sqrt(2 * h / a))
         t_total = self.slowest_landing_time(h)
-        e = (self.power(self.mass * (self.g - a)) * t_ramp + self.power(self.weight) * (t_total - t_ramp))
+        e = self.power(self.mass * (self.g - a)) * t_ramp + self.power(self.weight) * (
+            t_total - t_ramp
+        )
         return e / self.energy
 
     def landing_charge_upper_bound(self, h: Any) -> np.ndarray:
@@ -193,5 +208,8 @@ def from_params(params: dict[str, Any]) -> BatteryQuad:
     names = {f.name for f in fields(BatteryQuad) if f.name not in ("axes", "units")}
     unknown = sorted(set(params) - names)
     if unknown:
-        raise ConfigError(f"battery parameter {unknown[0]!r}", f"unknown; valid parameters: {', '.join(sorted(names))}")
+        raise ConfigError(
+            f"battery parameter {unknown[0]!r}",
+            f"unknown; valid parameters: {', '.join(sorted(names))}",
+        )
     return BatteryQuad(**{k: float(v) for k, v in params.items()})

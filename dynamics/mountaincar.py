@@ -82,10 +82,14 @@ class MountainCar:
             raise ConfigError(
                 "mountaincar.cliff",
                 f"must lie in ({self.min_position + self.max_speed:g}, {self.goal_position:g}) so that "
-                f"the cliff (not gymnasium's wall at {self.min_position:g}) is the left boundary; got {self.cliff}")
+                f"the cliff (not gymnasium's wall at {self.min_position:g}) is the left boundary; got {self.cliff}",
+            )
         if self.power <= 0 or self.max_speed <= 0 or self.gravity < 0:
-            raise ConfigError("mountaincar", "power and max_speed must be > 0 and gravity >= 0, got "
-                              f"power={self.power}, max_speed={self.max_speed}, gravity={self.gravity}")
+            raise ConfigError(
+                "mountaincar",
+                "power and max_speed must be > 0 and gravity >= 0, got "
+                f"power={self.power}, max_speed={self.max_speed}, gravity={self.gravity}",
+            )
 
     # ----------------------------------------------------------------------------------------------
     def step(self, x: Any, v: Any, a: Any) -> tuple[np.ndarray, np.ndarray]:
@@ -97,7 +101,9 @@ class MountainCar:
         x = np.asarray(x, dtype=np.float64)
         v = np.asarray(v, dtype=np.float64)
         force = np.clip(np.asarray(a, dtype=np.float64), -1.0, 1.0)
-        v1 = np.clip(v + force * self.power - self.gravity * np.cos(3.0 * x), -self.max_speed, self.max_speed)
+        v1 = np.clip(
+            v + force * self.power - self.gravity * np.cos(3.0 * x), -self.max_speed, self.max_speed
+        )
         x1 = np.clip(x + v1, self.min_position, self.max_position)
         v1 = np.where((x1 == self.min_position) & (v1 < 0), 0.0, v1)
         return x1, v1
@@ -110,7 +116,8 @@ class MountainCar:
     def at_goal(self, x: Any, v: Any) -> np.ndarray | bool:
         """gymnasium's termination test: x >= goal_position and v >= goal_velocity."""
         out = (np.asarray(x, dtype=np.float64) >= self.goal_position) & (
-            np.asarray(v, dtype=np.float64) >= self.goal_velocity)
+            np.asarray(v, dtype=np.float64) >= self.goal_velocity
+        )
         return bool(out) if np.ndim(out) == 0 else out
 
     def height(self, x: Any) -> np.ndarray:
@@ -118,8 +125,16 @@ class MountainCar:
         return 0.45 * np.sin(3.0 * np.asarray(x, dtype=np.float64)) + 0.55
 
     # ----------------------------------------------------------------------------------------------
-    def image_box(self, x0: np.ndarray, x1: np.ndarray, v0: np.ndarray, v1: np.ndarray,
-                  a_lo: float, a_hi: float, slack: float = 0.0) -> tuple[np.ndarray, ...]:
+    def image_box(
+        self,
+        x0: np.ndarray,
+        x1: np.ndarray,
+        v0: np.ndarray,
+        v1: np.ndarray,
+        a_lo: float,
+        a_hi: float,
+        slack: float = 0.0,
+    ) -> tuple[np.ndarray, ...]:
         """A box containing the image of the cell [x0,x1]×[v0,v1] under every action in [a_lo, a_hi].
 
         Exact per coordinate up to `slack`: v' = clip(v + p·a - g·cos 3x) is increasing in v and a,
@@ -133,8 +148,16 @@ class MountainCar:
         vlo = np.clip(v0 + self.power * a_lo - self.gravity * cmax, -self.max_speed, self.max_speed)
         vhi = np.clip(v1 + self.power * a_hi - self.gravity * cmin, -self.max_speed, self.max_speed)
         # x' bounds at the corners (monotone in x): use the exact per-corner v'
-        vlo_c = np.clip(v0 + self.power * a_lo - self.gravity * np.cos(3.0 * x0), -self.max_speed, self.max_speed)
-        vhi_c = np.clip(v1 + self.power * a_hi - self.gravity * np.cos(3.0 * x1), -self.max_speed, self.max_speed)
+        vlo_c = np.clip(
+            v0 + self.power * a_lo - self.gravity * np.cos(3.0 * x0),
+            -self.max_speed,
+            self.max_speed,
+        )
+        vhi_c = np.clip(
+            v1 + self.power * a_hi - self.gravity * np.cos(3.0 * x1),
+            -self.max_speed,
+            self.max_speed,
+        )
         xlo = np.minimum(x0 + vlo_c, self.max_position)
         xhi = np.minimum(x1 + vhi_c, self.max_position)
         return xlo - slack, xhi + slack, vlo - slack, vhi + slack

@@ -200,12 +200,15 @@ class ReferenceTrackingX(_AttitudeAxis):
 
     @property
     def disturbance_set(self) -> Box:
-        return Box([-self.a_ref_max, -self.d_x_max, -self.d_v_max],
-                   [self.a_ref_max, self.d_x_max, self.d_v_max])
+        return Box(
+            [-self.a_ref_max, -self.d_x_max, -self.d_v_max],
+            [self.a_ref_max, self.d_x_max, self.d_v_max],
+        )
 
     def disturbance_matrix(self, x):
-        return jnp.array([[0.0, 1.0, 0.0], [-1.0, 0.0, 1.0], [0.0, 0.0, 0.0], [0.0, 0.0, 0.0]],
-                         dtype=x.dtype)
+        return jnp.array(
+            [[0.0, 1.0, 0.0], [-1.0, 0.0, 1.0], [0.0, 0.0, 0.0], [0.0, 0.0, 0.0]], dtype=x.dtype
+        )
 
 
 @dataclass(frozen=True)
@@ -236,8 +239,10 @@ class ReferenceTrackingZ(_ThrustAxis):
 
     @property
     def disturbance_set(self) -> Box:
-        return Box([-self.a_ref_max, -self.d_z_max, -self.d_v_max],
-                   [self.a_ref_max, self.d_z_max, self.d_v_max])
+        return Box(
+            [-self.a_ref_max, -self.d_z_max, -self.d_v_max],
+            [self.a_ref_max, self.d_z_max, self.d_v_max],
+        )
 
     def disturbance_matrix(self, x):
         return jnp.array([[0.0, 1.0, 0.0], [-1.0, 0.0, 1.0]], dtype=x.dtype)

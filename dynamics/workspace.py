@@ -1,7 +1,7 @@
 """Workspace models for the motion-primitive DM: position and velocity under the AC's acceleration bound.
 
 The decision module asks "can some admissible input drive the drone out of phi_safe within t?"
-(design notes, Reach(s, *, t)). Any command the AC's output contract admits (tilt |theta| <= theta_max
+(Reach(s, *, t) in artifacts/FORMAT.md). Any command the AC's output contract admits (tilt |theta| <= theta_max
 per axis, thrust in [u_T_min, u_T_max]) produces an acceleration of at most g tan(theta_max) per
 horizontal axis and kT u_T - g vertically, plus the model disturbance. Both the AC's input and the
 disturbance cooperate in this reach problem: `control_mode = disturbance_mode = "min"` with the

@@ -12,9 +12,9 @@ import numpy as np
 from hjreach.rta import ContinuousPlant, RTASystem, Topic, node, rta, simulate
 from hjreach.sets import Box
 
-A, P, DELTA = 1.0, 10.0, 0.1                                   # m/s^2, m, s
+A, P, DELTA = 1.0, 10.0, 0.1  # m/s^2, m, s
 
-State = Topic("State", default=[0.0, 0.0])                     # (p, v), written by the plant
+State = Topic("State", default=[0.0, 0.0])  # (p, v), written by the plant
 Accel = Topic("Accel", default=[0.0], assumes=Box([-A], [A]))  # the actuator contract
 
 
@@ -22,32 +22,44 @@ def braking_point(s):
     return s[0] + s[1] * abs(s[1]) / (2 * A)
 
 
-def time_to_failure(s):                                        # worst case: a = +A
+def time_to_failure(s):  # worst case: a = +A
     g = P - braking_point(s)
     return 0.0 if g <= 0 else (np.sqrt(max(s[1], 0.0) ** 2 + A * g) - s[1]) / A
 
 
 @node(period=0.02, subscribes=[State], publishes=[Accel])
-def eager(state, inputs):                                      # AC: chase a goal behind the wall
+def eager(state, inputs):  # AC: chase a goal behind the wall
     p, v = inputs["State"]
     return state, {"Accel": [float(np.clip(2.0 * (12.0 - p) - 1.5 * v, -A, A))]}
 
 
 @node(period=0.05, subscribes=[State], publishes=[Accel])
-def brake(state, inputs):                                      # SC: brake, then back off slowly
+def brake(state, inputs):  # SC: brake, then back off slowly
     return state, {"Accel": [-A if inputs["State"][1] > -0.5 else 0.0]}
 
 
-cart = rta("cart", eager, brake, DELTA,
-           phi_safer=lambda s: time_to_failure(s) > 3 * DELTA,
-           ttf2d=lambda s: time_to_failure(s) <= 2 * DELTA,
-           phi_safe=lambda s: braking_point(s) <= P + 1e-9)
+cart = rta(
+    "cart",
+    eager,
+    brake,
+    DELTA,
+    phi_safer=lambda s: time_to_failure(s) > 3 * DELTA,
+    ttf2d=lambda s: time_to_failure(s) <= 2 * DELTA,
+    phi_safe=lambda s: braking_point(s) <= P + 1e-9,
+)
 
-plant = ContinuousPlant([0.0, 0.0], subscribes=["Accel"], publishes=["State"],
-                        derivative=lambda x, u: [x[1], u["Accel"][0]], substep=1e-3)
+plant = ContinuousPlant(
+    [0.0, 0.0],
+    subscribes=["Accel"],
+    publishes=["State"],
+    derivative=lambda x, u: [x[1], u["Accel"][0]],
+    substep=1e-3,
+)
 
 trace = simulate(RTASystem([cart]), 10.0, plant=plant)
 print(trace.format())
 s = trace.summary()
-print(f"AC in control {s['modules']['cart']['time_in_ac_s']:.2f} s of {s['duration_s']:.0f} s, "
-      f"{s['modules']['cart']['switches']} switches, {s['violations']} φ_safe violations")
+print(
+    f"AC in control {s['modules']['cart']['time_in_ac_s']:.2f} s of {s['duration_s']:.0f} s, "
+    f"{s['modules']['cart']['switches']} switches, {s['violations']} φ_safe violations"
+)

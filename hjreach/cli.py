@@ -37,7 +37,11 @@ from typing import Any
 from hjreach.errors import ConfigError, HjreachError
 
 RESOLUTIONS = ("coarse", "default", "fine")
-MODELS = ("quad10d", "battery", "mountaincar")  # = synth.pipeline.PIPELINES (a test holds them equal)
+MODELS = (
+    "quad10d",
+    "battery",
+    "mountaincar",
+)  # = synth.pipeline.PIPELINES (a test holds them equal)
 DEMOS = ("mountaincar", "quad10d")
 CAMPAIGNS = ("mountaincar",)
 
@@ -58,8 +62,14 @@ def _width() -> int:
 
 def _wrap(text: str, indent: str = "", first: str | None = None) -> str:
     first = indent if first is None else first
-    return textwrap.fill(text, width=_width(), initial_indent=first, subsequent_indent=indent + "  ",
-                         break_long_words=True, break_on_hyphens=False)
+    return textwrap.fill(
+        text,
+        width=_width(),
+        initial_indent=first,
+        subsequent_indent=indent + "  ",
+        break_long_words=True,
+        break_on_hyphens=False,
+    )
 
 
 def _positive(name: str):
@@ -80,7 +90,9 @@ def _count(name: str):
         try:
             value = int(text)
         except ValueError:
-            raise argparse.ArgumentTypeError(f"{name} must be a whole number, got {text!r}") from None
+            raise argparse.ArgumentTypeError(
+                f"{name} must be a whole number, got {text!r}"
+            ) from None
         if value < 1:
             raise argparse.ArgumentTypeError(f"{name} must be >= 1, got {text!r}")
         return value
@@ -125,7 +137,9 @@ def _is_artifact(path: Path) -> bool:
         return False
 
 
-def check_output_path(path: Path, *, force: bool, option: str = "--out", what: str = "artifact") -> Path:
+def check_output_path(
+    path: Path, *, force: bool, option: str = "--out", what: str = "artifact"
+) -> Path:
     """Refuse, before any work, an output that cannot be written or would silently replace a file.
 
     A directory, a missing or read-only parent, a read-only file, an existing file without
@@ -143,13 +157,20 @@ def check_output_path(path: Path, *, force: bool, option: str = "--out", what: s
         with tempfile.NamedTemporaryFile(dir=parent, prefix=f".{path.name}.", suffix=".probe"):
             pass
     except OSError as e:
-        raise ConfigError(option, f"directory {parent} is not writable ({e.strerror})", source=path) from None
+        raise ConfigError(
+            option, f"directory {parent} is not writable ({e.strerror})", source=path
+        ) from None
     if path.exists():
         if not force:
-            raise ConfigError(option, "exists; pass --force to replace it (nothing was written)", source=path)
+            raise ConfigError(
+                option, "exists; pass --force to replace it (nothing was written)", source=path
+            )
         if what == "artifact" and not _is_artifact(path):
-            raise ConfigError(option, "exists and is not an hjreach artifact; refusing to replace it even "
-                              "with --force", source=path)
+            raise ConfigError(
+                option,
+                "exists and is not an hjreach artifact; refusing to replace it even with --force",
+                source=path,
+            )
         if not os.access(path, os.W_OK):
             raise ConfigError(option, "exists and is not writable", source=path)
     return path.resolve()
@@ -160,8 +181,10 @@ def _shares_line(shares: dict) -> str:
     def pct(v):
         return "n/a" if v is None else f"{100 * v:.1f} %"
 
-    return (f"φ_safe {pct(shares['phi_safe'])} of the tables' box; of φ_safe: PhiSafer (hand back) "
-            f"{pct(shares['phi_safer'])}, TTF2D band (switch to SC) {pct(shares['ttf2d_band'])}")
+    return (
+        f"φ_safe {pct(shares['phi_safe'])} of the tables' box; of φ_safe: PhiSafer (hand back) "
+        f"{pct(shares['phi_safer'])}, TTF2D band (switch to SC) {pct(shares['ttf2d_band'])}"
+    )
 
 
 def assess(art: Any, spec: Any, checks: list) -> list[str]:
@@ -174,13 +197,17 @@ def assess(art: Any, spec: Any, checks: list) -> list[str]:
     ps, pr = shares["phi_safe"], shares["phi_safer"]
     levers = dict(spec.levers)
     if ps is not None and ps < spec.min_phi_safe_share:
-        problems.append(f"φ_safe covers {100 * ps:.2f} % of the tables' box, below {spec.name}'s minimum "
-                        f"{100 * spec.min_phi_safe_share:g} %" + (f"; it is set by {levers['phi_safe']}"
-                                                               if "phi_safe" in levers else ""))
+        problems.append(
+            f"φ_safe covers {100 * ps:.2f} % of the tables' box, below {spec.name}'s minimum "
+            f"{100 * spec.min_phi_safe_share:g} %"
+            + (f"; it is set by {levers['phi_safe']}" if "phi_safe" in levers else "")
+        )
     elif pr is not None and pr < spec.min_phi_safer_share:
-        problems.append(f"PhiSafer (hand back to the AC) is {100 * pr:.2f} % of φ_safe, below {spec.name}'s "
-                        f"minimum {100 * spec.min_phi_safer_share:g} %: the AC would rarely get control"
-                        + (f"; it is set by {levers['phi_safer']}" if "phi_safer" in levers else ""))
+        problems.append(
+            f"PhiSafer (hand back to the AC) is {100 * pr:.2f} % of φ_safe, below {spec.name}'s "
+            f"minimum {100 * spec.min_phi_safer_share:g} %: the AC would rarely get control"
+            + (f"; it is set by {levers['phi_safer']}" if "phi_safer" in levers else "")
+        )
     return problems
 
 
@@ -189,7 +216,11 @@ def _summary_lines(art: Any, shares: dict, wall: float, path: Path | None) -> li
     tebs = {k: v for k, v in art.scalars.items() if k.startswith("teb_") and "without" not in k}
     if tebs:
         lines.append("TEB " + ", ".join(f"{k[4:]} {v:.3g} m" for k, v in sorted(tebs.items())))
-    margins = [(n, t.margin) for n, t in art.tables.items() if any(s.when_unsure is not None for s in t.sets.values())]
+    margins = [
+        (n, t.margin)
+        for n, t in art.tables.items()
+        if any(s.when_unsure is not None for s in t.sets.values())
+    ]
     if margins:
         lines.append("margins " + ", ".join(f"{n} {m:.3g}" for n, m in margins))
     lines.append(f"time {wall:.1f} s")
@@ -203,11 +234,19 @@ def cmd_synth(args: argparse.Namespace) -> int:
 
     pipeline = _pipeline(args.model)
     spec = pipeline.SPEC
-    run = validate_run(spec, delta=args.delta, ac_period=args.ac_period, sc_period=args.sc_period,
-                       resolution=args.resolution, map_file=args.map)
+    run = validate_run(
+        spec,
+        delta=args.delta,
+        ac_period=args.ac_period,
+        sc_period=args.sc_period,
+        resolution=args.resolution,
+        map_file=args.map,
+    )
     params = _parse_sets(args.model, args.set or [], spec.defaults)
     resolve = getattr(pipeline, "resolve_params", None)
-    if resolve is not None:  # the pipeline's own rules on the values (ranges, k >= 2, ...), up front
+    if (
+        resolve is not None
+    ):  # the pipeline's own rules on the values (ranges, k >= 2, ...), up front
         resolve(params)
     out = Path(args.out) if args.out else Path.cwd() / f"{args.model}_delta{run.delta:g}.h5"
     out = check_output_path(out, force=args.force)
@@ -215,8 +254,11 @@ def cmd_synth(args: argparse.Namespace) -> int:
     need = pipeline.estimate_memory(resolution=run.resolution, params=params, map_file=run.map_file)
     avail = _available_memory_bytes()
     if avail is not None and need > avail:
-        raise ConfigError("--resolution", f"the {run.resolution} grids need about {need / 2**30:.1f} GiB "
-                          f"but only {avail / 2**30:.1f} GiB is available; use a coarser preset")
+        raise ConfigError(
+            "--resolution",
+            f"the {run.resolution} grids need about {need / 2**30:.1f} GiB "
+            f"but only {avail / 2**30:.1f} GiB is available; use a coarser preset",
+        )
     from hjreach import progress
     from hjreach.artifact import write_artifact
     from hjreach.rta.lookup import LoadedArtifact
@@ -226,13 +268,22 @@ def cmd_synth(args: argparse.Namespace) -> int:
     command = "hjreach " + " ".join(shlex.quote(a) for a in sys.argv[1:])
     show = not args.quiet
     if show:
-        progress.say(f"synthesizing {args.model} (delta {run.delta:g} {spec.time_unit}, {run.resolution}) "
-                     f"-> {out}")
+        progress.say(
+            f"synthesizing {args.model} (delta {run.delta:g} {spec.time_unit}, {run.resolution}) "
+            f"-> {out}"
+        )
     t0 = time.perf_counter()
     with progress.heartbeat(f"synth {args.model}", enabled=show):
-        art = pipeline.make_artifact(delta=run.delta, resolution=run.resolution, params=params,
-                                     ac_period=run.ac_period, sc_period=run.sc_period, map_file=run.map_file,
-                                     progress=show, command=command)
+        art = pipeline.make_artifact(
+            delta=run.delta,
+            resolution=run.resolution,
+            params=params,
+            ac_period=run.ac_period,
+            sc_period=run.sc_period,
+            map_file=run.map_file,
+            progress=show,
+            command=command,
+        )
         if show:
             progress.say("checking the artifact (well-formedness, region sizes)")
         checks = pipeline.check(art, ac_period=run.ac_period, sc_period=run.sc_period)
@@ -240,8 +291,10 @@ def cmd_synth(args: argparse.Namespace) -> int:
     wall = time.perf_counter() - t0
     shares = LoadedArtifact(art).region_shares()
     if problems and not args.allow_degenerate:
-        print(f"hjreach synth: the {args.model} artifact is not usable; nothing was written at {out}",
-              file=sys.stderr)
+        print(
+            f"hjreach synth: the {args.model} artifact is not usable; nothing was written at {out}",
+            file=sys.stderr,
+        )
         for p in problems:
             print(_wrap(p, "  ", "  - "), file=sys.stderr)
         print(_wrap("(pass --allow-degenerate to write it anyway)", "  "), file=sys.stderr)
@@ -250,7 +303,10 @@ def cmd_synth(args: argparse.Namespace) -> int:
         return EXIT_CHECK
     path = Path(write_artifact(out, art))
     if problems:
-        print(f"hjreach synth: warning: wrote a degenerate artifact (--allow-degenerate): {path}", file=sys.stderr)
+        print(
+            f"hjreach synth: warning: wrote a degenerate artifact (--allow-degenerate): {path}",
+            file=sys.stderr,
+        )
         for p in problems:
             print(_wrap(p, "  ", "  - "), file=sys.stderr)
     print(f"wrote {path}")
@@ -287,27 +343,54 @@ def _describe(path: Path) -> tuple[list[str], dict]:
     art = read_artifact(path)
     unit = "steps" if art.time_unit == "step" else "s"
     step = f" (a plant step is {art.plant_step:g} s at run time)" if art.plant_step else ""
-    lines = [_wrap(f"OK  {path}: hjreach artifact for '{art.model}' (format {art.meta.get('format_version')}, "
-                   "verified: checksums, shapes, sets)", "  ", ""),
-             f"  delta {art.delta:g} {unit}, AC period {art.ac_period:g} {unit}, SC period "
-             f"{art.sc_period:g} {unit}{step}",
-             _wrap(f"made by: {art.command or '(unknown)'}", "  ", "  "),
-             _wrap(f"input set (Reach ranged over): {_set_text(dict(art.input_set))}", "  ", "  "),
-             _wrap("state axes: " + ", ".join(art.state_axes), "  ", "  ")]
+    lines = [
+        _wrap(
+            f"OK  {path}: hjreach artifact for '{art.model}' (format {art.meta.get('format_version')}, "
+            "verified: checksums, shapes, sets)",
+            "  ",
+            "",
+        ),
+        (
+            f"  delta {art.delta:g} {unit}, AC period {art.ac_period:g} {unit}, SC period "
+            f"{art.sc_period:g} {unit}{step}"
+        ),
+        _wrap(f"made by: {art.command or '(unknown)'}", "  ", "  "),
+        _wrap(f"input set (Reach ranged over): {_set_text(dict(art.input_set))}", "  ", "  "),
+        _wrap("state axes: " + ", ".join(art.state_axes), "  ", "  "),
+    ]
     for key in sorted(art.meta):
         lines.append(f"  {key}: {_short(art.meta[key], _width() - len(key) - 6)}")
     if art.scalars:
-        lines.append(_wrap("scalars: " + ", ".join(f"{k}={v:.6g}" for k, v in sorted(art.scalars.items())),
-                           "  ", "  "))
-    lines.append(_wrap("parameters: " + ", ".join(f"{k}={v}" for k, v in sorted(art.params.items())), "  ", "  "))
+        lines.append(
+            _wrap(
+                "scalars: " + ", ".join(f"{k}={v:.6g}" for k, v in sorted(art.scalars.items())),
+                "  ",
+                "  ",
+            )
+        )
+    lines.append(
+        _wrap(
+            "parameters: " + ", ".join(f"{k}={v}" for k, v in sorted(art.params.items())),
+            "  ",
+            "  ",
+        )
+    )
     for name, table in art.tables.items():
         g = table.grid
-        axes = ", ".join(f"{a} [{lo:g}, {hi:g}] x{n}{' periodic' if p else ''} ({u})"
-                         for a, u, lo, hi, n, p in zip(g.axes, g.units, g.lo, g.hi, g.shape, g.periodic))
+        axes = ", ".join(
+            f"{a} [{lo:g}, {hi:g}] x{n}{' periodic' if p else ''} ({u})"
+            for a, u, lo, hi, n, p in zip(g.axes, g.units, g.lo, g.hi, g.shape, g.periodic)
+        )
         lines.append(_wrap(f"table {name} ({table.kind}): {axes}", "  ", "  "))
         for set_name, spec in table.sets.items():
             op = "<=" if spec.holds == "le" else ">"
-            lines.append(_wrap(f"set {set_name}: value {op} {spec.level:g} ({spec.description})", "      ", "    "))
+            lines.append(
+                _wrap(
+                    f"set {set_name}: value {op} {spec.level:g} ({spec.description})",
+                    "      ",
+                    "    ",
+                )
+            )
         lines.append(_wrap(f"margin {table.margin:.4g}: {table.margin_source}", "      ", "    "))
     try:
         summary = getattr(_pipeline(art.model), "summary", None)
@@ -316,14 +399,32 @@ def _describe(path: Path) -> tuple[list[str], dict]:
     if summary is not None:
         for line in summary(art).splitlines():
             lines.append(_wrap(line.strip(), "  ", "  ") if len(line) > _width() else line)
-    doc = {"file": str(path), "model": art.model, "format_version": art.meta.get("format_version"),
-           "delta": art.delta, "time_unit": art.time_unit, "plant_step": art.plant_step,
-           "ac_period": art.ac_period, "sc_period": art.sc_period, "command": art.command,
-           "input_set": dict(art.input_set), "state_axes": list(art.state_axes), "scalars": dict(art.scalars),
-           "params": dict(art.params), "meta": {k: v for k, v in art.meta.items()},
-           "tables": {n: {"kind": t.kind, "grid": t.grid.to_dict(), "margin": t.margin,
-                          "margin_source": t.margin_source,
-                          "sets": {s: v.to_dict() for s, v in t.sets.items()}} for n, t in art.tables.items()}}
+    doc = {
+        "file": str(path),
+        "model": art.model,
+        "format_version": art.meta.get("format_version"),
+        "delta": art.delta,
+        "time_unit": art.time_unit,
+        "plant_step": art.plant_step,
+        "ac_period": art.ac_period,
+        "sc_period": art.sc_period,
+        "command": art.command,
+        "input_set": dict(art.input_set),
+        "state_axes": list(art.state_axes),
+        "scalars": dict(art.scalars),
+        "params": dict(art.params),
+        "meta": {k: v for k, v in art.meta.items()},
+        "tables": {
+            n: {
+                "kind": t.kind,
+                "grid": t.grid.to_dict(),
+                "margin": t.margin,
+                "margin_source": t.margin_source,
+                "sets": {s: v.to_dict() for s, v in t.sets.items()},
+            }
+            for n, t in art.tables.items()
+        },
+    }
     return lines, doc
 
 
@@ -346,24 +447,49 @@ def cmd_check(args: argparse.Namespace) -> int:
     results: list[CheckResult] = []
     for role, recorded in (("AC", art.ac_period), ("SC", art.sc_period)):
         p = periods[role]
-        results.append(CheckResult(f"P1a {role} period <= delta", p <= art.delta * (1 + 1e-12),
-                                   f"{role} period {p:g} {unit}, delta {art.delta:g} {unit}"))
-        results.append(CheckResult(f"{role} period covered by the margins", p <= recorded * (1 + 1e-12),
-                                   f"{role} period {p:g} {unit}, the margins assume at most {recorded:g} {unit}"))
+        results.append(
+            CheckResult(
+                f"P1a {role} period <= delta",
+                p <= art.delta * (1 + 1e-12),
+                f"{role} period {p:g} {unit}, delta {art.delta:g} {unit}",
+            )
+        )
+        results.append(
+            CheckResult(
+                f"{role} period covered by the margins",
+                p <= recorded * (1 + 1e-12),
+                f"{role} period {p:g} {unit}, the margins assume at most {recorded:g} {unit}",
+            )
+        )
     pipeline = _pipeline(art.model)
     results += pipeline.check(art, ac_period=periods["AC"], sc_period=periods["SC"])
     failed = [r for r in results if not r.passed]
     if args.json:
-        print(json.dumps({"file": str(path), "passed": not failed, "ac_period": periods["AC"],
-                          "sc_period": periods["SC"],
-                          "checks": [{"name": r.name, "passed": r.passed, "detail": r.detail} for r in results]},
-                         indent=1))
+        print(
+            json.dumps(
+                {
+                    "file": str(path),
+                    "passed": not failed,
+                    "ac_period": periods["AC"],
+                    "sc_period": periods["SC"],
+                    "checks": [
+                        {"name": r.name, "passed": r.passed, "detail": r.detail} for r in results
+                    ],
+                },
+                indent=1,
+            )
+        )
         return EXIT_CHECK if failed else EXIT_OK
     if failed:
-        print(f"FAIL  {path}: {len(failed)} of {len(results)} checks failed: " + "; ".join(r.name for r in failed))
+        print(
+            f"FAIL  {path}: {len(failed)} of {len(results)} checks failed: "
+            + "; ".join(r.name for r in failed)
+        )
     else:
-        print(f"PASS  {path}: all {len(results)} checks passed (AC period {periods['AC']:g} {unit}, "
-              f"SC period {periods['SC']:g} {unit})")
+        print(
+            f"PASS  {path}: all {len(results)} checks passed (AC period {periods['AC']:g} {unit}, "
+            f"SC period {periods['SC']:g} {unit})"
+        )
     for r in sorted(results, key=lambda r: r.passed):
         print(_wrap(f"{r.name}: {r.detail}", "      ", "FAIL  " if not r.passed else "PASS  "))
     print(f"{len(results) - len(failed)} passed, {len(failed)} failed")
@@ -407,61 +533,114 @@ def _synth_epilog() -> str:
         spec = _pipeline(model).SPEC
         lo, hi = spec.delta_range
         lines.append(f"{model}: {spec.title}")
-        lines.append(_wrap(f"delta in [{lo:g}, {hi:g}] {spec.time_unit}: {spec.delta_reason}", "    ", "  "))
-        lines.append(_wrap("presets: " + "; ".join(f"{k} ({v})" for k, v in spec.presets.items()), "    ", "  "))
+        lines.append(
+            _wrap(f"delta in [{lo:g}, {hi:g}] {spec.time_unit}: {spec.delta_reason}", "    ", "  ")
+        )
+        lines.append(
+            _wrap(
+                "presets: " + "; ".join(f"{k} ({v})" for k, v in spec.presets.items()), "    ", "  "
+            )
+        )
         for name, prm in spec.params.items():
-            lines.append(_wrap(f"--set {name}={prm.default:g} [{prm.unit}] {prm.help}", "      ", "  "))
+            lines.append(
+                _wrap(f"--set {name}={prm.default:g} [{prm.unit}] {prm.help}", "      ", "  ")
+            )
     return "\n".join(lines)
 
 
 def build_parser(with_epilog: bool = True) -> argparse.ArgumentParser:
     from hjreach import __version__
 
-    parser = argparse.ArgumentParser(prog="hjreach", description=__doc__.split("\n\n")[0] + "\n\n"
-                                     + __doc__.split("\n\n")[2],
-                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = argparse.ArgumentParser(
+        prog="hjreach",
+        description=__doc__.split("\n\n")[0] + "\n\n" + __doc__.split("\n\n")[2],
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
     parser.add_argument("--version", action="version", version=f"hjreach {__version__}")
     verbs = parser.add_subparsers(dest="verb", required=True, metavar="VERB")
 
-    s = verbs.add_parser("synth", help="synthesize the DM's tables for a model into an .h5 artifact",
-                         description="Solve the reachability problems of a model for DM period delta, check "
-                                     "the result and write one artifact. Presets: coarse (tests, < 60 s), "
-                                     "default (minutes on 2 cores), fine (benchmarks).",
-                         epilog=_synth_epilog() if with_epilog else None,
-                         formatter_class=argparse.RawDescriptionHelpFormatter)
+    s = verbs.add_parser(
+        "synth",
+        help="synthesize the DM's tables for a model into an .h5 artifact",
+        description="Solve the reachability problems of a model for DM period delta, check "
+        "the result and write one artifact. Presets: coarse (tests, < 60 s), "
+        "default (minutes on 2 cores), fine (benchmarks).",
+        epilog=_synth_epilog() if with_epilog else None,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
     s.add_argument("model", choices=MODELS, help="which pipeline")
-    s.add_argument("--delta", type=_positive("--delta"), required=True,
-                   help="DM period: seconds (quad10d, battery) or plant steps (mountaincar); each model's "
-                        "admissible range is listed below")
+    s.add_argument(
+        "--delta",
+        type=_positive("--delta"),
+        required=True,
+        help="DM period: seconds (quad10d, battery) or plant steps (mountaincar); each model's "
+        "admissible range is listed below",
+    )
     s.add_argument("--out", help="output file (default: ./<model>_delta<D>.h5, printed in full)")
-    s.add_argument("--force", action="store_true", help="replace an existing artifact at --out (default: refuse)")
-    s.add_argument("--allow-degenerate", action="store_true",
-                   help="write an artifact that fails its checks or has an empty/tiny PhiSafer (default: refuse)")
-    s.add_argument("--resolution", default="default", choices=RESOLUTIONS, help="grid preset (default: default)")
+    s.add_argument(
+        "--force",
+        action="store_true",
+        help="replace an existing artifact at --out (default: refuse)",
+    )
+    s.add_argument(
+        "--allow-degenerate",
+        action="store_true",
+        help="write an artifact that fails its checks or has an empty/tiny PhiSafer (default: refuse)",
+    )
+    s.add_argument(
+        "--resolution",
+        default="default",
+        choices=RESOLUTIONS,
+        help="grid preset (default: default)",
+    )
     s.add_argument("--map", help="workspace map JSON (quad10d only; default: the shipped city map)")
-    s.add_argument("--ac-period", type=_positive("--ac-period"), default=None,
-                   help="AC period the margins assume, in the model's time unit (default 0.01 s; 1 step "
-                        "for mountaincar)")
-    s.add_argument("--sc-period", type=_positive("--sc-period"), default=None,
-                   help="SC period the margins assume, in the model's time unit (default 0.01 s; 1 step "
-                        "for mountaincar)")
-    s.add_argument("--set", action="append", metavar="NAME=VALUE",
-                   help="override a model parameter (repeatable; names, units and defaults below)")
-    s.add_argument("--quiet", action="store_true", help="no progress output (default: progress on stderr)")
+    s.add_argument(
+        "--ac-period",
+        type=_positive("--ac-period"),
+        default=None,
+        help="AC period the margins assume, in the model's time unit (default 0.01 s; 1 step "
+        "for mountaincar)",
+    )
+    s.add_argument(
+        "--sc-period",
+        type=_positive("--sc-period"),
+        default=None,
+        help="SC period the margins assume, in the model's time unit (default 0.01 s; 1 step "
+        "for mountaincar)",
+    )
+    s.add_argument(
+        "--set",
+        action="append",
+        metavar="NAME=VALUE",
+        help="override a model parameter (repeatable; names, units and defaults below)",
+    )
+    s.add_argument(
+        "--quiet", action="store_true", help="no progress output (default: progress on stderr)"
+    )
     s.set_defaults(func=cmd_synth)
 
     i = verbs.add_parser("info", help="summarize what is in an artifact")
     i.add_argument("file", help="an .h5 artifact")
-    i.add_argument("--json", action="store_true", help="one JSON document instead of text (default: text)")
+    i.add_argument(
+        "--json", action="store_true", help="one JSON document instead of text (default: text)"
+    )
     i.set_defaults(func=cmd_info)
 
     c = verbs.add_parser("check", help="run the well-formedness checks (P1a, P3, TEB, margins)")
     c.add_argument("file", help="an .h5 artifact")
-    c.add_argument("--ac-period", type=_positive("--ac-period"),
-                   help="the module's AC period, in the artifact's time unit (default: the recorded one)")
-    c.add_argument("--sc-period", type=_positive("--sc-period"),
-                   help="the module's SC period, in the artifact's time unit (default: the recorded one)")
-    c.add_argument("--json", action="store_true", help="one JSON document instead of text (default: text)")
+    c.add_argument(
+        "--ac-period",
+        type=_positive("--ac-period"),
+        help="the module's AC period, in the artifact's time unit (default: the recorded one)",
+    )
+    c.add_argument(
+        "--sc-period",
+        type=_positive("--sc-period"),
+        help="the module's SC period, in the artifact's time unit (default: the recorded one)",
+    )
+    c.add_argument(
+        "--json", action="store_true", help="one JSON document instead of text (default: text)"
+    )
     c.set_defaults(func=cmd_check)
 
     try:
@@ -474,33 +653,52 @@ def build_parser(with_epilog: bool = True) -> argparse.ArgumentParser:
     d = verbs.add_parser("demo", help="run a case study, print its comparison and write its figure")
     d.add_argument("model", choices=DEMOS, help="which study")
     d.add_argument("--artifact", help="artifact to use (default: the shipped one)")
-    d.add_argument("--out", default=None, help="figure path, .png/.pdf/.svg (default: <study>_rta.png)")
+    d.add_argument(
+        "--out", default=None, help="figure path, .png/.pdf/.svg (default: <study>_rta.png)"
+    )
     d.set_defaults(func=cmd_demo)
 
     k = verbs.add_parser("campaign", help="fault-injection campaign over randomized episodes")
     k.add_argument("model", choices=CAMPAIGNS, help="which study")
-    k.add_argument("--episodes", type=_count("--episodes"), default=100, help="episodes in all (default 100)")
-    k.add_argument("--workers", type=_count("--workers"), default=1, help="worker processes (default 1)")
+    k.add_argument(
+        "--episodes", type=_count("--episodes"), default=100, help="episodes in all (default 100)"
+    )
+    k.add_argument(
+        "--workers", type=_count("--workers"), default=1, help="worker processes (default 1)"
+    )
     k.add_argument("--seed", type=int, default=0, help="campaign seed (default 0)")
-    k.add_argument("--out", default="campaign.jsonl",
-                   help="results file, JSON lines; resumed if it exists (default campaign.jsonl)")
+    k.add_argument(
+        "--out",
+        default="campaign.jsonl",
+        help="results file, JSON lines; resumed if it exists (default campaign.jsonl)",
+    )
     k.add_argument("--artifact", help="artifact to use (default: the shipped one)")
-    k.add_argument("--replay", type=int, metavar="EPISODE", help="replay one episode instead (default: run)")
+    k.add_argument(
+        "--replay", type=int, metavar="EPISODE", help="replay one episode instead (default: run)"
+    )
     k.add_argument("--mcap", help="with --replay: write the episode's trace to this MCAP file")
-    k.add_argument("--quiet", action="store_true", help="no progress output (default: progress on stderr)")
+    k.add_argument(
+        "--quiet", action="store_true", help="no progress output (default: progress on stderr)"
+    )
     k.set_defaults(func=cmd_campaign)
 
     from hjreach.studies.shield import add_arguments as shield_arguments
 
-    t = verbs.add_parser("train-shield", help="safe exploration: train the mountain-car policy with and "
-                         "without the RTA shield and compare")
+    t = verbs.add_parser(
+        "train-shield",
+        help="safe exploration: train the mountain-car policy with and "
+        "without the RTA shield and compare",
+    )
     shield_arguments(t)
     t.set_defaults(func=cmd_train_shield)
 
     from hjreach.studies.tune import add_arguments as tune_arguments
 
-    u = verbs.add_parser("tune-delta", help="choose delta from evidence: synthesize, check and run a short "
-                         "fault campaign per delta, in parallel on Dask")
+    u = verbs.add_parser(
+        "tune-delta",
+        help="choose delta from evidence: synthesize, check and run a short "
+        "fault campaign per delta, in parallel on Dask",
+    )
     tune_arguments(u)
     u.set_defaults(func=cmd_tune_delta)
     return parser
@@ -535,8 +733,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         return EXIT_PIPE
     except Exception:  # noqa: BLE001 - a bug: say so, with the traceback, and a distinct code
         traceback.print_exc()
-        print(f"hjreach {args.verb}: internal error (a bug in hjreach, not in your input); "
-              "please report it with the traceback above", file=sys.stderr)
+        print(
+            f"hjreach {args.verb}: internal error (a bug in hjreach, not in your input); "
+            "please report it with the traceback above",
+            file=sys.stderr,
+        )
         return EXIT_INTERNAL
 
 

@@ -88,24 +88,43 @@ class Grid:
         units = ("",) * d if self.units is None else _tuple(self.units)
         if d == 0:
             raise ConfigError("Grid.shape", "a grid needs at least one axis")
-        for name, seq in (("lo", lo), ("hi", hi), ("periodic", per), ("axes", axes), ("units", units)):
+        for name, seq in (
+            ("lo", lo),
+            ("hi", hi),
+            ("periodic", per),
+            ("axes", axes),
+            ("units", units),
+        ):
             if len(seq) != d:
                 raise ConfigError(
-                    f"Grid.{name}", f"has {len(seq)} entries but the grid has {d} axes (shape {shape})"
+                    f"Grid.{name}",
+                    f"has {len(seq)} entries but the grid has {d} axes (shape {shape})",
                 )
         if any(not isinstance(a, str) or not a for a in axes) or len(set(axes)) != d:
-            raise ConfigError("Grid.axes", f"axis names must be unique non-empty strings, got {list(axes)}")
+            raise ConfigError(
+                "Grid.axes", f"axis names must be unique non-empty strings, got {list(axes)}"
+            )
         if any(not isinstance(u, str) for u in units):
             raise ConfigError("Grid.units", f"units must be strings, got {list(units)}")
         for i in range(d):
             if not lo[i] < hi[i]:
-                raise ConfigError("Grid.lo/hi", f"axis '{axes[i]}' needs lo < hi, got lo={lo[i]}, hi={hi[i]}")
+                raise ConfigError(
+                    "Grid.lo/hi", f"axis '{axes[i]}' needs lo < hi, got lo={lo[i]}, hi={hi[i]}"
+                )
             need = MIN_NODES_PERIODIC if per[i] else MIN_NODES
             if shape[i] < need:
                 kind = "periodic axis" if per[i] else "axis"
-                raise ConfigError("Grid.shape", f"{kind} '{axes[i]}' needs at least {need} points, got {shape[i]}")
-        for name, v in (("lo", lo), ("hi", hi), ("shape", shape), ("periodic", per), ("axes", axes),
-                        ("units", units)):
+                raise ConfigError(
+                    "Grid.shape", f"{kind} '{axes[i]}' needs at least {need} points, got {shape[i]}"
+                )
+        for name, v in (
+            ("lo", lo),
+            ("hi", hi),
+            ("shape", shape),
+            ("periodic", per),
+            ("axes", axes),
+            ("units", units),
+        ):
             object.__setattr__(self, name, v)
 
     # --- geometry ------------------------------------------------------------------------------
@@ -121,13 +140,17 @@ class Grid:
     def spacing(self) -> tuple[float, ...]:
         """``dx`` per axis (see the module docstring for periodic axes)."""
         return tuple(
-            (b - a) / (n if p else n - 1) for a, b, n, p in zip(self.lo, self.hi, self.shape, self.periodic)
+            (b - a) / (n if p else n - 1)
+            for a, b, n, p in zip(self.lo, self.hi, self.shape, self.periodic)
         )
 
     @property
     def coordinates(self) -> tuple[np.ndarray, ...]:
         """Node coordinates per axis (float64)."""
-        return tuple(a + d * np.arange(n, dtype=np.float64) for a, d, n in zip(self.lo, self.spacing, self.shape))
+        return tuple(
+            a + d * np.arange(n, dtype=np.float64)
+            for a, d, n in zip(self.lo, self.spacing, self.shape)
+        )
 
     @property
     def states(self) -> np.ndarray:
@@ -166,7 +189,9 @@ class Grid:
         """Raise ConfigError unless ``values`` has this grid's shape."""
         shp = tuple(np.shape(values))
         if shp != self.shape:
-            raise ConfigError(name, f"expected an array of the grid's shape {self.shape}, got {shp}")
+            raise ConfigError(
+                name, f"expected an array of the grid's shape {self.shape}, got {shp}"
+            )
 
     def gradient(self, values: Any) -> np.ndarray:
         """Central-difference gradient at the nodes in float64, shape ``(*shape, ndim)``.

@@ -268,8 +268,6 @@ class Interpolator:
         out[~valid] = np.nan
         return out
 
-
-
     def __call__(self, xs: Any) -> np.ndarray:
         """Values at states ``xs`` of shape ``(..., d)`` -> ``(...)`` or ``(..., m)`` (float64)."""
         X = np.asarray(xs, dtype=np.float64)

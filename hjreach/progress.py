@@ -45,8 +45,15 @@ class Bar:
     """`Bar(total, desc, unit, enabled)`: ``update(n)``, ``set_postfix_str(s)``, ``finish(why)``,
     ``close()``. A tqdm bar on a terminal; on anything else a line at most every 2 s."""
 
-    def __init__(self, total: float | None, desc: str, *, unit: str = "it", enabled: bool = True,
-                 every_s: float = 2.0):
+    def __init__(
+        self,
+        total: float | None,
+        desc: str,
+        *,
+        unit: str = "it",
+        enabled: bool = True,
+        every_s: float = 2.0,
+    ):
         self.total, self.desc, self.unit, self.enabled = total, desc, unit, enabled
         self.n = 0.0
         self._post = ""
@@ -92,8 +99,11 @@ class Bar:
             self._closed = True
             if self._tqdm is not None:
                 self._tqdm.close()
-            say(f"{self.desc}: stopped at {self.n:.4g} of {self.total:.4g} {self.unit}: {why}"
-                if self.total else f"{self.desc}: stopped: {why}")
+            say(
+                f"{self.desc}: stopped at {self.n:.4g} of {self.total:.4g} {self.unit}: {why}"
+                if self.total
+                else f"{self.desc}: stopped: {why}"
+            )
 
     def close(self) -> None:
         if self._closed:
@@ -105,10 +115,10 @@ class Bar:
         elif self.enabled:
             say(self._line().replace(": ", ": done, ", 1))
 
-    def __enter__(self) -> Bar:
+    def __enter__(self) -> Bar:  # noqa: PYI034 (Bar is final)
         return self
 
-    def __exit__(self, *exc: Any) -> None:
+    def __exit__(self, *exc: object) -> None:
         self.close()
 
 

@@ -30,5 +30,7 @@ def study_file(study: str, name: str) -> Path:
     """Path of a file that a study ships in its folder (e.g. trained weights)."""
     p = Path(str(files(f"hjreach.studies.{study}").joinpath(name)))
     if not p.is_file():
-        raise ConfigError("study data", f"{name!r} is not shipped with the {study} study ({p.parent})")
+        raise ConfigError(
+            "study data", f"{name!r} is not shipped with the {study} study ({p.parent})"
+        )
     return p

@@ -80,8 +80,10 @@ class Box:
         if self.ndim != other.ndim:
             return False
         if isinstance(other, Box):
-            return all(a >= c - _TOL and b <= d + _TOL
-                       for a, b, c, d in zip(self.lo, self.hi, other.lo, other.hi))
+            return all(
+                a >= c - _TOL and b <= d + _TOL
+                for a, b, c, d in zip(self.lo, self.hi, other.lo, other.hi)
+            )
         # farthest vertex from the ball's centre
         c = np.asarray(other.center)
         far = np.maximum(np.abs(np.asarray(self.lo) - c), np.abs(np.asarray(self.hi) - c))
@@ -125,9 +127,14 @@ class Ball:
             return False
         c = np.asarray(self.center)
         if isinstance(other, Ball):
-            return float(np.linalg.norm(c - np.asarray(other.center))) + self.radius <= other.radius + _TOL
-        return bool(np.all(c - self.radius >= np.asarray(other.lo) - _TOL)
-                    and np.all(c + self.radius <= np.asarray(other.hi) + _TOL))
+            return (
+                float(np.linalg.norm(c - np.asarray(other.center))) + self.radius
+                <= other.radius + _TOL
+            )
+        return bool(
+            np.all(c - self.radius >= np.asarray(other.lo) - _TOL)
+            and np.all(c + self.radius <= np.asarray(other.hi) + _TOL)
+        )
 
     def to_dict(self) -> dict:
         return {"type": "ball", "center": list(self.center), "radius": self.radius}

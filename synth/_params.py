@@ -31,12 +31,16 @@ def _coerce(model: str, name: str, default: Any, value: Any) -> Any:
     return number
 
 
-def merge_params(model: str, defaults: Mapping[str, Any], given: Mapping[str, Any] | None) -> dict[str, Any]:
+def merge_params(
+    model: str, defaults: Mapping[str, Any], given: Mapping[str, Any] | None
+) -> dict[str, Any]:
     """`defaults` overridden by `given`; unknown names raise ConfigError listing the valid ones."""
     out = dict(defaults)
     for name, value in dict(given or {}).items():
         if name not in defaults:
-            raise ConfigError(f"{model} parameter {name!r}",
-                              f"unknown parameter {name!r}; valid parameters: {', '.join(sorted(defaults))}")
+            raise ConfigError(
+                f"{model} parameter {name!r}",
+                f"unknown parameter {name!r}; valid parameters: {', '.join(sorted(defaults))}",
+            )
         out[name] = _coerce(model, name, defaults[name], value)
     return out

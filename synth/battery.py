@@ -48,9 +48,9 @@ from typing import Any
 import numpy as np
 
 from dynamics.battery import BatteryQuad
-from synth.checks import CheckResult
 from hjreach.errors import ConfigError
 from synth._params import merge_params
+from synth.checks import CheckResult
 from synth.pipeline import Param, PipelineSpec, validate_run
 from synth.pipeline import synthesize as pipeline_synthesize
 
@@ -75,9 +75,9 @@ _MODEL_FIELDS = tuple(f.name for f in fields(BatteryQuad) if f.name not in ("axe
 #: Every overridable parameter: the vehicle (dynamics/battery.py) plus the mission's.
 DEFAULT_PARAMS: dict[str, Any] = {
     **{name: float(getattr(BatteryQuad(), name)) for name in _MODEL_FIELDS},
-    "h_max": 6.0,          # m: the highest altitude the mission flies (the workspace's ceiling)
-    "safer_level": 0.85,   # φ_safer = {b > safer_level} (SOTER: 85%; the public SOTER code: 90%)
-    "solve_hj": 1,         # 1: also solve the HJ reserve table with hjreach.solver.solvers (0: skip)
+    "h_max": 6.0,  # m: the highest altitude the mission flies (the workspace's ceiling)
+    "safer_level": 0.85,  # φ_safer = {b > safer_level} (SOTER: 85%; the public SOTER code: 90%)
+    "solve_hj": 1,  # 1: also solve the HJ reserve table with hjreach.solver.solvers (0: skip)
 }
 
 _UNITS: dict[str, tuple[str, str]] = {
@@ -113,12 +113,18 @@ SPEC = PipelineSpec(
     "faster than the controllers it switches",
     default_period=0.01,
     params={k: Param(v, *_UNITS[k]) for k, v in DEFAULT_PARAMS.items()},
-    presets={"coarse": "tests (about 10 s)", "default": "about 20 s on 2 cores", "fine": "about 1 min"},
+    presets={
+        "coarse": "tests (about 10 s)",
+        "default": "about 20 s on 2 cores",
+        "fine": "about 1 min",
+    },
     # measured on the coarse default artifact: phi_safe 95 %, PhiSafer 19 % of phi_safe
     min_phi_safe_share=0.5,
     min_phi_safer_share=0.05,
-    levers={"phi_safe": "the landing reserve T_max(h) (vehicle power model, h_max)",
-            "phi_safer": "--set safer_level (PhiSafer = {b > safer_level})"},
+    levers={
+        "phi_safe": "the landing reserve T_max(h) (vehicle power model, h_max)",
+        "phi_safer": "--set safer_level (PhiSafer = {b > safer_level})",
+    },
 )
 
 B_LO, B_HI = -0.05, 1.05  # charge axis of the tables (a little beyond [0, 1]: sensor noise)
@@ -129,7 +135,9 @@ def resolve_params(params: Mapping[str, Any] | None) -> dict[str, Any]:
     if not out["h_max"] > 0:
         raise ConfigError("battery parameter 'h_max'", f"must be > 0, got {out['h_max']}")
     if not 0 < out["safer_level"] < 1:
-        raise ConfigError("battery parameter 'safer_level'", f"must be in (0, 1), got {out['safer_level']}")
+        raise ConfigError(
+            "battery parameter 'safer_level'", f"must be in (0, 1), got {out['safer_level']}"
+        )
     model_of(out)  # validates the vehicle
     return out
 
@@ -165,8 +173,13 @@ class Landing:
     status: str
 
 
-def landing_ocp(model: BatteryQuad, h0: float, intervals: int, *, starts: tuple[str, ...] = (
-        "nominal", "oscillate:0.5", "oscillate:2.0")) -> Landing:
+def landing_ocp(
+    model: BatteryQuad,
+    h0: float,
+    intervals: int,
+    *,
+    starts: tuple[str, ...] = ("nominal", "oscillate:0.5", "oscillate:2.0"),
+) -> Landing:
     """max ∫P(T)dt/E over admissible landings from rest at altitude h0 (module docstring)."""
     import casadi as ca
 
@@ -191,7 +204,7 @@ def landing_ocp(model: BatteryQuad, h0: float, intervals: int, *, starts: tuple[
         for k in range(N):
             acc = T[k] / m - g
             opti.subject_to(w[k + 1] == w[k] + acc * dt)
-            opti.subject_to(h[k + 1] == h[k] + w[k] * dt + 0.5 * acc * dt ** 2)
+            opti.subject_to(h[k + 1] == h[k] + w[k] * dt + 0.5 * acc * dt**2)
         opti.subject_to(opti.bounded(lo, T, hi))
         opti.subject_to(opti.bounded(-rate * dt, T[1:] - T[:-1], rate * dt))
         opti.subject_to(-w <= model.max_descent_rate)
@@ -211,24 +224,33 @@ def landing_ocp(model: BatteryQuad, h0: float, intervals: int, *, starts: tuple[
         opti.set_initial(T, guess)
         opti.set_initial(w, -ramp)
         opti.set_initial(h, np.maximum(h0 - dist, 0.0))
-        opti.solver("ipopt", {"print_time": False}, {"print_level": 0, "sb": "yes", "max_iter": 1000})
+        opti.solver(
+            "ipopt", {"print_time": False}, {"print_level": 0, "sb": "yes", "max_iter": 1000}
+        )
         try:
             sol = opti.solve()
         except RuntimeError:
             continue  # this start did not converge; the others stand
-        res = Landing(float(-sol.value(opti.f)), float(sol.value(tf)), np.asarray(sol.value(T)).reshape(-1),
-                      "ok")
+        res = Landing(
+            float(-sol.value(opti.f)),
+            float(sol.value(tf)),
+            np.asarray(sol.value(T)).reshape(-1),
+            "ok",
+        )
         if best is None or res.charge > best.charge:
             best = res
     if best is None:
         from hjreach.errors import SolverError
 
-        raise SolverError(f"the landing OCP from h = {h0:g} m failed to converge from every start {starts}")
+        raise SolverError(
+            f"the landing OCP from h = {h0:g} m failed to converge from every start {starts}"
+        )
     return best
 
 
-def t_max_profile(model: BatteryQuad, altitudes: np.ndarray, intervals: int,
-                  progress: bool = False) -> tuple[np.ndarray, np.ndarray]:
+def t_max_profile(
+    model: BatteryQuad, altitudes: np.ndarray, intervals: int, progress: bool = False
+) -> tuple[np.ndarray, np.ndarray]:
     """T_max at each altitude and the OCP's discretization gap |T_N - T_{N/2}| per altitude.
 
     T_max(h) = max(OCP_N(h), nominal(h)) + |OCP_N(h) - OCP_{N/2}(h)|: the discretized OCP can land
@@ -252,7 +274,11 @@ def t_max_profile(model: BatteryQuad, altitudes: np.ndarray, intervals: int,
         if bar is not None:
             bar.update(1)
         n = max(40, math.ceil(intervals * float(model.slowest_landing_time(h)) / t_top))
-        starts = ("nominal", "oscillate:0.5", "oscillate:2.0") if i == altitudes.size - 1 else ("nominal",)
+        starts = (
+            ("nominal", "oscillate:0.5", "oscillate:2.0")
+            if i == altitudes.size - 1
+            else ("nominal",)
+        )
         fine = landing_ocp(model, float(h), n, starts=starts).charge
         half = landing_ocp(model, float(h), n // 2, starts=("nominal",)).charge
         gap[i] = abs(fine - half)
@@ -282,9 +308,9 @@ def _descent_class():
         drain: float
         mid: float
         half: float
-        control_set = Box([-1.0], [1.0])   # class attributes (constant), not dataclass fields
+        control_set = Box([-1.0], [1.0])  # class attributes (constant), not dataclass fields
         disturbance_set = None
-        control_mode = "min"      # the descent rate cooperates with emptying the battery
+        control_mode = "min"  # the descent rate cooperates with emptying the battery
         disturbance_mode = "min"
 
         def drift(self, x):
@@ -296,8 +322,9 @@ def _descent_class():
     return QuasiSteadyDescent
 
 
-def hj_reserve(model: BatteryQuad, h_max: float, nb: int, nh: int,
-               progress: bool = False) -> tuple[np.ndarray, np.ndarray, np.ndarray, dict]:
+def hj_reserve(
+    model: BatteryQuad, h_max: float, nb: int, nh: int, progress: bool = False
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, dict]:
     """HJ value over (b, h) for "the battery empties before touchdown" under the SC's contract.
 
     Quasi-steady landing: ḣ = -s with the descent rate s ∈ [min_descent_rate, max_descent_rate]
@@ -323,12 +350,23 @@ def hj_reserve(model: BatteryQuad, h_max: float, nb: int, nh: int,
     obstacle = H  # < 0: landed (the obstacle of the reach-avoid game: reaching it first is safe)
     horizon = 1.1 * (h_max + 2 * dh) / s_lo
     t0 = time.perf_counter()
-    sol = solve(dyn, grid, jnp.asarray(target), [0.0, horizon], kind="reach_avoid",
-                obstacle=jnp.asarray(obstacle), settings=SolverSettings(scheme="eno2", dtype="float64"),
-                progress=progress)
+    sol = solve(
+        dyn,
+        grid,
+        jnp.asarray(target),
+        [0.0, horizon],
+        kind="reach_avoid",
+        obstacle=jnp.asarray(obstacle),
+        settings=SolverSettings(scheme="eno2", dtype="float64"),
+        progress=progress,
+    )
     V = np.asarray(sol.values[-1], dtype=np.float64)
-    info = {"seconds": round(time.perf_counter() - t0, 3), "grid": [nb, nh + 4], "horizon_s": horizon,
-            "status": str(sol.status)}
+    info = {
+        "seconds": round(time.perf_counter() - t0, 3),
+        "grid": [nb, nh + 4],
+        "horizon_s": horizon,
+        "status": str(sol.status),
+    }
     return np.asarray(bs), np.asarray(hs), V, info
 
 
@@ -341,7 +379,11 @@ def reserve_from_value(bs: np.ndarray, V: np.ndarray) -> np.ndarray:
         if pos.size == 0:
             continue
         k = pos[0]
-        out[j] = bs[0] if k == 0 else bs[k - 1] + (bs[k] - bs[k - 1]) * (-col[k - 1]) / (col[k] - col[k - 1])
+        out[j] = (
+            bs[0]
+            if k == 0
+            else bs[k - 1] + (bs[k] - bs[k - 1]) * (-col[k - 1]) / (col[k] - col[k - 1])
+        )
     return out
 
 
@@ -354,31 +396,44 @@ def reserve_from_value(bs: np.ndarray, V: np.ndarray) -> np.ndarray:
 class BatterySolution:
     model: BatteryQuad
     delta: float
-    altitudes: np.ndarray     # h nodes (first one below ground)
-    t_max: np.ndarray         # T_max(h) per node (OCP; 0 at h <= 0)
-    ocp_gap: np.ndarray       # |T_N - T_{N/2}| per node
+    altitudes: np.ndarray  # h nodes (first one below ground)
+    t_max: np.ndarray  # T_max(h) per node (OCP; 0 at h <= 0)
+    ocp_gap: np.ndarray  # |T_N - T_{N/2}| per node
     cost_star: float
     seconds: float
-    hj: tuple | None          # (bs, hs, V, info) or None
+    hj: tuple | None  # (bs, hs, V, info) or None
 
     @property
     def t_max_top(self) -> float:
         return float(self.t_max[-1])
 
 
-def estimate_memory(*, resolution: str = "default", params: Mapping[str, Any] | None = None,
-                    map_file: str | None = None) -> int:
+def estimate_memory(
+    *,
+    resolution: str = "default",
+    params: Mapping[str, Any] | None = None,
+    map_file: str | None = None,
+) -> int:
     """Rough peak bytes: 400 MiB of runtime (jax, casadi) plus 200 bytes per node of the HJ grid."""
     if resolution not in PRESETS:
-        raise ConfigError("resolution", f"unknown preset {resolution!r}; choose one of {', '.join(PRESETS)}")
+        raise ConfigError(
+            "resolution", f"unknown preset {resolution!r}; choose one of {', '.join(PRESETS)}"
+        )
     pre = PRESETS[resolution]
     return int(400 * 2**20 + 200 * pre["hj_nb"] * (2 * pre["n_h"] + 3))
 
 
-def solve(*, delta: float, resolution: str = "default", params: Mapping[str, Any] | None = None,
-                  progress: bool = False) -> BatterySolution:
+def solve(
+    *,
+    delta: float,
+    resolution: str = "default",
+    params: Mapping[str, Any] | None = None,
+    progress: bool = False,
+) -> BatterySolution:
     if resolution not in PRESETS:
-        raise ConfigError("resolution", f"unknown preset {resolution!r}; choose one of {', '.join(PRESETS)}")
+        raise ConfigError(
+            "resolution", f"unknown preset {resolution!r}; choose one of {', '.join(PRESETS)}"
+        )
     p = resolve_params(params)
     delta = _seconds("delta", delta)
     model = model_of(p)
@@ -388,20 +443,46 @@ def solve(*, delta: float, resolution: str = "default", params: Mapping[str, Any
     altitudes = np.concatenate([[-dh], np.linspace(0.0, p["h_max"], n_h)])
     t0 = time.perf_counter()
     tm, gap = t_max_profile(model, altitudes, pre["ocp_intervals"], progress)
-    hj = hj_reserve(model, p["h_max"], pre["hj_nb"], 2 * n_h - 1, progress) if p["solve_hj"] else None
-    return BatterySolution(model, delta, altitudes, tm, gap, cost_star(model, delta), time.perf_counter() - t0, hj)
+    hj = (
+        hj_reserve(model, p["h_max"], pre["hj_nb"], 2 * n_h - 1, progress)
+        if p["solve_hj"]
+        else None
+    )
+    return BatterySolution(
+        model, delta, altitudes, tm, gap, cost_star(model, delta), time.perf_counter() - t0, hj
+    )
 
 
-def make_artifact(*, delta: float, resolution: str = "default", params: Mapping[str, Any] | None = None,
-                  ac_period: float = 0.01, sc_period: float = 0.01, map_file: str | None = None,
-                  progress: bool = False, command: str = ""):
+def make_artifact(
+    *,
+    delta: float,
+    resolution: str = "default",
+    params: Mapping[str, Any] | None = None,
+    ac_period: float = 0.01,
+    sc_period: float = 0.01,
+    map_file: str | None = None,
+    progress: bool = False,
+    command: str = "",
+):
     """Solve and assemble the battery artifact (tables in `to_artifact`); no file I/O."""
-    run = validate_run(SPEC, delta=delta, ac_period=ac_period, sc_period=sc_period, resolution=resolution,
-                       map_file=map_file)
+    run = validate_run(
+        SPEC,
+        delta=delta,
+        ac_period=ac_period,
+        sc_period=sc_period,
+        resolution=resolution,
+        map_file=map_file,
+    )
     p = resolve_params(params)
     sol = solve(delta=run.delta, resolution=resolution, params=p, progress=progress)
-    return to_artifact(sol, p, resolution=resolution, ac_period=run.ac_period, sc_period=run.sc_period,
-                       command=command)
+    return to_artifact(
+        sol,
+        p,
+        resolution=resolution,
+        ac_period=run.ac_period,
+        sc_period=run.sc_period,
+        command=command,
+    )
 
 
 def synthesize(*, out: str | Path, **kwargs: Any) -> Path:
@@ -420,76 +501,181 @@ def _interp_error_h(model: BatteryQuad, altitudes: np.ndarray, t_max: np.ndarray
     return float(np.max(np.abs(curve - lin)))
 
 
-def to_artifact(sol: BatterySolution, params: Mapping[str, Any], *, resolution: str, ac_period: float,
-                sc_period: float, command: str):
+def to_artifact(
+    sol: BatterySolution,
+    params: Mapping[str, Any],
+    *,
+    resolution: str,
+    ac_period: float,
+    sc_period: float,
+    command: str,
+):
     from hjreach.artifact import Artifact, Grid, SetSpec, Table
-    from synth.margins import MarginTerm, combine, float32_term
     from hjreach.sets import Box
+    from synth.margins import MarginTerm, combine, float32_term
 
     m = sol.model
     cs, tmax = sol.cost_star, sol.t_max_top
     safer = float(params["safer_level"])
     hs = sol.altitudes
     b_grid = Grid.named(("b",), ("1",), (B_LO,), (B_HI,), (2,))
-    bh_grid = Grid.named(("b", "h"), ("1", "m"), (B_LO, float(hs[0])), (B_HI, float(hs[-1])), (2, hs.size))
+    bh_grid = Grid.named(
+        ("b", "h"), ("1", "m"), (B_LO, float(hs[0])), (B_HI, float(hs[-1])), (2, hs.size)
+    )
     h_grid = Grid.named(("h",), ("m",), (float(hs[0]),), (float(hs[-1]),), (hs.size,))
     bvals = np.array([B_LO, B_HI])
     phi = bvals[:, None] - sol.t_max[None, :]
     alt = phi - cs
-    m_interp = MarginTerm("interpolation along h", _interp_error_h(m, hs, sol.t_max),
-                          "max over the h cells of |closed-form landing charge - its linear interpolant| "
-                          "(T_max has that shape); exact along b (V is linear in b)")
+    m_interp = MarginTerm(
+        "interpolation along h",
+        _interp_error_h(m, hs, sol.t_max),
+        "max over the h cells of |closed-form landing charge - its linear interpolant| "
+        "(T_max has that shape); exact along b (V is linear in b)",
+    )
     mg_phi = combine(m_interp, float32_term(phi))
     mg_b = combine(float32_term(bvals))
     tables = {
-        "phi_safe": Table("phi_safe", bh_grid, phi, kind="value", margin=mg_phi.total, margin_source=mg_phi.source,
-                          sets={"phi_safe": SetSpec(0.0, "gt", "φ_safe = {b ≥ T_max(h)}: charge enough to land from here")},
-                          attrs={"value_units": "charge fraction", "definition": "b - T_max(h)"}),
-        "v_2delta": Table("v_2delta", b_grid, bvals, kind="value", margin=mg_b.total, margin_source=mg_b.source,
-                          sets={"ttf2d": SetSpec(cs + tmax, "le", f"SOTER's TTF2D: b - cost* < T_max(h_max) "
-                                                 f"(cost* = {cs:.4g}, T_max = {tmax:.4g})")},
-                          attrs={"value_units": "charge fraction", "definition": "V(b) = b", "cost_star": cs,
-                                 "T_max": tmax}),
-        "v_kdelta": Table("v_kdelta", b_grid, bvals, kind="value", margin=mg_b.total, margin_source=mg_b.source,
-                          sets={"phi_safer": SetSpec(safer, "gt", f"SOTER's φ_safer: b > {safer:g}")},
-                          attrs={"value_units": "charge fraction", "definition": "V(b) = b"}),
-        "v_2delta_altitude": Table("v_2delta_altitude", bh_grid, alt, kind="value", margin=mg_phi.total,
-                                   margin_source=mg_phi.source,
-                                   sets={"ttf2d_altitude": SetSpec(0.0, "le", "altitude-dependent TTF2D: "
-                                                                   "b - cost* < T_max(h) (beyond the paper)",
-                                                                   when_unsure=True)},
-                                   attrs={"value_units": "charge fraction", "definition": "b - cost* - T_max(h)"}),
-        "t_max": Table("t_max", h_grid, sol.t_max, kind="value", margin=0.0,
-                       margin_source="none (the OCP resolution gap |T_N - T_N/2| is already added to T_max)",
-                       attrs={"value_units": "charge fraction",
-                              "lower_bound": m.constant_rate_landing_charge(np.maximum(hs, 0)).tolist(),
-                              "upper_bound": m.landing_charge_upper_bound(np.maximum(hs, 0)).tolist()}),
+        "phi_safe": Table(
+            "phi_safe",
+            bh_grid,
+            phi,
+            kind="value",
+            margin=mg_phi.total,
+            margin_source=mg_phi.source,
+            sets={
+                "phi_safe": SetSpec(
+                    0.0, "gt", "φ_safe = {b ≥ T_max(h)}: charge enough to land from here"
+                )
+            },
+            attrs={"value_units": "charge fraction", "definition": "b - T_max(h)"},
+        ),
+        "v_2delta": Table(
+            "v_2delta",
+            b_grid,
+            bvals,
+            kind="value",
+            margin=mg_b.total,
+            margin_source=mg_b.source,
+            sets={
+                "ttf2d": SetSpec(
+                    cs + tmax,
+                    "le",
+                    f"SOTER's TTF2D: b - cost* < T_max(h_max) "
+                    f"(cost* = {cs:.4g}, T_max = {tmax:.4g})",
+                )
+            },
+            attrs={
+                "value_units": "charge fraction",
+                "definition": "V(b) = b",
+                "cost_star": cs,
+                "T_max": tmax,
+            },
+        ),
+        "v_kdelta": Table(
+            "v_kdelta",
+            b_grid,
+            bvals,
+            kind="value",
+            margin=mg_b.total,
+            margin_source=mg_b.source,
+            sets={"phi_safer": SetSpec(safer, "gt", f"SOTER's φ_safer: b > {safer:g}")},
+            attrs={"value_units": "charge fraction", "definition": "V(b) = b"},
+        ),
+        "v_2delta_altitude": Table(
+            "v_2delta_altitude",
+            bh_grid,
+            alt,
+            kind="value",
+            margin=mg_phi.total,
+            margin_source=mg_phi.source,
+            sets={
+                "ttf2d_altitude": SetSpec(
+                    0.0,
+                    "le",
+                    "altitude-dependent TTF2D: b - cost* < T_max(h) (beyond the paper)",
+                    when_unsure=True,
+                )
+            },
+            attrs={"value_units": "charge fraction", "definition": "b - cost* - T_max(h)"},
+        ),
+        "t_max": Table(
+            "t_max",
+            h_grid,
+            sol.t_max,
+            kind="value",
+            margin=0.0,
+            margin_source="none (the OCP resolution gap |T_N - T_N/2| is already added to T_max)",
+            attrs={
+                "value_units": "charge fraction",
+                "lower_bound": m.constant_rate_landing_charge(np.maximum(hs, 0)).tolist(),
+                "upper_bound": m.landing_charge_upper_bound(np.maximum(hs, 0)).tolist(),
+            },
+        ),
     }
-    meta: dict[str, Any] = {"seconds": round(sol.seconds, 3), "t_max_method": "casadi Opti + ipopt landing OCP"}
+    meta: dict[str, Any] = {
+        "seconds": round(sol.seconds, 3),
+        "t_max_method": "casadi Opti + ipopt landing OCP",
+    }
     if sol.hj is not None:
         bs, hj_hs, V, info = sol.hj
-        hj_grid = Grid.named(("b", "h"), ("1", "m"), (float(bs[0]), float(hj_hs[0])), (float(bs[-1]), float(hj_hs[-1])),
-                           V.shape)
+        hj_grid = Grid.named(
+            ("b", "h"),
+            ("1", "m"),
+            (float(bs[0]), float(hj_hs[0])),
+            (float(bs[-1]), float(hj_hs[-1])),
+            V.shape,
+        )
         res = reserve_from_value(bs, V)
         tables["hj_reserve"] = Table(
-            "hj_reserve", hj_grid, V, kind="value", margin=0.0,
+            "hj_reserve",
+            hj_grid,
+            V,
+            kind="value",
+            margin=0.0,
             margin_source="informational comparison table (not used by the DM): no margin",
-            sets={"phi_safe_hj": SetSpec(0.0, "gt", "HJ: lands before the battery empties for every admissible "
-                                         "descent rate (quasi-steady, beyond the paper)", when_unsure=False)},
-            attrs={"value_units": "charge fraction", "reserve_by_altitude": np.nan_to_num(res, nan=-1.0).tolist(),
-                   "altitudes": hj_hs.tolist(), **info})
+            sets={
+                "phi_safe_hj": SetSpec(
+                    0.0,
+                    "gt",
+                    "HJ: lands before the battery empties for every admissible "
+                    "descent rate (quasi-steady, beyond the paper)",
+                    when_unsure=False,
+                )
+            },
+            attrs={
+                "value_units": "charge fraction",
+                "reserve_by_altitude": np.nan_to_num(res, nan=-1.0).tolist(),
+                "altitudes": hj_hs.tolist(),
+                **info,
+            },
+        )
         meta["hj"] = info
-    scalars = {"cost_star": cs, "T_max": tmax, "safer_level": safer,
-               "P3_margin": safer - cs - tmax, "h_max": float(params["h_max"]),
-               "hover_power_W": float(m.power(m.weight)), "max_power_W": m.max_power(),
-               "energy_J": m.energy,
-               "T_max_lower_bound": float(m.constant_rate_landing_charge(params["h_max"])),
-               "T_max_upper_bound": float(m.landing_charge_upper_bound(params["h_max"]))}
+    scalars = {
+        "cost_star": cs,
+        "T_max": tmax,
+        "safer_level": safer,
+        "P3_margin": safer - cs - tmax,
+        "h_max": float(params["h_max"]),
+        "hover_power_W": float(m.power(m.weight)),
+        "max_power_W": m.max_power(),
+        "energy_J": m.energy,
+        "T_max_lower_bound": float(m.constant_rate_landing_charge(params["h_max"])),
+        "T_max_upper_bound": float(m.landing_charge_upper_bound(params["h_max"])),
+    }
     full_params = {**params, "resolution": resolution, **PRESETS[resolution]}
-    return Artifact(model=MODEL, delta=float(sol.delta), params=full_params, command=command,
-                    input_set={**Box([0.0], [m.max_thrust]).to_dict(), "topic": "thrust"},
-                    ac_period=float(ac_period), sc_period=float(sc_period), tables=tables, scalars=scalars,
-                    meta=meta, state_axes=("b", "h"))
+    return Artifact(
+        model=MODEL,
+        delta=float(sol.delta),
+        params=full_params,
+        command=command,
+        input_set={**Box([0.0], [m.max_thrust]).to_dict(), "topic": "thrust"},
+        ac_period=float(ac_period),
+        sc_period=float(sc_period),
+        tables=tables,
+        scalars=scalars,
+        meta=meta,
+        state_axes=("b", "h"),
+    )
 
 
 # ---------------------------------------------------------------------------------------------
@@ -512,7 +698,9 @@ def _nominal_landing_charge(model: BatteryQuad, h0: float, dt: float = 1e-3) -> 
     return e / model.energy
 
 
-def check(artifact, *, ac_period: float | None = None, sc_period: float | None = None) -> list[CheckResult]:
+def check(
+    artifact, *, ac_period: float | None = None, sc_period: float | None = None
+) -> list[CheckResult]:
     """P3, nestedness, cost* and T_max against the model, recomputed from the artifact's params."""
     from hjreach.rta.lookup import LoadedArtifact
 
@@ -522,30 +710,50 @@ def check(artifact, *, ac_period: float | None = None, sc_period: float | None =
     d = artifact.delta
     results: list[CheckResult] = []
     cs = cost_star(model, d)
-    results.append(CheckResult("cost* = P_max·2Δ/E", abs(cs - s["cost_star"]) <= 1e-9 + 1e-6 * cs,
-                               f"recomputed {cs:.6g} (P_max {model.max_power():.1f} W, 2Δ {2 * d:g} s, "
-                               f"E {model.energy:.0f} J), stored {s['cost_star']:.6g}"))
+    results.append(
+        CheckResult(
+            "cost* = P_max·2Δ/E",
+            abs(cs - s["cost_star"]) <= 1e-9 + 1e-6 * cs,
+            f"recomputed {cs:.6g} (P_max {model.max_power():.1f} W, 2Δ {2 * d:g} s, "
+            f"E {model.energy:.0f} J), stored {s['cost_star']:.6g}",
+        )
+    )
     h_max = float(p["h_max"])
     lb = float(model.constant_rate_landing_charge(h_max))
     ub = float(model.landing_charge_upper_bound(h_max))
     sim = _nominal_landing_charge(model, h_max)
     tmax = s["T_max"]
     ok = sim - 1e-6 <= tmax <= ub + 1e-9
-    results.append(CheckResult("T_max(h_max) ≥ simulated slowest landing, ≤ closed-form bound", ok,
-                               f"simulated {sim:.6g} (closed form {lb:.6g}) ≤ T_max {tmax:.6g} ≤ bound {ub:.6g}"))
+    results.append(
+        CheckResult(
+            "T_max(h_max) ≥ simulated slowest landing, ≤ closed-form bound",
+            ok,
+            f"simulated {sim:.6g} (closed form {lb:.6g}) ≤ T_max {tmax:.6g} ≤ bound {ub:.6g}",
+        )
+    )
     safer = s["safer_level"]
     margin = safer - cs - tmax
-    results.append(CheckResult("P3: safer_level - cost* > T_max(h_max)", margin > 0,
-                               f"{safer:g} - {cs:.4g} - {tmax:.4g} = {margin:.4g}"))
+    results.append(
+        CheckResult(
+            "P3: safer_level - cost* > T_max(h_max)",
+            margin > 0,
+            f"{safer:g} - {cs:.4g} - {tmax:.4g} = {margin:.4g}",
+        )
+    )
     # nestedness on a grid of states, through the runtime's own lookups
     la = LoadedArtifact(artifact)
     B, H = np.meshgrid(np.linspace(0, 1, 401), np.linspace(0, h_max, 25), indexing="ij")
     X = np.stack([B.ravel(), H.ravel()], axis=-1)
     safe, ttf, saf = la.phi_safe(X), la.ttf2d(X), la.phi_safer(X)
     bad = int((saf & ttf).sum() + (~ttf & ~safe).sum())
-    results.append(CheckResult("nested φ_safer ⊂ ¬TTF2D ⊂ φ_safe", bad == 0,
-                               f"{int(saf.sum())} ⊂ {int((~ttf).sum())} ⊂ {int(safe.sum())} of {X.shape[0]} "
-                               f"sampled states; {bad} violations"))
+    results.append(
+        CheckResult(
+            "nested φ_safer ⊂ ¬TTF2D ⊂ φ_safe",
+            bad == 0,
+            f"{int(saf.sum())} ⊂ {int((~ttf).sum())} ⊂ {int(safe.sum())} of {X.shape[0]} "
+            f"sampled states; {bad} violations",
+        )
+    )
     results.append(_margin_check(artifact, model))
     return results
 
@@ -565,21 +773,31 @@ def _margin_check(artifact, model: BatteryQuad) -> CheckResult:
         need = float32_term(tab.values).value + (interp if "h" in tab.grid.axes else 0.0)
         if not tab.margin >= need * (1 - 1e-9):
             short.append(f"{name} {tab.margin:.3g} < {need:.3g}")
-    return CheckResult("margins (interpolation along h + float32)", not short,
-                       "short: " + "; ".join(short) if short else
-                       f"every set table's margin covers its recomputed bound (interpolation along h {interp:.3g})")
+    return CheckResult(
+        "margins (interpolation along h + float32)",
+        not short,
+        "short: " + "; ".join(short)
+        if short
+        else f"every set table's margin covers its recomputed bound (interpolation along h {interp:.3g})",
+    )
 
 
 def summary(artifact) -> str:
     s = artifact.scalars
     t = artifact.tables["t_max"]
     hs = t.grid.coordinates[0]
-    lines = [(f"  battery: cost* = {s['cost_star']:.4g} (P_max {s['max_power_W']:.0f} W over 2Δ), "
-              f"hover {s['hover_power_W']:.1f} W, E = {s['energy_J'] / 3600:.1f} Wh"),
-             (f"    paper's rule: TTF2D ⇔ b - cost* < T_max(h_max) = {s['T_max']:.4g} (h_max {s['h_max']:g} m); "
-              f"φ_safer b > {s['safer_level']:g}; P3 margin {s['P3_margin']:.4g}"),
-             "    reserve by altitude (charge to land; the paper uses the constant T_max(h_max)):",
-             "      h [m]    T_max(h) OCP   HJ reserve   paper's constant"]
+    lines = [
+        (
+            f"  battery: cost* = {s['cost_star']:.4g} (P_max {s['max_power_W']:.0f} W over 2Δ), "
+            f"hover {s['hover_power_W']:.1f} W, E = {s['energy_J'] / 3600:.1f} Wh"
+        ),
+        (
+            f"    paper's rule: TTF2D ⇔ b - cost* < T_max(h_max) = {s['T_max']:.4g} (h_max {s['h_max']:g} m); "
+            f"φ_safer b > {s['safer_level']:g}; P3 margin {s['P3_margin']:.4g}"
+        ),
+        "    reserve by altitude (charge to land; the paper uses the constant T_max(h_max)):",
+        "      h [m]    T_max(h) OCP   HJ reserve   paper's constant",
+    ]
     hj = artifact.tables.get("hj_reserve")
     for h, v in zip(hs, t.values):
         if h < 0:
@@ -596,5 +814,7 @@ def summary(artifact) -> str:
 if __name__ == "__main__":
     for name in PRESETS:
         sol = solve(delta=0.1, resolution=name)
-        print(f"{name}: T_max {sol.t_max_top:.6g} cost* {sol.cost_star:.4g} gap {sol.ocp_gap.max():.2g} "
-              f"{sol.seconds:.1f}s hj {sol.hj[3] if sol.hj else None}")
+        print(
+            f"{name}: T_max {sol.t_max_top:.6g} cost* {sol.cost_star:.4g} gap {sol.ocp_gap.max():.2g} "
+            f"{sol.seconds:.1f}s hj {sol.hj[3] if sol.hj else None}"
+        )

@@ -1,4 +1,4 @@
-"""Conservative margins epsilon for value tables (numpy only; design notes, FORMAT.md "Margins").
+"""Conservative margins epsilon for value tables (numpy only; FORMAT.md "Margins").
 
 A lookup's "safe" answer needs the interpolated value I(s) to clear the set's level by epsilon, where
 epsilon bounds |V_true(s) - I(s)| for every s on the grid. The bound is a sum of terms:

@@ -79,12 +79,12 @@ PRESETS: dict[str, dict[str, int]] = {
 
 #: Every parameter `--set` may override (types matter: the CLI parses by the default's type).
 DEFAULT_PARAMS: dict[str, Any] = {
-    "cliff": -0.95,           # cliff edge; x < cliff has fallen (dynamics/mountaincar.py)
-    "k": 3,                   # PhiSafer = {T > k·Δ}, k >= 2
-    "action_levels": 3,       # SC action set: linspace(-1, 1, action_levels) (3 = {-1, 0, +1})
-    "rounding_slack": 1e-6,   # widening of every image box (float32 state in gymnasium)
-    "ttf_horizon": 40,        # steps the T table is computed to (+inf beyond, for plots)
-    "max_iterations": 2000,   # cap on reach-avoid DP sweeps (the fixed point comes far earlier)
+    "cliff": -0.95,  # cliff edge; x < cliff has fallen (dynamics/mountaincar.py)
+    "k": 3,  # PhiSafer = {T > k·Δ}, k >= 2
+    "action_levels": 3,  # SC action set: linspace(-1, 1, action_levels) (3 = {-1, 0, +1})
+    "rounding_slack": 1e-6,  # widening of every image box (float32 state in gymnasium)
+    "ttf_horizon": 40,  # steps the T table is computed to (+inf beyond, for plots)
+    "max_iterations": 2000,  # cap on reach-avoid DP sweeps (the fixed point comes far earlier)
 }
 
 _UNITS: dict[str, tuple[str, str]] = {
@@ -108,14 +108,19 @@ SPEC = PipelineSpec(
     "the states near the goal",
     default_period=1,
     params={k: Param(v, *_UNITS[k]) for k, v in DEFAULT_PARAMS.items()},
-    presets={"coarse": "301 x 300 cells, tests (< 10 s)", "default": "601 x 600 cells (about 20 s)",
-             "fine": "1201 x 1200 cells (about 90 s)"},
+    presets={
+        "coarse": "301 x 300 cells, tests (< 10 s)",
+        "default": "601 x 600 cells (about 20 s)",
+        "fine": "1201 x 1200 cells (about 90 s)",
+    },
     integer_time=True,
     # measured on the coarse default artifact (delta 1): phi_safe 76 %, PhiSafer 92 % of phi_safe
     min_phi_safe_share=0.2,
     min_phi_safer_share=0.05,
-    levers={"phi_safe": "the cliff (--set cliff) and the SC's action set (--set action_levels)",
-            "phi_safer": "the k*delta look-ahead (--delta, --set k)"},
+    levers={
+        "phi_safe": "the cliff (--set cliff) and the SC's action set (--set action_levels)",
+        "phi_safer": "the k*delta look-ahead (--delta, --set k)",
+    },
 )
 
 #: Grid padding beyond the physical bounds (|v| ≤ 0.07, x ≤ 0.6): float32(0.07) and float32(0.6)
@@ -135,11 +140,18 @@ def resolve_params(params: Mapping[str, Any] | None) -> dict[str, Any]:
     """DEFAULT_PARAMS overridden by `params`; unknown names and bad values raise ConfigError."""
     out = merge_params(MODEL, DEFAULT_PARAMS, params)
     if out["k"] < 2:
-        raise ConfigError("mountaincar parameter 'k'", f"must be >= 2 (P3 needs PhiSafer ⊂ {{T > 2Δ}}), got {out['k']}")
+        raise ConfigError(
+            "mountaincar parameter 'k'",
+            f"must be >= 2 (P3 needs PhiSafer ⊂ {{T > 2Δ}}), got {out['k']}",
+        )
     if out["action_levels"] < 2:
-        raise ConfigError("mountaincar parameter 'action_levels'", f"must be >= 2, got {out['action_levels']}")
+        raise ConfigError(
+            "mountaincar parameter 'action_levels'", f"must be >= 2, got {out['action_levels']}"
+        )
     if out["rounding_slack"] < 0:
-        raise ConfigError("mountaincar parameter 'rounding_slack'", f"must be >= 0, got {out['rounding_slack']}")
+        raise ConfigError(
+            "mountaincar parameter 'rounding_slack'", f"must be >= 0, got {out['rounding_slack']}"
+        )
     if out["ttf_horizon"] < 1 or out["max_iterations"] < 1:
         raise ConfigError("mountaincar parameters", "ttf_horizon and max_iterations must be >= 1")
     MountainCar(cliff=out["cliff"])  # validates the cliff
@@ -174,9 +186,15 @@ class CellGrid:
     def make(cls, model: MountainCar, nx: int, nv: int) -> CellGrid:
         if nx < 3 or nv < 4:
             raise ConfigError("mountaincar grid", f"needs nx >= 3 and nv >= 4, got {nx} x {nv}")
-        return cls(Grid.named(("x", "v"), ("position", "position/step"),
-                              (model.cliff, -model.max_speed - GRID_PAD),
-                              (model.max_position + GRID_PAD, model.max_speed + GRID_PAD), (nx, nv)))
+        return cls(
+            Grid.named(
+                ("x", "v"),
+                ("position", "position/step"),
+                (model.cliff, -model.max_speed - GRID_PAD),
+                (model.max_position + GRID_PAD, model.max_speed + GRID_PAD),
+                (nx, nv),
+            )
+        )
 
     @property
     def xs(self) -> np.ndarray:
@@ -200,10 +218,16 @@ class CellGrid:
 
     def cells(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         X, V = np.meshgrid(self.xs, self.vs, indexing="ij")
-        return (np.maximum(X - self.dx / 2, self.xs[0]), np.minimum(X + self.dx / 2, self.xs[-1]),
-                np.maximum(V - self.dv / 2, self.vs[0]), np.minimum(V + self.dv / 2, self.vs[-1]))
+        return (
+            np.maximum(X - self.dx / 2, self.xs[0]),
+            np.minimum(X + self.dx / 2, self.xs[-1]),
+            np.maximum(V - self.dv / 2, self.vs[0]),
+            np.minimum(V + self.dv / 2, self.vs[-1]),
+        )
 
-    def index_range(self, lo: np.ndarray, hi: np.ndarray, axis: int) -> tuple[np.ndarray, np.ndarray]:
+    def index_range(
+        self, lo: np.ndarray, hi: np.ndarray, axis: int
+    ) -> tuple[np.ndarray, np.ndarray]:
         """Indices [i0, i1] of the cells that a closed interval [lo, hi] touches (clipped to the grid)."""
         c = self.xs if axis == 0 else self.vs
         d = self.dx if axis == 0 else self.dv
@@ -266,11 +290,18 @@ def goal_cells(model: MountainCar, grid: CellGrid) -> np.ndarray:
     the DP certifies them like any other cell, with N = 1 and a finite T)."""
     x0, _, v0, _ = grid.cells()
     return (x0 >= model.goal_position + GOAL_CELL_MARGIN * grid.dx) & (
-        v0 >= model.goal_velocity + GOAL_CELL_MARGIN * grid.dv)
+        v0 >= model.goal_velocity + GOAL_CELL_MARGIN * grid.dv
+    )
 
 
-def reach_avoid(model: MountainCar, grid: CellGrid, actions: np.ndarray, slack: float,
-                max_iterations: int = 2000, progress: bool = False) -> tuple[np.ndarray, np.ndarray, int]:
+def reach_avoid(
+    model: MountainCar,
+    grid: CellGrid,
+    actions: np.ndarray,
+    slack: float,
+    max_iterations: int = 2000,
+    progress: bool = False,
+) -> tuple[np.ndarray, np.ndarray, int]:
     """Steps-to-goal N per cell (NEVER where no certificate) and the certifying action per cell.
 
     Returns (N float64, action float64, sweeps). Goal cells get N = 0 and action +1 (which keeps
@@ -302,7 +333,9 @@ def reach_avoid(model: MountainCar, grid: CellGrid, actions: np.ndarray, slack: 
     return steps, action, k
 
 
-def leave_times(model: MountainCar, grid: CellGrid, safe: np.ndarray, horizon: int, slack: float) -> np.ndarray:
+def leave_times(
+    model: MountainCar, grid: CellGrid, safe: np.ndarray, horizon: int, slack: float
+) -> np.ndarray:
     """T per cell (steps until some input sequence with |a| ≤ 1 can leave φ_safe), +inf if > horizon."""
     img = _image(model, grid, -1.0, 1.0, slack)
     goal = goal_cells(model, grid)
@@ -336,12 +369,12 @@ class MountainCarSolution:
 
     model: MountainCar
     grid: CellGrid
-    steps: np.ndarray       # N per cell, NEVER off φ_safe
-    action: np.ndarray      # SC action per cell
-    T: np.ndarray           # leave time per cell (steps; inf = not within ttf_horizon)
+    steps: np.ndarray  # N per cell, NEVER off φ_safe
+    action: np.ndarray  # SC action per cell
+    T: np.ndarray  # leave time per cell (steps; inf = not within ttf_horizon)
     delta: int
     k: int
-    horizon: int            # steps T was computed to
+    horizon: int  # steps T was computed to
     sweeps: int
     seconds: float
 
@@ -354,21 +387,36 @@ class MountainCarSolution:
         return np.minimum(self.T, self.horizon + 1.0) - horizon - 0.5
 
 
-def estimate_memory(*, resolution: str = "default", params: Mapping[str, Any] | None = None,
-                    map_file: str | None = None) -> int:
+def estimate_memory(
+    *,
+    resolution: str = "default",
+    params: Mapping[str, Any] | None = None,
+    map_file: str | None = None,
+) -> int:
     """Rough peak bytes: 300 MiB of runtime plus ~1 KB per cell (the interval images of every action,
     their index rectangles and the summed-area tables are int64/float64 arrays of the grid shape)."""
     if resolution not in PRESETS:
-        raise ConfigError("resolution", f"unknown preset {resolution!r}; choose one of {', '.join(PRESETS)}")
+        raise ConfigError(
+            "resolution", f"unknown preset {resolution!r}; choose one of {', '.join(PRESETS)}"
+        )
     pre = PRESETS[resolution]
     return int(300 * 2**20 + 1024 * pre["nx"] * pre["nv"])
 
 
-def solve(*, delta: int = 1, resolution: str = "default", params: Mapping[str, Any] | None = None,
-          nx: int | None = None, nv: int | None = None, progress: bool = False) -> MountainCarSolution:
+def solve(
+    *,
+    delta: int = 1,
+    resolution: str = "default",
+    params: Mapping[str, Any] | None = None,
+    nx: int | None = None,
+    nv: int | None = None,
+    progress: bool = False,
+) -> MountainCarSolution:
     """Run both DPs. `nx`/`nv` override the preset (tests)."""
     if resolution not in PRESETS:
-        raise ConfigError("resolution", f"unknown preset {resolution!r}; choose one of {', '.join(PRESETS)}")
+        raise ConfigError(
+            "resolution", f"unknown preset {resolution!r}; choose one of {', '.join(PRESETS)}"
+        )
     p = resolve_params(params)
     delta = _steps("delta", delta, allow_below_one=False)
     model = MountainCar(cliff=p["cliff"])
@@ -377,16 +425,27 @@ def solve(*, delta: int = 1, resolution: str = "default", params: Mapping[str, A
     levels = np.linspace(-1.0, 1.0, p["action_levels"])
     # tie-break among actions certifying a cell in the same sweep: bang-bang first (+1, -1, ...)
     actions = np.array(sorted(levels, key=lambda a: (-abs(a), -a)))
-    steps, action, sweeps = reach_avoid(model, grid, actions, p["rounding_slack"],
-                                        p["max_iterations"], progress)
+    steps, action, sweeps = reach_avoid(
+        model, grid, actions, p["rounding_slack"], p["max_iterations"], progress
+    )
     horizon = max(p["ttf_horizon"], p["k"] * delta + 1)
     T = leave_times(model, grid, steps < NEVER, horizon, p["rounding_slack"])
-    return MountainCarSolution(model, grid, steps, action, T, delta, p["k"], horizon, sweeps, time.perf_counter() - t0)
+    return MountainCarSolution(
+        model, grid, steps, action, T, delta, p["k"], horizon, sweeps, time.perf_counter() - t0
+    )
 
 
-def make_artifact(*, delta: float, resolution: str = "default", params: Mapping[str, Any] | None = None,
-                  ac_period: float = 1, sc_period: float = 1, map_file: str | None = None,
-                  progress: bool = False, command: str = ""):
+def make_artifact(
+    *,
+    delta: float,
+    resolution: str = "default",
+    params: Mapping[str, Any] | None = None,
+    ac_period: float = 1,
+    sc_period: float = 1,
+    map_file: str | None = None,
+    progress: bool = False,
+    command: str = "",
+):
     """Solve and assemble the mountain car artifact (tables below); no file I/O.
 
     Tables (all `interpolation = "nearest"`, margin 0, axes (x, v)):
@@ -397,11 +456,20 @@ def make_artifact(*, delta: float, resolution: str = "default", params: Mapping[
       ttf        time_to_failure: T in steps (+inf beyond ttf_horizon), for plots
       control    control: the SC's action (channel "a")
     """
-    run = validate_run(SPEC, delta=delta, ac_period=ac_period, sc_period=sc_period, resolution=resolution,
-                       map_file=map_file)
+    run = validate_run(
+        SPEC,
+        delta=delta,
+        ac_period=ac_period,
+        sc_period=sc_period,
+        resolution=resolution,
+        map_file=map_file,
+    )
     d, ac, sc = int(run.delta), int(run.ac_period), int(run.sc_period)
     if sc != 1:
-        raise ConfigError("--sc-period", f"the table safe controller acts every plant step; got {sc_period!r} steps")
+        raise ConfigError(
+            "--sc-period",
+            f"the table safe controller acts every plant step; got {sc_period!r} steps",
+        )
     p = resolve_params(params)
     sol = solve(delta=d, resolution=resolution, params=p, progress=progress)
     return to_artifact(sol, p, resolution=resolution, ac_period=ac, sc_period=sc, command=command)
@@ -412,39 +480,98 @@ def synthesize(*, out: str | Path, **kwargs: Any) -> Path:
     return pipeline_synthesize(MODEL, out=out, **kwargs)
 
 
-def to_artifact(sol: MountainCarSolution, params: Mapping[str, Any], *, resolution: str, ac_period: int,
-                sc_period: int, command: str):
+def to_artifact(
+    sol: MountainCarSolution,
+    params: Mapping[str, Any],
+    *,
+    resolution: str,
+    ac_period: int,
+    sc_period: int,
+    command: str,
+):
     """The Artifact record for a solution (no file I/O)."""
     from hjreach.artifact import Artifact, SetSpec, Table
     from hjreach.sets import Box
 
     g = sol.grid
     spec = g.grid
-    exact = ("none needed (exact for nearest-node lookup): every cell is the closed Voronoi box of its node and its "
-             f"value is certified for all of it (interval images of gymnasium's step map, widened by "
-             f"{params['rounding_slack']:g} for float32 rounding)")
+    exact = (
+        "none needed (exact for nearest-node lookup): every cell is the closed Voronoi box of its node and its "
+        f"value is certified for all of it (interval images of gymnasium's step map, widened by "
+        f"{params['rounding_slack']:g} for float32 rounding)"
+    )
     k, d = sol.k, sol.delta
     common = {"interpolation": "nearest", "margin": 0.0, "margin_source": exact}
     tables = {
-        "phi_safe": Table("phi_safe", spec, sol.steps, kind="value",
-                          sets={"phi_safe": SetSpec(NEVER / 2, "le", "φ_safe: the table SC reaches the goal "
-                                                    "without falling (value = steps to the goal; 1e6 = no certificate)")},
-                          attrs={"value_units": "steps", "never": NEVER}, **common),
-        "v_2delta": Table("v_2delta", spec, sol.v_table(2 * d), kind="value",
-                          sets={"ttf2d": SetSpec(0.0, "le", f"TTF2D: some |a| ≤ 1 input leaves φ_safe within 2Δ = {2 * d} steps")},
-                          attrs={"value_units": "steps", "horizon_steps": 2 * d, "definition": "T - 2Δ - 1/2"},
-                          **common),
-        "v_kdelta": Table("v_kdelta", spec, sol.v_table(k * d), kind="value",
-                          sets={"phi_safer": SetSpec(0.0, "gt", f"PhiSafer: no |a| ≤ 1 input leaves φ_safe within kΔ = {k * d} steps")},
-                          attrs={"value_units": "steps", "horizon_steps": k * d, "k": k, "definition": "T - kΔ - 1/2"},
-                          **common),
-        "ttf": Table("ttf", spec, sol.T, kind="time_to_failure",
-                     attrs={"value_units": "steps", "horizon_steps": sol.horizon},
-                     **common),
-        "control": Table("control", spec, sol.action[..., None], kind="control", channels=("a",),
-                         attrs={"control_set": Box([-1.0], [1.0]).to_dict(),
-                                "note": "certified on φ_safe only; +1 elsewhere (no guarantee)"},
-                         interpolation="nearest", margin=0.0, margin_source="control table (no margin)"),
+        "phi_safe": Table(
+            "phi_safe",
+            spec,
+            sol.steps,
+            kind="value",
+            sets={
+                "phi_safe": SetSpec(
+                    NEVER / 2,
+                    "le",
+                    "φ_safe: the table SC reaches the goal "
+                    "without falling (value = steps to the goal; 1e6 = no certificate)",
+                )
+            },
+            attrs={"value_units": "steps", "never": NEVER},
+            **common,
+        ),
+        "v_2delta": Table(
+            "v_2delta",
+            spec,
+            sol.v_table(2 * d),
+            kind="value",
+            sets={
+                "ttf2d": SetSpec(
+                    0.0, "le", f"TTF2D: some |a| ≤ 1 input leaves φ_safe within 2Δ = {2 * d} steps"
+                )
+            },
+            attrs={"value_units": "steps", "horizon_steps": 2 * d, "definition": "T - 2Δ - 1/2"},
+            **common,
+        ),
+        "v_kdelta": Table(
+            "v_kdelta",
+            spec,
+            sol.v_table(k * d),
+            kind="value",
+            sets={
+                "phi_safer": SetSpec(
+                    0.0, "gt", f"PhiSafer: no |a| ≤ 1 input leaves φ_safe within kΔ = {k * d} steps"
+                )
+            },
+            attrs={
+                "value_units": "steps",
+                "horizon_steps": k * d,
+                "k": k,
+                "definition": "T - kΔ - 1/2",
+            },
+            **common,
+        ),
+        "ttf": Table(
+            "ttf",
+            spec,
+            sol.T,
+            kind="time_to_failure",
+            attrs={"value_units": "steps", "horizon_steps": sol.horizon},
+            **common,
+        ),
+        "control": Table(
+            "control",
+            spec,
+            sol.action[..., None],
+            kind="control",
+            channels=("a",),
+            attrs={
+                "control_set": Box([-1.0], [1.0]).to_dict(),
+                "note": "certified on φ_safe only; +1 elsewhere (no guarantee)",
+            },
+            interpolation="nearest",
+            margin=0.0,
+            margin_source="control table (no margin)",
+        ),
     }
     inside = sol.safe
     scalars = {
@@ -456,14 +583,27 @@ def to_artifact(sol: MountainCarSolution, params: Mapping[str, Any], *, resoluti
         "k": float(k),
     }
     full_params = {**params, "resolution": resolution, "nx": g.shape[0], "nv": g.shape[1]}
-    meta = {"dp_sweeps": sol.sweeps, "dp_seconds": round(sol.seconds, 3),
-            "method": "cell DP on gymnasium's step map (synth/mountaincar.py docstring)",
-            "time_unit": "plant step"}
-    return Artifact(model=MODEL, delta=float(d), params=full_params, command=command,
-                    input_set={**Box([-1.0], [1.0]).to_dict(), "topic": "action"},
-                    ac_period=float(ac_period), sc_period=float(sc_period), tables=tables,
-                    scalars=scalars, meta=meta, state_axes=("x", "v"), time_unit="step",
-                    plant_step=PLANT_STEP)
+    meta = {
+        "dp_sweeps": sol.sweeps,
+        "dp_seconds": round(sol.seconds, 3),
+        "method": "cell DP on gymnasium's step map (synth/mountaincar.py docstring)",
+        "time_unit": "plant step",
+    }
+    return Artifact(
+        model=MODEL,
+        delta=float(d),
+        params=full_params,
+        command=command,
+        input_set={**Box([-1.0], [1.0]).to_dict(), "topic": "action"},
+        ac_period=float(ac_period),
+        sc_period=float(sc_period),
+        tables=tables,
+        scalars=scalars,
+        meta=meta,
+        state_axes=("x", "v"),
+        time_unit="step",
+        plant_step=PLANT_STEP,
+    )
 
 
 # ---------------------------------------------------------------------------------------------
@@ -486,9 +626,14 @@ class Tables:
     def from_artifact(cls, art) -> Tables:
         t = art.tables
         model = MountainCar(cliff=float(art.params["cliff"]))
-        return cls(CellGrid(t["phi_safe"].grid), model, np.asarray(t["phi_safe"].values, np.float64),
-                   np.asarray(t["v_2delta"].values, np.float64), np.asarray(t["v_kdelta"].values, np.float64),
-                   np.asarray(t["control"].values[..., 0], np.float64))
+        return cls(
+            CellGrid(t["phi_safe"].grid),
+            model,
+            np.asarray(t["phi_safe"].values, np.float64),
+            np.asarray(t["v_2delta"].values, np.float64),
+            np.asarray(t["v_kdelta"].values, np.float64),
+            np.asarray(t["control"].values[..., 0], np.float64),
+        )
 
     def lookup(self, table: np.ndarray, x, v, outside: float) -> np.ndarray:
         x, v = np.broadcast_arrays(np.asarray(x, np.float64), np.asarray(v, np.float64))
@@ -508,8 +653,9 @@ class Tables:
         return self.lookup(self.action, x, v, 1.0)
 
 
-def _sample_in_cells(grid: CellGrid, mask: np.ndarray, per_cell: int, rng: np.random.Generator,
-                     max_cells: int) -> tuple[np.ndarray, np.ndarray]:
+def _sample_in_cells(
+    grid: CellGrid, mask: np.ndarray, per_cell: int, rng: np.random.Generator, max_cells: int
+) -> tuple[np.ndarray, np.ndarray]:
     """Uniform points in (a random subset of) the cells where mask holds, plus each such cell's corners."""
     idx = np.argwhere(mask)
     if idx.shape[0] > max_cells:
@@ -544,7 +690,9 @@ def _action_sequences(n: int, rng: np.random.Generator, n_random: int = 200) -> 
     return np.concatenate([seqs, rng.choice(levels, size=(n_random, n))])
 
 
-def _paint(mask: np.ndarray, i0: np.ndarray, i1: np.ndarray, j0: np.ndarray, j1: np.ndarray) -> np.ndarray:
+def _paint(
+    mask: np.ndarray, i0: np.ndarray, i1: np.ndarray, j0: np.ndarray, j1: np.ndarray
+) -> np.ndarray:
     """Union of the index rectangles [i0, i1] × [j0, j1] (inclusive) of the cells where `mask` holds.
 
     A 2-D difference array (+1/-1 at the corners, then cumulative sums): the same cells as painting
@@ -582,8 +730,14 @@ def p3_rollouts(tab: Tables, xs: np.ndarray, vs: np.ndarray, seqs: np.ndarray) -
     return counts
 
 
-def check(artifact, *, ac_period: float | None = None, sc_period: float | None = None,
-          samples: int = 4000, seed: int = 0) -> list[CheckResult]:
+def check(
+    artifact,
+    *,
+    ac_period: float | None = None,
+    sc_period: float | None = None,
+    samples: int = 4000,
+    seed: int = 0,
+) -> list[CheckResult]:
     """Well-formedness of a mountain car artifact, checked against the step map, not the DP.
 
     - nested: PhiSafer ⊂ ¬TTF2D ⊂ φ_safe on every node.
@@ -608,9 +762,14 @@ def check(artifact, *, ac_period: float | None = None, sc_period: float | None =
     not_ttf = tab.v2 > 0
     safer = tab.vk > 0
     bad_nest = int((safer & ~not_ttf).sum() + (not_ttf & ~safe).sum())
-    results.append(CheckResult("nested PhiSafer ⊂ ¬TTF2D ⊂ φ_safe", bad_nest == 0,
-                               f"{int(safer.sum())} ⊂ {int(not_ttf.sum())} ⊂ {int(safe.sum())} cells; "
-                               f"{bad_nest} violations"))
+    results.append(
+        CheckResult(
+            "nested PhiSafer ⊂ ¬TTF2D ⊂ φ_safe",
+            bad_nest == 0,
+            f"{int(safer.sum())} ⊂ {int(not_ttf.sum())} ⊂ {int(safe.sum())} cells; "
+            f"{bad_nest} violations",
+        )
+    )
 
     # goal cells (N = 0, absorbing in both DPs) must receive goal states only: probe the lookup
     # just outside the goal's two edges, once per row and once per column
@@ -618,9 +777,14 @@ def check(artifact, *, ac_period: float | None = None, sc_period: float | None =
     px = np.concatenate([np.full(g.vs.size, xe), g.xs])
     pv = np.concatenate([g.vs, np.full(g.xs.size, ve)])
     leaks = (tab.lookup(tab.steps, px, pv, NEVER) == 0) & ~m.at_goal(px, pv)
-    results.append(CheckResult("goal cells hold goal states only (lookup at the goal's edges)", not leaks.any(),
-                               f"{int(leaks.sum())} of {px.size} states just outside the goal (x = {float(xe)!r} or "
-                               f"v = {float(ve)!r}) are looked up in a goal cell (N = 0, T = +inf)"))
+    results.append(
+        CheckResult(
+            "goal cells hold goal states only (lookup at the goal's edges)",
+            not leaks.any(),
+            f"{int(leaks.sum())} of {px.size} states just outside the goal (x = {float(xe)!r} or "
+            f"v = {float(ve)!r}) are looked up in a goal cell (N = 0, T = +inf)",
+        )
+    )
 
     # P3 by rollouts with extreme and zero actions. The goal is absorbing (the episode ends there),
     # so goal cells (T = +inf, hence in PhiSafer) have nothing to roll out: sample the others.
@@ -629,12 +793,23 @@ def check(artifact, *, ac_period: float | None = None, sc_period: float | None =
     seqs = _action_sequences(2 * d, rng)
     worst = int(p3_rollouts(tab, xs, vs, seqs).sum())
     kind = "every sequence" if len(seqs) == 3 ** (2 * d) else "sequences with <= 1 switch + random"
-    results.append(CheckResult("P3 rollouts: Reach(PhiSafer, *, 2Δ) ⊂ φ_safe", worst == 0,
-                               f"{worst} left φ_safe: {xs.size} states × {len(seqs)} input sequences in "
-                               f"{{-1,0,1}}^{2 * d} ({kind}); goal cells not rolled out (absorbing)"))
+    results.append(
+        CheckResult(
+            "P3 rollouts: Reach(PhiSafer, *, 2Δ) ⊂ φ_safe",
+            worst == 0,
+            f"{worst} left φ_safe: {xs.size} states × {len(seqs)} input sequences in "
+            f"{{-1,0,1}}^{2 * d} ({kind}); goal cells not rolled out (absorbing)",
+        )
+    )
 
     # P3 per-cell bound: forward cell sets
-    img = _image(m, g, -1.0, 1.0, float(artifact.params.get("rounding_slack", DEFAULT_PARAMS["rounding_slack"])))
+    img = _image(
+        m,
+        g,
+        -1.0,
+        1.0,
+        float(artifact.params.get("rounding_slack", DEFAULT_PARAMS["rounding_slack"])),
+    )
     front = safer & ~goal
     escaped = 0
     for _ in range(2 * d):
@@ -644,8 +819,13 @@ def check(artifact, *, ac_period: float | None = None, sc_period: float | None =
             nxt |= _paint(front & active, i0, i1, j0, j1)
         escaped += int((nxt & ~safe).sum())
         front = nxt & safe & ~goal
-    results.append(CheckResult("P3 per-cell bound (forward interval reach, 2Δ steps)", escaped == 0,
-                               f"{escaped} cells reached outside φ_safe ∪ goal"))
+    results.append(
+        CheckResult(
+            "P3 per-cell bound (forward interval reach, 2Δ steps)",
+            escaped == 0,
+            f"{escaped} cells reached outside φ_safe ∪ goal",
+        )
+    )
 
     # SC rollouts from φ_safe
     xs, vs = _sample_in_cells(g, safe & ~goal, 1, rng, samples)
@@ -660,9 +840,14 @@ def check(artifact, *, ac_period: float | None = None, sc_period: float | None =
         failed |= ~done & (m.fallen(x) | ~(tab.phi_safe(x, v) | m.at_goal(x, v)))
         done |= ~failed & m.at_goal(x, v)
     ok = bool(done.all())
-    results.append(CheckResult("P2a/P2b SC rollouts: φ_safe → goal without falling", ok,
-                               f"{xs.size} states, ≤ {nmax} steps: {int(done.sum())} reached the goal, "
-                               f"{int(failed.sum())} left φ_safe or fell"))
+    results.append(
+        CheckResult(
+            "P2a/P2b SC rollouts: φ_safe → goal without falling",
+            ok,
+            f"{xs.size} states, ≤ {nmax} steps: {int(done.sum())} reached the goal, "
+            f"{int(failed.sum())} left φ_safe or fell",
+        )
+    )
 
     # margins: the cell construction is exact only for nearest-node lookup of whole-step values
     loose = []
@@ -672,35 +857,59 @@ def check(artifact, *, ac_period: float | None = None, sc_period: float | None =
         frac = vals - np.floor(vals)
         exact = np.all(frac == (0.5 if name != "phi_safe" else 0.0))
         if t.interpolation != "nearest" or not t.margin >= 0 or not exact:
-            loose.append(f"{name} (interpolation {t.interpolation}, margin {t.margin:g}, "
-                         f"{'whole' if exact else 'not whole'}-step values)")
-    results.append(CheckResult("margins (nearest-node cells, exact values)", not loose,
-                               "not covered by the cell construction: " + "; ".join(loose) if loose else
-                               "set tables use nearest-node lookup of certified cells with exact step "
-                               "counts (T - h - 1/2, N): margin 0 is sound"))
+            loose.append(
+                f"{name} (interpolation {t.interpolation}, margin {t.margin:g}, "
+                f"{'whole' if exact else 'not whole'}-step values)"
+            )
+    results.append(
+        CheckResult(
+            "margins (nearest-node cells, exact values)",
+            not loose,
+            "not covered by the cell construction: " + "; ".join(loose)
+            if loose
+            else "set tables use nearest-node lookup of certified cells with exact step "
+            "counts (T - h - 1/2, N): margin 0 is sound",
+        )
+    )
 
     if sc_period is not None:
-        results.append(CheckResult("SC period = 1 step", _steps("--sc-period", sc_period) == 1,
-                                   f"SC period {sc_period:g} steps (the table SC acts every step)"))
+        results.append(
+            CheckResult(
+                "SC period = 1 step",
+                _steps("--sc-period", sc_period) == 1,
+                f"SC period {sc_period:g} steps (the table SC acts every step)",
+            )
+        )
     if ac_period is not None:
-        results.append(CheckResult("AC period <= Δ", _steps("--ac-period", ac_period) <= d,
-                                   f"AC period {ac_period:g} steps, Δ = {d} steps"))
+        results.append(
+            CheckResult(
+                "AC period <= Δ",
+                _steps("--ac-period", ac_period) <= d,
+                f"AC period {ac_period:g} steps, Δ = {d} steps",
+            )
+        )
     return results
 
 
 def summary(artifact) -> str:
     """Extra lines for `hjreach info`: set sizes, steps to goal, the cliff."""
     s = artifact.scalars
-    return "\n".join([
-        f"  mountain car: cliff at x = {s.get('cliff', float('nan')):g}; Δ = {artifact.delta:g} steps, k = {s.get('k', 0):g}",
-        (f"    φ_safe {100 * s.get('phi_safe_fraction', 0):.1f}% of the (x, v) box, TTF2D band "
-         f"{100 * s.get('ttf2d_fraction', 0):.1f}%, PhiSafer {100 * s.get('phi_safer_fraction', 0):.1f}%"),
-        f"    the table SC reaches the goal within {s.get('max_steps_to_goal', 0):g} steps from anywhere in φ_safe",
-    ])
+    return "\n".join(
+        [
+            f"  mountain car: cliff at x = {s.get('cliff', float('nan')):g}; Δ = {artifact.delta:g} steps, k = {s.get('k', 0):g}",
+            (
+                f"    φ_safe {100 * s.get('phi_safe_fraction', 0):.1f}% of the (x, v) box, TTF2D band "
+                f"{100 * s.get('ttf2d_fraction', 0):.1f}%, PhiSafer {100 * s.get('phi_safer_fraction', 0):.1f}%"
+            ),
+            f"    the table SC reaches the goal within {s.get('max_steps_to_goal', 0):g} steps from anywhere in φ_safe",
+        ]
+    )
 
 
 if __name__ == "__main__":  # measured figures for PRESETS
     for name in PRESETS:
         sol = solve(resolution=name)
-        print(f"{name}: {sol.grid.shape} φ_safe {100 * sol.safe.mean():.1f}% max N {sol.steps[sol.safe].max():g} "
-              f"sweeps {sol.sweeps} {sol.seconds:.1f}s")
+        print(
+            f"{name}: {sol.grid.shape} φ_safe {100 * sol.safe.mean():.1f}% max N {sol.steps[sol.safe].max():g} "
+            f"sweeps {sol.sweeps} {sol.seconds:.1f}s"
+        )

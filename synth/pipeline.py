@@ -81,7 +81,9 @@ class PipelineSpec:
 class Pipeline(Protocol):
     SPEC: PipelineSpec
 
-    def estimate_memory(self, *, resolution: str, params: Mapping[str, Any] | None, map_file: str | None) -> int: ...
+    def estimate_memory(
+        self, *, resolution: str, params: Mapping[str, Any] | None, map_file: str | None
+    ) -> int: ...
 
     def make_artifact(self, **kwargs: Any) -> Any: ...
 
@@ -105,11 +107,17 @@ def _time(spec: PipelineSpec, field_name: str, value: Any) -> float:
     try:
         v = float(value)
     except (TypeError, ValueError):
-        raise ConfigError(field_name, f"must be a number of {spec.time_unit}, got {value!r}") from None
+        raise ConfigError(
+            field_name, f"must be a number of {spec.time_unit}, got {value!r}"
+        ) from None
     if not math.isfinite(v) or v <= 0:
-        raise ConfigError(field_name, f"must be a finite number of {spec.time_unit} > 0, got {value!r}")
+        raise ConfigError(
+            field_name, f"must be a finite number of {spec.time_unit} > 0, got {value!r}"
+        )
     if spec.integer_time and v != int(v):
-        raise ConfigError(field_name, f"{spec.name} counts time in whole plant steps, got {value!r}")
+        raise ConfigError(
+            field_name, f"{spec.name} counts time in whole plant steps, got {value!r}"
+        )
     return v
 
 
@@ -148,10 +156,14 @@ def validate_run(
     for name, v in (("--ac-period", ac), ("--sc-period", sc)):
         if v > d * (1 + 1e-12):
             raise ConfigError(
-                name, f"P1a needs the controller period ({v:g} {spec.time_unit}) <= delta ({d:g} {spec.time_unit})"
+                name,
+                f"P1a needs the controller period ({v:g} {spec.time_unit}) <= delta ({d:g} {spec.time_unit})",
             )
     if resolution not in spec.presets:
-        raise ConfigError("--resolution", f"unknown preset {resolution!r}; choose one of {', '.join(spec.presets)}")
+        raise ConfigError(
+            "--resolution",
+            f"unknown preset {resolution!r}; choose one of {', '.join(spec.presets)}",
+        )
     if map_file is not None:
         if not spec.has_map:
             raise ConfigError("--map", f"{spec.name} has no map")
@@ -182,12 +194,25 @@ def synthesize(
     from hjreach.artifact import write_artifact
 
     pipe = get(name)
-    run = validate_run(pipe.SPEC, delta=delta, ac_period=ac_period, sc_period=sc_period,
-                       resolution=resolution, map_file=map_file)
+    run = validate_run(
+        pipe.SPEC,
+        delta=delta,
+        ac_period=ac_period,
+        sc_period=sc_period,
+        resolution=resolution,
+        map_file=map_file,
+    )
     out = Path(out)
     if not out.parent.is_dir():
         raise ConfigError("--out", f"directory {out.parent} does not exist", source=out)
-    art = pipe.make_artifact(delta=run.delta, resolution=run.resolution, params=params,
-                             ac_period=run.ac_period, sc_period=run.sc_period, map_file=run.map_file,
-                             progress=progress, command=command)
+    art = pipe.make_artifact(
+        delta=run.delta,
+        resolution=run.resolution,
+        params=params,
+        ac_period=run.ac_period,
+        sc_period=run.sc_period,
+        map_file=run.map_file,
+        progress=progress,
+        command=command,
+    )
     return Path(write_artifact(out, art))

@@ -1,6 +1,6 @@
 """The workspace map and the quadrotor's phi_safe in closed form (numpy only).
 
-phi_safe is what the safe controller can hold (design notes, P2a), not merely free space. The SC
+phi_safe is what the safe controller can hold (P2a), not merely free space. The SC
 resets its double-integrator reference to the drone's position and velocity and brakes it to rest
 along a straight line: with stop time t_s = max_i |v_i| / a_brake every horizontal axis decelerates
 at a_i = -v_i / t_s (so |a_i| <= a_brake), and the reference moves along the segment
@@ -58,9 +58,13 @@ class WorkspaceMap:
     description: str = ""
 
     def to_dict(self) -> dict:
-        return {"name": self.name, "description": self.description, "units": "m",
-                "bounds": {"min": list(self.lo), "max": list(self.hi)},
-                "obstacles": [o.to_dict() for o in self.obstacles]}
+        return {
+            "name": self.name,
+            "description": self.description,
+            "units": "m",
+            "bounds": {"min": list(self.lo), "max": list(self.hi)},
+            "obstacles": [o.to_dict() for o in self.obstacles],
+        }
 
     def to_json(self) -> str:
         return json.dumps(self.to_dict(), sort_keys=True)
@@ -74,13 +78,17 @@ class WorkspaceMap:
 
     def inflated(self, pad: float) -> list[dict]:
         """Obstacles grown by `pad` on every side (the planner's padding), as dicts."""
-        return [{"name": o.name, "min": [a - pad for a in o.lo], "max": [b + pad for b in o.hi]}
-                for o in self.obstacles]
+        return [
+            {"name": o.name, "min": [a - pad for a in o.lo], "max": [b + pad for b in o.hi]}
+            for o in self.obstacles
+        ]
 
 
 def _vector3(value: Any, field: str, source: str) -> tuple[float, float, float]:
     if not isinstance(value, (list, tuple)) or len(value) != 3:
-        raise ConfigError(field, f"expected a list of 3 numbers [x, y, z], got {value!r}", source=source)
+        raise ConfigError(
+            field, f"expected a list of 3 numbers [x, y, z], got {value!r}", source=source
+        )
     try:
         out = tuple(float(v) for v in value)
     except (TypeError, ValueError):
@@ -93,33 +101,53 @@ def _vector3(value: Any, field: str, source: str) -> tuple[float, float, float]:
 def map_from_dict(data: Any, source: str = "<dict>") -> WorkspaceMap:
     """Validate a parsed map; every problem raises ConfigError naming the field and the file."""
     if not isinstance(data, dict):
-        raise ConfigError("map", f"top level must be a JSON object, got {type(data).__name__}", source=source)
+        raise ConfigError(
+            "map", f"top level must be a JSON object, got {type(data).__name__}", source=source
+        )
     bounds = data.get("bounds")
     if not isinstance(bounds, dict) or "min" not in bounds or "max" not in bounds:
-        raise ConfigError("bounds", "missing; expected {\"min\": [x, y, z], \"max\": [x, y, z]}", source=source)
+        raise ConfigError(
+            "bounds", 'missing; expected {"min": [x, y, z], "max": [x, y, z]}', source=source
+        )
     lo = _vector3(bounds["min"], "bounds.min", source)
     hi = _vector3(bounds["max"], "bounds.max", source)
     if any(a >= b for a, b in zip(lo, hi)):
-        raise ConfigError("bounds", f"min {list(lo)} must be < max {list(hi)} on every axis", source=source)
+        raise ConfigError(
+            "bounds", f"min {list(lo)} must be < max {list(hi)} on every axis", source=source
+        )
     raw = data.get("obstacles", [])
     if not isinstance(raw, list):
-        raise ConfigError("obstacles", f"expected a list of boxes, got {type(raw).__name__}", source=source)
+        raise ConfigError(
+            "obstacles", f"expected a list of boxes, got {type(raw).__name__}", source=source
+        )
     obstacles = []
     for i, item in enumerate(raw):
         where = f"obstacles[{i}]"
         if not isinstance(item, dict) or "min" not in item or "max" not in item:
-            raise ConfigError(where, f"expected {{\"name\", \"min\": [x,y,z], \"max\": [x,y,z]}}, got {item!r}",
-                              source=source)
+            raise ConfigError(
+                where,
+                f'expected {{"name", "min": [x,y,z], "max": [x,y,z]}}, got {item!r}',
+                source=source,
+            )
         olo = _vector3(item["min"], f"{where}.min", source)
         ohi = _vector3(item["max"], f"{where}.max", source)
         if any(a >= b for a, b in zip(olo, ohi)):
-            raise ConfigError(where, f"min {list(olo)} must be < max {list(ohi)} on every axis", source=source)
+            raise ConfigError(
+                where, f"min {list(olo)} must be < max {list(ohi)} on every axis", source=source
+            )
         if any(b <= l or a >= h for a, b, l, h in zip(olo, ohi, lo, hi)):
-            raise ConfigError(where, f"box {list(olo)}-{list(ohi)} lies outside the map bounds", source=source)
+            raise ConfigError(
+                where, f"box {list(olo)}-{list(ohi)} lies outside the map bounds", source=source
+            )
         obstacles.append(Obstacle(str(item.get("name", f"obstacle_{i}")), olo, ohi))
-    return WorkspaceMap(name=str(data.get("name", Path(source).stem)), lo=lo, hi=hi,
-                        obstacles=tuple(obstacles), source=str(source),
-                        description=str(data.get("description", "")))
+    return WorkspaceMap(
+        name=str(data.get("name", Path(source).stem)),
+        lo=lo,
+        hi=hi,
+        obstacles=tuple(obstacles),
+        source=str(source),
+        description=str(data.get("description", "")),
+    )
 
 
 def load_map(path: str | Path | None = None) -> WorkspaceMap:
@@ -132,12 +160,15 @@ def load_map(path: str | Path | None = None) -> WorkspaceMap:
     try:
         text = path.read_text()
     except OSError as exc:
-        raise ConfigError("map", f"cannot read the file ({exc.strerror or exc})", source=path) from None
+        raise ConfigError(
+            "map", f"cannot read the file ({exc.strerror or exc})", source=path
+        ) from None
     try:
         data = json.loads(text)
     except json.JSONDecodeError as exc:
-        raise ConfigError("map", f"not valid JSON: {exc.msg} at line {exc.lineno} column {exc.colno}",
-                          source=path) from None
+        raise ConfigError(
+            "map", f"not valid JSON: {exc.msg} at line {exc.lineno} column {exc.colno}", source=path
+        ) from None
     return map_from_dict(data, source=str(path))
 
 
@@ -163,7 +194,9 @@ def stop_offset_planar(v: np.ndarray, a_brake: float) -> np.ndarray:
     return v * np.max(np.abs(v), axis=-1, keepdims=True) / (2.0 * a_brake)
 
 
-def braking_state_planar(p: np.ndarray, v: np.ndarray, a_brake: float, t: float) -> tuple[np.ndarray, np.ndarray]:
+def braking_state_planar(
+    p: np.ndarray, v: np.ndarray, a_brake: float, t: float
+) -> tuple[np.ndarray, np.ndarray]:
     """Reference (p, v) after braking for t seconds along the straight line (rest after t_s)."""
     p, v = np.asarray(p, float), np.asarray(v, float)
     vmax = np.max(np.abs(v), axis=-1, keepdims=True)
@@ -182,22 +215,36 @@ def _segment_box_linf(p: np.ndarray, s: np.ndarray, lo: np.ndarray, hi: np.ndarr
     p, s: (..., 2); lo, hi: (2,). Returns (...).
     """
     # pieces g_k(t) = c_k + m_k t
-    c = np.stack([np.zeros(p.shape[:-1]), lo[0] - p[..., 0], p[..., 0] - hi[0],
-                  lo[1] - p[..., 1], p[..., 1] - hi[1]], axis=-1)
+    c = np.stack(
+        [
+            np.zeros(p.shape[:-1]),
+            lo[0] - p[..., 0],
+            p[..., 0] - hi[0],
+            lo[1] - p[..., 1],
+            p[..., 1] - hi[1],
+        ],
+        axis=-1,
+    )
     m = np.stack([np.zeros(p.shape[:-1]), -s[..., 0], s[..., 0], -s[..., 1], s[..., 1]], axis=-1)
     cands = [np.zeros(p.shape[:-1]), np.ones(p.shape[:-1])]
     for i in range(5):
         for j in range(i + 1, 5):
             dm = m[..., i] - m[..., j]
             with np.errstate(divide="ignore", invalid="ignore"):
-                t = np.where(np.abs(dm) > 1e-15, (c[..., j] - c[..., i]) / np.where(np.abs(dm) > 1e-15, dm, 1.0), 0.0)
+                t = np.where(
+                    np.abs(dm) > 1e-15,
+                    (c[..., j] - c[..., i]) / np.where(np.abs(dm) > 1e-15, dm, 1.0),
+                    0.0,
+                )
             cands.append(np.clip(t, 0.0, 1.0))
     ts = np.stack(cands, axis=-1)  # (..., 12)
     vals = np.max(c[..., None, :] + m[..., None, :] * ts[..., :, None], axis=-1)
     return np.min(vals, axis=-1)
 
 
-def planar_margin(states: np.ndarray, wmap: WorkspaceMap, spec: SafeSetSpec, *, chunk: int = 1 << 18) -> np.ndarray:
+def planar_margin(
+    states: np.ndarray, wmap: WorkspaceMap, spec: SafeSetSpec, *, chunk: int = 1 << 18
+) -> np.ndarray:
     """Signed phi_safe margin of planar states (..., 4) = (p_x, p_y, v_x, v_y); > 0 inside (m).
 
     min of: clearance of the TEB-inflated braking segment from every column (L-inf distance - TEB),
@@ -210,16 +257,21 @@ def planar_margin(states: np.ndarray, wmap: WorkspaceMap, spec: SafeSetSpec, *, 
     lo, hi = np.asarray(wmap.lo[:2]), np.asarray(wmap.hi[:2])
     boxes = wmap.boxes_xy
     for start in range(0, flat.shape[0], chunk):
-        x = flat[start:start + chunk]
+        x = flat[start : start + chunk]
         p, v = x[:, :2], x[:, 2:]
         s = stop_offset_planar(v, spec.a_brake_xy)
         q = p + s
-        m = np.minimum(np.min(np.minimum(p - lo, hi - p), axis=-1),
-                       np.min(np.minimum(q - lo, hi - q), axis=-1)) - spec.teb_xy
+        m = (
+            np.minimum(
+                np.min(np.minimum(p - lo, hi - p), axis=-1),
+                np.min(np.minimum(q - lo, hi - q), axis=-1),
+            )
+            - spec.teb_xy
+        )
         m = np.minimum(m, spec.v_max_xy - np.max(np.abs(v), axis=-1))
         for box in boxes:
             m = np.minimum(m, _segment_box_linf(p, s, box[0], box[1]) - spec.teb_xy)
-        out[start:start + chunk] = m
+        out[start : start + chunk] = m
     return out.reshape(shape)
 
 
@@ -233,11 +285,16 @@ def vertical_margin(states: np.ndarray, wmap: WorkspaceMap, spec: SafeSetSpec) -
     z, vz = states[..., 0], states[..., 1]
     zs = z + vz * np.abs(vz) / (2.0 * spec.a_brake_z)
     ground, ceiling = wmap.lo[2], wmap.hi[2]
-    m = np.minimum(np.minimum(z - ground, ceiling - z), np.minimum(zs - ground, ceiling - zs)) - spec.teb_z
+    m = (
+        np.minimum(np.minimum(z - ground, ceiling - z), np.minimum(zs - ground, ceiling - zs))
+        - spec.teb_z
+    )
     return np.minimum(m, spec.v_max_z - np.abs(vz))
 
 
-def phi_safe(position: np.ndarray, velocity: np.ndarray, wmap: WorkspaceMap, spec: SafeSetSpec) -> np.ndarray:
+def phi_safe(
+    position: np.ndarray, velocity: np.ndarray, wmap: WorkspaceMap, spec: SafeSetSpec
+) -> np.ndarray:
     """phi_safe for full states: position (..., 3), velocity (..., 3) -> bool (...)."""
     position, velocity = np.asarray(position, float), np.asarray(velocity, float)
     planar = np.concatenate([position[..., :2], velocity[..., :2]], axis=-1)

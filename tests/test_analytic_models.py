@@ -17,9 +17,17 @@ from dynamics.quad10d import (
 )
 from dynamics.workspace import PlanarWorkspace, VerticalWorkspace
 
-MODELS = [DoubleIntegrator(u_max=2.0, d_max=0.3), DubinsCar(speed=1.5, turn_rate=0.8, d_max=0.1), Air3D(),
-          PlannerTrackingX(), PlannerTrackingZ(), ReferenceTrackingX(), ReferenceTrackingZ(),
-          PlanarWorkspace(), VerticalWorkspace()]
+MODELS = [
+    DoubleIntegrator(u_max=2.0, d_max=0.3),
+    DubinsCar(speed=1.5, turn_rate=0.8, d_max=0.1),
+    Air3D(),
+    PlannerTrackingX(),
+    PlannerTrackingZ(),
+    ReferenceTrackingX(),
+    ReferenceTrackingZ(),
+    PlanarWorkspace(),
+    VerticalWorkspace(),
+]
 
 
 def _corners(box):
@@ -43,7 +51,9 @@ def test_hamiltonian_matches_brute_force_over_input_vertices(model):
         best_u = opt[model.control_mode](p @ G @ u for u in _corners(model.control_set))
         best_d = opt[model.disturbance_mode](p @ D @ d for d in _corners(model.disturbance_set))
         expect = p @ f + best_u + best_d
-        assert float(model.hamiltonian(jnp.asarray(x), jnp.asarray(p))) == pytest.approx(expect, rel=1e-4, abs=1e-4)
+        assert float(model.hamiltonian(jnp.asarray(x), jnp.asarray(p))) == pytest.approx(
+            expect, rel=1e-4, abs=1e-4
+        )
         u = np.asarray(model.optimal_control(jnp.asarray(x), jnp.asarray(p)))
         assert float(p @ G @ u) == pytest.approx(best_u, rel=1e-4, abs=1e-5)
 
@@ -77,7 +87,11 @@ def test_tracking_models_dynamics():
     m = ReferenceTrackingX()
     x = jnp.array([0.0, 0.0, 0.1, 0.2])
     xdot = np.asarray(m.dynamics(x, jnp.array([0.05]), jnp.array([0.5, 0.1, -0.1])))
-    assert xdot == pytest.approx([0.1, 9.81 * np.tan(0.1) - 0.5 - 0.1, -0.8 + 0.2, -1.0 + 0.5], rel=1e-5)
+    assert xdot == pytest.approx(
+        [0.1, 9.81 * np.tan(0.1) - 0.5 - 0.1, -0.8 + 0.2, -1.0 + 0.5], rel=1e-5
+    )
     z = ReferenceTrackingZ()
-    zdot = np.asarray(z.dynamics(jnp.array([0.0, 0.0]), jnp.array([9.81 / 0.91]), jnp.array([0.0, 0.0, 0.0])))
+    zdot = np.asarray(
+        z.dynamics(jnp.array([0.0, 0.0]), jnp.array([9.81 / 0.91]), jnp.array([0.0, 0.0, 0.0]))
+    )
     assert zdot == pytest.approx([0.0, 0.0], abs=1e-5)  # hover thrust

@@ -333,8 +333,12 @@ def test_flipped_safe_side_of_a_well_known_set_refused(written):
     e = _refused(path, "bad set")
     assert "when_unsure must be True for 'ttf2d'" in str(e)
     with pytest.raises(ConfigError, match="when_unsure must be False for 'phi_safer'"):
-        Table("v", Grid.named(("x",), ("m",), (0.0,), (1.0,), (2,)), [0.0, 1.0],
-              sets={"phi_safer": SetSpec(0.0, "gt", "", True)})
+        Table(
+            "v",
+            Grid.named(("x",), ("m",), (0.0,), (1.0,), (2,)),
+            [0.0, 1.0],
+            sets={"phi_safer": SetSpec(0.0, "gt", "", True)},
+        )
 
 
 def test_set_over_axes_outside_state_axes_refused(written):

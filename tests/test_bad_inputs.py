@@ -19,14 +19,23 @@ MC = ROOT / "artifacts" / "mountaincar_default.h5"
 
 
 def _snapshot(d: Path) -> dict[str, str]:
-    return {str(p.relative_to(d)): hashlib.sha256(p.read_bytes()).hexdigest() if p.is_file() else "dir"
-            for p in sorted(d.rglob("*"))}
+    return {
+        str(p.relative_to(d)): hashlib.sha256(p.read_bytes()).hexdigest() if p.is_file() else "dir"
+        for p in sorted(d.rglob("*"))
+    }
 
 
 def _run(argv: list, cwd: Path, timeout: float = 120) -> subprocess.CompletedProcess:
     env = {**os.environ, "JAX_PLATFORMS": "cpu"}
-    return subprocess.run([sys.executable, "-m", "hjreach.cli", *map(str, argv)], cwd=cwd, env=env,
-                          capture_output=True, text=True, timeout=timeout)
+    return subprocess.run(
+        [sys.executable, "-m", "hjreach.cli", *map(str, argv)],
+        cwd=cwd,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+        check=False,
+    )
 
 
 @pytest.fixture()
@@ -44,13 +53,28 @@ CASES = [
     (["synth", "quad10d", "--delta", "100"], 2, ["--delta", "admissible range", "quad10d"]),
     (["synth", "quad10d", "--delta", "0.001"], 2, ["--delta", "admissible range"]),
     (["synth", "mountaincar", "--delta", "1.5"], 2, ["--delta", "whole plant steps"]),
-    (["synth", "mountaincar", "--delta", "1", "--out", "existing.h5"], 2, ["existing.h5", "--force"]),
-    (["synth", "mountaincar", "--delta", "1", "--out", "notes.txt", "--force"], 2,
-     ["notes.txt", "not an hjreach artifact"]),
+    (
+        ["synth", "mountaincar", "--delta", "1", "--out", "existing.h5"],
+        2,
+        ["existing.h5", "--force"],
+    ),
+    (
+        ["synth", "mountaincar", "--delta", "1", "--out", "notes.txt", "--force"],
+        2,
+        ["notes.txt", "not an hjreach artifact"],
+    ),
     (["synth", "mountaincar", "--delta", "1", "--out", "adir"], 2, ["adir", "directory"]),
-    (["synth", "mountaincar", "--delta", "1", "--out", "nowhere/x.h5"], 2, ["nowhere", "does not exist"]),
+    (
+        ["synth", "mountaincar", "--delta", "1", "--out", "nowhere/x.h5"],
+        2,
+        ["nowhere", "does not exist"],
+    ),
     (["synth", "battery", "--delta", "0.1", "--map", "bad_map.json"], 2, ["--map", "battery"]),
-    (["synth", "quad10d", "--delta", "0.1", "--map", "bad_map.json", "--out", "q.h5"], 2, ["bad_map.json"]),
+    (
+        ["synth", "quad10d", "--delta", "0.1", "--map", "bad_map.json", "--out", "q.h5"],
+        2,
+        ["bad_map.json"],
+    ),
     (["synth", "quad10d", "--delta", "0.1", "--set", "nope=1"], 2, ["nope", "valid parameters"]),
     (["synth", "quad10d", "--delta", "0.1", "--set", "k=abc"], 2, ["'k'", "number"]),
     (["synth", "battery", "--delta", "0.1", "--ac-period", "0.5"], 2, ["--ac-period", "P1a"]),
@@ -60,7 +84,11 @@ CASES = [
     (["info", "missing.h5"], 2, ["missing.h5", "no such file"]),
     (["info", "adir"], 2, ["adir", "directory"]),
     (["synth", "quad10d", "--delta", "0.1", "--out", "/proc/x.h5"], 2, ["/proc", "not writable"]),
-    (["synth", "battery", "--delta", "0.1", "--set", "safer_level=1.5"], 2, ["safer_level", "(0, 1)"]),
+    (
+        ["synth", "battery", "--delta", "0.1", "--set", "safer_level=1.5"],
+        2,
+        ["safer_level", "(0, 1)"],
+    ),
     (["synth", "mountaincar", "--delta", "1", "--set", "k=1"], 2, ["'k'", ">= 2"]),
     (["info", "notes.txt"], 2, ["notes.txt", "HDF5"]),
     (["check", "broken.h5"], 2, ["broken.h5"]),
@@ -70,8 +98,20 @@ CASES = [
     (["demo", "mountaincar", "--out", "nowhere/fig.png"], 2, ["nowhere", "does not exist"]),
     (["demo", "mountaincar", "--artifact", "notes.txt", "--out", "f.png"], 2, ["notes.txt"]),
     (["campaign", "mountaincar", "--episodes", "0"], 2, ["--episodes"]),
-    (["campaign", "mountaincar", "--episodes", "2", "--artifact", "missing.h5", "--out", "c.jsonl"], 2,
-     ["missing.h5"]),
+    (
+        [
+            "campaign",
+            "mountaincar",
+            "--episodes",
+            "2",
+            "--artifact",
+            "missing.h5",
+            "--out",
+            "c.jsonl",
+        ],
+        2,
+        ["missing.h5"],
+    ),
     (["plot", "missing.h5", "-o", "p.png"], 2, ["missing.h5"]),
     (["plot", "existing.h5", "--axes", "x", "nope", "-o", "p.png"], 2, ["nope"]),
 ]
@@ -91,8 +131,13 @@ def test_bad_input_is_refused_cleanly_and_changes_nothing(box, argv, code, words
 
 def test_a_closed_pipe_is_not_a_traceback(box):
     env = {**os.environ, "JAX_PLATFORMS": "cpu"}
-    p = subprocess.Popen([sys.executable, "-m", "hjreach.cli", "info", "existing.h5"], cwd=box, env=env,
-                         stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    p = subprocess.Popen(
+        [sys.executable, "-m", "hjreach.cli", "info", "existing.h5"],
+        cwd=box,
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+    )
     p.stdout.readline()
     p.stdout.close()  # like `| head -1`
     err = p.stderr.read().decode()
@@ -102,12 +147,29 @@ def test_a_closed_pipe_is_not_a_traceback(box):
 
 def test_ctrl_c_is_one_line_and_exit_130(box):
     env = {**os.environ, "JAX_PLATFORMS": "cpu"}
-    p = subprocess.Popen([sys.executable, "-m", "hjreach.cli", "synth", "mountaincar", "--delta", "1",
-                          "--resolution", "fine", "--out", "mc.h5"], cwd=box, env=env,
-                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    p = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "hjreach.cli",
+            "synth",
+            "mountaincar",
+            "--delta",
+            "1",
+            "--resolution",
+            "fine",
+            "--out",
+            "mc.h5",
+        ],
+        cwd=box,
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     time.sleep(4.0)
     p.send_signal(signal.SIGINT)
-    out, err = p.communicate(timeout=60)
+    _out, err = p.communicate(timeout=60)
     assert p.returncode == 130, (p.returncode, err)
     assert "Traceback" not in err and "interrupted" in err
     assert not (box / "mc.h5").exists()
@@ -115,8 +177,21 @@ def test_ctrl_c_is_one_line_and_exit_130(box):
 
 def test_an_existing_artifact_is_replaced_only_with_force(box):
     before = (box / "existing.h5").read_bytes()
-    r = _run(["synth", "mountaincar", "--delta", "1", "--resolution", "coarse", "--out", "existing.h5",
-              "--force", "--quiet"], box)
+    r = _run(
+        [
+            "synth",
+            "mountaincar",
+            "--delta",
+            "1",
+            "--resolution",
+            "coarse",
+            "--out",
+            "existing.h5",
+            "--force",
+            "--quiet",
+        ],
+        box,
+    )
     assert r.returncode == 0, r.stderr
     assert "next: hjreach check" in r.stdout and str(box / "existing.h5") in r.stdout
     assert (box / "existing.h5").read_bytes() != before  # replaced (new creation time)
@@ -133,7 +208,9 @@ def _emptied_phi_safer(art):
     return dataclasses.replace(art, tables={**art.tables, "v_kdelta": bad})
 
 
-def test_useless_artifact_is_refused_and_written_only_with_allow_degenerate(box, monkeypatch, capsys):
+def test_useless_artifact_is_refused_and_written_only_with_allow_degenerate(
+    box, monkeypatch, capsys
+):
     from hjreach import cli
     from hjreach.artifact import read_artifact
     from synth import mountaincar
@@ -141,11 +218,23 @@ def test_useless_artifact_is_refused_and_written_only_with_allow_degenerate(box,
     art = _emptied_phi_safer(read_artifact(MC))
     monkeypatch.setattr(mountaincar, "make_artifact", lambda **kw: art)
     monkeypatch.setattr(mountaincar, "check", lambda a, **kw: [])
-    argv = ["synth", "mountaincar", "--delta", "1", "--resolution", "coarse", "--out", str(box / "u.h5"), "--quiet"]
+    argv = [
+        "synth",
+        "mountaincar",
+        "--delta",
+        "1",
+        "--resolution",
+        "coarse",
+        "--out",
+        str(box / "u.h5"),
+        "--quiet",
+    ]
     before = _snapshot(box)
     assert cli.main(argv) == 1
     err = capsys.readouterr().err
-    assert "nothing was written" in err and "PhiSafer" in err and "--delta" in err and "0.00 %" in err
+    assert (
+        "nothing was written" in err and "PhiSafer" in err and "--delta" in err and "0.00 %" in err
+    )
     assert _snapshot(box) == before
     assert cli.main([*argv, "--allow-degenerate"]) == 0
     out = capsys.readouterr()
@@ -161,8 +250,13 @@ def test_a_refuted_table_is_not_shipped(box, monkeypatch, capsys):
 
     art = read_artifact(MC)
     monkeypatch.setattr(mountaincar, "make_artifact", lambda **kw: art)
-    monkeypatch.setattr(mountaincar, "check", lambda a, **kw: [CheckResult("P3 rollouts", False, "7 left φ_safe")])
-    assert cli.main(["synth", "mountaincar", "--delta", "1", "--out", str(box / "r.h5"), "--quiet"]) == 1
+    monkeypatch.setattr(
+        mountaincar, "check", lambda a, **kw: [CheckResult("P3 rollouts", False, "7 left φ_safe")]
+    )
+    assert (
+        cli.main(["synth", "mountaincar", "--delta", "1", "--out", str(box / "r.h5"), "--quiet"])
+        == 1
+    )
     assert "P3 rollouts" in capsys.readouterr().err and not (box / "r.h5").exists()
 
 
@@ -177,6 +271,8 @@ def test_every_option_of_every_verb_has_help_with_its_default():
                 continue
             assert a.help, f"hjreach {name} {a.option_strings[0]} has no help"
             if a.default not in (None, False, []) and a.default != "==SUPPRESS==":
-                assert "default" in a.help.lower(), f"hjreach {name} {a.option_strings[0]}: say the default"
+                assert "default" in a.help.lower(), (
+                    f"hjreach {name} {a.option_strings[0]}: say the default"
+                )
             assert "shared/" not in a.help and "issue" not in a.help.lower()
     assert shutil.which("hjreach") or True

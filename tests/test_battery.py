@@ -24,7 +24,9 @@ def sol() -> bat.BatterySolution:
 
 def _artifact(sol, **overrides):
     params = bat.resolve_params({"solve_hj": 0, **overrides})
-    return bat.to_artifact(sol, params, resolution="coarse", ac_period=0.01, sc_period=0.01, command="test")
+    return bat.to_artifact(
+        sol, params, resolution="coarse", ac_period=0.01, sc_period=0.01, command="test"
+    )
 
 
 # ------------------------------------------------------------------------------- the model
@@ -32,7 +34,7 @@ def _artifact(sol, **overrides):
 
 def test_hover_power_is_momentum_theory():
     q = BatteryQuad()
-    A = 4 * math.pi * 0.127 ** 2
+    A = 4 * math.pi * 0.127**2
     ideal = (1.0 * 9.81) ** 1.5 / math.sqrt(2 * 1.225 * A)
     assert q.disk_area == pytest.approx(A)
     assert float(q.power(q.weight)) == pytest.approx(ideal / 0.5 + 5.0, rel=1e-12)
@@ -67,7 +69,9 @@ def test_landing_ocp_matches_constant_rate_descent(h):
         t_ramp, t_total = V / a, h / V + V / (2 * a)
     else:
         t_ramp = t_total = math.sqrt(2 * h / a)
-    closed = (float(q.power(q.mass * (q.g - a))) * t_ramp + float(q.power(q.weight)) * (t_total - t_ramp)) / q.energy
+    closed = (
+        float(q.power(q.mass * (q.g - a))) * t_ramp + float(q.power(q.weight)) * (t_total - t_ramp)
+    ) / q.energy
     assert float(q.constant_rate_landing_charge(h)) == pytest.approx(closed, rel=1e-12)
     res = bat.landing_ocp(q, h, 120)
     assert res.charge == pytest.approx(closed, rel=2e-3)
@@ -89,7 +93,9 @@ def test_upper_bound_is_the_chord_and_brackets_t_max(sol):
     q = sol.model
     lo, hi = 0.7 * q.weight, 1.3 * q.weight
     chord = 0.5 * (float(q.power(lo)) + float(q.power(hi)))
-    assert float(q.landing_charge_upper_bound(6.0)) == pytest.approx(chord * 12.25 / q.energy, rel=1e-12)
+    assert float(q.landing_charge_upper_bound(6.0)) == pytest.approx(
+        chord * 12.25 / q.energy, rel=1e-12
+    )
     hs = np.maximum(sol.altitudes, 0)
     assert np.all(sol.t_max >= q.constant_rate_landing_charge(hs) - 1e-15)
     assert np.all(sol.t_max <= q.landing_charge_upper_bound(hs) + 1e-15)
@@ -113,14 +119,22 @@ def test_runtime_sets_follow_the_rule(sol):
     for h, t in zip(sol.altitudes[1:], sol.t_max[1:]):
         assert la.phi_safe([t + eps + 1e-6, h]) and not la.phi_safe([t - 1e-6, h])
     # above h_max and off the charge axis nothing is claimed safe
-    assert not la.phi_safe([0.5, 6.5]) and not la.phi_safe([1.2, 1.0]) and la.ttf2d([float("nan"), 1.0])
+    assert (
+        not la.phi_safe([0.5, 6.5])
+        and not la.phi_safe([1.2, 1.0])
+        and la.ttf2d([float("nan"), 1.0])
+    )
     # altitude-dependent TTF2D (beyond the paper) is smaller than the paper's rule near the ground
-    assert la.holds("ttf2d_altitude", [cs + tmax - 1e-4, 6.0]) and not la.holds("ttf2d_altitude", [cs + tmax - 1e-4, 0.5])
+    assert la.holds("ttf2d_altitude", [cs + tmax - 1e-4, 6.0]) and not la.holds(
+        "ttf2d_altitude", [cs + tmax - 1e-4, 0.5]
+    )
 
 
 def test_check_passes_and_p3_fails_on_a_violating_parameter_set(sol):
     results = {r.name: r for r in bat.check(_artifact(sol), ac_period=0.01, sc_period=0.01)}
-    assert all(r.passed for r in results.values()), [r.line() for r in results.values() if not r.passed]
+    assert all(r.passed for r in results.values()), [
+        r.line() for r in results.values() if not r.passed
+    ]
     # φ_safer at 0.5% charge: 0.005 - cost* < T_max(6 m) ≈ 0.0094, so P3 (and nestedness) fail
     bad = {r.name: r for r in bat.check(_artifact(sol, safer_level=0.005))}
     assert not bad["P3: safer_level - cost* > T_max(h_max)"].passed
@@ -128,8 +142,12 @@ def test_check_passes_and_p3_fails_on_a_violating_parameter_set(sol):
     # a T_max that undercuts the simulated slowest landing is caught
     import dataclasses
 
-    low = dataclasses.replace(_artifact(sol), scalars={**_artifact(sol).scalars, "T_max": 0.5 * sol.t_max_top})
-    assert not {r.name: r for r in bat.check(low)}["T_max(h_max) ≥ simulated slowest landing, ≤ closed-form bound"].passed
+    low = dataclasses.replace(
+        _artifact(sol), scalars={**_artifact(sol).scalars, "T_max": 0.5 * sol.t_max_top}
+    )
+    assert not {r.name: r for r in bat.check(low)}[
+        "T_max(h_max) ≥ simulated slowest landing, ≤ closed-form bound"
+    ].passed
 
 
 def test_p3_fails_for_a_vehicle_that_cannot_land_from_h_max():
@@ -175,7 +193,10 @@ def test_artifact_reads_back_identically(sol, tmp_path):
     back = read_artifact(write_artifact(tmp_path / "b.h5", art))
     assert back.same_content(art)
     for name, t in art.tables.items():
-        assert np.array_equal(back.tables[name].values, t.values) and back.tables[name].checksum == t.checksum
+        assert (
+            np.array_equal(back.tables[name].values, t.values)
+            and back.tables[name].checksum == t.checksum
+        )
 
 
 def test_resynthesis_matches_the_shipped_artifact(sol):
@@ -187,12 +208,15 @@ def test_resynthesis_matches_the_shipped_artifact(sol):
     fresh = _artifact(sol)
     for name, t in fresh.tables.items():
         s = ship.tables[name]
-        assert s.grid == t.grid and s.sets == t.sets and s.margin == pytest.approx(t.margin, rel=1e-9), name
+        assert (
+            s.grid == t.grid and s.sets == t.sets and s.margin == pytest.approx(t.margin, rel=1e-9)
+        ), name
         np.testing.assert_allclose(s.values, t.values, rtol=0, atol=1e-7, err_msg=name)
     for k, v in fresh.scalars.items():
         assert ship.scalars[k] == pytest.approx(v, rel=1e-9), k
-    assert {k: v for k, v in ship.params.items() if k != "solve_hj"} == \
-        {k: v for k, v in fresh.params.items() if k != "solve_hj"}
+    assert {k: v for k, v in ship.params.items() if k != "solve_hj"} == {
+        k: v for k, v in fresh.params.items() if k != "solve_hj"
+    }
 
 
 def test_bad_input_is_refused(tmp_path):

@@ -14,6 +14,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from hjreach.errors import ConfigError, HjreachError
+from hjreach.sets import Box
 from hjreach.studies.campaign import (
     CampaignConfig,
     EpisodeResult,
@@ -26,7 +28,6 @@ from hjreach.studies.campaign import (
     run_campaign,
     summarize,
 )
-from hjreach.errors import ConfigError, HjreachError
 from hjreach.studies.faults import (
     FAULT_KINDS,
     FaultContext,
@@ -36,7 +37,6 @@ from hjreach.studies.faults import (
     inject,
     sample_fault,
 )
-from hjreach.sets import Box
 
 BOX = Box([-1.0], [1.0])
 
@@ -54,6 +54,7 @@ class Counter:
 
 # ---- faults -----------------------------------------------------------------------------------
 
+
 def test_delay_returns_output_from_lag_calls_before():
     f = inject(FaultSpec("delay", onset=5, params={"lag": 3}), Counter(), FaultContext(BOX))
     out = [float(f(np.zeros(2))[0]) for _ in range(12)]
@@ -66,7 +67,9 @@ def test_frozen_bias_nan_exception_bang_bang():
     fr = inject(FaultSpec("frozen", onset=3), Counter(), ctx)
     assert [float(fr(0)[0]) for _ in range(6)] == [0.0, 0.01, 0.02, 0.03, 0.03, 0.03]
     bi = inject(FaultSpec("bias", onset=0, params={"bias": [0.995]}), Counter(), ctx)
-    assert [float(bi(0)[0]) for _ in range(3)] == pytest.approx([0.995, 1.0, 1.0])  # clipped to the box
+    assert [float(bi(0)[0]) for _ in range(3)] == pytest.approx(
+        [0.995, 1.0, 1.0]
+    )  # clipped to the box
     na = inject(FaultSpec("nan", onset=2), Counter(), ctx)
     outs = [na(0) for _ in range(4)]
     assert np.isfinite(outs[1]).all() and np.isnan(outs[2]).all() and np.isnan(outs[3]).all()
@@ -94,13 +97,17 @@ def test_adversary_descends_the_value_gradient():
     adversary's u is -1 where x < 3 and +1 where x > 3, and one step of it lowers V at least as
     much as any other admissible u held for a short time."""
     V = lambda s: s[0] ** 2 + 3 * s[1] - s[0] * s[1]
-    ctx = FaultContext(BOX, value=V, control_matrix=lambda s: np.array([[0.0], [1.0]]), spacing=(1e-3, 1e-3))
+    ctx = FaultContext(
+        BOX, value=V, control_matrix=lambda s: np.array([[0.0], [1.0]]), spacing=(1e-3, 1e-3)
+    )
     adv = inject(FaultSpec("adversary"), lambda s: np.zeros(1), ctx)
     rng = np.random.default_rng(0)
     for s in rng.uniform(-5, 8, size=(50, 2)):
         u = float(adv(s)[0])
         assert u == (-1.0 if s[0] < 3 else 1.0)
-        step = lambda uu, s=s: V(s + 0.01 * np.array([0.0, uu]))  # the input's effect over a short hold
+        step = lambda uu, s=s: V(
+            s + 0.01 * np.array([0.0, uu])
+        )  # the input's effect over a short hold
         assert step(u) <= min(step(w) for w in np.linspace(-1, 1, 21)) + 1e-9
 
 
@@ -120,6 +127,7 @@ def test_sample_fault_is_deterministic_and_round_trips():
 
 # ---- toy scenario -----------------------------------------------------------------------------
 
+
 class ToyScenario:
     """x' = x + u (|u| <= 1), φ_safe = {x >= 0}, goal x >= 10, 60 steps; AC pushes -0.5 ("careless")
     unless faulty; the RTA's SC pushes +1 whenever x < 2 (TTF2D), so the RTA never leaves φ_safe."""
@@ -137,7 +145,13 @@ class ToyScenario:
     def sample_episode(self, episode_id, seed, rng):
         kind = self.fault_kinds[episode_id % len(self.fault_kinds)]
         fault = sample_fault(kind, rng, self.ctx, onset_max=0)
-        return EpisodeSpec(episode_id, seed, (float(rng.uniform(3.0, 8.0)),), fault, allows_progress(fault, self.ctx))
+        return EpisodeSpec(
+            episode_id,
+            seed,
+            (float(rng.uniform(3.0, 8.0)),),
+            fault,
+            allows_progress(fault, self.ctx),
+        )
 
     def run_episode(self, spec, stack, *, mcap: Path | None = None):
         if spec.episode_id == self.crash_on:
@@ -146,7 +160,9 @@ class ToyScenario:
         x, last, in_ac, switches, viol, first, mode = spec.start[0], 0.0, 0, 0, 0, None, "SC"
         for k in range(1, self.limit + 1):
             u = ac(np.array([x]))
-            u = float(u[0]) if np.isfinite(u).all() else last  # contract: refused publish keeps old value
+            u = (
+                float(u[0]) if np.isfinite(u).all() else last
+            )  # contract: refused publish keeps old value
             new_mode = "AC" if stack == "ac" or x >= 2 else "SC"
             switches += stack == "rta" and new_mode != mode
             mode = new_mode
@@ -175,8 +191,12 @@ def make_toy(limit: int = 60, crash_on: int = -1) -> ToyScenario:
 REF = f"{__name__}:make_toy"
 
 
-def _cfg(tmp_path: Path, episodes: int, workers: int = 1, seed: int = 0, name: str = "r.jsonl") -> CampaignConfig:
-    return CampaignConfig(REF, episodes=episodes, workers=workers, seed=seed, out=tmp_path / name, progress=False)
+def _cfg(
+    tmp_path: Path, episodes: int, workers: int = 1, seed: int = 0, name: str = "r.jsonl"
+) -> CampaignConfig:
+    return CampaignConfig(
+        REF, episodes=episodes, workers=workers, seed=seed, out=tmp_path / name, progress=False
+    )
 
 
 def _ids(path: Path) -> list[int]:
@@ -231,7 +251,9 @@ def test_resume_refuses_another_campaigns_file(tmp_path):
 def test_parallel_equals_serial_and_replay_matches(tmp_path):
     run_campaign(_cfg(tmp_path, 10, workers=1, name="a.jsonl"))
     run_campaign(_cfg(tmp_path, 10, workers=2, name="b.jsonl"))
-    strip = lambda p: {i: {k: v for k, v in r.items() if k != "wall_s"} for i, r in read_results(p).items()}
+    strip = lambda p: {
+        i: {k: v for k, v in r.items() if k != "wall_s"} for i, r in read_results(p).items()
+    }
     assert strip(tmp_path / "a.jsonl") == strip(tmp_path / "b.jsonl")
     line = replay(_cfg(tmp_path, 10, name="a.jsonl"), 4)
     assert line["matches_record"] is True
@@ -239,12 +261,48 @@ def test_parallel_equals_serial_and_replay_matches(tmp_path):
 
 def test_summarize_mean_steps_and_share():
     recs = [
-        {"id": 0, "fault": {"kind": "none"}, "progress_expected": True,
-         "rta": {"outcome": "goal", "steps": 10, "violations": 0, "first_violation": None, "steps_in_ac": 5, "switches": 2},
-         "ac": {"outcome": "fall", "steps": 4, "violations": 2, "first_violation": 3, "steps_in_ac": 4, "switches": 0}},
-        {"id": 1, "fault": {"kind": "none"}, "progress_expected": True,
-         "rta": {"outcome": "goal", "steps": 20, "violations": 0, "first_violation": None, "steps_in_ac": 20, "switches": 1},
-         "ac": {"outcome": "goal", "steps": 8, "violations": 0, "first_violation": None, "steps_in_ac": 8, "switches": 0}},
+        {
+            "id": 0,
+            "fault": {"kind": "none"},
+            "progress_expected": True,
+            "rta": {
+                "outcome": "goal",
+                "steps": 10,
+                "violations": 0,
+                "first_violation": None,
+                "steps_in_ac": 5,
+                "switches": 2,
+            },
+            "ac": {
+                "outcome": "fall",
+                "steps": 4,
+                "violations": 2,
+                "first_violation": 3,
+                "steps_in_ac": 4,
+                "switches": 0,
+            },
+        },
+        {
+            "id": 1,
+            "fault": {"kind": "none"},
+            "progress_expected": True,
+            "rta": {
+                "outcome": "goal",
+                "steps": 20,
+                "violations": 0,
+                "first_violation": None,
+                "steps_in_ac": 20,
+                "switches": 1,
+            },
+            "ac": {
+                "outcome": "goal",
+                "steps": 8,
+                "violations": 0,
+                "first_violation": None,
+                "steps_in_ac": 8,
+                "switches": 0,
+            },
+        },
     ]
     s = summarize(recs, kinds=["none"])
     assert s.rows["none"]["rta"].mean_steps_to_goal == 15.0
@@ -259,13 +317,21 @@ def test_allows_progress_by_kind_and_bias_size():
     assert not allows_progress(FaultSpec("bias", params={"bias": [-1.1]}), box)
     assert all(allows_progress(FaultSpec(k), box) for k in ("none", "nan", "exception"))
     assert allows_progress(FaultSpec("delay", params={"lag": 5}), box)
-    assert not any(allows_progress(FaultSpec(k), box) for k in ("frozen", "random", "bang_bang", "adversary"))
+    assert not any(
+        allows_progress(FaultSpec(k), box) for k in ("frozen", "random", "bang_bang", "adversary")
+    )
 
 
 @pytest.mark.parametrize("workers", [1, 2])
 def test_a_failing_episode_stops_the_campaign_naming_it_and_keeps_finished_ones(tmp_path, workers):
-    cfg = CampaignConfig(REF, episodes=8, workers=workers, out=tmp_path / "r.jsonl", progress=False,
-                         scenario_kwargs={"crash_on": 5})
+    cfg = CampaignConfig(
+        REF,
+        episodes=8,
+        workers=workers,
+        out=tmp_path / "r.jsonl",
+        progress=False,
+        scenario_kwargs={"crash_on": 5},
+    )
     with pytest.raises(HjreachError, match=r"episode 5 .*RuntimeError: scenario bug.*--replay 5"):
         run_campaign(cfg)
     ids = _ids(tmp_path / "r.jsonl")
@@ -274,9 +340,15 @@ def test_a_failing_episode_stops_the_campaign_naming_it_and_keeps_finished_ones(
 
 def test_adversary_on_a_plateau_follows_the_ac_inside_and_pushes_out_at_the_level():
     G = lambda s: np.array([[0.0], [1.0]])
-    inside = FaultContext(BOX, toward=(-1.0,), value=lambda s: 5.0, control_matrix=G, spacing=(0.1, 0.1))
-    at_level = FaultContext(BOX, toward=(-1.0,), value=lambda s: -0.5, control_matrix=G, spacing=(0.1, 0.1))
-    off_table = FaultContext(BOX, toward=(-1.0,), value=lambda s: float("nan"), control_matrix=G, spacing=(0.1, 0.1))
+    inside = FaultContext(
+        BOX, toward=(-1.0,), value=lambda s: 5.0, control_matrix=G, spacing=(0.1, 0.1)
+    )
+    at_level = FaultContext(
+        BOX, toward=(-1.0,), value=lambda s: -0.5, control_matrix=G, spacing=(0.1, 0.1)
+    )
+    off_table = FaultContext(
+        BOX, toward=(-1.0,), value=lambda s: float("nan"), control_matrix=G, spacing=(0.1, 0.1)
+    )
     ac = lambda s: np.array([0.25])
     assert float(inject(FaultSpec("adversary"), ac, inside)(np.zeros(2))[0]) == 0.25
     assert float(inject(FaultSpec("adversary"), ac, at_level)(np.zeros(2))[0]) == -1.0

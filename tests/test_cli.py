@@ -53,18 +53,25 @@ def rewrite(src: Path, dst: Path, *, tables: dict | None = None, **fields) -> Pa
 
 def test_synth_info_check_mountaincar(tmp_path):
     out = tmp_path / "mc.h5"
-    rc, stdout, err = run(["synth", "mountaincar", "--delta", 1, "--resolution", "coarse", "--out", out])
+    rc, stdout, err = run(
+        ["synth", "mountaincar", "--delta", 1, "--resolution", "coarse", "--out", out]
+    )
     assert rc == 0 and out.is_file(), err
     assert f"wrote {out}" in stdout
     assert "it/s" in err or "sweep" in err  # the DP's progress bar
     art = read_artifact(out)
     assert art.command.startswith("hjreach ") and art.params["resolution"] == "coarse"
     rc, stdout, _ = run(["info", out])
-    assert rc == 0 and stdout.startswith("OK  ") and "'mountaincar'" in stdout and "φ_safe" in stdout
+    assert (
+        rc == 0 and stdout.startswith("OK  ") and "'mountaincar'" in stdout and "φ_safe" in stdout
+    )
     rc, stdout, _ = run(["check", out])
     assert rc == 0 and stdout.rstrip().endswith("0 failed")
-    for name in ("P1a AC period <= delta", "nested PhiSafer ⊂ ¬TTF2D ⊂ φ_safe",
-                 "margins (nearest-node cells, exact values)"):
+    for name in (
+        "P1a AC period <= delta",
+        "nested PhiSafer ⊂ ¬TTF2D ⊂ φ_safe",
+        "margins (nearest-node cells, exact values)",
+    ):
         assert verdict(stdout, name) is True, name
 
 
@@ -72,7 +79,9 @@ def test_synth_info_check_mountaincar(tmp_path):
 def quad(tmp_path_factory):
     """`hjreach synth quad10d --delta 0.1 --resolution coarse` (with its progress bars)."""
     out = tmp_path_factory.mktemp("cli") / "quad.h5"
-    rc, stdout, err = run(["synth", "quad10d", "--delta", 0.1, "--resolution", "coarse", "--out", out])
+    rc, stdout, err = run(
+        ["synth", "quad10d", "--delta", 0.1, "--resolution", "coarse", "--out", out]
+    )
     assert rc == 0, err
     return out, stdout, err
 
@@ -80,14 +89,19 @@ def quad(tmp_path_factory):
 @pytest.mark.slow
 def test_quad_synth_shows_progress_with_eta_and_info_shows_the_tebs(quad):
     out, stdout, err = quad
-    assert "max_cost to convergence" in err and "brt (" in err   # tqdm bars: tracking, reach
-    assert "<" in err and "%|" in err                             # elapsed<remaining: the ETA
+    assert "max_cost to convergence" in err and "brt (" in err  # tqdm bars: tracking, reach
+    assert "<" in err and "%|" in err  # elapsed<remaining: the ETA
     assert "TEB x/y" in stdout
     rc, text, _ = run(["info", out])
     art = read_artifact(out)
     assert rc == 0
-    for what in ("FaSTrack planner padding", "hand-over level c", "TEB used",
-                 f"{art.scalars['teb_xy']:.3f} m", f"{art.scalars['planner_padding_xy']:.3f} m"):
+    for what in (
+        "FaSTrack planner padding",
+        "hand-over level c",
+        "TEB used",
+        f"{art.scalars['teb_xy']:.3f} m",
+        f"{art.scalars['planner_padding_xy']:.3f} m",
+    ):
         assert what in text, what
 
 
@@ -100,22 +114,35 @@ def test_quad_check_lines_fail_on_a_file_built_to_violate_them(quad, tmp_path):
     e = art.tables["v_2delta_planar_error_bound"]
     half = np.asarray(e.values, float) / 2
     grown = art.tables["v_kdelta_vertical"].values + 2.0
-    bad = rewrite(src, tmp_path / "bad_quad.h5",
-                  scalars={**art.scalars, "teb_z": 0.5 * art.scalars["teb_z"]},      # TEB z understated
-                  tables={
-                      # PhiSafer (vertical) claims 2 m more than the solve: P3 vertical
-                      # (with the float32 margin of the new values, so that only P3 can object)
-                      "v_kdelta_vertical": {"values": grown, "margin": float32_term(grown).value},
-                      # the same raw V_2Delta shipped with half its error bound: margins planar
-                      "v_2delta_planar": {"values": art.tables["v_2delta_planar"].values + half},
-                      "v_2delta_planar_error_bound": {"values": half},
-                  })
+    bad = rewrite(
+        src,
+        tmp_path / "bad_quad.h5",
+        scalars={**art.scalars, "teb_z": 0.5 * art.scalars["teb_z"]},  # TEB z understated
+        tables={
+            # PhiSafer (vertical) claims 2 m more than the solve: P3 vertical
+            # (with the float32 margin of the new values, so that only P3 can object)
+            "v_kdelta_vertical": {"values": grown, "margin": float32_term(grown).value},
+            # the same raw V_2Delta shipped with half its error bound: margins planar
+            "v_2delta_planar": {"values": art.tables["v_2delta_planar"].values + half},
+            "v_2delta_planar_error_bound": {"values": half},
+        },
+    )
     rc, stdout, _ = run(["check", bad])
     assert rc == 1
-    for name in ("P3 vertical rollouts", "P3 vertical per-cell bound", "margins planar", "TEB z level"):
+    for name in (
+        "P3 vertical rollouts",
+        "P3 vertical per-cell bound",
+        "margins planar",
+        "TEB z level",
+    ):
         assert verdict(stdout, name) is False, name
-    for name in ("P1a AC period <= delta", "P3 planar rollouts", "P3 planar per-cell bound",
-                 "margins vertical", "TEB x/y level"):
+    for name in (
+        "P1a AC period <= delta",
+        "P3 planar rollouts",
+        "P3 planar per-cell bound",
+        "margins vertical",
+        "TEB x/y level",
+    ):
         assert verdict(stdout, name) is True, name
 
 
@@ -130,32 +157,66 @@ def test_bad_delta_is_refused(delta, tmp_path):
 
 @pytest.mark.parametrize("model", ["quad10d", "battery", "mountaincar"])
 def test_unknown_parameter_is_refused_listing_the_valid_ones(model, tmp_path):
-    rc, _, err = run(["synth", model, "--delta", 1 if model == "mountaincar" else 0.1, "--set", "nope=1", "--out", tmp_path / "x.h5"])
+    rc, _, err = run(
+        [
+            "synth",
+            model,
+            "--delta",
+            1 if model == "mountaincar" else 0.1,
+            "--set",
+            "nope=1",
+            "--out",
+            tmp_path / "x.h5",
+        ]
+    )
     assert rc == 2 and "unknown parameter 'nope'" in err and "valid parameters" in err
     assert not (tmp_path / "x.h5").exists()
 
 
-@pytest.mark.parametrize("item, problem", [("k=2.5", "whole number"), ("k=three", "expects a number"),
-                                           ("cliff=inf", "must be finite"), ("cliff", "name=value")])
+@pytest.mark.parametrize(
+    "item, problem",
+    [
+        ("k=2.5", "whole number"),
+        ("k=three", "expects a number"),
+        ("cliff=inf", "must be finite"),
+        ("cliff", "name=value"),
+    ],
+)
 def test_badly_typed_parameters_are_refused(item, problem, tmp_path):
-    rc, _, err = run(["synth", "mountaincar", "--delta", 1, "--set", item, "--out", tmp_path / "x.h5"])
+    rc, _, err = run(
+        ["synth", "mountaincar", "--delta", 1, "--set", item, "--out", tmp_path / "x.h5"]
+    )
     assert rc == 2 and problem in err
 
 
 def test_bad_maps_are_refused_naming_the_file(tmp_path):
     missing = tmp_path / "missing.json"
-    rc, _, err = run(["synth", "quad10d", "--delta", 0.1, "--map", missing, "--out", tmp_path / "x.h5"])
+    rc, _, err = run(
+        ["synth", "quad10d", "--delta", 0.1, "--map", missing, "--out", tmp_path / "x.h5"]
+    )
     assert rc == 2 and "missing.json" in err and "not readable" in err
     broken = tmp_path / "broken.json"
     broken.write_text('{"bounds": {"min": [0, 0, 0], "max": [10, 10')
-    rc, _, err = run(["synth", "quad10d", "--delta", 0.1, "--map", broken, "--out", tmp_path / "x.h5"])
+    rc, _, err = run(
+        ["synth", "quad10d", "--delta", 0.1, "--map", broken, "--out", tmp_path / "x.h5"]
+    )
     assert rc == 2 and "broken.json" in err and "not valid JSON" in err
     wrong = tmp_path / "wrong.json"
-    wrong.write_text(json.dumps({"bounds": {"min": [0, 0, 0], "max": [10, 10, 5]},
-                                 "obstacles": [{"min": [1, 1, 0], "max": [0, 2, 1]}]}))
-    rc, _, err = run(["synth", "quad10d", "--delta", 0.1, "--map", wrong, "--out", tmp_path / "x.h5"])
+    wrong.write_text(
+        json.dumps(
+            {
+                "bounds": {"min": [0, 0, 0], "max": [10, 10, 5]},
+                "obstacles": [{"min": [1, 1, 0], "max": [0, 2, 1]}],
+            }
+        )
+    )
+    rc, _, err = run(
+        ["synth", "quad10d", "--delta", 0.1, "--map", wrong, "--out", tmp_path / "x.h5"]
+    )
     assert rc == 2 and "wrong.json" in err and "obstacles[0]" in err
-    rc, _, err = run(["synth", "mountaincar", "--delta", 1, "--map", wrong, "--out", tmp_path / "x.h5"])
+    rc, _, err = run(
+        ["synth", "mountaincar", "--delta", 1, "--map", wrong, "--out", tmp_path / "x.h5"]
+    )
     assert rc == 2 and "no map" in err
     assert not (tmp_path / "x.h5").exists()
 
@@ -163,7 +224,18 @@ def test_bad_maps_are_refused_naming_the_file(tmp_path):
 @pytest.mark.parametrize("model", ["quad10d", "battery", "mountaincar"])
 def test_a_grid_that_does_not_fit_in_memory_is_refused(model, tmp_path, monkeypatch):
     monkeypatch.setattr(cli, "_available_memory_bytes", lambda: 64 * 2**20)
-    rc, _, err = run(["synth", model, "--delta", 1 if model == "mountaincar" else 0.1, "--resolution", "fine", "--out", tmp_path / "x.h5"])
+    rc, _, err = run(
+        [
+            "synth",
+            model,
+            "--delta",
+            1 if model == "mountaincar" else 0.1,
+            "--resolution",
+            "fine",
+            "--out",
+            tmp_path / "x.h5",
+        ]
+    )
     assert rc == 2 and "GiB is available" in err and "coarser preset" in err
 
 
@@ -193,12 +265,20 @@ def _battery_violations(art):
     return {
         "P1a AC period <= delta": ({"ac_period": 0.2}, []),
         "cost* = P_max·2Δ/E": ({"scalars": {**s, "cost_star": 0.5 * s["cost_star"]}}, []),
-        "T_max(h_max) ≥ simulated slowest landing, ≤ closed-form bound":
-            ({"scalars": {**s, "T_max": 0.5 * s["T_max_lower_bound"]}}, []),
+        "T_max(h_max) ≥ simulated slowest landing, ≤ closed-form bound": (
+            {"scalars": {**s, "T_max": 0.5 * s["T_max_lower_bound"]}},
+            [],
+        ),
         "P3: safer_level - cost* > T_max(h_max)": ({"scalars": {**s, "safer_level": 0.005}}, []),
         "nested φ_safer ⊂ ¬TTF2D ⊂ φ_safe": ({}, [("v_kdelta", {"sets": low})]),
-        "margins (interpolation along h + float32)": ({}, [("phi_safe", {"margin": 0.0 * phi.margin})]),
-        "AC period covered by the margins": ({}, []),  # a module period above the recorded one (argv)
+        "margins (interpolation along h + float32)": (
+            {},
+            [("phi_safe", {"margin": 0.0 * phi.margin})],
+        ),
+        "AC period covered by the margins": (
+            {},
+            [],
+        ),  # a module period above the recorded one (argv)
     }
 
 
@@ -207,20 +287,36 @@ def _mountaincar_violations(art):
     return {
         "P1a SC period <= delta": ({"sc_period": 2.0}, []),
         "nested PhiSafer ⊂ ¬TTF2D ⊂ φ_safe": ({}, [("v_kdelta", {"values": vk.values + 1000.0})]),
-        "P3 rollouts: Reach(PhiSafer, *, 2Δ) ⊂ φ_safe": ({}, [("v_kdelta", {"values": vk.values + 1000.0})]),
-        "P3 per-cell bound (forward interval reach, 2Δ steps)":
-            ({}, [("v_kdelta", {"values": vk.values + 1000.0})]),
-        "P2a/P2b SC rollouts: φ_safe → goal without falling": ({}, [("control", {"values": -ctl.values})]),
-        "margins (nearest-node cells, exact values)": ({}, [("v_2delta", {"interpolation": "multilinear"})]),
+        "P3 rollouts: Reach(PhiSafer, *, 2Δ) ⊂ φ_safe": (
+            {},
+            [("v_kdelta", {"values": vk.values + 1000.0})],
+        ),
+        "P3 per-cell bound (forward interval reach, 2Δ steps)": (
+            {},
+            [("v_kdelta", {"values": vk.values + 1000.0})],
+        ),
+        "P2a/P2b SC rollouts: φ_safe → goal without falling": (
+            {},
+            [("control", {"values": -ctl.values})],
+        ),
+        "margins (nearest-node cells, exact values)": (
+            {},
+            [("v_2delta", {"interpolation": "multilinear"})],
+        ),
         "SC period = 1 step": ({}, []),
     }
 
 
-_EXTRA_ARGV = {"AC period covered by the margins": ["--ac-period", "0.05"], "SC period = 1 step": ["--sc-period", "2"]}
+_EXTRA_ARGV = {
+    "AC period covered by the margins": ["--ac-period", "0.05"],
+    "SC period = 1 step": ["--sc-period", "2"],
+}
 
 
-@pytest.mark.parametrize("model, violations", [("battery", _battery_violations),
-                                               ("mountaincar", _mountaincar_violations)])
+@pytest.mark.parametrize(
+    "model, violations",
+    [("battery", _battery_violations), ("mountaincar", _mountaincar_violations)],
+)
 def test_each_check_line_fails_on_a_file_built_to_violate_it(model, violations, tmp_path):
     src = SHIPPED[model]
     rc, stdout, _ = run(["check", src])
@@ -233,4 +329,3 @@ def test_each_check_line_fails_on_a_file_built_to_violate_it(model, violations, 
         bad = rewrite(src, tmp_path / f"bad{i}.h5", tables=dict(tabs), **fields)
         rc, stdout, _ = run(["check", bad, *_EXTRA_ARGV.get(name, [])])
         assert rc == 1 and verdict(stdout, name) is False, f"{name}:\n{stdout}"
-

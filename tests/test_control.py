@@ -9,10 +9,10 @@ import numpy as np
 import pytest
 
 from dynamics.analytic import DoubleIntegrator
-from hjreach.solver.control import optimal_control_at, optimal_control_table
 from hjreach.grid import Grid
 from hjreach.sets import Ball, Box
 from hjreach.solver import SolverSettings, solve
+from hjreach.solver.control import optimal_control_at, optimal_control_table
 from hjreach.solver.system import AffineDynamics
 
 F64 = SolverSettings(dtype="float64")
@@ -55,8 +55,10 @@ def test_bang_bang_sign_follows_the_player_role(mode, expected_sign):
     away = np.abs(x) > 0.1
     # reach ("min"): steer towards the target (u = -sign x); avoid ("max"): steer away
     np.testing.assert_array_equal(table[away, 0], expected_sign * np.sign(x[away]))
-    np.testing.assert_array_equal(dyn.optimal_disturbance(jnp.array([1.0]), jnp.array([1.0])),
-                                  [0.5 if mode == "min" else -0.5])
+    np.testing.assert_array_equal(
+        dyn.optimal_disturbance(jnp.array([1.0]), jnp.array([1.0])),
+        [0.5 if mode == "min" else -0.5],
+    )
     pts = np.array([[1.234], [-0.77], [2.5]])
     u = optimal_control_at(dyn, g, V, pts)
     np.testing.assert_array_equal(u[:2, 0], expected_sign * np.sign(pts[:2, 0]))

@@ -19,8 +19,8 @@ def test_spacing_and_coordinates_follow_the_pinned_convention():
     assert g.ndim == 2 and g.shape == (5, 8)
     assert g.spacing == pytest.approx((0.5, 2 * math.pi / 8))
     x, th = g.coordinates
-    np.testing.assert_allclose(x, [-1, -0.5, 0, 0.5, 1])            # both ends are nodes
-    np.testing.assert_allclose(th, np.arange(8) * 2 * math.pi / 8)   # endpoint excluded
+    np.testing.assert_allclose(x, [-1, -0.5, 0, 0.5, 1])  # both ends are nodes
+    np.testing.assert_allclose(th, np.arange(8) * 2 * math.pi / 8)  # endpoint excluded
     assert g.states.shape == (5, 8, 2)
     np.testing.assert_allclose(g.states[3, 2], [0.5, 2 * 2 * math.pi / 8])
     assert hash(g) == hash(Grid([-1, 0], [1, 2 * math.pi], [5, 8], [0, 1]))
@@ -34,7 +34,9 @@ def _bilinear(xs):
 def test_interpolation_is_exact_for_multilinear_functions_including_the_upper_edge():
     g = Grid((-1.0, -2.0), (1.0, 2.0), (11, 9))
     values = _bilinear(g.states)
-    pts = np.array([[0.13, -0.77], [1.0, 2.0], [-1.0, -2.0], [1.0, 0.3], [0.99, 1.999], [-0.05, 2.0]])
+    pts = np.array(
+        [[0.13, -0.77], [1.0, 2.0], [-1.0, -2.0], [1.0, 0.3], [0.99, 1.999], [-0.05, 2.0]]
+    )
     np.testing.assert_allclose(np.asarray(g.interpolate(values, pts)), _bilinear(pts), atol=1e-5)
 
 
@@ -49,7 +51,9 @@ def test_outside_the_domain_and_nan_give_nan():
 def test_periodic_axis_wraps():
     g = Grid((0.0,), (2 * math.pi,), (64,), (True,))
     values = np.sin(g.coordinates[0])
-    a = np.asarray(g.interpolate(values, np.array([[0.3], [0.3 + 2 * math.pi], [0.3 - 4 * math.pi]])))
+    a = np.asarray(
+        g.interpolate(values, np.array([[0.3], [0.3 + 2 * math.pi], [0.3 - 4 * math.pi]]))
+    )
     np.testing.assert_allclose(a, a[0], atol=1e-5)
     # between the last node and hi (== lo): interpolates between v[-1] and v[0]
     x = 2 * math.pi - 0.5 * g.spacing[0]
@@ -72,15 +76,20 @@ def test_table_values_with_extra_axes():
     table = np.stack([_bilinear(g.states), 2 * _bilinear(g.states)], axis=-1)
     out = np.asarray(g.interpolate(table, np.array([[0.25, 0.75]])))
     assert out.shape == (1, 2)
-    np.testing.assert_allclose(out[0], np.array([1, 2]) * _bilinear(np.array([0.25, 0.75])), atol=1e-5)
+    np.testing.assert_allclose(
+        out[0], np.array([1, 2]) * _bilinear(np.array([0.25, 0.75])), atol=1e-5
+    )
 
 
-@pytest.mark.parametrize("kw", [
-    {"lo": (0,), "hi": (0,), "shape": (5,)},       # empty axis
-    {"lo": (0, 0), "hi": (1,), "shape": (5,)},     # mismatched lengths
-    {"lo": (0,), "hi": (1,), "shape": (1,)},       # too few points
-    {"lo": (0,), "hi": (np.inf,), "shape": (5,)},  # unbounded
-])
+@pytest.mark.parametrize(
+    "kw",
+    [
+        {"lo": (0,), "hi": (0,), "shape": (5,)},  # empty axis
+        {"lo": (0, 0), "hi": (1,), "shape": (5,)},  # mismatched lengths
+        {"lo": (0,), "hi": (1,), "shape": (1,)},  # too few points
+        {"lo": (0,), "hi": (np.inf,), "shape": (5,)},  # unbounded
+    ],
+)
 def test_bad_grids_are_refused(kw):
     with pytest.raises(ConfigError):
         Grid(**kw)
@@ -101,7 +110,9 @@ def test_gradient_out_of_domain_policy_at_the_exact_bounds_and_periodic_wrap():
     g = Grid((-1.0, 0.0), (1.0, 2 * math.pi), (21, 128), (False, True))
     V = 2.0 * g.states[..., 0] + np.sin(g.states[..., 1])
     tol = g.spacing[1] ** 2
-    edge = np.array([[1.0, 2 * math.pi], [1.0, 0.0], [-1.0, 2 * math.pi + 0.4], [-1.0, 0.4 - 4 * math.pi]])
+    edge = np.array(
+        [[1.0, 2 * math.pi], [1.0, 0.0], [-1.0, 2 * math.pi + 0.4], [-1.0, 0.4 - 4 * math.pi]]
+    )
     grad = np.asarray(grid_ops.interpolate_gradient(g, V, edge))
     np.testing.assert_allclose(grad[:, 0], 2.0, atol=1e-4)
     np.testing.assert_allclose(grad[:, 1], [1.0, 1.0, math.cos(0.4), math.cos(0.4)], atol=tol)
@@ -118,8 +129,12 @@ def test_jitted_and_numpy_interpolation_and_gradient_agree(periodic):
     g = Grid((-1.0, 0.0), (1.0, 2 * math.pi), (17, 24), periodic)
     rng = np.random.default_rng(3)
     V = np.sin(3 * g.states[..., 0]) * np.cos(g.states[..., 1]) + 0.1 * rng.standard_normal(g.shape)
-    pts = np.concatenate([rng.uniform((-1.0, -7.0), (1.0, 13.0), (400, 2)),
-                          [[1.0, 2 * math.pi], [-1.0, 0.0], [1.0 + 1e-3, 0.0], [np.nan, 1.0]]])
+    pts = np.concatenate(
+        [
+            rng.uniform((-1.0, -7.0), (1.0, 13.0), (400, 2)),
+            [[1.0, 2 * math.pi], [-1.0, 0.0], [1.0 + 1e-3, 0.0], [np.nan, 1.0]],
+        ]
+    )
     with jax.enable_x64(True):
         a = np.asarray(grid_ops.interpolate(g, jnp.asarray(V, jnp.float64), pts))
         ga = np.asarray(grid_ops.gradient(g, jnp.asarray(V, jnp.float64)))

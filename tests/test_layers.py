@@ -22,7 +22,9 @@ HEAVY = ("jax", "scipy", "casadi", "gymnasium", "matplotlib", "rotorpy", "zenoh"
 
 def _loaded(code: str) -> list[str]:
     probe = f"{code}\nimport json, sys\nprint(json.dumps(sorted({{m.split('.')[0] for m in sys.modules}})))"
-    out = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, check=True, cwd=ROOT)
+    out = subprocess.run(
+        [sys.executable, "-c", probe], capture_output=True, text=True, check=True, cwd=ROOT
+    )
     top = set(json.loads(out.stdout.strip().splitlines()[-1]))
     return sorted(top & set(HEAVY))
 
@@ -32,10 +34,14 @@ def _loaded(code: str) -> list[str]:
     [
         "import hjreach",
         "import hjreach.grid, hjreach.interp, hjreach.sets, hjreach.errors",
-        "import hjreach.artifact; from hjreach.artifact import read_artifact; "
-        "read_artifact('artifacts/battery_default.h5')",
-        "from hjreach.rta import load_artifact; a = load_artifact('artifacts/quad10d_default.h5'); "
-        "a.ttf2d([5.0, 5.0, 2.0, 0.0, 0.0, 0.0])",
+        (
+            "import hjreach.artifact; from hjreach.artifact import read_artifact; "
+            "read_artifact('artifacts/battery_default.h5')"
+        ),
+        (
+            "from hjreach.rta import load_artifact; a = load_artifact('artifacts/quad10d_default.h5'); "
+            "a.ttf2d([5.0, 5.0, 2.0, 0.0, 0.0, 0.0])"
+        ),
         "from hjreach.rta import load_artifact; load_artifact('artifacts/mountaincar_default.h5')",
         "import hjreach.rta.transport",
         "import hjreach.studies.campaign, hjreach.studies.faults",
@@ -56,7 +62,12 @@ def test_cli_help_imports_no_heavy_layer_and_answers_fast():
     walls = []
     for _ in range(5):
         t0 = time.perf_counter()
-        subprocess.run([sys.executable, "-m", "hjreach.cli", "--help"], capture_output=True, check=True, cwd=ROOT)
+        subprocess.run(
+            [sys.executable, "-m", "hjreach.cli", "--help"],
+            capture_output=True,
+            check=True,
+            cwd=ROOT,
+        )
         walls.append(time.perf_counter() - t0)
     med = statistics.median(walls)
     print(f"hjreach --help: median {med:.3f} s of 5 fresh runs")
@@ -72,13 +83,17 @@ def test_every_package_is_listed_in_pyproject():
     with an __init__.py that is not listed would be missing from the wheel."""
     import tomllib
 
-    listed = set(tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["setuptools"]["packages"])
+    listed = set(
+        tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["setuptools"]["packages"]
+    )
     found = {
         ".".join(p.parent.relative_to(ROOT).parts)
         for top in ("hjreach", "dynamics", "synth")
         for p in (ROOT / top).rglob("__init__.py")
     }
-    assert found - listed == set(), "packages missing from pyproject.toml [tool.setuptools] packages"
+    assert found - listed == set(), (
+        "packages missing from pyproject.toml [tool.setuptools] packages"
+    )
     assert listed - found == {"hjreach.data"}
 
 

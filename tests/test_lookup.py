@@ -11,6 +11,7 @@ import pytest
 
 from hjreach.artifact import Artifact, Grid, SetSpec, Table, write_artifact
 from hjreach.errors import ArtifactError, ConfigError
+from hjreach.rta.lookup import LoadedArtifact, load_artifact
 from synth.margins import (
     discretization_term,
     float32_term,
@@ -19,7 +20,6 @@ from synth.margins import (
     lipschitz,
     table_margin,
 )
-from hjreach.rta.lookup import LoadedArtifact, load_artifact
 
 BOX = {"type": "box", "lo": [-1.0], "hi": [1.0], "topic": "cmd"}
 
@@ -85,8 +85,14 @@ def test_periodic_wrap_matches_an_independent_interpolator(tmp_path):
     extended by its wrap-around node (no off-by-one at the seam), for batches and single states."""
     from scipy.interpolate import RegularGridInterpolator
 
-    g = Grid.named(("a", "b", "c"), ("rad", "m", "1"), (-np.pi, 0.0, 0.0), (np.pi, 2.0, 1.0),
-                 (7, 5, 6), (True, False, True))
+    g = Grid.named(
+        ("a", "b", "c"),
+        ("rad", "m", "1"),
+        (-np.pi, 0.0, 0.0),
+        (np.pi, 2.0, 1.0),
+        (7, 5, 6),
+        (True, False, True),
+    )
     rng = np.random.default_rng(1)
     V = rng.normal(size=g.shape).astype(np.float32)
     la = loaded(tmp_path, [Table("v", g, V)])
@@ -351,7 +357,9 @@ def test_interpolation_bound_is_tight_on_the_worst_case():
 def test_interpolation_bound_holds_with_a_periodic_axis(tmp_path):
     """Interpolating V(theta, w) = |sin theta| + |w - 0.3| (kinks off the nodes) never errs by more
     than the interpolation term, including across the periodic seam; the band version is no larger."""
-    g = Grid.named(("theta", "w"), ("rad", "1"), (-np.pi, -1.0), (np.pi, 1.0), (12, 9), (True, False))
+    g = Grid.named(
+        ("theta", "w"), ("rad", "1"), (-np.pi, -1.0), (np.pi, 1.0), (12, 9), (True, False)
+    )
 
     def f(th, w):
         return np.abs(np.sin(th + 0.1)) + np.abs(w - 0.3)
@@ -464,7 +472,9 @@ def test_soundness_against_closed_form(tmp_path, capsys):
             )
         assert results["margin"][:2] == (0, 0)  # sound: zero false-safe
         assert results["global"][:2] == (0, 0)
-        assert results["no margin"][0] > 0  # the check can fail: without the margin unsafe states pass
+        assert (
+            results["no margin"][0] > 0
+        )  # the check can fail: without the margin unsafe states pass
         given_up[fine_n] = results["margin"][2]
     # what the margin costs shrinks with resolution (the bound is O(dx))
     assert given_up[(41, 61)] < 0.75 * given_up[(21, 31)]
@@ -559,7 +569,9 @@ def test_soundness_of_solver_tables_against_closed_form(tmp_path, capsys):
         )
     assert out["margin"][:2] == (0, 0)  # sound: nothing called safe lies outside the true set
     assert out["margin"][2] < 0.5  # and not vacuous
-    assert out["wrong side"][0] > 0 and out["wrong side"][1] > 0  # the sampling detects an epsilon error
+    assert (
+        out["wrong side"][0] > 0 and out["wrong side"][1] > 0
+    )  # the sampling detects an epsilon error
 
 
 def test_time_to_failure_table_with_inf(tmp_path):

@@ -1,4 +1,4 @@
-"""The audit (issue 10): a closed-form table shifted by less than its true slack passes, by more
+"""The audit: a closed-form table shifted by less than its true slack passes, by more
 than its slack plus the audit's resolution fails; tampered quad artifacts are refused by `check`."""
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""Margins from the observed convergence order (issue 10): a minimum-time problem where the
+"""Margins from the observed convergence order: a minimum-time problem where the
 order-1 assumption of the per-node bound leaves false-safe nodes, and the Richardson bound for the
 order measured from three resolutions leaves none."""
 

@@ -13,11 +13,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from hjreach.rta.executor import UnsafeStartError
 from hjreach.studies.campaign import CampaignConfig, read_results, replay, run_campaign
+from hjreach.studies.faults import FaultSpec
 from hjreach.studies.mountaincar import scenario as mc
 from hjreach.studies.mountaincar.policy import DEFAULT_WEIGHTS, MountainCarPolicy
-from hjreach.studies.faults import FaultSpec
-from hjreach.rta.executor import UnsafeStartError
 
 REPO = Path(__file__).resolve().parents[1]
 DELTA = 2
@@ -68,7 +68,9 @@ def test_policy_is_fast_on_gymnasium_but_falls_off_the_cliff(setup, policy):
     rta = mc.rollout(setup, policy, (-0.7, 0.0), "rta")
     assert rta.outcome == "goal" and rta.violations == 0 and not rta.trace.violations
     assert [to for _, to, _ in rta.switch_steps][:3] == ["AC", "SC", "AC"]
-    assert all(k % DELTA == 0 for k, _, r in rta.switch_steps if r != "ac_fault")  # the DM acts every Δ
+    assert all(
+        k % DELTA == 0 for k, _, r in rta.switch_steps if r != "ac_fault"
+    )  # the DM acts every Δ
     assert 0.5 < rta.in_ac.mean() < 1.0
 
 
@@ -80,18 +82,32 @@ def test_start_outside_phi_safe_is_refused(setup, policy):
 
 def test_short_campaign_rta_safe_ac_falls_and_resumes(artifact, tmp_path):
     out = tmp_path / "mc.jsonl"
-    cfg = lambda n: CampaignConfig("mountaincar", episodes=n, workers=2, seed=3, out=out,
-                                   scenario_kwargs={"artifact": str(artifact)}, progress=False)
+    cfg = lambda n: CampaignConfig(
+        "mountaincar",
+        episodes=n,
+        workers=2,
+        seed=3,
+        out=out,
+        scenario_kwargs={"artifact": str(artifact)},
+        progress=False,
+    )
     s = run_campaign(cfg(36))  # 4 episodes of each of the 9 fault kinds
     rta, ac = s.rows["all"]["rta"], s.rows["all"]["ac"]
-    assert rta.episodes == 36 and rta.fall == 0 and rta.violation_episodes == 0 and rta.violation_steps == 0
+    assert (
+        rta.episodes == 36
+        and rta.fall == 0
+        and rta.violation_episodes == 0
+        and rta.violation_steps == 0
+    )
     assert s.progress_episodes > 0 and s.progress_goal == s.progress_episodes
     assert ac.fall >= 1 and ac.violation_episodes >= ac.fall
     assert s.passed
     first = out.read_text()
     s2 = run_campaign(cfg(45))
     ids = [json.loads(line)["id"] for line in out.read_text().splitlines()]
-    assert out.read_text().startswith(first) and sorted(ids) == list(range(45)) and len(set(ids)) == 45
+    assert (
+        out.read_text().startswith(first) and sorted(ids) == list(range(45)) and len(set(ids)) == 45
+    )
     assert s2.episodes == 45
 
 
@@ -99,8 +115,15 @@ def test_replay_writes_mcap_matching_the_record(artifact, tmp_path):
     from mcap.reader import make_reader
 
     out = tmp_path / "mc.jsonl"
-    cfg = CampaignConfig("mountaincar", episodes=9, workers=1, seed=0, out=out,
-                         scenario_kwargs={"artifact": str(artifact)}, progress=False)
+    cfg = CampaignConfig(
+        "mountaincar",
+        episodes=9,
+        workers=1,
+        seed=0,
+        out=out,
+        scenario_kwargs={"artifact": str(artifact)},
+        progress=False,
+    )
     run_campaign(cfg)
     rec = max(read_results(out).values(), key=lambda r: r["rta"]["switches"])
     line = replay(cfg, rec["id"], mcap=tmp_path / "ep.mcap")
@@ -125,8 +148,17 @@ def test_demo_prints_comparison_and_writes_figure(artifact, tmp_path, capsys):
 def test_campaign_cli_entry_point(artifact, tmp_path, capsys):
     from hjreach.studies.campaign import main
 
-    args = argparse.Namespace(model="mountaincar", episodes=9, workers=1, seed=0, out=str(tmp_path / "c.jsonl"),
-                              artifact=str(artifact), replay=None, mcap=None, quiet=True)
+    args = argparse.Namespace(
+        model="mountaincar",
+        episodes=9,
+        workers=1,
+        seed=0,
+        out=str(tmp_path / "c.jsonl"),
+        artifact=str(artifact),
+        replay=None,
+        mcap=None,
+        quiet=True,
+    )
     assert main(args) == 0
     assert "verdict: PASS" in capsys.readouterr().out
     args.replay, args.mcap = 8, str(tmp_path / "e8.mcap")

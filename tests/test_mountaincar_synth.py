@@ -24,8 +24,9 @@ def sol() -> mc.MountainCarSolution:
 
 @pytest.fixture(scope="module")
 def art(sol):
-    return mc.to_artifact(sol, mc.resolve_params(None), resolution="coarse", ac_period=1, sc_period=1,
-                          command="test")
+    return mc.to_artifact(
+        sol, mc.resolve_params(None), resolution="coarse", ac_period=1, sc_period=1, command="test"
+    )
 
 
 @pytest.fixture(scope="module")
@@ -47,7 +48,14 @@ def test_step_map_matches_gymnasium_step_by_step():
     rng = np.random.default_rng(1)
     # random states plus the clip corners: max speed both ways, the right end, the left wall
     states = [(rng.uniform(-1.2, 0.6), rng.uniform(-0.07, 0.07)) for _ in range(400)]
-    states += [(0.59, 0.07), (0.0, 0.0699), (-0.5, -0.0699), (-1.19, -0.05), (0.45, 0.0), (0.6, 0.07)]
+    states += [
+        (0.59, 0.07),
+        (0.0, 0.0699),
+        (-0.5, -0.0699),
+        (-1.19, -0.05),
+        (0.45, 0.0),
+        (0.6, 0.07),
+    ]
     for k, (x, v) in enumerate(states):
         a = [-1.0, 0.0, 1.0, rng.uniform(-1, 1), 3.0, -7.0][k % 6]  # out-of-box actions are clipped
         env.unwrapped.state = np.array([x, v])
@@ -78,7 +86,9 @@ def test_cos3_range_is_exact():
     x1 = x0 + rng.uniform(0, 1.5, 300)
     cmin, cmax = cos3_range(x0, x1)
     dense = np.cos(3 * np.linspace(x0, x1, 20001))
-    assert np.allclose(cmin, dense.min(axis=0), atol=1e-8) and np.allclose(cmax, dense.max(axis=0), atol=1e-8)
+    assert np.allclose(cmin, dense.min(axis=0), atol=1e-8) and np.allclose(
+        cmax, dense.max(axis=0), atol=1e-8
+    )
 
 
 def test_image_box_contains_the_image_and_is_tight_at_corners():
@@ -90,11 +100,22 @@ def test_image_box_contains_the_image_and_is_tight_at_corners():
         a_lo = rng.uniform(-1, 1)
         a_hi = rng.uniform(a_lo, 1)
         box = m.image_box(np.array(x0), np.array(x1), np.array(v0), np.array(v1), a_lo, a_hi)
-        xs, vs, a = rng.uniform(x0, x1, 2000), rng.uniform(v0, v1, 2000), rng.uniform(a_lo, a_hi, 2000)
+        xs, vs, a = (
+            rng.uniform(x0, x1, 2000),
+            rng.uniform(v0, v1, 2000),
+            rng.uniform(a_lo, a_hi, 2000),
+        )
         xn, vn = m.step(xs, vs, a)
-        assert (xn >= box[0]).all() and (xn <= box[1]).all() and (vn >= box[2]).all() and (vn <= box[3]).all()
+        assert (
+            (xn >= box[0]).all()
+            and (xn <= box[1]).all()
+            and (vn >= box[2]).all()
+            and (vn <= box[3]).all()
+        )
         # x' bounds are attained at the corners (monotone), so the box is tight in x
-        assert np.isclose(m.step(x0, v0, a_lo)[0], box[0]) and np.isclose(m.step(x1, v1, a_hi)[0], box[1])
+        assert np.isclose(m.step(x0, v0, a_lo)[0], box[0]) and np.isclose(
+            m.step(x1, v1, a_hi)[0], box[1]
+        )
 
 
 def test_cliff_parameter_is_validated():
@@ -202,8 +223,14 @@ def test_shipped_artifact_matches_resynthesis(sol):
     from hjreach.artifact import read_artifact
 
     shipped = read_artifact(SHIPPED)
-    fresh = mc.to_artifact(sol, mc.resolve_params(None), resolution="coarse", ac_period=1, sc_period=1,
-                           command=shipped.command)
+    fresh = mc.to_artifact(
+        sol,
+        mc.resolve_params(None),
+        resolution="coarse",
+        ac_period=1,
+        sc_period=1,
+        command=shipped.command,
+    )
     assert list(shipped.tables) == list(fresh.tables)
     for name, t in fresh.tables.items():
         s = shipped.tables[name]
@@ -227,24 +254,37 @@ def test_runtime_lookup_agrees_with_the_cells(tables):
     inside = la.phi_safe(X)
     assert np.array_equal(la.control(X[inside])[:, 0], ref.sc(X[inside, 0], X[inside, 1]))
     # the clipped extremes of gymnasium's float32 state are on the grid
-    assert la.phi_safe([0.5, float(np.float32(0.07))]) and la.phi_safe([float(np.float32(0.6)), 0.01])
+    assert la.phi_safe([0.5, float(np.float32(0.07))]) and la.phi_safe(
+        [float(np.float32(0.6)), 0.01]
+    )
 
 
 def test_artifact_reads_back_identically(sol, tmp_path):
     from hjreach.artifact import read_artifact, write_artifact
 
-    art = mc.to_artifact(sol, mc.resolve_params(None), resolution="coarse", ac_period=1, sc_period=1, command="t")
+    art = mc.to_artifact(
+        sol, mc.resolve_params(None), resolution="coarse", ac_period=1, sc_period=1, command="t"
+    )
     back = read_artifact(write_artifact(tmp_path / "mc_rt.h5", art))
     assert back.same_content(art)
     for name, t in art.tables.items():
-        assert np.array_equal(back.tables[name].values, t.values) and back.tables[name].checksum == t.checksum
+        assert (
+            np.array_equal(back.tables[name].values, t.values)
+            and back.tables[name].checksum == t.checksum
+        )
 
 
 def test_write_read_roundtrip(tmp_path):
     from hjreach.artifact import read_artifact
 
-    out = mc.synthesize(delta=1, out=tmp_path / "mc.h5", resolution="coarse", params={"cliff": -1.0},
-                        progress=False, command="t")
+    out = mc.synthesize(
+        delta=1,
+        out=tmp_path / "mc.h5",
+        resolution="coarse",
+        params={"cliff": -1.0},
+        progress=False,
+        command="t",
+    )
     back = read_artifact(out)
     assert back.params["cliff"] == -1.0 and back.ac_period == 1 and back.sc_period == 1
     assert back.input_set == {"type": "box", "lo": [-1.0], "hi": [1.0], "topic": "action"}

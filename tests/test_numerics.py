@@ -1,4 +1,4 @@
-"""Numerics that must not fail silently (issue 11): each case once returned status "ok" with a
+"""Numerics that must not fail silently: each case once returned status "ok" with a
 wrong answer; now it is an error or the right answer. Plus float32 drift under refinement and
 the convergence of the uncapped FaSTrack max-cost solve (slow)."""
 
@@ -211,7 +211,7 @@ def test_local_lax_friedrichs_uses_the_grids_gradient_box_and_local_local_the_no
 
 
 # ------------------------------------------------------------------------------------------------
-# float32 drift under refinement (issue 11): double-integrator avoid tube, failure |p| >= 1, T = 3
+# float32 drift under refinement: double-integrator avoid tube, failure |p| >= 1, T = 3
 @dataclass(frozen=True)
 class AvoidDI(AffineDynamics):
     """p' = v, v' = u, |u| <= 1; the control keeps away from the failure set."""

@@ -11,17 +11,23 @@ from hjreach.sets import Ball, Box, set_from_dict
 
 
 def _fresh(code: str) -> str:
-    return subprocess.run([sys.executable, "-c", code], check=True, capture_output=True, text=True).stdout
+    return subprocess.run(
+        [sys.executable, "-c", code], check=True, capture_output=True, text=True
+    ).stdout
 
 
 def test_top_level_and_runtime_import_without_jax():
-    out = _fresh("import sys, hjreach, hjreach.rta, hjreach.sets, hjreach.errors; print('jax' in sys.modules)")
+    out = _fresh(
+        "import sys, hjreach, hjreach.rta, hjreach.sets, hjreach.errors; print('jax' in sys.modules)"
+    )
     assert out.strip() == "False"
 
 
 def test_lazy_reexport_resolves_solver_names():
-    out = _fresh("import hjreach, sys; g = hjreach.Grid; a = 'jax' in sys.modules; "
-                 "s = hjreach.solve; print(a, 'jax' in sys.modules, g.__name__, s.__name__)")
+    out = _fresh(
+        "import hjreach, sys; g = hjreach.Grid; a = 'jax' in sys.modules; "
+        "s = hjreach.solve; print(a, 'jax' in sys.modules, g.__name__, s.__name__)"
+    )
     assert out.split() == ["False", "True", "Grid", "solve"]  # the grid is numpy; the solver is jax
 
 
@@ -34,11 +40,14 @@ def test_cli_help_lists_verbs(capsys):
         assert verb in text
 
 
-@pytest.mark.parametrize("argv, message", [
-    (["synth", "quad10d", "--delta", "0"], "--delta must be a finite number > 0"),
-    (["synth", "quad10d", "--delta", "-1"], "--delta must be a finite number > 0"),
-    (["synth", "quad10d", "--delta", "nan"], "--delta must be a finite number > 0"),
-])
+@pytest.mark.parametrize(
+    "argv, message",
+    [
+        (["synth", "quad10d", "--delta", "0"], "--delta must be a finite number > 0"),
+        (["synth", "quad10d", "--delta", "-1"], "--delta must be a finite number > 0"),
+        (["synth", "quad10d", "--delta", "nan"], "--delta must be a finite number > 0"),
+    ],
+)
 def test_cli_refuses_bad_delta(argv, message, capsys):
     with pytest.raises(SystemExit) as exc:
         main(argv)

@@ -10,9 +10,9 @@ import numpy as np
 import pytest
 
 from hjreach.errors import ConfigError
-from synth.quad10d import rollouts as ro
 from synth import quad10d as q
 from synth.quad10d import checks as qcheck
+from synth.quad10d import rollouts as ro
 from synth.quad10d import tracking as qtrack
 from synth.workspace import braking_state_planar, planar_margin
 
@@ -66,15 +66,18 @@ def test_artifact_contents(art, artifact_path):
     assert s["planar_dx"] <= s["teb_xy"] / 1.5 + 1e-12
     lo = load_artifact(artifact_path)
     rng = np.random.default_rng(0)
-    X = np.concatenate([rng.uniform([0, 0, 0], [20, 20, 6], (20000, 3)), rng.uniform(-1, 1, (20000, 3))], 1)
+    X = np.concatenate(
+        [rng.uniform([0, 0, 0], [20, 20, 6], (20000, 3)), rng.uniform(-1, 1, (20000, 3))], 1
+    )
     safer, ttf, safe = lo.phi_safer(X), lo.ttf2d(X), lo.phi_safe(X)
-    assert safer.sum() > 20                       # PhiSafer is not empty at this resolution
-    assert not np.any(safer & ttf)                 # k = 3 > 2: PhiSafer lies outside TTF2D
-    assert not np.any(safer & ~safe)               # PhiSafer inside (the table's) phi_safe
+    assert safer.sum() > 20  # PhiSafer is not empty at this resolution
+    assert not np.any(safer & ttf)  # k = 3 > 2: PhiSafer lies outside TTF2D
+    assert not np.any(safer & ~safe)  # PhiSafer inside (the table's) phi_safe
     # zero false-safe points against the closed form
     wmap, spec = qcheck.spec_from_artifact(art)
-    exact = (planar_margin(X[:, [0, 1, 3, 4]], wmap, spec) > 0) & \
-        (qcheck.vertical_margin(X[:, [2, 5]], wmap, spec) > 0)
+    exact = (planar_margin(X[:, [0, 1, 3, 4]], wmap, spec) > 0) & (
+        qcheck.vertical_margin(X[:, [2, 5]], wmap, spec) > 0
+    )
     assert not np.any(safe & ~exact)
 
 
@@ -82,9 +85,16 @@ def test_check_passes(art):
     results = q.check(art, samples=200)
     assert all(r.passed for r in results), "\n".join(r.line() for r in results)
     names = {r.name for r in results}
-    assert {"P3 planar rollouts", "P3 planar per-cell bound", "TEB x/y level", "TEB z level",
-            "TEB z holds with the shipped tracker", "input set from the parameters", "set directions",
-            "PhiSafer share of the safe set"} <= names
+    assert {
+        "P3 planar rollouts",
+        "P3 planar per-cell bound",
+        "TEB x/y level",
+        "TEB z level",
+        "TEB z holds with the shipped tracker",
+        "input set from the parameters",
+        "set directions",
+        "PhiSafer share of the safe set",
+    } <= names
     audits = [r for r in results if r.name.startswith("audit ")]
     assert len(audits) == 6 and all(r.tried > 100 and r.worst_slack >= 0 for r in audits)
 
@@ -94,8 +104,19 @@ def test_check_fails_when_the_teb_is_understated(art):
 
     scalars = dict(art.scalars)
     scalars["teb_xy"] = 0.5 * scalars["teb_xy_without_hold"]
-    bad = Artifact(art.model, art.delta, art.params, art.command, art.input_set, art.ac_period, art.sc_period,
-                   art.tables, scalars, art.meta, art.state_axes)
+    bad = Artifact(
+        art.model,
+        art.delta,
+        art.params,
+        art.command,
+        art.input_set,
+        art.ac_period,
+        art.sc_period,
+        art.tables,
+        scalars,
+        art.meta,
+        art.state_axes,
+    )
     res = {r.name: r for r in q.check(bad, samples=50, audit_tables=False)}
     assert not res["TEB x/y level"].passed
     assert not res["TEB xy holds with the shipped tracker"].passed
@@ -108,10 +129,23 @@ def test_check_fails_when_phi_safer_is_too_large(art):
     from hjreach.artifact import Artifact, Table
 
     t = art.tables["v_kdelta_planar"]
-    grown = Table(t.name, t.grid, t.values + 1.4, t.kind, t.sets, t.margin, t.margin_source, t.attrs)
+    grown = Table(
+        t.name, t.grid, t.values + 1.4, t.kind, t.sets, t.margin, t.margin_source, t.attrs
+    )
     tables = dict(art.tables, v_kdelta_planar=grown)
-    bad = Artifact(art.model, art.delta, art.params, art.command, art.input_set, art.ac_period, art.sc_period,
-                   tables, art.scalars, art.meta, art.state_axes)
+    bad = Artifact(
+        art.model,
+        art.delta,
+        art.params,
+        art.command,
+        art.input_set,
+        art.ac_period,
+        art.sc_period,
+        tables,
+        art.scalars,
+        art.meta,
+        art.state_axes,
+    )
     res = {r.name: r for r in q.check(bad, samples=300, audit_tables=False)}
     assert not res["P3 planar rollouts"].passed
     assert not res["P3 planar per-cell bound"].passed
@@ -127,8 +161,16 @@ def test_worst_case_planner_keeps_error_within_teb_from_every_handover_state(art
     grid = tv.grid
     x0 = qcheck.handover_states(art.params, n_side=9)
     for dist in ("worst", "push"):
-        r = ro.tracker_rollouts_x(grid, np.asarray(tv.values, float), x0, qcheck.tracker_params(art.params),
-                                  horizon=6.0, sc_period=art.sc_period, dt=2e-3, disturbance=dist)
+        r = ro.tracker_rollouts_x(
+            grid,
+            np.asarray(tv.values, float),
+            x0,
+            qcheck.tracker_params(art.params),
+            horizon=6.0,
+            sc_period=art.sc_period,
+            dt=2e-3,
+            disturbance=dist,
+        )
         assert not r["left_grid"].any()
         assert r["max_err"].max() <= art.scalars["teb_xy"], dist
     # the bound is not vacuous: the worst hand-over state really drifts
@@ -167,7 +209,9 @@ def _simulate_ac_then_sc(art, lo_art, x0, rng):
         dv = np.sign(a) * dvm
         dp = np.sign(x[:, 2:]) * dpm
         acc = np.where(in_ac[:, None], a + dv, 0.0)
-        step = np.concatenate([x[:, :2] + (x[:, 2:] + dp) * dt + 0.5 * acc * dt**2, x[:, 2:] + acc * dt], 1)
+        step = np.concatenate(
+            [x[:, :2] + (x[:, 2:] + dp) * dt + 0.5 * acc * dt**2, x[:, 2:] + acc * dt], 1
+        )
         x = np.where(in_ac[:, None], step, x)
         ac_min = np.minimum(ac_min, planar_margin(x, wmap, spec))
     # SC phase from the switch states: per axis, hand-over attitude at the contract's corner that
@@ -199,8 +243,14 @@ def _simulate_ac_then_sc(art, lo_art, x0, rng):
             gk = tg.interpolate(tgrad, np.clip(r, tg.lo, tg.hi))
             if k % hold == 0:
                 u[axis] = np.where(gk[:, 3] > 0, -tp.u_max, tp.u_max)
-            dist = np.stack([a_ref[:, axis], np.where(gk[:, 0] > 0, tp.d_x_max, -tp.d_x_max),
-                             np.where(gk[:, 1] > 0, tp.d_v_max, -tp.d_v_max)], 1)
+            dist = np.stack(
+                [
+                    a_ref[:, axis],
+                    np.where(gk[:, 0] > 0, tp.d_x_max, -tp.d_x_max),
+                    np.where(gk[:, 1] > 0, tp.d_v_max, -tp.d_v_max),
+                ],
+                1,
+            )
             k1 = ro.track_x_rhs(r, u[axis], dist, tp)
             k2 = ro.track_x_rhs(r + h / 2 * k1, u[axis], dist, tp)
             k3 = ro.track_x_rhs(r + h / 2 * k2, u[axis], dist, tp)
@@ -212,7 +262,9 @@ def _simulate_ac_then_sc(art, lo_art, x0, rng):
         for b in boxes:  # L-inf distance of the drone from each column, and from the map edge
             d = np.max(np.maximum(np.maximum(b[0] - drone, drone - b[1]), 0), axis=1)
             clear = np.minimum(clear, d)
-        edge = np.min(np.minimum(drone - np.asarray(wmap.lo[:2]), np.asarray(wmap.hi[:2]) - drone), axis=1)
+        edge = np.min(
+            np.minimum(drone - np.asarray(wmap.lo[:2]), np.asarray(wmap.hi[:2]) - drone), axis=1
+        )
         clear = np.minimum(clear, np.maximum(edge, 0) + (edge < 0) * -1.0)
     return ac_min, ref_min, clear
 
@@ -226,7 +278,9 @@ def test_ac_descending_v2delta_from_the_ttf2d_boundary_never_leaves_phi_safe(art
     rng = np.random.default_rng(5)
     X = rng.uniform(g2.lo, g2.hi, (200000, 4))
     v = g2.interpolate(np.asarray(t2.values, float), X)
-    x0 = X[(v > t2.margin) & (v < t2.margin + 0.05)][:60]   # just outside TTF2D: the DM lets the AC go
+    x0 = X[(v > t2.margin) & (v < t2.margin + 0.05)][
+        :60
+    ]  # just outside TTF2D: the DM lets the AC go
     assert x0.shape[0] >= 20
     ac_min, ref_min, clear = _simulate_ac_then_sc(art, lo_art, x0, rng)
     assert np.all(ac_min > 0), "the state left phi_safe while the AC was in control"
@@ -240,18 +294,29 @@ def test_teb_shrinks_as_the_reference_acceleration_bound_shrinks():
     grid = qtrack._track_grid((15, 15, 9, 11), (3.0, 3.0, 0.45, 3.5))
     levels = []
     for a in (0.25, 0.5, 1.0):
-        sol = qtrack._max_cost(ReferenceTrackingX(a_ref_max=a), grid, dict(q.DEFAULT_PARAMS, track_max_time=4.0),
-                          "eno2", False)
+        sol = qtrack._max_cost(
+            ReferenceTrackingX(a_ref_max=a),
+            grid,
+            dict(q.DEFAULT_PARAMS, track_max_time=4.0),
+            "eno2",
+            False,
+        )
         c, _ = qtrack.handover_level(grid, np.asarray(sol.final, float), math.radians(10), 1.0)
         levels.append(c)
     assert levels[0] < levels[1] < levels[2], levels
 
 
-@pytest.mark.parametrize("kwargs, field", [
-    ({"delta": 0.0}, "delta"), ({"delta": 0.1, "params": {"nope": 1.0}}, "nope"),
-    ({"delta": 0.1, "params": {"k": 1}}, "k"), ({"delta": 0.1, "resolution": "ultra"}, "resolution"),
-    ({"delta": 0.1, "ac_period": 0.2}, "ac-period"), ({"delta": 0.1, "params": {"a_ref_max": 5.0}}, "a_ref_max"),
-])
+@pytest.mark.parametrize(
+    "kwargs, field",
+    [
+        ({"delta": 0.0}, "delta"),
+        ({"delta": 0.1, "params": {"nope": 1.0}}, "nope"),
+        ({"delta": 0.1, "params": {"k": 1}}, "k"),
+        ({"delta": 0.1, "resolution": "ultra"}, "resolution"),
+        ({"delta": 0.1, "ac_period": 0.2}, "ac-period"),
+        ({"delta": 0.1, "params": {"a_ref_max": 5.0}}, "a_ref_max"),
+    ],
+)
 def test_bad_configuration_is_refused_before_solving(tmp_path, kwargs, field):
     args = {"out": tmp_path / "x.h5", "progress": False}
     args.update(kwargs)
@@ -271,21 +336,45 @@ def test_summary_mentions_the_tebs(art):
     text = q.summary(art)
     for what in ("FaSTrack planner padding", "hand-over level c", "TEB used", "10 deg", "1 rad/s"):
         assert what in text, what
-    assert f"{art.scalars['teb_xy']:.3f} m" in text and f"{art.scalars['handover_level_xy']:.4f} m^2" in text
+    assert (
+        f"{art.scalars['teb_xy']:.3f} m" in text
+        and f"{art.scalars['handover_level_xy']:.4f} m^2" in text
+    )
 
 
 def _with_tables(art, **tables):
     from hjreach.artifact import Artifact
 
-    return Artifact(art.model, art.delta, art.params, art.command, art.input_set, art.ac_period, art.sc_period,
-                    dict(art.tables, **tables), art.scalars, art.meta, art.state_axes)
+    return Artifact(
+        art.model,
+        art.delta,
+        art.params,
+        art.command,
+        art.input_set,
+        art.ac_period,
+        art.sc_period,
+        dict(art.tables, **tables),
+        art.scalars,
+        art.meta,
+        art.state_axes,
+    )
 
 
 def _retable(t, values):
     from hjreach.artifact import Table
 
-    return Table(t.name, t.grid, values, t.kind, t.sets, t.margin, t.margin_source, t.attrs, t.channels,
-                 t.interpolation)
+    return Table(
+        t.name,
+        t.grid,
+        values,
+        t.kind,
+        t.sets,
+        t.margin,
+        t.margin_source,
+        t.attrs,
+        t.channels,
+        t.interpolation,
+    )
 
 
 def test_margin_checks_pass_and_fail_on_a_shift_smaller_than_the_bound(art):
@@ -295,14 +384,19 @@ def test_margin_checks_pass_and_fail_on_a_shift_smaller_than_the_bound(art):
     assert ok["margins planar"].passed and ok["margins vertical"].passed, ok
     t, e = art.tables["v_kdelta_vertical"], art.tables["v_kdelta_vertical_error_bound"]
     half = np.asarray(e.values, float) / 2
-    bad = _with_tables(art, v_kdelta_vertical=_retable(t, np.asarray(t.values, float) + half),
-                       v_kdelta_vertical_error_bound=_retable(e, half))
+    bad = _with_tables(
+        art,
+        v_kdelta_vertical=_retable(t, np.asarray(t.values, float) + half),
+        v_kdelta_vertical_error_bound=_retable(e, half),
+    )
     (res,) = qcheck._margin_checks(bad, wmap, spec, period=art.sc_period, parts=("vertical",))
     assert not res.passed
     # a phi_safe table that claims more than its closed form minus the interpolation bound
     t = art.tables["phi_safe_vertical"]
     bad = _with_tables(art, phi_safe_vertical=_retable(t, np.asarray(t.values, float) + 0.01))
-    assert not qcheck._margin_checks(bad, wmap, spec, period=art.sc_period, parts=("vertical",))[0].passed
+    assert not qcheck._margin_checks(bad, wmap, spec, period=art.sc_period, parts=("vertical",))[
+        0
+    ].passed
     # a slower controller than the margins assume needs a larger hold term
     slow = qcheck._margin_checks(art, wmap, spec, period=5 * art.sc_period, parts=("vertical",))
     assert not slow[0].passed
@@ -311,18 +405,28 @@ def test_margin_checks_pass_and_fail_on_a_shift_smaller_than_the_bound(art):
 def _brute_force_cell_bounds(v, dx, f, T, coarse):
     """Per cell, interpolation + hold (neighbour slopes) + discretization, by explicit loops (2-D)."""
     n0, n1 = v.shape
-    sx = np.abs(np.diff(v, axis=0)) / dx[0]   # (n0-1, n1)
-    sy = np.abs(np.diff(v, axis=1)) / dx[1]   # (n0, n1-1)
+    sx = np.abs(np.diff(v, axis=0)) / dx[0]  # (n0-1, n1)
+    sy = np.abs(np.diff(v, axis=1)) / dx[1]  # (n0, n1-1)
     out = np.zeros((n0 - 1, n1 - 1))
     for i in range(n0 - 1):
         for j in range(n1 - 1):
             Lx, Ly = max(sx[i, j], sx[i, j + 1]), max(sy[i, j], sy[i + 1, j])
-            Nx = max(sx[a, b] for a in range(max(i - 1, 0), min(i + 2, n0 - 1))
-                     for b in range(max(j - 1, 0), min(j + 3, n1)))
-            Ny = max(sy[a, b] for a in range(max(i - 1, 0), min(i + 3, n0))
-                     for b in range(max(j - 1, 0), min(j + 2, n1 - 1)))
+            Nx = max(
+                sx[a, b]
+                for a in range(max(i - 1, 0), min(i + 2, n0 - 1))
+                for b in range(max(j - 1, 0), min(j + 3, n1))
+            )
+            Ny = max(
+                sy[a, b]
+                for a in range(max(i - 1, 0), min(i + 3, n0))
+                for b in range(max(j - 1, 0), min(j + 2, n1 - 1))
+            )
             ci, cj = i // 2, j // 2
-            gap = max(abs(v[2 * (ci + a), 2 * (cj + b)] - coarse[ci + a, cj + b]) for a in (0, 1) for b in (0, 1))
+            gap = max(
+                abs(v[2 * (ci + a), 2 * (cj + b)] - coarse[ci + a, cj + b])
+                for a in (0, 1)
+                for b in (0, 1)
+            )
             out[i, j] = Lx * dx[0] / 2 + Ly * dx[1] / 2 + (Nx * f[0] + Ny * f[1]) * T + gap
     return out
 

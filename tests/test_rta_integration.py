@@ -53,7 +53,7 @@ def test_from_artifact_checks_and_runs(art):
     assert not tr.violations  # φ_safe (the artifact's, margin applied) held at every plant step
     for e in tr.switches():
         s = np.array(e.state)
-        assert (art.phi_safer(s) if e.data["to"] == AC else art.ttf2d(s))
+        assert art.phi_safer(s) if e.data["to"] == AC else art.ttf2d(s)
     env.close()
 
 
@@ -63,8 +63,9 @@ def test_minimal_example_runs_and_prints_its_switch_trace():
     import sys
 
     ex = Path(__file__).resolve().parents[1] / "examples" / "minimal_rta.py"
-    out = subprocess.run([sys.executable, str(ex)], capture_output=True, text=True, timeout=120,
-                         check=True).stdout
+    out = subprocess.run(
+        [sys.executable, str(ex)], capture_output=True, text=True, timeout=120, check=True
+    ).stdout
     lines = out.strip().splitlines()
     assert "SC -> AC (phi_safer)" in lines[0] and any("AC -> SC (ttf2d)" in x for x in lines)
     assert lines[-1].endswith("0 φ_safe violations") and "of 10 s" in lines[-1]

@@ -56,27 +56,43 @@ def _law(behaviour, rng):
         if behaviour == "raise" and u < 0.05:
             raise RuntimeError("adversarial AC crashed")
         return di.A
+
     return law
 
 
 @settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
-@given(delta_ms=st.integers(20, 200), ac_frac=st.floats(0.05, 1.0), sc_frac=st.floats(0.05, 1.0),
-       k=st.sampled_from([2.0, 3.0]), behaviour=st.sampled_from(BEHAVIOURS),
-       seed=st.integers(0, 2**31 - 1), random_order=st.booleans(),
-       v0=st.floats(-3.0, 3.0), g0=st.floats(0.0, 8.0))
-def test_well_formed_module_never_leaves_phi_safe(delta_ms, ac_frac, sc_frac, k, behaviour, seed,
-                                                  random_order, v0, g0):
+@given(
+    delta_ms=st.integers(20, 200),
+    ac_frac=st.floats(0.05, 1.0),
+    sc_frac=st.floats(0.05, 1.0),
+    k=st.sampled_from([2.0, 3.0]),
+    behaviour=st.sampled_from(BEHAVIOURS),
+    seed=st.integers(0, 2**31 - 1),
+    random_order=st.booleans(),
+    v0=st.floats(-3.0, 3.0),
+    g0=st.floats(0.0, 8.0),
+)
+def test_well_formed_module_never_leaves_phi_safe(
+    delta_ms, ac_frac, sc_frac, k, behaviour, seed, random_order, v0, g0
+):
     delta = delta_ms / 1000
     ac_p = max(5, math.floor(ac_frac * delta_ms)) / 1000
     sc_p = max(5, math.floor(sc_frac * delta_ms)) / 1000
     rng = np.random.default_rng(seed)
-    m = _module(delta, ac_p, sc_p, di.make_ttf2d(delta), di.make_phi_safer(delta, k), _law(behaviour, rng))
+    m = _module(
+        delta, ac_p, sc_p, di.make_ttf2d(delta), di.make_phi_safer(delta, k), _law(behaviour, rng)
+    )
     x0 = [di.P - v0 * abs(v0) / (2 * di.A) - g0, v0]
-    tr = simulate(RTASystem([m]), 4.0, plant=di_plant(x0, substep=2e-3), record_topics=False,
-                  rng=np.random.default_rng(seed + 1) if random_order else None)
+    tr = simulate(
+        RTASystem([m]),
+        4.0,
+        plant=di_plant(x0, substep=2e-3),
+        record_topics=False,
+        rng=np.random.default_rng(seed + 1) if random_order else None,
+    )
     assert not tr.violations, tr.format(("switch", "violation", "contained_fault"))
     for e in tr.switches():
-        if e.data["to"] == SC:                       # φ_Inv: AC mode => Reach(s, *, Δ) ⊆ φ_safe
+        if e.data["to"] == SC:  # φ_Inv: AC mode => Reach(s, *, Δ) ⊆ φ_safe
             assert di.ttf(e.state) > delta - 1e-9, e
         else:
             assert di.ttf(e.state) > k * delta
@@ -85,8 +101,13 @@ def test_well_formed_module_never_leaves_phi_safe(delta_ms, ac_frac, sc_frac, k,
 
 
 @settings(max_examples=25, deadline=None)
-@given(design_ms=st.integers(20, 100), m=st.sampled_from([3, 4]), j=st.integers(1, 3),
-       eps_frac=st.floats(0.05, 0.9), v0=st.floats(0.0, 2.0))
+@given(
+    design_ms=st.integers(20, 100),
+    m=st.sampled_from([3, 4]),
+    j=st.integers(1, 3),
+    eps_frac=st.floats(0.05, 0.9),
+    v0=st.floats(0.0, 2.0),
+)
 def test_ttf2d_for_smaller_delta_breach_is_found(design_ms, m, j, eps_frac, v0):
     d_design = design_ms / 1000
     delta = m * d_design
@@ -97,12 +118,21 @@ def test_ttf2d_for_smaller_delta_breach_is_found(design_ms, m, j, eps_frac, v0):
     # with an artifact that records Δ_d the checker refuses the module outright
     mod = _module(delta, d_design, d_design, ttf2d, safer, _law("toward", None))
     with pytest.raises(WellFormednessError, match="artifact Δ"):
-        rta("M", mod.ac, mod.sc, delta, ttf2d, safer,
-            artifact=FakeArtifact(delta=d_design, ac_period=d_design, sc_period=d_design,
-                                  input_set=Accel.declared_set))
-    t_star = j * delta + 2 * d_design + eps   # T hits 0 before the DM's next step at (j+1)Δ
-    tr = simulate(RTASystem([mod]), t_star + 2 * delta, plant=di_plant(x0, substep=1e-3),
-                  record_topics=False)
+        rta(
+            "M",
+            mod.ac,
+            mod.sc,
+            delta,
+            ttf2d,
+            safer,
+            artifact=FakeArtifact(
+                delta=d_design, ac_period=d_design, sc_period=d_design, input_set=Accel.declared_set
+            ),
+        )
+    t_star = j * delta + 2 * d_design + eps  # T hits 0 before the DM's next step at (j+1)Δ
+    tr = simulate(
+        RTASystem([mod]), t_star + 2 * delta, plant=di_plant(x0, substep=1e-3), record_topics=False
+    )
     assert tr.violations, "the ill-formed module must be caught breaching φ_safe"
     v = tr.violations[0]
     assert v.data["where"] == "trajectory" and t_star - 1e-9 <= v.time <= t_star + 2e-3
@@ -113,7 +143,7 @@ def test_ttf2d_for_smaller_delta_breach_is_found(design_ms, m, j, eps_frac, v0):
 @given(delta_ms=st.integers(40, 200), sc_frac=st.floats(0.5, 0.99), v0=st.floats(0.0, 2.0))
 def test_one_delta_lookahead_breach_is_found_when_sc_lags(delta_ms, sc_frac, v0):
     delta_ns, sc_ns = delta_ms * 10**6, max(1, math.floor(sc_frac * delta_ms)) * 10**6
-    lags = {jj: (-((jj + 1) * delta_ns) % sc_ns) for jj in range(2, 8)}   # SC lag behind the DM
+    lags = {jj: (-((jj + 1) * delta_ns) % sc_ns) for jj in range(2, 8)}  # SC lag behind the DM
     j = max(lags, key=lags.get)
     assume(lags[j] >= 2 * 10**6)
     delta, sc_p, lag = delta_ns / 1e9, sc_ns / 1e9, lags[j] / 1e9
@@ -122,11 +152,22 @@ def test_one_delta_lookahead_breach_is_found_when_sc_lags(delta_ms, sc_frac, v0)
     bad_ttf = lambda s: di.ttf(s) <= delta
     t_star = (j + 1) * delta + eps
     mod = _module(delta, delta, sc_p, bad_ttf, di.make_phi_safer(delta, 3.0), _law("toward", None))
-    tr = simulate(RTASystem([mod]), t_star + delta, plant=di_plant(x0, substep=1e-3), record_topics=False)
+    tr = simulate(
+        RTASystem([mod]), t_star + delta, plant=di_plant(x0, substep=1e-3), record_topics=False
+    )
     assert tr.violations and t_star - 1e-9 <= tr.violations[0].time <= t_star + 2e-3
     sw = [e for e in tr.switches() if e.data["to"] == SC]
     assert sw and sw[0].time_ns == (j + 1) * delta_ns
     # the same timing with the 2Δ look-ahead is safe
-    good = _module(delta, delta, sc_p, di.make_ttf2d(delta), di.make_phi_safer(delta, 3.0), _law("toward", None))
-    tr = simulate(RTASystem([good]), t_star + delta, plant=di_plant(x0, substep=1e-3), record_topics=False)
+    good = _module(
+        delta,
+        delta,
+        sc_p,
+        di.make_ttf2d(delta),
+        di.make_phi_safer(delta, 3.0),
+        _law("toward", None),
+    )
+    tr = simulate(
+        RTASystem([good]), t_star + delta, plant=di_plant(x0, substep=1e-3), record_topics=False
+    )
     assert not tr.violations

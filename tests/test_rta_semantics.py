@@ -37,8 +37,16 @@ def di_module(delta=0.1, ac_period=0.01, sc_period=0.01, ac_law=lambda s: di.A, 
     def sc(n, inputs):
         return n + 1, {"Accel": [di.sc_command(inputs["State"][1])]}
 
-    return rta("M", ac, sc, delta, di.make_phi_safer(delta, k), di.make_ttf2d(delta),
-               phi_safe=di.phi_safe, **kw)
+    return rta(
+        "M",
+        ac,
+        sc,
+        delta,
+        di.make_phi_safer(delta, k),
+        di.make_ttf2d(delta),
+        phi_safe=di.phi_safe,
+        **kw,
+    )
 
 
 def di_plant(x0, substep=2e-3):
@@ -69,7 +77,9 @@ def test_starts_in_sc_and_switches_to_ac_only_inside_phi_safer():
         if name == "Accel" and any(a <= t < b for a, b in ac_on):
             assert v == (di.A,), (t, v)
     s = tr.summary()["modules"]["M"]
-    assert 0 < s["time_in_ac_s"] < 20.0 and s["to_ac"] == s["to_sc"] + (tr.final_states["M.DM"] == AC)
+    assert 0 < s["time_in_ac_s"] < 20.0 and s["to_ac"] == s["to_sc"] + (
+        tr.final_states["M.DM"] == AC
+    )
 
 
 def test_stays_in_sc_when_never_in_phi_safer_and_ac_still_steps():
@@ -90,7 +100,7 @@ def test_stays_in_sc_when_never_in_phi_safer_and_ac_still_steps():
 def test_switches_to_sc_when_ttf2d_holds():
     delta = 0.1
     m = di_module(delta)
-    x0 = di.state_at_ttf(0.55, 1.0)     # T = 0.55 > 3Δ: handed over at t = 0
+    x0 = di.state_at_ttf(0.55, 1.0)  # T = 0.55 > 3Δ: handed over at t = 0
     tr = simulate(RTASystem([m]), 1.0, plant=di_plant(x0))
     sw = tr.switches()
     assert [e.data["to"] for e in sw[:2]] == [AC, SC]
@@ -101,7 +111,9 @@ def test_switches_to_sc_when_ttf2d_holds():
 
 def test_exact_calendar_periods_coincide():
     m = di_module(delta=0.1, ac_period=0.01, sc_period=0.03)
-    tr = simulate(RTASystem([m]), 10.0, plant=di_plant([0.0, 0.0], substep=0.01), record_topics=False)
+    tr = simulate(
+        RTASystem([m]), 10.0, plant=di_plant([0.0, 0.0], substep=0.01), record_topics=False
+    )
     assert tr.steps["AC"] == 1000 and tr.steps["M.DM"] == 100 and tr.steps["SC"] == 334
 
 
@@ -138,8 +150,16 @@ def test_predicate_contract_and_environment_inputs():
 
     sysm = RTASystem([], nodes=[echo])
     assert sysm.inputs == {"Goal"}
-    tr = simulate(sysm, 1.0, inputs=[(0.25, "Goal", [2.0]), (0.45, "Goal", [-1.0]),
-                                     (0.55, "Goal", [7.0]), (0.65, "Goal", [float("nan")])])
+    tr = simulate(
+        sysm,
+        1.0,
+        inputs=[
+            (0.25, "Goal", [2.0]),
+            (0.45, "Goal", [-1.0]),
+            (0.55, "Goal", [7.0]),
+            (0.65, "Goal", [float("nan")]),
+        ],
+    )
     refused = tr.of("refused_input")
     assert [round(e.time, 9) for e in refused] == [0.45, 0.55, 0.65]
     assert "predicate" in refused[0].data["reason"]
@@ -171,7 +191,9 @@ def test_nan_publish_by_ac_is_contained_and_sc_takes_over_at_that_event():
     faults = tr.of("contained_fault")
     assert len(faults) == 1 and faults[0].time_ns == to_ns(0.24)
     sw = tr.switches()
-    assert sw[1].data == {"from": AC, "to": SC, "reason": "ac_fault"} and sw[1].time_ns == to_ns(0.24)
+    assert sw[1].data == {"from": AC, "to": SC, "reason": "ac_fault"} and sw[1].time_ns == to_ns(
+        0.24
+    )
     assert sw[2].data["to"] == AC and sw[2].time_ns == to_ns(0.3)  # handed back at the next DM step
     assert np.all(np.isfinite(tr.final_topics["Accel"]))
     assert not any(np.isnan(v[0]) for t, n, v in tr.samples if n == "Accel")
@@ -226,14 +248,18 @@ def test_plain_node_exception_is_an_error_with_trace():
 def test_refuses_start_outside_phi_safe():
     m = di_module()
     with pytest.raises(UnsafeStartError, match="outside φ_safe"):
-        simulate(RTASystem([m]), 1.0, plant=di_plant([di.P - 0.1, 1.0]))   # f = P + 0.4
-    simulate(RTASystem([m]), 0.05, plant=di_plant([di.P - 0.5, 1.0]))     # f = P: allowed
+        simulate(RTASystem([m]), 1.0, plant=di_plant([di.P - 0.1, 1.0]))  # f = P + 0.4
+    simulate(RTASystem([m]), 0.05, plant=di_plant([di.P - 0.5, 1.0]))  # f = P: allowed
 
 
 # --------------------------------------------------------------------------- well-formedness
 def _pair(ac_period=0.01, sc_period=0.01, ac_pub=("Accel",), sc_pub=("Accel",)):
-    ac = node(period=ac_period, subscribes=["State"], publishes=list(ac_pub), name="AC")(lambda s, i: (s, {}))
-    sc = node(period=sc_period, subscribes=["State"], publishes=list(sc_pub), name="SC")(lambda s, i: (s, {}))
+    ac = node(period=ac_period, subscribes=["State"], publishes=list(ac_pub), name="AC")(
+        lambda s, i: (s, {})
+    )
+    sc = node(period=sc_period, subscribes=["State"], publishes=list(sc_pub), name="SC")(
+        lambda s, i: (s, {})
+    )
     return ac, sc
 
 
@@ -258,7 +284,12 @@ class FakeArtifact:
 
     def __init__(self, delta=0.1, ac_period=0.01, sc_period=0.01, input_set=None):
         input_set = Box([-1.0], [1.0]) if input_set is None else input_set
-        self.delta, self.ac_period, self.sc_period, self.input_set = delta, ac_period, sc_period, input_set
+        self.delta, self.ac_period, self.sc_period, self.input_set = (
+            delta,
+            ac_period,
+            sc_period,
+            input_set,
+        )
         self.phi_safer = self.ttf2d = self.phi_safe = lambda s: True
 
 
@@ -268,7 +299,7 @@ def test_artifact_consistency_checked():
     ok = rta("Mod", ac, sc, artifact=FakeArtifact(sc_period=0.02))
     assert ok.delta == 0.1
     with pytest.raises(WellFormednessError, match="artifact Δ"):
-        rta("Mod", ac, sc, 0.3, artifact=FakeArtifact())   # run with a larger Δ than synthesized
+        rta("Mod", ac, sc, 0.3, artifact=FakeArtifact())  # run with a larger Δ than synthesized
     with pytest.raises(WellFormednessError, match="artifact SC period"):
         rta("Mod", ac, sc, artifact=FakeArtifact(sc_period=0.01))
     with pytest.raises(WellFormednessError, match="artifact AC period"):
@@ -276,8 +307,9 @@ def test_artifact_consistency_checked():
     with pytest.raises(WellFormednessError, match="artifact Δ"):
         rta("Mod", ac, sc, 0.1 + 1e-6, artifact=FakeArtifact(sc_period=0.02))  # equal means equal
     # a raw record's input set (to_dict() plus "topic") is understood too
-    raw = FakeArtifact(sc_period=0.02, input_set={"type": "box", "lo": [-0.5], "hi": [0.5],
-                                                  "topic": "Accel"})
+    raw = FakeArtifact(
+        sc_period=0.02, input_set={"type": "box", "lo": [-0.5], "hi": [0.5], "topic": "Accel"}
+    )
     with pytest.raises(WellFormednessError, match="not inside"):
         rta("Mod", ac, sc, artifact=raw)
     # an artifact that encodes no phi_safe set gives the module none (instead of a predicate that
@@ -300,13 +332,25 @@ def test_composition_refuses_overlapping_outputs_and_shared_nodes():
     f = lambda s: False
     ac, sc = _pair()
     m1 = rta("M1", ac, sc, 0.1, f, f)
-    ac2 = node(period=0.01, subscribes=["State"], publishes=["Accel"], name="AC2")(lambda s, i: (s, {}))
-    sc2 = node(period=0.01, subscribes=["State"], publishes=["Accel"], name="SC2")(lambda s, i: (s, {}))
+    ac2 = node(period=0.01, subscribes=["State"], publishes=["Accel"], name="AC2")(
+        lambda s, i: (s, {})
+    )
+    sc2 = node(period=0.01, subscribes=["State"], publishes=["Accel"], name="SC2")(
+        lambda s, i: (s, {})
+    )
     m2 = rta("M2", ac2, sc2, 0.1, f, f)
     with pytest.raises(WellFormednessError, match="disjoint outputs"):
         RTASystem([m1, m2], topics=[State, Accel])
-    m3 = rta("M3", ac, node(period=0.01, subscribes=["State"], publishes=["Accel"], name="SC3")(
-        lambda s, i: (s, {})), 0.1, f, f)
+    m3 = rta(
+        "M3",
+        ac,
+        node(period=0.01, subscribes=["State"], publishes=["Accel"], name="SC3")(
+            lambda s, i: (s, {})
+        ),
+        0.1,
+        f,
+        f,
+    )
     with pytest.raises(WellFormednessError, match="disjoint nodes"):
         RTASystem([m1, m3], topics=[State, Accel])
     pl = node(period=0.1, publishes=["Accel"], name="Other")(lambda s, i: (s, {}))
@@ -316,8 +360,9 @@ def test_composition_refuses_overlapping_outputs_and_shared_nodes():
     B = Topic("B", [0.0])
     ac4 = node(period=0.01, subscribes=["State"], publishes=[B], name="AC4")(lambda s, i: (s, {}))
     sc4 = node(period=0.01, subscribes=["State"], publishes=[B], name="SC4")(lambda s, i: (s, {}))
-    both = RTASystem([m1], topics=[State, Accel]).compose(RTASystem([rta("M4", ac4, sc4, 0.1, f, f)],
-                                                                    topics=[State]))
+    both = RTASystem([m1], topics=[State, Accel]).compose(
+        RTASystem([rta("M4", ac4, sc4, 0.1, f, f)], topics=[State])
+    )
     assert both.outputs == {"Accel", "B"} and both.inputs == {"State"}
 
 
@@ -333,22 +378,31 @@ def test_random_same_instant_orders_are_reproducible_and_safe():
 def test_trajectory_check_finds_breach_between_events():
     """A plain controller (no RTA) drives into the wall; the violation is found on a sub-step
     before the next event, at the closed-form time T(x0)."""
+
     @node(period=0.5, subscribes=[State], publishes=[Accel], role="app")
     def push(_, inputs):
         return None, {"Accel": [di.A]}
 
-    dummy_sc = node(period=0.5, subscribes=[State], publishes=["Dummy"], name="dsc")(lambda s, i: (s, {}))
-    dummy_ac = node(period=0.5, subscribes=[State], publishes=["Dummy"], name="dac")(lambda s, i: (s, {}))
+    dummy_sc = node(period=0.5, subscribes=[State], publishes=["Dummy"], name="dsc")(
+        lambda s, i: (s, {})
+    )
+    dummy_ac = node(period=0.5, subscribes=[State], publishes=["Dummy"], name="dac")(
+        lambda s, i: (s, {})
+    )
     m = rta("W", dummy_ac, dummy_sc, 0.5, lambda s: False, lambda s: True, phi_safe=di.phi_safe)
     x0 = di.state_at_ttf(0.73, 0.5)
-    tr = simulate(RTASystem([m], nodes=[push], topics=[Topic("Dummy", [0.0])]), 2.0,
-                  plant=di_plant(x0, substep=1e-3))
+    tr = simulate(
+        RTASystem([m], nodes=[push], topics=[Topic("Dummy", [0.0])]),
+        2.0,
+        plant=di_plant(x0, substep=1e-3),
+    )
     v = tr.violations[0]
     assert v.data["where"] == "trajectory" and abs(v.time - 0.73) <= 1.5e-3
 
 
 def test_class_node_and_closed_form_advance_plant():
     """A node declared as a small class; a plant given by its exact flow map instead of f."""
+
     class Counter:
         def init(self):
             return 0
@@ -359,7 +413,8 @@ def test_class_node_and_closed_form_advance_plant():
     ac = node(period=0.05, subscribes=[State], publishes=[Accel], name="AC")(Counter())
     assert ac.initial_state() == 0 and ac.period_ns == 50_000_000
     sc = node(period=0.05, subscribes=[State], publishes=[Accel], name="SC")(
-        lambda s, i: (s, {"Accel": [di.sc_command(i["State"][1])]}))
+        lambda s, i: (s, {"Accel": [di.sc_command(i["State"][1])]})
+    )
     m = rta("M", ac, sc, 0.1, di.make_phi_safer(0.1), di.make_ttf2d(0.1), phi_safe=di.phi_safe)
 
     def flow(x, u, dt):
@@ -429,13 +484,18 @@ def test_refuses_start_when_plant_observation_is_refused_or_nan():
 
     m = rta("M", ac, sc, 0.1, lambda s: False, lambda s: True, phi_safe=di.phi_safe)
     # v0 = -3 violates the topic contract: the DM would otherwise decide on the default (0, 0)
-    with pytest.raises(UnsafeStartError, match="initial observation on 'State' that the topic contract refuses"):
+    with pytest.raises(
+        UnsafeStartError, match="initial observation on 'State' that the topic contract refuses"
+    ):
         simulate(RTASystem([m]), 0.1, plant=di_plant([0.0, -3.0]))
     m2 = di_module()
-    with pytest.raises(UnsafeStartError, match="initial observation on 'State' that the topic contract refuses"):
+    with pytest.raises(
+        UnsafeStartError, match="initial observation on 'State' that the topic contract refuses"
+    ):
         simulate(RTASystem([m2]), 0.1, plant=di_plant([float("nan"), 0.0]))
-    nan_phi = ContinuousPlant([0.0, 0.0], ["Accel"], ["State"], derivative=di.derivative,
-                              phi_safe=lambda x: float("nan"))
+    nan_phi = ContinuousPlant(
+        [0.0, 0.0], ["Accel"], ["State"], derivative=di.derivative, phi_safe=lambda x: float("nan")
+    )
     with pytest.raises(UnsafeStartError, match="plant"):
         simulate(RTASystem([m2]), 0.1, plant=nan_phi)
 
@@ -456,7 +516,9 @@ def test_ac_returning_undeclared_topic_is_contained_and_its_state_advances():
 def test_environment_input_before_start_refused():
     Goal = Topic("Goal", default=[0.0])
     Echo = Topic("Echo", default=[0.0])
-    echo = node(period=0.1, subscribes=[Goal], publishes=[Echo])(lambda s, i: (s, {"Echo": i["Goal"]}))
+    echo = node(period=0.1, subscribes=[Goal], publishes=[Echo])(
+        lambda s, i: (s, {"Echo": i["Goal"]})
+    )
     with pytest.raises(ConfigError, match="before the run starts"):
         simulate(RTASystem([], nodes=[echo]), 1.0, inputs=[(-0.1, "Goal", [1.0])])
 

@@ -47,8 +47,11 @@ def test_mcap_export_reads_back(run, tmp_path):
         reader = make_reader(fh)
         summary = reader.get_summary()
         schemas = {s.name: s.encoding for s in summary.schemas.values()}
-        assert schemas == {"hjreach.rta.Event": "jsonschema", "hjreach.rta.Mode": "jsonschema",
-                           "hjreach.rta.TopicValue": "jsonschema"}
+        assert schemas == {
+            "hjreach.rta.Event": "jsonschema",
+            "hjreach.rta.Mode": "jsonschema",
+            "hjreach.rta.TopicValue": "jsonschema",
+        }
         for s in summary.schemas.values():
             json.loads(s.data)  # valid JSON schema text
         msgs = {}
@@ -58,7 +61,9 @@ def test_mcap_export_reads_back(run, tmp_path):
             last = message.log_time
             msgs.setdefault(channel.topic, []).append((message.log_time, json.loads(message.data)))
     switches = msgs["/rta/switch"]
-    assert [(t, d["data"]["to"]) for t, d in switches] == [(e.time_ns, e.data["to"]) for e in run.switches()]
+    assert [(t, d["data"]["to"]) for t, d in switches] == [
+        (e.time_ns, e.data["to"]) for e in run.switches()
+    ]
     modes = msgs["/rta/mode/M"]
     assert modes[0][1]["mode"] == SC and len(modes) == len(switches) + 1
     n_state = sum(1 for _, n, _ in run.samples if n == "State")
@@ -69,7 +74,11 @@ def test_mcap_export_reads_back(run, tmp_path):
 
 def test_csv_and_rows(run, tmp_path):
     rows = run.to_rows()
-    assert len(rows) == len(run.events) and rows[0]["kind"] == "start_check" and rows[1]["kind"] == "switch"
+    assert (
+        len(rows) == len(run.events)
+        and rows[0]["kind"] == "start_check"
+        and rows[1]["kind"] == "switch"
+    )
     path = run.to_csv(tmp_path / "events.csv")
     with open(path) as fh:
         back = list(csv.DictReader(fh))
@@ -113,7 +122,7 @@ def test_gym_env_as_discrete_plant_node():
 
     @node(period=1, subscribes=[Obs], publishes=[Act])
     def ac(_, inputs):
-        return None, {"Act": [1.0 if inputs["Obs"][1] >= 0 else -1.0]}   # energy pumping
+        return None, {"Act": [1.0 if inputs["Obs"][1] >= 0 else -1.0]}  # energy pumping
 
     @node(period=1, subscribes=[Obs], publishes=[Act])
     def sc(_, inputs):
@@ -121,7 +130,9 @@ def test_gym_env_as_discrete_plant_node():
 
     m = rta("car", ac, sc, 1, lambda s: True, lambda s: False)
     plant = gym_node(env, action_topic="Act", obs_topic="Obs", seed=0, terminated_topic="Done")
-    tr = simulate(RTASystem([m], nodes=[plant], topics=[Done]), 500, stop_when=lambda t: bool(t["Done"]))
+    tr = simulate(
+        RTASystem([m], nodes=[plant], topics=[Done]), 500, stop_when=lambda t: bool(t["Done"])
+    )
     steps = tr.final_states["env"]["steps"]
     assert tr.final_topics["Done"] and tr.final_topics["Obs"][0] >= 0.45
     assert tr.end_ns == to_ns(steps) and steps < 499

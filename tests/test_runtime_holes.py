@@ -37,8 +37,15 @@ def _counting_system(seen: list):
         seen.append(("dm", None, float(s[0])))
         return True
 
-    m = rta("M", ctrl("ac"), ctrl("sc"), 0.1, phi_safer, lambda s: False,
-            state_of=lambda inputs: np.asarray(inputs["Count"], float))
+    m = rta(
+        "M",
+        ctrl("ac"),
+        ctrl("sc"),
+        0.1,
+        phi_safer,
+        lambda s: False,
+        state_of=lambda inputs: np.asarray(inputs["Count"], float),
+    )
     return RTASystem([m], nodes=[world])
 
 
@@ -51,7 +58,9 @@ def test_random_same_instant_order_still_fires_the_plant_first(seed):
     # controller step k runs at t = k·0.1, right after the plant's step k published k
     assert all(c == k for k, c in ctrl), [x for x in ctrl if x[0] != x[1]][:5]
     dm = [c for name, _, c in seen if name == "dm"]
-    assert dm == [float(i) for i in range(len(dm))], "the DM decides on the state of its own instant"
+    assert dm == [float(i) for i in range(len(dm))], (
+        "the DM decides on the state of its own instant"
+    )
 
 
 def test_a_node_cannot_forge_another_nodes_view_or_a_topic_default():
@@ -63,7 +72,9 @@ def test_a_node_cannot_forge_another_nodes_view_or_a_topic_default():
     def forger(_, inputs):
         a = inputs["FState"]
         try:
-            a.setflags(write=True)  # today's inputs were the topic's own arrays, read-only only by flag
+            a.setflags(
+                write=True
+            )  # today's inputs were the topic's own arrays, read-only only by flag
         except ValueError:
             pass
         else:

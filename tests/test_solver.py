@@ -243,7 +243,7 @@ def test_outputs_hit_the_requested_times_and_dtypes():
             np.abs(_zero_crossings(x, v)), 0.5 + tau, atol=0.2 * g.spacing[0]
         )
     assert solve(Translation(), g, np.abs(x) - 0.5, [0.5], settings=F64).values.dtype == np.float64
-    # the default is float64: float32 round-off is amplified near non-periodic edges (issue 11)
+    # the default is float64: float32 round-off is amplified near non-periodic edges
     assert solve(Translation(), g, np.abs(x) - 0.5, [0.5]).values.dtype == np.float64
 
 

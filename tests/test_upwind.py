@@ -54,7 +54,9 @@ def test_one_sided_derivatives_at_a_kink():
     assert left[10] == pytest.approx(-1.0) and right[10] == pytest.approx(1.0)
     for scheme in ("eno2", "weno5"):  # the non-oscillatory schemes pick the smooth side
         left, right = _derivs(scheme, np.abs(x), x[1] - x[0], bc.extrapolate)
-        assert left[10] == pytest.approx(-1.0, abs=1e-3) and right[10] == pytest.approx(1.0, abs=1e-3)
+        assert left[10] == pytest.approx(-1.0, abs=1e-3) and right[10] == pytest.approx(
+            1.0, abs=1e-3
+        )
 
 
 def test_ghost_cells():
@@ -70,7 +72,7 @@ def test_ghost_cells():
     v2 = np.array([1.0, 2.0, 3.0])  # positive, slope towards zero at the left end
     with jax.enable_x64(True):
         a2 = np.asarray(bc.extrapolate_away(jax.numpy.asarray(v2), 0, 2))
-    np.testing.assert_allclose(a2[:2], [3.0, 2.0])   # never crosses zero
+    np.testing.assert_allclose(a2[:2], [3.0, 2.0])  # never crosses zero
     np.testing.assert_allclose(a2[-2:], [4.0, 5.0])
 
 

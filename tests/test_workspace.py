@@ -10,10 +10,10 @@ import pytest
 from hjreach.errors import ConfigError
 from synth.quad10d import rollouts as ro
 from synth.workspace import (
-    default_map_path,
     SafeSetSpec,
     _segment_box_linf,
     braking_state_planar,
+    default_map_path,
     load_map,
     map_from_dict,
     planar_margin,
@@ -33,18 +33,27 @@ def test_default_map_is_readable_and_round_trips():
     assert again.obstacles == m.obstacles and again.lo == m.lo and again.hi == m.hi
 
 
-@pytest.mark.parametrize("text, field", [
-    ("{not json", "not valid JSON"),
-    ('{"obstacles": []}', "bounds"),
-    ('{"bounds": {"min": [0, 0], "max": [1, 1, 1]}}', "bounds.min"),
-    ('{"bounds": {"min": [0, 0, 0], "max": [10, 10, 0]}}', "must be < max"),
-    ('{"bounds": {"min": [0, 0, 0], "max": [10, 10, 5]}, "obstacles": [{"min": [1, 1, 0], "max": [0, 2, 1]}]}',
-     "obstacles[0]"),
-    ('{"bounds": {"min": [0, 0, 0], "max": [10, 10, 5]}, "obstacles": [{"min": [20, 20, 0], "max": [21, 21, 1]}]}',
-     "outside the map"),
-    ('{"bounds": {"min": [0, 0, 0], "max": [10, 10, 5]}, "obstacles": [{"min": [1, 1, 0], "max": ["a", 2, 1]}]}',
-     "expected numbers"),
-])
+@pytest.mark.parametrize(
+    "text, field",
+    [
+        ("{not json", "not valid JSON"),
+        ('{"obstacles": []}', "bounds"),
+        ('{"bounds": {"min": [0, 0], "max": [1, 1, 1]}}', "bounds.min"),
+        ('{"bounds": {"min": [0, 0, 0], "max": [10, 10, 0]}}', "must be < max"),
+        (
+            '{"bounds": {"min": [0, 0, 0], "max": [10, 10, 5]}, "obstacles": [{"min": [1, 1, 0], "max": [0, 2, 1]}]}',
+            "obstacles[0]",
+        ),
+        (
+            '{"bounds": {"min": [0, 0, 0], "max": [10, 10, 5]}, "obstacles": [{"min": [20, 20, 0], "max": [21, 21, 1]}]}',
+            "outside the map",
+        ),
+        (
+            '{"bounds": {"min": [0, 0, 0], "max": [10, 10, 5]}, "obstacles": [{"min": [1, 1, 0], "max": ["a", 2, 1]}]}',
+            "expected numbers",
+        ),
+    ],
+)
 def test_bad_maps_are_refused_naming_the_file(tmp_path, text, field):
     path = tmp_path / "bad_map.json"
     path.write_text(text)
@@ -67,8 +76,8 @@ def test_segment_box_distance_matches_dense_sampling():
     t = np.linspace(0, 1, 4001)[None, :, None]
     x = p[:, None] + t * s[:, None]
     dense = np.max(np.maximum(np.maximum(lo - x, x - hi), 0), axis=-1).min(axis=1)
-    assert np.all(exact <= dense + 1e-12)           # the closed form is a true minimum
-    assert np.max(dense - exact) < 2e-3             # and is attained (step <= 4 / 4000 per axis)
+    assert np.all(exact <= dense + 1e-12)  # the closed form is a true minimum
+    assert np.max(dense - exact) < 2e-3  # and is attained (step <= 4 / 4000 per axis)
 
 
 def test_margin_at_rest_is_clearance_minus_teb():
@@ -88,7 +97,9 @@ def test_phi_safe_is_invariant_under_the_braking_sc():
     """The rest of a straight braking path is a braking path: the margin never decreases along it."""
     m = load_map()
     rng = np.random.default_rng(2)
-    X = np.concatenate([rng.uniform([0, 0], [20, 20], (40000, 2)), rng.uniform(-2, 2, (40000, 2))], axis=1)
+    X = np.concatenate(
+        [rng.uniform([0, 0], [20, 20], (40000, 2)), rng.uniform(-2, 2, (40000, 2))], axis=1
+    )
     m0 = planar_margin(X, m, SPEC)
     X = X[m0 > 0][:3000]
     assert X.shape[0] > 500
@@ -102,7 +113,9 @@ def test_phi_safe_is_invariant_under_the_braking_sc():
     assert np.allclose(v_end, 0.0)
     # per-axis braking never exceeds a_brake
     vmax = np.max(np.abs(X[:, 2:]), axis=1, keepdims=True)
-    assert np.all(np.abs(X[:, 2:] / np.where(vmax > 0, vmax, 1) * SPEC.a_brake_xy) <= SPEC.a_brake_xy + 1e-12)
+    assert np.all(
+        np.abs(X[:, 2:] / np.where(vmax > 0, vmax, 1) * SPEC.a_brake_xy) <= SPEC.a_brake_xy + 1e-12
+    )
     assert np.allclose(stop_offset_planar(np.array([[1.0, 0.5]]), 0.5), [[1.0, 0.5]])
 
 
@@ -113,7 +126,7 @@ def test_cell_bound_is_sound_against_sampled_bang_bang_inputs():
     size = np.array([0.3, 0.3, 0.2, 0.2])
     lo = np.concatenate([rng.uniform(0, 19.7, (4000, 2)), rng.uniform(-2, 1.8, (4000, 2))], axis=1)
     ok = ro.planar_cell_bound(lo, lo + size, m, SPEC, inputs, horizon=0.2)
-    assert 50 < ok.sum() < ok.size          # some cells certified, not all (the test can fail)
+    assert 50 < ok.sum() < ok.size  # some cells certified, not all (the test can fail)
     cells = lo[ok][:200]
     x0 = cells + rng.uniform(0, 1, cells.shape) * size
     r = ro.planar_worst_case_rollouts(x0, m, SPEC, inputs, horizon=0.2, ac_period=0.02)
@@ -128,7 +141,9 @@ def test_vertical_cell_bound_is_sound():
     ok = ro.vertical_cell_bound(lo, lo + size, m, SPEC, (-2.0, 2.0), 0.1, 0.1, horizon=0.2)
     assert 10 < ok.sum() < ok.size
     x0 = lo[ok] + rng.uniform(0, 1, (int(ok.sum()), 2)) * size
-    r = ro.vertical_worst_case_rollouts(x0, m, SPEC, (-2.0, 2.0), 0.1, 0.1, horizon=0.2, ac_period=0.01)
+    r = ro.vertical_worst_case_rollouts(
+        x0, m, SPEC, (-2.0, 2.0), 0.1, 0.1, horizon=0.2, ac_period=0.01
+    )
     assert np.all(r["min_margin"] > 0)
 
 

@@ -1,4 +1,4 @@
-"""The AC in another process over Zenoh, output-enable enforced in the RTA process (issue 20).
+"""The AC in another process over Zenoh, output-enable enforced in the RTA process.
 
 Plant: a cart (double integrator, |a| <= A) in front of a wall at P, simulated in the RTA process
 with its closed-form flow. phi_safe = {braking point p + v|v|/2A <= P}; the worst case under any

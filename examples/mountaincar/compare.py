@@ -20,7 +20,9 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--artifact", type=Path, default=data_file("mountaincar_default.h5"))
     ap.add_argument("--out", type=Path, default=Path(__file__).with_name("figure10.png"))
-    ap.add_argument("--weights", type=Path, default=None, help="AC weights (default: the shipped ones)")
+    ap.add_argument(
+        "--weights", type=Path, default=None, help="AC weights (default: the shipped ones)"
+    )
     args = ap.parse_args(argv)
     run_demo(args.artifact, args.out, weights=args.weights)
     return 0

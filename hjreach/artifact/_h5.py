@@ -12,6 +12,7 @@ import numpy as np
 
 from hjreach.errors import ArtifactError, ConfigError
 
+
 class _Invalid(ConfigError):
     """A record failed a format check; `check` names it (the reader turns it into ArtifactError)."""
 
@@ -105,7 +106,6 @@ def _readonly(a: np.ndarray) -> np.ndarray:
 # ---------------------------------------------------------------------------------------------
 
 
-
 def _attr(obj: Any, key: str, path: str | Path, where: str) -> Any:
     if key not in obj.attrs:
         raise ArtifactError(
@@ -176,5 +176,3 @@ def _read_array(obj: Any, key: str, path: str | Path, where: str) -> np.ndarray:
 # ---------------------------------------------------------------------------------------------
 # provenance
 # ---------------------------------------------------------------------------------------------
-
-

@@ -5,10 +5,8 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
-
-from hjreach.errors import ArtifactError, ConfigError
 from hjreach.artifact.records import Artifact
-
+from hjreach.errors import ArtifactError, ConfigError
 
 # ---------------------------------------------------------------------------------------------
 # public entry points

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+
 def _hjreach_version() -> str:
     from importlib.metadata import PackageNotFoundError, version
 
@@ -41,4 +42,3 @@ def _git_revision() -> str:
         return out
     except (OSError, subprocess.SubprocessError):
         return "unknown"
-

@@ -10,12 +10,10 @@ from typing import Any
 
 import numpy as np
 
-from hjreach.errors import ArtifactError, ConfigError
-from hjreach.grid import Grid
 from hjreach.artifact._h5 import (
-    _Invalid,
     _checksum,
     _float,
+    _Invalid,
     _normalise_json,
     _read_array,
     _read_json,
@@ -26,6 +24,8 @@ from hjreach.artifact._h5 import (
     _to_json,
 )
 from hjreach.artifact.provenance import _git_revision, _hjreach_version
+from hjreach.errors import ArtifactError, ConfigError
+from hjreach.grid import Grid
 
 FORMAT_NAME = "hjreach-artifact"
 FORMAT_VERSION = 2
@@ -466,7 +466,9 @@ class Artifact:
             )
         if self.time_unit not in TIME_UNITS:
             raise _Invalid(
-                "bad attribute", "Artifact.time_unit", f"must be one of {TIME_UNITS}, got {self.time_unit!r}"
+                "bad attribute",
+                "Artifact.time_unit",
+                f"must be one of {TIME_UNITS}, got {self.time_unit!r}",
             )
         if self.time_unit == "step":
             object.__setattr__(
@@ -691,7 +693,9 @@ class Artifact:
         model = _read_str(f, "model", path, where)
         if int(ver) >= 2:
             time_unit = _read_str(f, "time_unit", path, where)
-            plant_step = _read_scalar(f, "plant_step", path, where) if "plant_step" in f.attrs else None
+            plant_step = (
+                _read_scalar(f, "plant_step", path, where) if "plant_step" in f.attrs else None
+            )
         elif model == "mountaincar":
             raise ArtifactError(
                 path,
@@ -724,5 +728,3 @@ class Artifact:
 # ---------------------------------------------------------------------------------------------
 # attribute readers (each failure names the file, the place and the attribute)
 # ---------------------------------------------------------------------------------------------
-
-

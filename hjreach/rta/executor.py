@@ -77,9 +77,9 @@ from hjreach.rta.trace import (
     DROPPED_PUBLISH,
     REFUSED_INPUT,
     SC_FAULT,
+    START_CHECK,
     SWITCH,
     VIOLATION,
-    START_CHECK,
     VIOLATION_END,
     Trace,
 )
@@ -97,9 +97,9 @@ class UnsafeStartError(HjreachError):
 @dataclass(frozen=True)
 class _Entry:
     node: Node
-    kind: str                      # "plain" | "dm" | "ac" | "sc"
+    kind: str  # "plain" | "dm" | "ac" | "sc"
     module: RTAModule | None
-    group: int                     # same-instant order group
+    group: int  # same-instant order group
 
 
 class Executor:
@@ -113,8 +113,14 @@ class Executor:
         record_topics: keep every accepted topic value in the trace (for MCAP export / plots).
     """
 
-    def __init__(self, system: RTASystem, *, plant: ContinuousPlant | None = None,
-                 rng: np.random.Generator | None = None, record_topics: bool = True):
+    def __init__(
+        self,
+        system: RTASystem,
+        *,
+        plant: ContinuousPlant | None = None,
+        rng: np.random.Generator | None = None,
+        record_topics: bool = True,
+    ):
         if not isinstance(system, RTASystem):
             raise ConfigError("Executor.system", "expected an RTASystem")
         self.system, self.plant, self.rng, self.record_topics = system, plant, rng, record_topics
@@ -133,14 +139,21 @@ class Executor:
                     raise ConfigError(f"plant '{plant.name}'", f"uses undeclared topic '{t}'")
             clash = set(plant.publishes) & system.outputs
             if clash:
-                raise ConfigError(f"plant '{plant.name}'", f"publishes {sorted(clash)}, which nodes "
-                                  "also publish")
+                raise ConfigError(
+                    f"plant '{plant.name}'", f"publishes {sorted(clash)}, which nodes also publish"
+                )
 
     # ----------------------------------------------------------------------------------- run
-    def run(self, until: float, *, inputs: Iterable[tuple[float, str, Any]] = (),
-            initial_topics: Mapping[str, Any] | None = None, wall_clock: bool = False,
-            stop_when: Callable[[Mapping[str, np.ndarray]], bool] | None = None,
-            stop_on_violation: bool = False) -> Trace:
+    def run(
+        self,
+        until: float,
+        *,
+        inputs: Iterable[tuple[float, str, Any]] = (),
+        initial_topics: Mapping[str, Any] | None = None,
+        wall_clock: bool = False,
+        stop_when: Callable[[Mapping[str, np.ndarray]], bool] | None = None,
+        stop_on_violation: bool = False,
+    ) -> Trace:
         """Run from t = 0 to `until` seconds (events at t < until) and return the trace.
 
         Args:
@@ -151,22 +164,45 @@ class Executor:
             stop_when: predicate on the topic values checked after every instant; true ends the run.
             stop_on_violation: end the run at the first φ_safe violation.
         """
-        return _Run(self, to_ns(until, "until"), inputs, initial_topics or {}, wall_clock,
-                    stop_when, stop_on_violation).execute()
+        return _Run(
+            self,
+            to_ns(until, "until"),
+            inputs,
+            initial_topics or {},
+            wall_clock,
+            stop_when,
+            stop_on_violation,
+        ).execute()
 
 
-def simulate(system: RTASystem, until: float, *, plant: ContinuousPlant | None = None,
-             rng: np.random.Generator | None = None, record_topics: bool = True,
-             **run_kwargs: Any) -> Trace:
+def simulate(
+    system: RTASystem,
+    until: float,
+    *,
+    plant: ContinuousPlant | None = None,
+    rng: np.random.Generator | None = None,
+    record_topics: bool = True,
+    **run_kwargs: Any,
+) -> Trace:
     """`Executor(system, plant=plant, rng=rng).run(until, **run_kwargs)` in simulated time."""
-    return Executor(system, plant=plant, rng=rng, record_topics=record_topics).run(until, **run_kwargs)
+    return Executor(system, plant=plant, rng=rng, record_topics=record_topics).run(
+        until, **run_kwargs
+    )
 
 
 class _Run:
     """The mutable configuration (L, OE, ct, FN, Topics) of one run."""
 
-    def __init__(self, ex: Executor, until_ns: int, inputs: Iterable, initial: Mapping[str, Any],
-                 wall_clock: bool, stop_when: Any, stop_on_violation: bool):
+    def __init__(
+        self,
+        ex: Executor,
+        until_ns: int,
+        inputs: Iterable,
+        initial: Mapping[str, Any],
+        wall_clock: bool,
+        stop_when: Any,
+        stop_on_violation: bool,
+    ):
         sysm = ex.system
         self.ex, self.sys, self.until_ns = ex, sysm, until_ns
         self.wall, self.stop_when, self.stop_on_violation = wall_clock, stop_when, stop_on_violation
@@ -177,7 +213,9 @@ class _Run:
                 raise ConfigError("initial_topics", f"unknown topic '{name}'")
             arr, why = sysm.topics[name].admit(v)
             if arr is None:
-                raise ConfigError(f"initial_topics['{name}']", f"refused by the topic contract: {why}")
+                raise ConfigError(
+                    f"initial_topics['{name}']", f"refused by the topic contract: {why}"
+                )
             self.topics[name] = arr
         env_ok = sysm.inputs - (set(ex.plant.publishes) if ex.plant else set())
         sched = []
@@ -185,13 +223,20 @@ class _Run:
             try:
                 t, name, v = item
             except (TypeError, ValueError):
-                raise ConfigError("inputs", f"entry {k} must be (time_s, topic, value), got {item!r}") from None
+                raise ConfigError(
+                    "inputs", f"entry {k} must be (time_s, topic, value), got {item!r}"
+                ) from None
             if name not in env_ok:
-                raise ConfigError("inputs", f"entry {k}: topic '{name}' is not an environment input "
-                                  f"(IS = {sorted(env_ok)})")
+                raise ConfigError(
+                    "inputs",
+                    f"entry {k}: topic '{name}' is not an environment input "
+                    f"(IS = {sorted(env_ok)})",
+                )
             t_ns = to_ns(t, f"inputs[{k}].time")
             if t_ns < 0:
-                raise ConfigError("inputs", f"entry {k}: time {t} s is before the run starts (t = 0)")
+                raise ConfigError(
+                    "inputs", f"entry {k}: time {t} s is before the run starts (t = 0)"
+                )
             sched.append((t_ns, k, name, v))
         self.inputs = sorted(sched)
         self.L: dict[str, Any] = {}
@@ -200,13 +245,15 @@ class _Run:
         for e in ex._entries:
             self.L[e.node.name] = SC if e.kind == "dm" else e.node.initial_state()
             if e.kind in ("ac", "sc"):
-                self.OE[e.node.name] = e.kind == "sc"      # OE0: SC enabled, AC disabled
+                self.OE[e.node.name] = e.kind == "sc"  # OE0: SC enabled, AC disabled
         for m in sysm.modules:
             self.mode[m.name] = SC
         self.next_ns = [0 for _ in ex._entries]
         self.x = ex.plant.initial_state() if ex.plant else None
         self.outside: dict[str, bool] = {}
-        self.unknown: dict[str, str] = {}  # topic -> plant/sensor whose latest observation was refused
+        self.unknown: dict[
+            str, str
+        ] = {}  # topic -> plant/sensor whose latest observation was refused
         self.ct = 0
         self.stopped = False
         self.t0_wall = 0.0
@@ -224,8 +271,16 @@ class _Run:
         again: DMs reading it take SC, and φ_safe is not judged on the stale value."""
         arr, why = self.sys.topics[name].admit(value)
         if arr is None:
-            self.trace.add(self.ct, DROPPED_PUBLISH, source, f"'{source}' -> '{name}' dropped: {why}",
-                           node=source, topic=name, value=_safe_list(value), reason=why)
+            self.trace.add(
+                self.ct,
+                DROPPED_PUBLISH,
+                source,
+                f"'{source}' -> '{name}' dropped: {why}",
+                node=source,
+                topic=name,
+                value=_safe_list(value),
+                reason=why,
+            )
             if observation:
                 self.unknown[name] = source
             return False
@@ -242,13 +297,22 @@ class _Run:
         self.L[m.dm_name] = new
         self.OE[m.ac.name] = new == AC
         self.OE[m.sc.name] = new == SC
-        self.trace.add(self.ct, SWITCH, m.name, f"{old} -> {new} ({reason})", state,
-                       **{"from": old, "to": new, "reason": reason})
+        self.trace.add(
+            self.ct,
+            SWITCH,
+            m.name,
+            f"{old} -> {new} ({reason})",
+            state,
+            **{"from": old, "to": new, "reason": reason},
+        )
 
-    def _check_safe(self, where: str, view: Mapping[str, np.ndarray], x: np.ndarray | None,
-                    t_ns: int) -> None:
+    def _check_safe(
+        self, where: str, view: Mapping[str, np.ndarray], x: np.ndarray | None, t_ns: int
+    ) -> None:
         p = self.ex.plant
-        unknown = set(self.unknown) - set(p.publishes if p is not None else ())  # `view` has the truth
+        unknown = set(self.unknown) - set(
+            p.publishes if p is not None else ()
+        )  # `view` has the truth
         for m in self.sys.modules:
             if m.phi_safe is None:
                 continue
@@ -263,19 +327,24 @@ class _Run:
             self._flag(m.name, ok, st, why, t_ns, module=m.name)
         if p is not None and p.phi_safe is not None and x is not None:
             ok, why = _plant_safe(p, x)
-            self._flag(p.name, ok, x, where if why is None else f"{where}; {why}", t_ns, module=p.name)
+            self._flag(
+                p.name, ok, x, where if why is None else f"{where}; {why}", t_ns, module=p.name
+            )
 
     def _flag(self, source: str, ok: bool, state: Any, where: str, t_ns: int, **data: Any) -> None:
         was_out = self.outside.get(source, False)
         if not ok and not was_out:
             self.outside[source] = True
-            self.trace.add(t_ns, VIOLATION, source, f"left φ_safe ({where})", state, where=where, **data)
+            self.trace.add(
+                t_ns, VIOLATION, source, f"left φ_safe ({where})", state, where=where, **data
+            )
             if self.stop_on_violation:
                 self.stopped = True
         elif ok and was_out:
             self.outside[source] = False
-            self.trace.add(t_ns, VIOLATION_END, source, f"back in φ_safe ({where})", state,
-                           where=where, **data)
+            self.trace.add(
+                t_ns, VIOLATION_END, source, f"back in φ_safe ({where})", state, where=where, **data
+            )
 
     def _advance_plant(self, t_to: int) -> None:
         p = self.ex.plant
@@ -312,8 +381,10 @@ class _Run:
     def _plant_failed(self, what: str, exc: Exception) -> None:
         """The simulated world itself failed (its dynamics or observe raised): not a fault the RTA
         can contain; raise NodeError naming the plant, with the trace so far."""
-        err = NodeError(self.ex.plant.name, f"{what} raised {type(exc).__name__}: {exc} "
-                        f"at t = {self.ct / 1e9} s")
+        err = NodeError(
+            self.ex.plant.name,
+            f"{what} raised {type(exc).__name__}: {exc} at t = {self.ct / 1e9} s",
+        )
         err.trace = self._finish()
         raise err from exc
 
@@ -342,8 +413,16 @@ class _Run:
             if d.reason is not None:
                 self._set_mode(m, d.mode, d.reason, d.state)
             if d.fault is not None:
-                self.trace.add(self.ct, CONTAINED_FAULT, m.dm_name, d.fault, d.state,
-                               node=m.dm_name, module=m.name, in_control=False)
+                self.trace.add(
+                    self.ct,
+                    CONTAINED_FAULT,
+                    m.dm_name,
+                    d.fault,
+                    d.state,
+                    node=m.dm_name,
+                    module=m.name,
+                    in_control=False,
+                )
             return
         # copies: a node can change only its own outputs, never another node's view of a topic
         inputs = {t: self.topics[t].copy() for t in e.node.subscribes}
@@ -379,8 +458,17 @@ class _Run:
         if refused:
             st = _try_state(e.module, self.topics)
             for t, v, why in refused:
-                self.trace.add(self.ct, DROPPED_PUBLISH, name, f"'{name}' -> '{t}' dropped: {why}",
-                               st, node=name, topic=t, value=_safe_list(v), reason=why)
+                self.trace.add(
+                    self.ct,
+                    DROPPED_PUBLISH,
+                    name,
+                    f"'{name}' -> '{t}' dropped: {why}",
+                    st,
+                    node=name,
+                    topic=t,
+                    value=_safe_list(v),
+                    reason=why,
+                )
             self._controller_fault(e, f"published out of contract on {[r[0] for r in refused]}")
             return
         for t, arr in admitted.items():
@@ -399,15 +487,27 @@ class _Run:
         m = e.module
         st = _try_state(m, self.topics)
         if e.kind == "sc":
-            self.trace.add(self.ct, SC_FAULT, e.node.name, detail, st, node=e.node.name, module=m.name)
-            err = SafeControllerError(f"safe controller '{e.node.name}' of module '{m.name}' {detail} "
-                                      f"at t = {self.ct / 1e9} s; run stopped")
+            self.trace.add(
+                self.ct, SC_FAULT, e.node.name, detail, st, node=e.node.name, module=m.name
+            )
+            err = SafeControllerError(
+                f"safe controller '{e.node.name}' of module '{m.name}' {detail} "
+                f"at t = {self.ct / 1e9} s; run stopped"
+            )
             err.trace = self._finish()
             if exc is not None:
                 raise err from exc
             raise err
-        self.trace.add(self.ct, CONTAINED_FAULT, e.node.name, detail, st, node=e.node.name,
-                       module=m.name, in_control=self.mode[m.name] == AC)
+        self.trace.add(
+            self.ct,
+            CONTAINED_FAULT,
+            e.node.name,
+            detail,
+            st,
+            node=e.node.name,
+            module=m.name,
+            in_control=self.mode[m.name] == AC,
+        )
         if self.mode[m.name] == AC:
             self._set_mode(m, SC, "ac_fault", st)
 
@@ -425,9 +525,16 @@ class _Run:
         deadline = (t_sched + e.node.period_ns) / 1e9
         if now > deadline:
             st = None if e.module is None else _try_state(e.module, self.topics)
-            self.trace.add(t_sched, DEADLINE_MISS, e.node.name,
-                           f"finished {now - deadline:.6f} s after its deadline", st,
-                           node=e.node.name, scheduled_s=t_sched / 1e9, lateness_s=now - deadline)
+            self.trace.add(
+                t_sched,
+                DEADLINE_MISS,
+                e.node.name,
+                f"finished {now - deadline:.6f} s after its deadline",
+                st,
+                node=e.node.name,
+                scheduled_s=t_sched / 1e9,
+                lateness_s=now - deadline,
+            )
             if e.kind == "dm" and self.mode[e.module.name] == AC:
                 self._set_mode(e.module, SC, "dm_deadline_miss", _try_state(e.module, self.topics))
 
@@ -464,19 +571,27 @@ class _Run:
         p = self.ex.plant
         if self.unknown:
             t, source = next(iter(self.unknown.items()))
-            raise UnsafeStartError(source, self.x if p is not None and source == p.name else None,
-                                   f"has an initial observation on '{t}' that the topic contract "
-                                   "refuses")
+            raise UnsafeStartError(
+                source,
+                self.x if p is not None and source == p.name else None,
+                f"has an initial observation on '{t}' that the topic contract refuses",
+            )
         view = self._true_view()
         checked = [m.name for m in self.sys.modules if m.phi_safe is not None]
         skipped = [m.name for m in self.sys.modules if m.phi_safe is None]
         if p is not None:
             (checked if p.phi_safe is not None else skipped).append(p.name)
         self.trace.checked, self.trace.unchecked = tuple(checked), tuple(skipped)
-        self.trace.add(0, START_CHECK, "executor",
-                       "φ_safe checked at t = 0 for " + (", ".join(checked) or "nothing")
-                       + ("; skipped (no φ_safe): " + ", ".join(skipped) if skipped else ""),
-                       checked=checked, skipped=skipped)
+        self.trace.add(
+            0,
+            START_CHECK,
+            "executor",
+            "φ_safe checked at t = 0 for "
+            + (", ".join(checked) or "nothing")
+            + ("; skipped (no φ_safe): " + ", ".join(skipped) if skipped else ""),
+            checked=checked,
+            skipped=skipped,
+        )
         for m in self.sys.modules:
             if m.phi_safe is not None:
                 try:
@@ -505,7 +620,7 @@ class _Run:
                 t_next = min(t_next, self.inputs[0][0])
             if t_next >= self.until_ns:
                 break
-            self._advance_plant(t_next)                         # time-progress step
+            self._advance_plant(t_next)  # time-progress step
             if self.stopped:
                 break
             self.ct = t_next
@@ -515,8 +630,15 @@ class _Run:
                 _, _, name, v = self.inputs.pop(0)
                 arr, why = self.sys.topics[name].admit(v)
                 if arr is None:
-                    self.trace.add(self.ct, REFUSED_INPUT, "environment", f"input on '{name}' refused: "
-                                   f"{why}", topic=name, value=_safe_list(v), reason=why)
+                    self.trace.add(
+                        self.ct,
+                        REFUSED_INPUT,
+                        "environment",
+                        f"input on '{name}' refused: {why}",
+                        topic=name,
+                        value=_safe_list(v),
+                        reason=why,
+                    )
                 else:
                     self.topics[name] = arr
                     self._record(name, arr)

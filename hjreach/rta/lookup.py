@@ -28,12 +28,15 @@ from hjreach.artifact import Artifact, read_artifact
 from hjreach.errors import ArtifactError, ConfigError
 from hjreach.interp import Interpolator
 
+
 class _Part:
     """One table's share of a predicate: `ok` = v <= thr (op "le") or v > thr (op "gt")."""
 
     __slots__ = ("identity", "idx", "interp", "le", "thr")
 
-    def __init__(self, interp: Interpolator, idx: tuple[int, ...], identity: bool, le: bool, thr: float):
+    def __init__(
+        self, interp: Interpolator, idx: tuple[int, ...], identity: bool, le: bool, thr: float
+    ):
         self.interp, self.idx, self.identity, self.le, self.thr = interp, idx, identity, le, thr
 
 
@@ -89,7 +92,10 @@ class LoadedArtifact:
         )
         self.axes = tuple(artifact.state_axes)
         self.tables = dict(artifact.tables)
-        self._interp = {name: Interpolator(t.grid, t.values, nearest=t.interpolation == "nearest", name=t.name) for name, t in self.tables.items()}
+        self._interp = {
+            name: Interpolator(t.grid, t.values, nearest=t.interpolation == "nearest", name=t.name)
+            for name, t in self.tables.items()
+        }
         self._n = len(self.axes)
         self._shape1 = (self._n,)
         pos = {a: i for i, a in enumerate(self.axes)}
@@ -103,7 +109,9 @@ class LoadedArtifact:
                 identity = idx == tuple(range(self._n))
                 safe_side = not spec.when_unsure  # ok = surely inside (else: surely outside)
                 le, thr = spec.sure_test(t.margin)
-                parts.setdefault(sname, []).append(_Part(self._interp[t.name], idx, identity, le, thr))
+                parts.setdefault(sname, []).append(
+                    _Part(self._interp[t.name], idx, identity, le, thr)
+                )
                 side[sname] = safe_side
         self._pred = {s: _Predicate(s, ps, side[s]) for s, ps in parts.items()}
         self.sets = tuple(self._pred)
@@ -198,7 +206,9 @@ class LoadedArtifact:
         have = set(self.sets)
         safe = self.holds("phi_safe", X) if "phi_safe" in have else np.ones(len(X), bool)
         n_safe = int(safe.sum())
-        out: dict[str, float | None] = {"phi_safe": float(safe.mean()) if "phi_safe" in have else None}
+        out: dict[str, float | None] = {
+            "phi_safe": float(safe.mean()) if "phi_safe" in have else None
+        }
 
         def within(mask: np.ndarray) -> float:
             return float((mask & safe).sum() / n_safe) if n_safe else 0.0

@@ -21,18 +21,31 @@ if TYPE_CHECKING:
     from hjreach.rta.trace import Trace
 
 EVENT_SCHEMA = {
-    "type": "object", "title": "hjreach.rta.Event",
-    "properties": {"time": {"type": "number", "description": "seconds"},
-                   "time_ns": {"type": "integer"}, "kind": {"type": "string"},
-                   "source": {"type": "string"}, "detail": {"type": "string"},
-                   "state": {"type": ["array", "null"], "items": {"type": ["number", "string"]}},
-                   "data": {"type": "object"}},
+    "type": "object",
+    "title": "hjreach.rta.Event",
+    "properties": {
+        "time": {"type": "number", "description": "seconds"},
+        "time_ns": {"type": "integer"},
+        "kind": {"type": "string"},
+        "source": {"type": "string"},
+        "detail": {"type": "string"},
+        "state": {"type": ["array", "null"], "items": {"type": ["number", "string"]}},
+        "data": {"type": "object"},
+    },
 }
-MODE_SCHEMA = {"type": "object", "title": "hjreach.rta.Mode",
-               "properties": {"mode": {"type": "string", "enum": ["AC", "SC"]},
-                              "ac_in_control": {"type": "integer", "description": "1 when AC"}}}
-TOPIC_SCHEMA = {"type": "object", "title": "hjreach.rta.TopicValue",
-                "properties": {"value": {"type": "array", "items": {"type": "number"}}}}
+MODE_SCHEMA = {
+    "type": "object",
+    "title": "hjreach.rta.Mode",
+    "properties": {
+        "mode": {"type": "string", "enum": ["AC", "SC"]},
+        "ac_in_control": {"type": "integer", "description": "1 when AC"},
+    },
+}
+TOPIC_SCHEMA = {
+    "type": "object",
+    "title": "hjreach.rta.TopicValue",
+    "properties": {"value": {"type": "array", "items": {"type": "number"}}},
+}
 
 
 def export_mcap(trace: Trace, path: str | Path) -> Path:
@@ -45,33 +58,55 @@ def export_mcap(trace: Trace, path: str | Path) -> Path:
     with path.open("wb") as fh:
         w = Writer(fh)
         w.start(profile="", library="hjreach")
-        ids = {name: w.register_schema(name=s["title"], encoding="jsonschema",
-                                       data=json.dumps(s).encode())
-               for name, s in (("event", EVENT_SCHEMA), ("mode", MODE_SCHEMA), ("topic", TOPIC_SCHEMA))}
+        ids = {
+            name: w.register_schema(
+                name=s["title"], encoding="jsonschema", data=json.dumps(s).encode()
+            )
+            for name, s in (("event", EVENT_SCHEMA), ("mode", MODE_SCHEMA), ("topic", TOPIC_SCHEMA))
+        }
         chans: dict[str, int] = {}
 
         def chan(topic: str, schema: str) -> int:
             if topic not in chans:
-                chans[topic] = w.register_channel(topic=topic, message_encoding="json",
-                                                  schema_id=ids[schema])
+                chans[topic] = w.register_channel(
+                    topic=topic, message_encoding="json", schema_id=ids[schema]
+                )
             return chans[topic]
 
         msgs: list[tuple[int, int, bytes]] = []
         for m in trace.modules:
-            msgs.append((trace.start_ns, chan(f"/rta/mode/{m}", "mode"),
-                         json.dumps({"mode": "SC", "ac_in_control": 0}).encode()))
+            msgs.append(
+                (
+                    trace.start_ns,
+                    chan(f"/rta/mode/{m}", "mode"),
+                    json.dumps({"mode": "SC", "ac_in_control": 0}).encode(),
+                )
+            )
         for e in trace.events:
-            msgs.append((e.time_ns, chan(f"/rta/{e.kind}", "event"), json.dumps(e.to_dict()).encode()))
+            msgs.append(
+                (e.time_ns, chan(f"/rta/{e.kind}", "event"), json.dumps(e.to_dict()).encode())
+            )
             if e.kind == "switch":
                 to = e.data["to"]
-                msgs.append((e.time_ns, chan(f"/rta/mode/{e.source}", "mode"),
-                             json.dumps({"mode": to, "ac_in_control": int(to == "AC")}).encode()))
+                msgs.append(
+                    (
+                        e.time_ns,
+                        chan(f"/rta/mode/{e.source}", "mode"),
+                        json.dumps({"mode": to, "ac_in_control": int(to == "AC")}).encode(),
+                    )
+                )
         for t_ns, name, value in trace.samples:
-            msgs.append((t_ns, chan(f"/topics/{name}", "topic"),
-                         json.dumps({"value": [float(v) for v in value]}).encode()))
+            msgs.append(
+                (
+                    t_ns,
+                    chan(f"/topics/{name}", "topic"),
+                    json.dumps({"value": [float(v) for v in value]}).encode(),
+                )
+            )
         msgs.sort(key=lambda r: r[0])  # stable: same-time messages keep their order
         for seq, (t_ns, cid, data) in enumerate(msgs):
-            w.add_message(channel_id=cid, log_time=int(t_ns), data=data, publish_time=int(t_ns),
-                          sequence=seq)
+            w.add_message(
+                channel_id=cid, log_time=int(t_ns), data=data, publish_time=int(t_ns), sequence=seq
+            )
         w.finish()
     return path

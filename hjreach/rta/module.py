@@ -113,8 +113,9 @@ class RTAModule:
             return False
         return truth(self.phi_safe(s), f"{self.name}.phi_safe")
 
-    def decide(self, mode: str, topics: Mapping[str, np.ndarray],
-               unknown: Collection[str] = ()) -> Decision:
+    def decide(
+        self, mode: str, topics: Mapping[str, np.ndarray], unknown: Collection[str] = ()
+    ) -> Decision:
         """Figure 4 on s = state_of(topics). Errors and non-finite states count as unsafe (SC), and
         so does a state read from a topic in `unknown` (its latest observation was refused by the
         topic's contract, so the value there is stale: the true state is not known)."""
@@ -124,7 +125,9 @@ class RTAModule:
             return _unsafe(mode, None, f"state_of raised {type(exc).__name__}: {exc}")
         stale = [t for t in self.subscribes if t in unknown]
         if stale:
-            return _unsafe(mode, s, f"observation on {stale} refused by its contract: state unknown")
+            return _unsafe(
+                mode, s, f"observation on {stale} refused by its contract: state unknown"
+            )
         if not np.all(np.isfinite(s)):
             return _unsafe(mode, s, "non-finite state")
         try:
@@ -140,8 +143,15 @@ class RTAModule:
 
     def dm_node(self) -> Node:
         """N_dm as a plain Node (local state = mode, no outputs): Figure 4 as a transition."""
-        return Node(self.dm_name, self.delta, self.subscribes, (),
-                    lambda mode, inputs: (self.decide(mode, inputs).mode, {}), SC, "controller")
+        return Node(
+            self.dm_name,
+            self.delta,
+            self.subscribes,
+            (),
+            lambda mode, inputs: (self.decide(mode, inputs).mode, {}),
+            SC,
+            "controller",
+        )
 
     def check_topics(self, topics: Mapping[str, Topic]) -> None:
         """Artifact check that needs the output Topic: declared set ⊆ artifact input set."""
@@ -154,28 +164,41 @@ class RTAModule:
             wanted = input_set.get("topic", wanted)
             input_set = set_from_dict({k: v for k, v in input_set.items() if k != "topic"})
         if not isinstance(input_set, (Box, Ball)):
-            raise WellFormednessError(self.name, "artifact input set",
-                                      "the artifact records no input set (Box/Ball) to check the "
-                                      f"output against, got {input_set!r}")
+            raise WellFormednessError(
+                self.name,
+                "artifact input set",
+                "the artifact records no input set (Box/Ball) to check the "
+                f"output against, got {input_set!r}",
+            )
         outs = [wanted] if wanted in self.outputs else list(self.outputs)
         if len(outs) != 1:
-            raise WellFormednessError(self.name, "artifact input set",
-                                      f"module has outputs {list(self.outputs)}; the artifact must "
-                                      "name which one its input set is about (input_topic)")
+            raise WellFormednessError(
+                self.name,
+                "artifact input set",
+                f"module has outputs {list(self.outputs)}; the artifact must "
+                "name which one its input set is about (input_topic)",
+            )
         t = topics.get(outs[0])
         if t is None:
-            raise WellFormednessError(self.name, "artifact input set",
-                                      f"output topic '{outs[0]}' is not declared")
+            raise WellFormednessError(
+                self.name, "artifact input set", f"output topic '{outs[0]}' is not declared"
+            )
         declared = t.declared_set
         if declared is None:
-            raise WellFormednessError(self.name, "artifact input set",
-                                      f"output topic '{outs[0]}' has no declared set (assumes=Box/Ball)"
-                                      f", so it cannot imply the artifact's input set {input_set}")
+            raise WellFormednessError(
+                self.name,
+                "artifact input set",
+                f"output topic '{outs[0]}' has no declared set (assumes=Box/Ball)"
+                f", so it cannot imply the artifact's input set {input_set}",
+            )
         if not declared.is_subset_of(input_set):
-            raise WellFormednessError(self.name, "artifact input set",
-                                      f"output topic '{outs[0]}' admits {declared.to_dict()}, which is "
-                                      f"not inside the artifact's input set {input_set.to_dict()}: "
-                                      "Reach(s, *, t) did not range over every admissible command")
+            raise WellFormednessError(
+                self.name,
+                "artifact input set",
+                f"output topic '{outs[0]}' admits {declared.to_dict()}, which is "
+                f"not inside the artifact's input set {input_set.to_dict()}: "
+                "Reach(s, *, t) did not range over every admissible command",
+            )
 
 
 def _unsafe(mode: str, state: np.ndarray | None, fault: str) -> Decision:
@@ -198,31 +221,53 @@ def _check_artifact(name: str, art: Any, delta_ns: int, ac: Node, sc: Node) -> N
     elif unit == "step":
         step = getattr(art, "plant_step", None)
         if step is None or not step > 0:
-            raise WellFormednessError(name, "artifact time unit",
-                                      "the artifact counts time in plant steps but states no plant_step")
+            raise WellFormednessError(
+                name,
+                "artifact time unit",
+                "the artifact counts time in plant steps but states no plant_step",
+            )
         scale, what = float(step), f"plant steps of {step:g} s"
     else:
         raise WellFormednessError(name, "artifact time unit", f"unknown time unit {unit!r}")
     if to_ns(art.delta * scale, "artifact.delta") != delta_ns:
-        raise WellFormednessError(name, "artifact Δ", f"artifact was synthesized for Δ = {art.delta:g} {what} "
-                                  f"but the module runs its DM every Δ = {delta_ns / 1e9} s")
+        raise WellFormednessError(
+            name,
+            "artifact Δ",
+            f"artifact was synthesized for Δ = {art.delta:g} {what} "
+            f"but the module runs its DM every Δ = {delta_ns / 1e9} s",
+        )
     for role, nd, rec in (("AC", ac, art.ac_period), ("SC", sc, art.sc_period)):
         if unit == "step":
             step_ns = to_ns(scale, "artifact.plant_step")
             if nd.period_ns % step_ns:
-                raise WellFormednessError(name, f"artifact {role} period",
-                                          f"{role} '{nd.name}' runs every {nd.period} s, not a whole number "
-                                          f"of the artifact's plant steps ({scale:g} s)")
+                raise WellFormednessError(
+                    name,
+                    f"artifact {role} period",
+                    f"{role} '{nd.name}' runs every {nd.period} s, not a whole number "
+                    f"of the artifact's plant steps ({scale:g} s)",
+                )
         if nd.period_ns > to_ns(rec * scale, f"artifact.{role.lower()}_period"):
-            raise WellFormednessError(name, f"artifact {role} period",
-                                      f"{role} '{nd.name}' runs every {nd.period} s but the artifact's "
-                                      f"margins assume a command is held at most {rec:g} {what}")
+            raise WellFormednessError(
+                name,
+                f"artifact {role} period",
+                f"{role} '{nd.name}' runs every {nd.period} s but the artifact's "
+                f"margins assume a command is held at most {rec:g} {what}",
+            )
 
 
-def rta(name: str, ac: Node, sc: Node, delta: float | None = None,
-        phi_safer: StatePredicate | None = None, ttf2d: StatePredicate | None = None, *,
-        phi_safe: StatePredicate | None = None, state_of: StateOf | None = None,
-        subscribes: Iterable[str | Topic] = (), artifact: Any = None) -> RTAModule:
+def rta(
+    name: str,
+    ac: Node,
+    sc: Node,
+    delta: float | None = None,
+    phi_safer: StatePredicate | None = None,
+    ttf2d: StatePredicate | None = None,
+    *,
+    phi_safe: StatePredicate | None = None,
+    state_of: StateOf | None = None,
+    subscribes: Iterable[str | Topic] = (),
+    artifact: Any = None,
+) -> RTAModule:
     """Declare an RTA module (Figure 7: `rta M = {AC, SC, Δ, PhiSafer, TTF2D}`).
 
     Args:
@@ -244,7 +289,9 @@ def rta(name: str, ac: Node, sc: Node, delta: float | None = None,
     if not isinstance(ac, Node) or not isinstance(sc, Node):
         raise ConfigError(f"rta '{name}'", "ac and sc must be Node objects (use @node)")
     if ac.name == sc.name:
-        raise WellFormednessError(name, "distinct nodes", f"AC and SC are the same node '{ac.name}'")
+        raise WellFormednessError(
+            name, "distinct nodes", f"AC and SC are the same node '{ac.name}'"
+        )
     if artifact is not None:
         if delta is None:
             delta = artifact.delta * (getattr(artifact, "plant_step", None) or 1.0)
@@ -254,8 +301,12 @@ def rta(name: str, ac: Node, sc: Node, delta: float | None = None,
             phi_safe = getattr(artifact, "phi_safe", None)  # only if the artifact encodes it
     if delta is None or phi_safer is None or ttf2d is None:
         raise ConfigError(f"rta '{name}'", "needs delta, phi_safer and ttf2d (or an artifact)")
-    for what, f in (("phi_safer", phi_safer), ("ttf2d", ttf2d), ("phi_safe", phi_safe),
-                    ("state_of", state_of)):
+    for what, f in (
+        ("phi_safer", phi_safer),
+        ("ttf2d", ttf2d),
+        ("phi_safe", phi_safe),
+        ("state_of", state_of),
+    ):
         if f is not None and not callable(f):
             raise ConfigError(f"rta '{name}'.{what}", "must be callable")
     delta_ns = to_ns(delta, f"rta '{name}'.delta")
@@ -263,11 +314,16 @@ def rta(name: str, ac: Node, sc: Node, delta: float | None = None,
         raise WellFormednessError(name, "P1a", f"Δ must be > 0, got {delta}")
     for role, nd in (("AC", ac), ("SC", sc)):
         if nd.period_ns > delta_ns:
-            raise WellFormednessError(name, "P1a", f"δ({role} '{nd.name}') = {nd.period} s exceeds "
-                                      f"Δ = δ(DM) = {delta} s")
+            raise WellFormednessError(
+                name, "P1a", f"δ({role} '{nd.name}') = {nd.period} s exceeds Δ = δ(DM) = {delta} s"
+            )
     if set(ac.publishes) != set(sc.publishes) or not ac.publishes:
-        raise WellFormednessError(name, "P1b", f"O(AC '{ac.name}') = {sorted(ac.publishes)} must equal "
-                                  f"O(SC '{sc.name}') = {sorted(sc.publishes)} and be non-empty")
+        raise WellFormednessError(
+            name,
+            "P1b",
+            f"O(AC '{ac.name}') = {sorted(ac.publishes)} must equal "
+            f"O(SC '{sc.name}') = {sorted(sc.publishes)} and be non-empty",
+        )
     if artifact is not None:
         _check_artifact(name, artifact, delta_ns, ac, sc)
     extra: list[str] = []
@@ -281,14 +337,18 @@ def rta(name: str, ac: Node, sc: Node, delta: float | None = None,
     subs = tuple(dict.fromkeys([*ac.subscribes, *sc.subscribes, *extra]))
     if state_of is None:
         if len(subs) != 1:
-            raise ConfigError(f"rta '{name}'.state_of", f"the DM reads {list(subs)}: give "
-                              "state_of=callable(topic values) -> state vector")
+            raise ConfigError(
+                f"rta '{name}'.state_of",
+                f"the DM reads {list(subs)}: give state_of=callable(topic values) -> state vector",
+            )
         only = subs[0]
 
         def state_of(topics: Mapping[str, np.ndarray], _t: str = only) -> np.ndarray:
             return topics[_t]
-    mod = RTAModule(name, ac, sc, float(delta), phi_safer, ttf2d, phi_safe, state_of, subs,
-                    artifact, delta_ns)
+
+    mod = RTAModule(
+        name, ac, sc, float(delta), phi_safer, ttf2d, phi_safe, state_of, subs, artifact, delta_ns
+    )
     if artifact is not None and all(o in decls for o in mod.outputs):
         mod.check_topics(decls)
     return mod

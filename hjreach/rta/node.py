@@ -118,14 +118,18 @@ class Node:
         for what in ("subscribes", "publishes"):  # built directly with lists: store tuples
             names = tuple(getattr(self, what))
             if not all(isinstance(t, str) and t for t in names) or len(set(names)) != len(names):
-                raise NodeError(self.name, f"{what} must be distinct topic names, got {list(names)}")
+                raise NodeError(
+                    self.name, f"{what} must be distinct topic names, got {list(names)}"
+                )
             object.__setattr__(self, what, names)
         if self.role not in ROLES:
             raise NodeError(self.name, f"role must be one of {ROLES}, got {self.role!r}")
         both = set(self.subscribes) & set(self.publishes)
         if both:
-            raise NodeError(self.name, f"inputs and outputs must be disjoint (I ∩ O = ∅), "
-                                       f"both contain {sorted(both)}")
+            raise NodeError(
+                self.name,
+                f"inputs and outputs must be disjoint (I ∩ O = ∅), both contain {sorted(both)}",
+            )
         if not callable(self.step):
             raise NodeError(self.name, "step must be callable as step(state, inputs)")
 
@@ -134,9 +138,15 @@ class Node:
         return self.init() if callable(self.init) else self.init
 
 
-def node(*, period: float, subscribes: Iterable[str | Topic] = (),
-         publishes: Iterable[str | Topic] = (), init: Any = None, name: str | None = None,
-         role: str = "app") -> Callable[[Any], Node]:
+def node(
+    *,
+    period: float,
+    subscribes: Iterable[str | Topic] = (),
+    publishes: Iterable[str | Topic] = (),
+    init: Any = None,
+    name: str | None = None,
+    role: str = "app",
+) -> Callable[[Any], Node]:
     """Decorator: turn `step(state, inputs) -> (state, outputs)` (or an object with `init()` and
     `step(state, inputs)`) into a `Node`. The node's name defaults to the function's/class's name."""
 
@@ -148,7 +158,9 @@ def node(*, period: float, subscribes: Iterable[str | Topic] = (),
             step, l0 = body, init
             default_name = getattr(body, "__name__", None)
         else:
-            raise NodeError(str(name), f"@node needs a function or an object with step(), got {body!r}")
+            raise NodeError(
+                str(name), f"@node needs a function or an object with step(), got {body!r}"
+            )
         nm = name or default_name
         if not nm:
             raise ConfigError("node.name", "give name= (the body has no __name__)")

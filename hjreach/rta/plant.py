@@ -64,8 +64,10 @@ class ContinuousPlant:
         if not (self.substep > 0):
             raise ConfigError(f"plant '{self.name}'.substep", f"must be > 0, got {self.substep}")
         if self.observe is None and len(self.publishes) != 1:
-            raise ConfigError(f"plant '{self.name}'.observe", "give observe= when publishing on "
-                              f"{len(self.publishes)} topics")
+            raise ConfigError(
+                f"plant '{self.name}'.observe",
+                f"give observe= when publishing on {len(self.publishes)} topics",
+            )
         object.__setattr__(self, "subscribes", tuple(self.subscribes))
         object.__setattr__(self, "publishes", tuple(self.publishes))
 
@@ -77,7 +79,9 @@ class ContinuousPlant:
         """Topic values the plant state x shows the nodes (`observe(x)`, or x on the one topic)."""
         return {self.publishes[0]: x} if self.observe is None else self.observe(x)
 
-    def substeps(self, x: np.ndarray, inputs: Inputs, dt: float) -> Iterator[tuple[float, np.ndarray]]:
+    def substeps(
+        self, x: np.ndarray, inputs: Inputs, dt: float
+    ) -> Iterator[tuple[float, np.ndarray]]:
         """Yield (elapsed seconds, state) after each sub-step of the interval [0, dt]."""
         if dt <= 0:
             return
@@ -96,9 +100,17 @@ class ContinuousPlant:
             yield k * h, x
 
 
-def gym_node(env: Any, *, action_topic: str, obs_topic: str, name: str = "env", period: float = 1.0,
-             seed: int | None = None, reward_topic: str | None = None,
-             terminated_topic: str | None = None) -> Node:
+def gym_node(
+    env: Any,
+    *,
+    action_topic: str,
+    obs_topic: str,
+    name: str = "env",
+    period: float = 1.0,
+    seed: int | None = None,
+    reward_topic: str | None = None,
+    terminated_topic: str | None = None,
+) -> Node:
     """A Gymnasium-style env as a discrete-step plant node (role "plant"). See the module docstring.
 
     Local state: {"env", "obs", "started", "done", "reward", "steps"}; `env.reset(seed=seed)` is
@@ -109,8 +121,14 @@ def gym_node(env: Any, *, action_topic: str, obs_topic: str, name: str = "env", 
 
     def init() -> dict:
         obs, _info = env.reset(seed=seed)
-        return {"env": env, "obs": np.asarray(obs), "started": False, "done": False,
-                "reward": 0.0, "steps": 0}
+        return {
+            "env": env,
+            "obs": np.asarray(obs),
+            "started": False,
+            "done": False,
+            "reward": 0.0,
+            "steps": 0,
+        }
 
     def step(state: dict, inputs: Inputs) -> tuple[dict, dict]:
         if state["done"]:
@@ -119,10 +137,19 @@ def gym_node(env: Any, *, action_topic: str, obs_topic: str, name: str = "env", 
             out = {obs_topic: state["obs"]}
             state = {**state, "started": True}
         else:
-            a = np.asarray(inputs[action_topic], dtype=dtype) if dtype is not None else inputs[action_topic]
+            a = (
+                np.asarray(inputs[action_topic], dtype=dtype)
+                if dtype is not None
+                else inputs[action_topic]
+            )
             obs, r, term, trunc, _info = env.step(a)
-            state = {**state, "obs": np.asarray(obs), "done": bool(term or trunc),
-                     "reward": state["reward"] + float(r), "steps": state["steps"] + 1}
+            state = {
+                **state,
+                "obs": np.asarray(obs),
+                "done": bool(term or trunc),
+                "reward": state["reward"] + float(r),
+                "steps": state["steps"] + 1,
+            }
             out = {obs_topic: state["obs"]}
             if reward_topic:
                 out[reward_topic] = float(r)

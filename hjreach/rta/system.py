@@ -29,15 +29,24 @@ class RTASystem:
     nodes: tuple[Node, ...]
     topics: Mapping[str, Topic] = field(repr=False)
 
-    def __init__(self, modules: Iterable[RTAModule] = (), *, nodes: Iterable[Node] = (),
-                 topics: Iterable[Topic] = ()):
+    def __init__(
+        self,
+        modules: Iterable[RTAModule] = (),
+        *,
+        nodes: Iterable[Node] = (),
+        topics: Iterable[Topic] = (),
+    ):
         mods, plain = tuple(modules), tuple(nodes)
         for m in mods:
             if not isinstance(m, RTAModule):
-                raise ConfigError("RTASystem.modules", f"expected RTAModule objects (use rta()), got {m!r}")
+                raise ConfigError(
+                    "RTASystem.modules", f"expected RTAModule objects (use rta()), got {m!r}"
+                )
         for n in plain:
             if not isinstance(n, Node):
-                raise ConfigError("RTASystem.nodes", f"expected Node objects (use @node), got {n!r}")
+                raise ConfigError(
+                    "RTASystem.nodes", f"expected Node objects (use @node), got {n!r}"
+                )
         # composability (§3.3): nodes disjoint and outputs disjoint, by name (names are identities
         # in the semantics). A module is one publisher (AC and SC share O(M)); a plain node is another.
         if len({m.name for m in mods}) != len(mods):
@@ -45,27 +54,34 @@ class RTASystem:
             raise WellFormednessError(dup[0], "composition", "two modules share this name")
         units = [(m.name, f"module '{m.name}'", m.nodes, m.outputs) for m in mods]
         units += [(n.name, f"plain node '{n.name}'", (n.name,), n.publishes) for n in plain]
-        owner: dict[str, tuple[str, str]] = {}      # node name -> (unit name, unit label)
+        owner: dict[str, tuple[str, str]] = {}  # node name -> (unit name, unit label)
         publisher: dict[str, tuple[str, str]] = {}  # topic -> (unit name, unit label)
         for name, label, node_names, outs in units:
             for nm in node_names:
                 if nm in owner:
-                    raise WellFormednessError(owner[nm][0], "composition (disjoint nodes)",
-                                              f"node '{nm}' of {owner[nm][1]} is also a node of {label}")
+                    raise WellFormednessError(
+                        owner[nm][0],
+                        "composition (disjoint nodes)",
+                        f"node '{nm}' of {owner[nm][1]} is also a node of {label}",
+                    )
                 owner[nm] = (name, label)
             for t in outs:
                 if t in publisher:
-                    raise WellFormednessError(publisher[t][0], "composition (disjoint outputs)",
-                                              f"topic '{t}' is published by {publisher[t][1]} and "
-                                              f"also by {label}")
+                    raise WellFormednessError(
+                        publisher[t][0],
+                        "composition (disjoint outputs)",
+                        f"topic '{t}' is published by {publisher[t][1]} and also by {label}",
+                    )
                 publisher[t] = (name, label)
         # topic declarations
         decl: dict[str, Topic] = {}
 
         def add(t: Topic, where: str) -> None:
             if t.name in decl and decl[t.name] != t:
-                raise ConfigError(f"topic '{t.name}'", f"declared twice with different types or "
-                                  f"contracts (second time by {where})")
+                raise ConfigError(
+                    f"topic '{t.name}'",
+                    f"declared twice with different types or contracts (second time by {where})",
+                )
             decl.setdefault(t.name, t)
 
         for t in topics:
@@ -85,8 +101,10 @@ class RTASystem:
         for n in all_nodes:
             for nm in (*n.subscribes, *n.publishes):
                 if nm not in decl:
-                    raise ConfigError(f"node '{n.name}'", f"uses undeclared topic '{nm}' "
-                                      "(pass it in topics= or as a Topic object)")
+                    raise ConfigError(
+                        f"node '{n.name}'",
+                        f"uses undeclared topic '{nm}' (pass it in topics= or as a Topic object)",
+                    )
         for m in mods:
             m.check_topics(decl)
         object.__setattr__(self, "modules", mods)
@@ -95,8 +113,10 @@ class RTASystem:
 
     def _publishers(self) -> tuple[tuple[tuple[str, ...], tuple[str, ...]], ...]:
         """(inputs, outputs) of every publisher: each module (its DM's inputs, O(M)) and plain node."""
-        return (*((m.subscribes, m.outputs) for m in self.modules),
-                *((n.subscribes, n.publishes) for n in self.nodes))
+        return (
+            *((m.subscribes, m.outputs) for m in self.modules),
+            *((n.subscribes, n.publishes) for n in self.nodes),
+        )
 
     @property
     def outputs(self) -> frozenset[str]:
@@ -117,8 +137,11 @@ class RTASystem:
 
     def compose(self, other: RTASystem) -> RTASystem:
         """S1 ∪ S2 (§4.1), refused unless all modules are composable."""
-        return RTASystem([*self.modules, *other.modules], nodes=[*self.nodes, *other.nodes],
-                         topics=[*self.topics.values(), *other.topics.values()])
+        return RTASystem(
+            [*self.modules, *other.modules],
+            nodes=[*self.nodes, *other.nodes],
+            topics=[*self.topics.values(), *other.topics.values()],
+        )
 
 
 def system(modules: Sequence[RTAModule] = (), **kwargs) -> RTASystem:

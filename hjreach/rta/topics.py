@@ -95,9 +95,15 @@ class Topic:
     dtype: np.dtype = field(default=np.dtype(np.float64))
     contract: Contract | None = None
 
-    def __init__(self, name: str, default: Any, *, dtype: Any = np.float64,
-                 assumes: SetLike | Contract | None = None,
-                 predicate: Predicate | None = None):
+    def __init__(
+        self,
+        name: str,
+        default: Any,
+        *,
+        dtype: Any = np.float64,
+        assumes: SetLike | Contract | None = None,
+        predicate: Predicate | None = None,
+    ):
         if not isinstance(name, str) or not name:
             raise ConfigError("Topic.name", f"must be a non-empty string, got {name!r}")
         dt = np.dtype(dtype)
@@ -110,8 +116,10 @@ class Topic:
         elif assumes is None or isinstance(assumes, (Box, Ball)):
             contract = Contract(assumes, predicate)
         else:
-            raise ConfigError(f"Topic '{name}'.assumes",
-                              f"expected a Box, Ball or Contract, got {type(assumes).__name__}")
+            raise ConfigError(
+                f"Topic '{name}'.assumes",
+                f"expected a Box, Ball or Contract, got {type(assumes).__name__}",
+            )
         object.__setattr__(self, "name", name)
         object.__setattr__(self, "dtype", dt)
         object.__setattr__(self, "contract", contract)
@@ -120,16 +128,21 @@ class Topic:
         object.__setattr__(self, "default", d)
         why = self.violation(d)
         if why is not None:
-            raise ConfigError(f"Topic '{name}'.default", f"is not admitted by its own contract: {why}")
+            raise ConfigError(
+                f"Topic '{name}'.default", f"is not admitted by its own contract: {why}"
+            )
 
     def __eq__(self, other: object) -> bool:
         """Same name, dtype, shape, default and contract (two declarations of one topic agree)."""
         if not isinstance(other, Topic):
             return NotImplemented
-        return self is other or (self.name == other.name and self.dtype == other.dtype
-                                 and self.shape == other.shape
-                                 and np.array_equal(self.default, other.default)
-                                 and self.contract == other.contract)
+        return self is other or (
+            self.name == other.name
+            and self.dtype == other.dtype
+            and self.shape == other.shape
+            and np.array_equal(self.default, other.default)
+            and self.contract == other.contract
+        )
 
     def __hash__(self) -> int:
         return hash((self.name, self.dtype.str, self.shape))

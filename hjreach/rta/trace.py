@@ -47,8 +47,17 @@ SC_FAULT = "sc_fault"
 VIOLATION = "violation"
 VIOLATION_END = "violation_end"
 START_CHECK = "start_check"
-KINDS = (SWITCH, DROPPED_PUBLISH, REFUSED_INPUT, DEADLINE_MISS, CONTAINED_FAULT, SC_FAULT,
-         VIOLATION, VIOLATION_END, START_CHECK)
+KINDS = (
+    SWITCH,
+    DROPPED_PUBLISH,
+    REFUSED_INPUT,
+    DEADLINE_MISS,
+    CONTAINED_FAULT,
+    SC_FAULT,
+    VIOLATION,
+    VIOLATION_END,
+    START_CHECK,
+)
 
 
 def _plain(x: Any) -> Any:
@@ -85,9 +94,15 @@ class Event:
         return self.time_ns / 1e9
 
     def to_dict(self) -> dict:
-        return {"time": self.time, "time_ns": self.time_ns, "kind": self.kind, "source": self.source,
-                "detail": self.detail, "state": None if self.state is None else _plain(list(self.state)),
-                "data": _plain(dict(self.data))}
+        return {
+            "time": self.time,
+            "time_ns": self.time_ns,
+            "kind": self.kind,
+            "source": self.source,
+            "detail": self.detail,
+            "state": None if self.state is None else _plain(list(self.state)),
+            "data": _plain(dict(self.data)),
+        }
 
 
 @dataclass
@@ -106,9 +121,14 @@ class Trace:
     checked: tuple[str, ...] = ()
     unchecked: tuple[str, ...] = ()
 
-    def add(self, time_ns: int, kind: str, source: str, detail: str,
-            state: Any = None, **data: Any) -> Event:
-        st = None if state is None else tuple(float(v) for v in np.ravel(np.asarray(state, dtype=float)))
+    def add(
+        self, time_ns: int, kind: str, source: str, detail: str, state: Any = None, **data: Any
+    ) -> Event:
+        st = (
+            None
+            if state is None
+            else tuple(float(v) for v in np.ravel(np.asarray(state, dtype=float)))
+        )
         ev = Event(int(time_ns), kind, source, detail, st, data)
         self.events.append(ev)
         return ev
@@ -147,15 +167,26 @@ class Trace:
         for m in self.modules:
             sw = self.switches(m)
             tac = self.time_in_ac(m)
-            per[m] = {"time_in_ac_s": tac, "fraction_ac": tac / dur if dur > 0 else 0.0,
-                      "switches": len(sw), "to_ac": sum(e.data["to"] == "AC" for e in sw),
-                      "to_sc": sum(e.data["to"] == "SC" for e in sw)}
-        return {"duration_s": dur, "modules": per,
-                "violations": len(self.of(VIOLATION)) if self.checked else None,
-                "phi_safe_checked": list(self.checked), "phi_safe_unchecked": list(self.unchecked), "dropped_publishes": len(self.of(DROPPED_PUBLISH)),
-                "refused_inputs": len(self.of(REFUSED_INPUT)), "deadline_misses": len(self.of(DEADLINE_MISS)),
-                "contained_faults": len(self.of(CONTAINED_FAULT)), "sc_faults": len(self.of(SC_FAULT)),
-                "ignored_publishes": dict(self.ignored_publishes)}
+            per[m] = {
+                "time_in_ac_s": tac,
+                "fraction_ac": tac / dur if dur > 0 else 0.0,
+                "switches": len(sw),
+                "to_ac": sum(e.data["to"] == "AC" for e in sw),
+                "to_sc": sum(e.data["to"] == "SC" for e in sw),
+            }
+        return {
+            "duration_s": dur,
+            "modules": per,
+            "violations": len(self.of(VIOLATION)) if self.checked else None,
+            "phi_safe_checked": list(self.checked),
+            "phi_safe_unchecked": list(self.unchecked),
+            "dropped_publishes": len(self.of(DROPPED_PUBLISH)),
+            "refused_inputs": len(self.of(REFUSED_INPUT)),
+            "deadline_misses": len(self.of(DEADLINE_MISS)),
+            "contained_faults": len(self.of(CONTAINED_FAULT)),
+            "sc_faults": len(self.of(SC_FAULT)),
+            "ignored_publishes": dict(self.ignored_publishes),
+        }
 
     def safety_line(self) -> str:
         """One line on φ_safe that never claims a check that did not run."""
@@ -163,7 +194,9 @@ class Trace:
             who = ", ".join(self.unchecked) or "this run"
             return f"φ_safe not checked (no φ_safe given for {who})"
         n = len(self.of(VIOLATION))
-        line = f"{n} violation{'s' if n != 1 else ''} of φ_safe (checked: {', '.join(self.checked)})"
+        line = (
+            f"{n} violation{'s' if n != 1 else ''} of φ_safe (checked: {', '.join(self.checked)})"
+        )
         if self.unchecked:
             line += f"; not checked: {', '.join(self.unchecked)}"
         return line
@@ -179,8 +212,17 @@ class Trace:
             w = csv.writer(fh)
             w.writerow(["time", "time_ns", "kind", "source", "detail", "state", "data"])
             for r in self.to_rows():
-                w.writerow([repr(r["time"]), r["time_ns"], r["kind"], r["source"], r["detail"],
-                            json.dumps(r["state"]), json.dumps(r["data"])])
+                w.writerow(
+                    [
+                        repr(r["time"]),
+                        r["time_ns"],
+                        r["kind"],
+                        r["source"],
+                        r["detail"],
+                        json.dumps(r["state"]),
+                        json.dumps(r["data"]),
+                    ]
+                )
         return path
 
     def to_mcap(self, path: str | Path) -> Path:
@@ -194,6 +236,10 @@ class Trace:
         lines = []
         for e in self.events:
             if e.kind in kinds:
-                st = "" if e.state is None else " state=" + np.array2string(np.asarray(e.state), precision=4)
+                st = (
+                    ""
+                    if e.state is None
+                    else " state=" + np.array2string(np.asarray(e.state), precision=4)
+                )
                 lines.append(f"t={e.time:9.4f}s {e.kind:<15} {e.source:<12} {e.detail}{st}")
         return "\n".join(lines)

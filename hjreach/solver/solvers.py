@@ -33,7 +33,7 @@ Conventions (stated once for the whole package)
   where never reached), the crossing located by linear interpolation in tau between steps, so
   ``T(x) <= tau  <=>  V(x, tau) <= 0`` up to the discretisation, and ``{T > t}`` is the set that
   stays out of the target for ``t``. With the players cooperating (both ``"min"``) and the target
-  the failure set, this is the time-to-failure of the design notes.
+  the failure set, this is the time-to-failure T(x) of artifacts/FORMAT.md.
 
 Time stepping: the dissipation coefficients depend on ``x`` only (`Dynamics.partial_bounds`), so
 the CFL step ``dtau = cfl / max_x sum_i alpha_i(x)/dx_i`` is computed once per solve; each interval

@@ -55,16 +55,26 @@ class EpisodeSpec:
     start: tuple[float, ...]
     fault: FaultSpec
     progress_expected: bool  # the fault lets the AC (or the SC, once the AC stops) reach the goal
-                             # (hjreach.studies.faults.allows_progress)
+    # (hjreach.studies.faults.allows_progress)
 
     def to_dict(self) -> dict[str, Any]:
-        return {"id": self.episode_id, "seed": self.seed, "start": list(self.start),
-                "fault": self.fault.to_dict(), "progress_expected": self.progress_expected}
+        return {
+            "id": self.episode_id,
+            "seed": self.seed,
+            "start": list(self.start),
+            "fault": self.fault.to_dict(),
+            "progress_expected": self.progress_expected,
+        }
 
     @classmethod
     def from_dict(cls, d: Mapping[str, Any]) -> EpisodeSpec:
-        return cls(int(d["id"]), int(d["seed"]), tuple(float(x) for x in d["start"]),
-                   FaultSpec.from_dict(d["fault"]), bool(d["progress_expected"]))
+        return cls(
+            int(d["id"]),
+            int(d["seed"]),
+            tuple(float(x) for x in d["start"]),
+            FaultSpec.from_dict(d["fault"]),
+            bool(d["progress_expected"]),
+        )
 
 
 @dataclass(frozen=True)
@@ -89,7 +99,9 @@ class EpisodeResult:
 
     def __post_init__(self) -> None:
         if self.outcome not in OUTCOMES:
-            raise ConfigError("EpisodeResult.outcome", f"must be one of {OUTCOMES}, got {self.outcome!r}")
+            raise ConfigError(
+                "EpisodeResult.outcome", f"must be one of {OUTCOMES}, got {self.outcome!r}"
+            )
 
     def to_dict(self) -> dict[str, Any]:
         d = asdict(self)
@@ -99,9 +111,16 @@ class EpisodeResult:
     @classmethod
     def from_dict(cls, stack: str, d: Mapping[str, Any]) -> EpisodeResult:
         fv = d.get("first_violation")
-        return cls(stack, str(d["outcome"]), int(d["steps"]), int(d["violations"]),
-                   None if fv is None else int(fv), int(d["steps_in_ac"]), int(d["switches"]),
-                   int(d.get("contained", 0)))
+        return cls(
+            stack,
+            str(d["outcome"]),
+            int(d["steps"]),
+            int(d["violations"]),
+            None if fv is None else int(fv),
+            int(d["steps_in_ac"]),
+            int(d["switches"]),
+            int(d.get("contained", 0)),
+        )
 
 
 @runtime_checkable
@@ -121,9 +140,13 @@ class Scenario(Protocol):
 
     def identity(self) -> dict[str, Any]: ...
 
-    def sample_episode(self, episode_id: int, seed: int, rng: np.random.Generator) -> EpisodeSpec: ...
+    def sample_episode(
+        self, episode_id: int, seed: int, rng: np.random.Generator
+    ) -> EpisodeSpec: ...
 
-    def run_episode(self, spec: EpisodeSpec, stack: str, *, mcap: Path | None = None) -> EpisodeResult: ...
+    def run_episode(
+        self, spec: EpisodeSpec, stack: str, *, mcap: Path | None = None
+    ) -> EpisodeResult: ...
 
 
 @dataclass(frozen=True)
@@ -153,14 +176,20 @@ def make_scenario(ref: str, kwargs: Mapping[str, Any] | None = None) -> Scenario
     """Build a scenario from a registry name or "package.module:factory"."""
     target = SCENARIOS.get(ref, ref)
     if ":" not in target:
-        raise ConfigError("scenario", f"unknown scenario {ref!r}; known: {sorted(SCENARIOS)} "
-                                      "(or give 'package.module:factory')")
+        raise ConfigError(
+            "scenario",
+            f"unknown scenario {ref!r}; known: {sorted(SCENARIOS)} "
+            "(or give 'package.module:factory')",
+        )
     mod, fn = target.split(":", 1)
     factory = getattr(importlib.import_module(mod), fn)
     scen = factory(**dict(kwargs or {}))
     if not isinstance(scen, Scenario):
-        raise ConfigError("scenario", f"{target} did not return a Scenario (needs name, fault_kinds, "
-                                      "identity, sample_episode, run_episode)")
+        raise ConfigError(
+            "scenario",
+            f"{target} did not return a Scenario (needs name, fault_kinds, "
+            "identity, sample_episode, run_episode)",
+        )
     return scen
 
 
@@ -175,8 +204,9 @@ def episode_spec(scenario: Scenario, campaign_seed: int, episode_id: int) -> Epi
     return scenario.sample_episode(episode_id, seed, np.random.default_rng(seed))
 
 
-def run_one(scenario: Scenario, campaign_seed: int, episode_id: int,
-            stacks: Iterable[str] = STACKS) -> dict[str, Any]:
+def run_one(
+    scenario: Scenario, campaign_seed: int, episode_id: int, stacks: Iterable[str] = STACKS
+) -> dict[str, Any]:
     """Run one episode on every stack; returns its JSON line (as a dict)."""
     t0 = time.perf_counter()
     spec = episode_spec(scenario, campaign_seed, episode_id)
@@ -203,6 +233,7 @@ def _worker_run(episode_id: int) -> dict[str, Any]:
 
 # ---- results file -----------------------------------------------------------------------------
 
+
 def _header(scenario: Scenario, config: CampaignConfig) -> dict[str, Any]:
     return {"scenario": scenario.name, "seed": int(config.seed), "identity": scenario.identity()}
 
@@ -227,10 +258,16 @@ def read_results(path: Path, header: dict[str, Any] | None = None) -> dict[int, 
             rec = json.loads(raw)
             eid = int(rec["id"])
         except (json.JSONDecodeError, KeyError, TypeError, ValueError) as exc:
-            raise ConfigError("results", f"line {no} is not an episode record ({exc})", source=path) from exc
+            raise ConfigError(
+                "results", f"line {no} is not an episode record ({exc})", source=path
+            ) from exc
         if header is not None and rec.get("campaign") != header:
-            raise ConfigError("results", f"line {no} belongs to another campaign {rec.get('campaign')}; "
-                                         f"this one is {header} (use another --out)", source=path)
+            raise ConfigError(
+                "results",
+                f"line {no} belongs to another campaign {rec.get('campaign')}; "
+                f"this one is {header} (use another --out)",
+                source=path,
+            )
         done[eid] = rec
     del tail  # an unterminated last line is an interrupted write: dropped and overwritten
     return done
@@ -244,6 +281,7 @@ def _truncate_partial_line(path: Path) -> None:
 
 
 # ---- summary ----------------------------------------------------------------------------------
+
 
 @dataclass(frozen=True)
 class StackStats:
@@ -266,9 +304,13 @@ class StackStats:
         goal_steps = [r.steps for r in results if r.outcome == "goal"]
         steps = sum(r.steps for r in results)
         return cls(
-            n, sum(r.outcome == "goal" for r in results), sum(r.outcome == "fall" for r in results),
-            sum(r.outcome == "timeout" for r in results), sum(r.violations > 0 for r in results),
-            sum(r.violations for r in results), float(np.mean(goal_steps)) if goal_steps else None,
+            n,
+            sum(r.outcome == "goal" for r in results),
+            sum(r.outcome == "fall" for r in results),
+            sum(r.outcome == "timeout" for r in results),
+            sum(r.violations > 0 for r in results),
+            sum(r.violations for r in results),
+            float(np.mean(goal_steps)) if goal_steps else None,
             (sum(r.steps_in_ac for r in results) / steps) if steps else None,
             float(np.mean([r.switches for r in results])) if n else 0.0,
             sum(r.contained for r in results),
@@ -302,37 +344,68 @@ class Summary:
         """A fixed-width table: one row per (fault kind, stack). exits: episodes with a plant state
         outside φ_safe; to goal: mean steps of the episodes that reached it; AC share: steps under
         the AC over all steps; switches: mean DM switches per episode."""
-        head = (f"{'fault':<10} {'stack':<5} {'eps':>5} {'goal':>5} {'fall':>5} {'tmout':>5} "
-                f"{'exits':>5} {'to goal':>10} {'AC share':>8} {'switches':>8}")
-        out = [f"campaign {self.scenario} seed {self.seed}: {self.episodes} episodes", head, "-" * len(head)]
+        head = (
+            f"{'fault':<10} {'stack':<5} {'eps':>5} {'goal':>5} {'fall':>5} {'tmout':>5} "
+            f"{'exits':>5} {'to goal':>10} {'AC share':>8} {'switches':>8}"
+        )
+        out = [
+            f"campaign {self.scenario} seed {self.seed}: {self.episodes} episodes",
+            head,
+            "-" * len(head),
+        ]
         for kind, per in self.rows.items():
             if kind == "all":
                 out.append("-" * len(head))
             for stack, s in per.items():
                 msg = "-" if s.mean_steps_to_goal is None else f"{s.mean_steps_to_goal:.1f}"
                 share = "-" if s.ac_share is None else f"{100 * s.ac_share:.1f}%"
-                out.append(f"{kind:<10} {stack:<5} {s.episodes:>5} {s.goal:>5} {s.fall:>5} {s.timeout:>5} "
-                           f"{s.violation_episodes:>5} {msg:>10} {share:>8} {s.mean_switches:>8.2f}")
+                out.append(
+                    f"{kind:<10} {stack:<5} {s.episodes:>5} {s.goal:>5} {s.fall:>5} {s.timeout:>5} "
+                    f"{s.violation_episodes:>5} {msg:>10} {share:>8} {s.mean_switches:>8.2f}"
+                )
         a = self.rows["all"]
-        lines = [(f"RTA: {a['rta'].fall} falls, {a['rta'].violation_episodes} episodes leaving phi_safe "
-                  f"({a['rta'].violation_steps} steps); goal in {self.progress_goal}/{self.progress_episodes} "
-                  "episodes whose fault allows progress")] if "rta" in a else []
+        lines = (
+            [
+                (
+                    f"RTA: {a['rta'].fall} falls, {a['rta'].violation_episodes} episodes leaving phi_safe "
+                    f"({a['rta'].violation_steps} steps); goal in {self.progress_goal}/{self.progress_episodes} "
+                    "episodes whose fault allows progress"
+                )
+            ]
+            if "rta" in a
+            else []
+        )
         if "ac" in a:
-            lines.append(f"AC alone: {a['ac'].fall}/{a['ac'].episodes} falls "
-                         f"({100 * a['ac'].fall / max(1, a['ac'].episodes):.1f}%), "
-                         f"{a['ac'].violation_episodes} episodes leaving phi_safe")
+            lines.append(
+                f"AC alone: {a['ac'].fall}/{a['ac'].episodes} falls "
+                f"({100 * a['ac'].fall / max(1, a['ac'].episodes):.1f}%), "
+                f"{a['ac'].violation_episodes} episodes leaving phi_safe"
+            )
         lines.append(f"verdict: {'PASS' if self.passed else 'FAIL'}")
         return "\n".join(out + lines)
 
     def to_dict(self) -> dict[str, Any]:
-        return {"scenario": self.scenario, "seed": self.seed, "episodes": self.episodes,
-                "progress_episodes": self.progress_episodes, "progress_goal": self.progress_goal,
-                "rta_safe": self.rta_safe, "passed": self.passed, "wall_s": self.wall_s,
-                "rows": {k: {s: asdict(v) for s, v in per.items()} for k, per in self.rows.items()}}
+        return {
+            "scenario": self.scenario,
+            "seed": self.seed,
+            "episodes": self.episodes,
+            "progress_episodes": self.progress_episodes,
+            "progress_goal": self.progress_goal,
+            "rta_safe": self.rta_safe,
+            "passed": self.passed,
+            "wall_s": self.wall_s,
+            "rows": {k: {s: asdict(v) for s, v in per.items()} for k, per in self.rows.items()},
+        }
 
 
-def summarize(records: Iterable[Mapping[str, Any]], *, scenario: str = "", seed: int = 0,
-              kinds: Iterable[str] = (), wall_s: float = 0.0) -> Summary:
+def summarize(
+    records: Iterable[Mapping[str, Any]],
+    *,
+    scenario: str = "",
+    seed: int = 0,
+    kinds: Iterable[str] = (),
+    wall_s: float = 0.0,
+) -> Summary:
     """Aggregate episode records (lines of a results file) into a Summary."""
     recs = sorted(records, key=lambda r: int(r["id"]))
     order = list(kinds) or sorted({r["fault"]["kind"] for r in recs})
@@ -341,14 +414,25 @@ def summarize(records: Iterable[Mapping[str, Any]], *, scenario: str = "", seed:
         sel = [r for r in recs if kind == "all" or r["fault"]["kind"] == kind]
         if not sel:
             continue
-        rows[kind] = {st: StackStats.of([EpisodeResult.from_dict(st, r[st]) for r in sel if st in r])
-                      for st in STACKS if any(st in r for r in sel)}
+        rows[kind] = {
+            st: StackStats.of([EpisodeResult.from_dict(st, r[st]) for r in sel if st in r])
+            for st in STACKS
+            if any(st in r for r in sel)
+        }
     prog = [r for r in recs if r.get("progress_expected")]
-    return Summary(scenario, seed, len(recs), rows, len(prog),
-                   sum(1 for r in prog if r.get("rta", {}).get("outcome") == "goal"), wall_s)
+    return Summary(
+        scenario,
+        seed,
+        len(recs),
+        rows,
+        len(prog),
+        sum(1 for r in prog if r.get("rta", {}).get("outcome") == "goal"),
+        wall_s,
+    )
 
 
 # ---- entry points -----------------------------------------------------------------------------
+
 
 def run_campaign(config: CampaignConfig) -> Summary:
     """Run (or resume) a campaign; returns the summary over episode ids 0..episodes-1.
@@ -366,10 +450,13 @@ def run_campaign(config: CampaignConfig) -> Summary:
     from hjreach.progress import Bar, say
 
     if done and config.progress:
-        say(f"campaign {scenario.name}: resumed {len(done)} of {config.episodes} episodes from {out}; "
-            f"{len(todo)} to run")
+        say(
+            f"campaign {scenario.name}: resumed {len(done)} of {config.episodes} episodes from {out}; "
+            f"{len(todo)} to run"
+        )
     bar = Bar(len(todo), f"campaign {scenario.name}", unit="ep", enabled=config.progress)
     with open(out, "a") as fh:
+
         def emit(line: dict[str, Any]) -> None:
             rec = {"campaign": header, **line}
             fh.write(json.dumps(rec, separators=(",", ":")) + "\n")
@@ -378,9 +465,11 @@ def run_campaign(config: CampaignConfig) -> Summary:
             bar.update(1)
 
         def failed(i: int, exc: BaseException) -> HjreachError:
-            return HjreachError(f"episode {i} of campaign {header['scenario']} seed {config.seed} failed: "
-                                f"{type(exc).__name__}: {exc} (finished episodes are in {out}; re-run "
-                                f"this one alone with --replay {i})")
+            return HjreachError(
+                f"episode {i} of campaign {header['scenario']} seed {config.seed} failed: "
+                f"{type(exc).__name__}: {exc} (finished episodes are in {out}; re-run "
+                f"this one alone with --replay {i})"
+            )
 
         try:
             if config.workers == 1 or len(todo) <= 1:
@@ -393,10 +482,12 @@ def run_campaign(config: CampaignConfig) -> Summary:
             else:
                 # fork is fast, but unsafe once jax (multithreaded) is loaded in this process
                 ctx = multiprocessing.get_context("spawn" if "jax" in sys.modules else "fork")
-                with ProcessPoolExecutor(max_workers=config.workers, mp_context=ctx,
-                                         initializer=_init_worker,
-                                         initargs=(config.scenario, dict(config.scenario_kwargs),
-                                                   config.seed)) as pool:
+                with ProcessPoolExecutor(
+                    max_workers=config.workers,
+                    mp_context=ctx,
+                    initializer=_init_worker,
+                    initargs=(config.scenario, dict(config.scenario_kwargs), config.seed),
+                ) as pool:
                     futures = {pool.submit(_worker_run, i): i for i in todo}
                     try:
                         for fut in as_completed(futures):
@@ -411,12 +502,22 @@ def run_campaign(config: CampaignConfig) -> Summary:
         finally:
             bar.close()
     sel = [done[i] for i in range(config.episodes) if i in done]
-    return summarize(sel, scenario=scenario.name, seed=config.seed, kinds=scenario.fault_kinds,
-                     wall_s=time.perf_counter() - t0)
+    return summarize(
+        sel,
+        scenario=scenario.name,
+        seed=config.seed,
+        kinds=scenario.fault_kinds,
+        wall_s=time.perf_counter() - t0,
+    )
 
 
-def replay(config: CampaignConfig, episode_id: int, *, mcap: Path | None = None,
-           stacks: Iterable[str] = STACKS) -> dict[str, Any]:
+def replay(
+    config: CampaignConfig,
+    episode_id: int,
+    *,
+    mcap: Path | None = None,
+    stacks: Iterable[str] = STACKS,
+) -> dict[str, Any]:
     """Re-run episode `episode_id` of the campaign (from its seed and id) on each stack.
 
     With `mcap`, the RTA run's trace is written there (the AC-alone run's to `<stem>_ac.mcap`).
@@ -432,8 +533,14 @@ def replay(config: CampaignConfig, episode_id: int, *, mcap: Path | None = None,
             mcap = Path(mcap)
             path = mcap if stack == "rta" else mcap.with_name(f"{mcap.stem}_{stack}{mcap.suffix}")
         line[stack] = scenario.run_episode(spec, stack, mcap=path).to_dict()
-    stored = read_results(config.out, _header(scenario, config)).get(episode_id) if config.out.exists() else None
-    line["matches_record"] = None if stored is None else all(stored.get(s) == line[s] for s in stacks)
+    stored = (
+        read_results(config.out, _header(scenario, config)).get(episode_id)
+        if config.out.exists()
+        else None
+    )
+    line["matches_record"] = (
+        None if stored is None else all(stored.get(s) == line[s] for s in stacks)
+    )
     return line
 
 
@@ -447,9 +554,15 @@ def main(args: argparse.Namespace) -> int:
     kwargs: dict[str, Any] = {}
     if getattr(args, "artifact", None):
         kwargs["artifact"] = args.artifact
-    config = CampaignConfig(args.model, episodes=int(args.episodes), workers=int(args.workers),
-                            seed=int(args.seed), out=Path(args.out), scenario_kwargs=kwargs,
-                            progress=not getattr(args, "quiet", False))
+    config = CampaignConfig(
+        args.model,
+        episodes=int(args.episodes),
+        workers=int(args.workers),
+        seed=int(args.seed),
+        out=Path(args.out),
+        scenario_kwargs=kwargs,
+        progress=not getattr(args, "quiet", False),
+    )
     if getattr(args, "replay", None) is not None:
         line = replay(config, int(args.replay), mcap=Path(args.mcap) if args.mcap else None)
         print(json.dumps(line, indent=1))
@@ -462,6 +575,8 @@ def main(args: argparse.Namespace) -> int:
     print(summary.table())
     side = config.out.with_name(config.out.name + ".summary.json")
     side.write_text(json.dumps(summary.to_dict(), indent=1) + "\n")
-    print(f"results in {config.out} ({summary.episodes} episodes, {summary.wall_s:.1f} s this run, "
-          f"{config.workers} worker(s)); summary in {side}")
+    print(
+        f"results in {config.out} ({summary.episodes} episodes, {summary.wall_s:.1f} s this run, "
+        f"{config.workers} worker(s)); summary in {side}"
+    )
     return 0 if summary.passed else 1

@@ -45,7 +45,15 @@ from hjreach.sets import Box
 Controller = Callable[[np.ndarray], np.ndarray]
 
 FAULT_KINDS: tuple[str, ...] = (
-    "none", "bias", "frozen", "nan", "delay", "random", "bang_bang", "adversary", "exception",
+    "none",
+    "bias",
+    "frozen",
+    "nan",
+    "delay",
+    "random",
+    "bang_bang",
+    "adversary",
+    "exception",
 )
 
 #: Kinds after which the AC still drives toward its goal (or stops publishing, so the SC drives):
@@ -72,7 +80,9 @@ class FaultSpec:
 
     def __post_init__(self) -> None:
         if self.kind not in FAULT_KINDS:
-            raise ConfigError("fault.kind", f"unknown fault {self.kind!r}; choose from {list(FAULT_KINDS)}")
+            raise ConfigError(
+                "fault.kind", f"unknown fault {self.kind!r}; choose from {list(FAULT_KINDS)}"
+            )
         if int(self.onset) != self.onset or self.onset < 0:
             raise ConfigError("fault.onset", f"must be a non-negative integer, got {self.onset!r}")
 
@@ -151,7 +161,9 @@ def allows_progress(spec: FaultSpec, ctx: FaultContext) -> bool:
     return True
 
 
-def sample_fault(kind: str, rng: np.random.Generator, ctx: FaultContext, *, onset_max: int = 50) -> FaultSpec:
+def sample_fault(
+    kind: str, rng: np.random.Generator, ctx: FaultContext, *, onset_max: int = 50
+) -> FaultSpec:
     """Draw a fault of the given kind: onset ~ U{0..onset_max}, parameters from rng.
 
     bias: b_i = ±U(0.2, 0.6)·half-width_i; delay: lag ~ U{2..12} calls; random: a fresh seed.
@@ -210,7 +222,9 @@ class FaultyController:
             if u is not None:
                 return u
             if self.ctx.toward is not None and not float(self.ctx.value(s)) > self.ctx.level:
-                return self.ctx.vertex(np.asarray(self.ctx.toward, dtype=float))  # at the bottom: push out
+                return self.ctx.vertex(
+                    np.asarray(self.ctx.toward, dtype=float)
+                )  # at the bottom: push out
             # flat table inside: behave like the AC (which brings the state to where V has a slope)
         u = np.asarray(self.ac(state), dtype=float).reshape(-1)
         if kind == "delay":
@@ -219,7 +233,9 @@ class FaultyController:
         if not faulty:
             return u
         if kind == "bias":
-            return np.clip(u + np.asarray(self.spec.params["bias"], dtype=float), self._lo, self._hi)
+            return np.clip(
+                u + np.asarray(self.spec.params["bias"], dtype=float), self._lo, self._hi
+            )
         if kind == "frozen":
             if self._frozen is None:
                 self._frozen = u

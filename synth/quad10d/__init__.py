@@ -60,8 +60,9 @@ from synth.quad10d.checks import check as check
 from synth.quad10d.checks import summary as summary
 from synth.quad10d.config import DEFAULT_PARAMS as DEFAULT_PARAMS
 from synth.quad10d.config import MODEL as MODEL
-from synth.quad10d.config import SPEC as SPEC
 from synth.quad10d.config import PRESETS as PRESETS
+from synth.quad10d.config import SPEC as SPEC
+
 
 def synthesize(*, out: str | Path, **kwargs: Any) -> Path:
     """`make_artifact` then write it to `out` (`synth.pipeline.synthesize`)."""

@@ -40,17 +40,23 @@ def tebs(cfg: Config, track: Tracking, audited: dict | None = None) -> tuple[flo
 
     f = cfg.p["teb_hold_factor"]
     a = audited or {"xy": 0.0, "z": 0.0}
-    return (max(math.sqrt(track.c_xy + f * track.hold_xy), TEB_AUDIT_FACTOR * a["xy"]),
-            max(math.sqrt(track.c_z + f * track.hold_z), TEB_AUDIT_FACTOR * a["z"]))
+    return (
+        max(math.sqrt(track.c_xy + f * track.hold_xy), TEB_AUDIT_FACTOR * a["xy"]),
+        max(math.sqrt(track.c_z + f * track.hold_z), TEB_AUDIT_FACTOR * a["z"]),
+    )
 
 
 #: why nodes of the shipped tracking tables command what they do where dV vanishes
-CENTRE_REASON_XY = ("where dV/d omega = 0 the table commands the box centre, 0 rad: level attitude "
-                    "(any command is optimal for the game there; level adds no acceleration)")
-RESTORING_REASON_Z = ("where dV/dv_zr = 0 (flat V: beyond the cost cap, or the flat bottom) the table "
-                      "commands the time-optimal law toward zero error for the authority left after the "
-                      "disturbance (synth.quad10d.rollouts.restoring_thrust), not the box centre (a "
-                      "descent of g - kT (u_min + u_max)/2)")
+CENTRE_REASON_XY = (
+    "where dV/d omega = 0 the table commands the box centre, 0 rad: level attitude "
+    "(any command is optimal for the game there; level adds no acceleration)"
+)
+RESTORING_REASON_Z = (
+    "where dV/dv_zr = 0 (flat V: beyond the cost cap, or the flat bottom) the table "
+    "commands the time-optimal law toward zero error for the authority left after the "
+    "disturbance (synth.quad10d.rollouts.restoring_thrust), not the box centre (a "
+    "descent of g - kT (u_min + u_max)/2)"
+)
 
 
 def restore_z_table(cfg: Config, track: Tracking) -> tuple[Tracking, int]:
@@ -64,7 +70,9 @@ def restore_z_table(cfg: Config, track: Tracking) -> tuple[Tracking, int]:
     u = np.asarray(track.control_z, float).copy()
     centre = np.isclose(u[..., 0], 0.5 * (p["u_T_min"] + p["u_T_max"]))
     u[..., 0] = np.where(centre, restoring_thrust(track.grid_z, tracker_z_params(p)), u[..., 0])
-    return dataclasses.replace(track, control_z=u.astype(np.asarray(track.control_z).dtype)), int(centre.sum())
+    return dataclasses.replace(track, control_z=u.astype(np.asarray(track.control_z).dtype)), int(
+        centre.sum()
+    )
 
 
 def audit_tracker(cfg: Config, track: Tracking) -> dict:
@@ -72,8 +80,14 @@ def audit_tracker(cfg: Config, track: Tracking) -> dict:
     from synth.quad10d.checks import tracker_errors
 
     t = _tracking_tables(cfg, track)
-    return tracker_errors(t["tracking_control_xy"], t["tracking_value_xy"], t["tracking_control_z"],
-                          t["tracking_value_z"], cfg.p, sc_period=cfg.sc_period)
+    return tracker_errors(
+        t["tracking_control_xy"],
+        t["tracking_value_xy"],
+        t["tracking_control_z"],
+        t["tracking_value_z"],
+        cfg.p,
+        sc_period=cfg.sc_period,
+    )
 
 
 def _tracking_tables(cfg: Config, track: Tracking) -> dict:
@@ -83,26 +97,67 @@ def _tracking_tables(cfg: Config, track: Tracking) -> dict:
     tables = {}
     gx = track.grid_x
     tables["tracking_value_xy"] = Table(
-        "tracking_value_xy", _gridspec(gx, ("x_r", "v_r", "theta", "omega"), ("m", "m/s", "rad", "rad/s")),
-        track.value_x, "value", {}, 0.0, "not a set table",
-        {"value_units": "m^2 (sup_t x_r^2 under the optimal tracker)", "cost_cap_m2": (0.8 * gx.hi[0]) ** 2,
-         "reference": "double integrator |a_ref| <= a_ref_max", "axes_apply_to": "x and y"})
+        "tracking_value_xy",
+        _gridspec(gx, ("x_r", "v_r", "theta", "omega"), ("m", "m/s", "rad", "rad/s")),
+        track.value_x,
+        "value",
+        {},
+        0.0,
+        "not a set table",
+        {
+            "value_units": "m^2 (sup_t x_r^2 under the optimal tracker)",
+            "cost_cap_m2": (0.8 * gx.hi[0]) ** 2,
+            "reference": "double integrator |a_ref| <= a_ref_max",
+            "axes_apply_to": "x and y",
+        },
+    )
     tables["tracking_control_xy"] = Table(
-        "tracking_control_xy", tables["tracking_value_xy"].grid, track.control_x, "control", {}, 0.0,
-        "bang-bang table", {"control_set": {"type": "box", "lo": [-math.radians(p["u_max_deg"])],
-                                            "hi": [math.radians(p["u_max_deg"])]}, "units": "rad",
-                            "centre_reason": CENTRE_REASON_XY},
-        channels=("u",), interpolation="nearest")
+        "tracking_control_xy",
+        tables["tracking_value_xy"].grid,
+        track.control_x,
+        "control",
+        {},
+        0.0,
+        "bang-bang table",
+        {
+            "control_set": {
+                "type": "box",
+                "lo": [-math.radians(p["u_max_deg"])],
+                "hi": [math.radians(p["u_max_deg"])],
+            },
+            "units": "rad",
+            "centre_reason": CENTRE_REASON_XY,
+        },
+        channels=("u",),
+        interpolation="nearest",
+    )
     gz = track.grid_z
     tables["tracking_value_z"] = Table(
-        "tracking_value_z", _gridspec(gz, ("z_r", "v_zr"), ("m", "m/s")), track.value_z, "value", {}, 0.0,
-        "not a set table", {"value_units": "m^2", "cost_cap_m2": (0.8 * gz.hi[0]) ** 2})
+        "tracking_value_z",
+        _gridspec(gz, ("z_r", "v_zr"), ("m", "m/s")),
+        track.value_z,
+        "value",
+        {},
+        0.0,
+        "not a set table",
+        {"value_units": "m^2", "cost_cap_m2": (0.8 * gz.hi[0]) ** 2},
+    )
     tables["tracking_control_z"] = Table(
-        "tracking_control_z", tables["tracking_value_z"].grid, track.control_z, "control", {}, 0.0,
-        "bang-bang table", {"control_set": {"type": "box", "lo": [p["u_T_min"]], "hi": [p["u_T_max"]]},
-                            "units": "thrust command (kT u_T = acceleration)",
-                            "zero_gradient_rule": RESTORING_REASON_Z},
-        channels=("u_T",), interpolation="nearest")
+        "tracking_control_z",
+        tables["tracking_value_z"].grid,
+        track.control_z,
+        "control",
+        {},
+        0.0,
+        "bang-bang table",
+        {
+            "control_set": {"type": "box", "lo": [p["u_T_min"]], "hi": [p["u_T_max"]]},
+            "units": "thrust command (kT u_T = acceleration)",
+            "zero_gradient_rule": RESTORING_REASON_Z,
+        },
+        channels=("u_T",),
+        interpolation="nearest",
+    )
     return tables
 
 
@@ -116,12 +171,13 @@ def _cell_bound_fn_cfg(p: dict, part: str, wmap, spec, H: float):
 
     if part == "planar":
         return lambda lo, hi: ro.planar_cell_bound(lo, hi, wmap, spec, planar_inputs(p), horizon=H)
-    return lambda lo, hi: ro.vertical_cell_bound(lo, hi, wmap, spec, (-p["ac_az_max"], p["ac_az_max"]),
-                                                 p["d_x_max"], p["d_v_max"], horizon=H)
+    return lambda lo, hi: ro.vertical_cell_bound(
+        lo, hi, wmap, spec, (-p["ac_az_max"], p["ac_az_max"]), p["d_x_max"], p["d_v_max"], horizon=H
+    )
 
 
 def certify_reach(cfg: Config, wmap: WorkspaceMap, spec, res: ReachResult, part: str):
-    """Grant the sets where a proof independent of the HJ solve says so (issue 10, "tight enough").
+    """Grant the sets where a proof independent of the HJ solve says so ("tight enough").
 
     Every grid cell whose worst-case reach box over the set's horizon (2 Delta for TTF2D, k Delta for
     PhiSafer; any measurable input, `rollouts.planar_cell_bound` / `vertical_cell_bound`) stays in
@@ -145,111 +201,247 @@ def certify_reach(cfg: Config, wmap: WorkspaceMap, spec, res: ReachResult, part:
         shipped[key] = np.where(mask, np.maximum(t, np.maximum(raw, CERT_FLOOR)), t)
         masks[key] = mask
         m, src = margins[key]
-        margins[key] = (m, src + f"; certified: {int(cells.sum())} of {cells.size} cells proven safe over "
-                              f"{H:g} s by the reach-box bound (any input), {int(mask.sum())} nodes whose cells "
-                              f"are all certified hold max(V - e, V, {CERT_FLOOR:g}) (table {{name}}_certified)")
+        margins[key] = (
+            m,
+            src + f"; certified: {int(cells.sum())} of {cells.size} cells proven safe over "
+            f"{H:g} s by the reach-box bound (any input), {int(mask.sum())} nodes whose cells "
+            f"are all certified hold max(V - e, V, {CERT_FLOOR:g}) (table {{name}}_certified)",
+        )
     return dataclasses.replace(res, v2=shipped["v2"], vk=shipped["vk"], margins=margins), masks
 
 
-def to_artifact(cfg: Config, wmap: WorkspaceMap, track: Tracking, planar: ReachResult,
-                   vertical: ReachResult, *, command: str, audited: dict | None = None,
-                   certified: dict | None = None):
+def to_artifact(
+    cfg: Config,
+    wmap: WorkspaceMap,
+    track: Tracking,
+    planar: ReachResult,
+    vertical: ReachResult,
+    *,
+    command: str,
+    audited: dict | None = None,
+    certified: dict | None = None,
+):
     from hjreach.artifact import Artifact, SetSpec, Table
 
     p, k, d = cfg.p, cfg.k, cfg.delta
     teb_xy, teb_z = tebs(cfg, track, audited)
-    pad_xy, pad_z = math.sqrt(max(track.planner_min_xy, 0.0)), math.sqrt(max(track.planner_min_z, 0.0))
+    pad_xy, pad_z = (
+        math.sqrt(max(track.planner_min_xy, 0.0)),
+        math.sqrt(max(track.planner_min_z, 0.0)),
+    )
     tables = {}
-    for part, res, axes, units in (("planar", planar, PLANAR_AXES, PLANAR_UNITS),
-                                   ("vertical", vertical, VERTICAL_AXES, VERTICAL_UNITS)):
+    for part, res, axes, units in (
+        ("planar", planar, PLANAR_AXES, PLANAR_UNITS),
+        ("vertical", vertical, VERTICAL_AXES, VERTICAL_UNITS),
+    ):
         gs = _gridspec(res.grid, axes, units)
         (m2, s2), (mk, sk), (ml, sl) = res.margins["v2"], res.margins["vk"], res.margins["l"]
-        common = {"value_units": "m (signed phi_safe margin, min along the worst trajectory, minus the "
-                                 "per-node error bound: see margin_source)"}
+        common = {
+            "value_units": "m (signed phi_safe margin, min along the worst trajectory, minus the "
+            "per-node error bound: see margin_source)"
+        }
         tables[f"v_2delta_{part}"] = Table(
-            f"v_2delta_{part}", gs, res.v2, "value",
-            {"ttf2d": SetSpec(0.0, "le", f"TTF2D ({part}): some admissible input leaves phi_safe within "
-                                         f"2 Delta = {2 * d:g} s")},
-            m2, s2, {**common, "horizon_s": 2 * d})
+            f"v_2delta_{part}",
+            gs,
+            res.v2,
+            "value",
+            {
+                "ttf2d": SetSpec(
+                    0.0,
+                    "le",
+                    f"TTF2D ({part}): some admissible input leaves phi_safe within "
+                    f"2 Delta = {2 * d:g} s",
+                )
+            },
+            m2,
+            s2,
+            {**common, "horizon_s": 2 * d},
+        )
         tables[f"v_kdelta_{part}"] = Table(
-            f"v_kdelta_{part}", gs, res.vk, "value",
-            {"phi_safer": SetSpec(0.0, "gt", f"PhiSafer ({part}): no admissible input leaves phi_safe "
-                                             f"within k Delta = {k * d:g} s (k = {k})")},
-            mk, sk, {**common, "horizon_s": k * d, "k": k})
+            f"v_kdelta_{part}",
+            gs,
+            res.vk,
+            "value",
+            {
+                "phi_safer": SetSpec(
+                    0.0,
+                    "gt",
+                    f"PhiSafer ({part}): no admissible input leaves phi_safe "
+                    f"within k Delta = {k * d:g} s (k = {k})",
+                )
+            },
+            mk,
+            sk,
+            {**common, "horizon_s": k * d, "k": k},
+        )
         for key, name in (("v2", f"v_2delta_{part}"), ("vk", f"v_kdelta_{part}")):
             t_ = tables[name]
-            tables[name] = Table(t_.name, t_.grid, t_.values, t_.kind, t_.sets, t_.margin,
-                                 t_.margin_source.replace("{name}", name), t_.attrs)
+            tables[name] = Table(
+                t_.name,
+                t_.grid,
+                t_.values,
+                t_.kind,
+                t_.sets,
+                t_.margin,
+                t_.margin_source.replace("{name}", name),
+                t_.attrs,
+            )
             if certified and part in certified:
                 tables[f"{name}_certified"] = Table(
-                    f"{name}_certified", gs, certified[part][key].astype(np.float32), "certificate", {}, 0.0,
+                    f"{name}_certified",
+                    gs,
+                    certified[part][key].astype(np.float32),
+                    "certificate",
+                    {},
+                    0.0,
                     f"1 at the nodes of {name} all of whose cells the reach-box bound proves safe (not a DM table)",
-                    {"horizon_s": 2 * d if key == "v2" else k * d})
+                    {"horizon_s": 2 * d if key == "v2" else k * d},
+                )
             b = res.bounds[key]
             tables[f"{name}_error_bound"] = Table(
-                f"{name}_error_bound", gs, b.total, "error_bound", {}, 0.0,
+                f"{name}_error_bound",
+                gs,
+                b.total,
+                "error_bound",
+                {},
+                0.0,
                 f"the per-node bound e(x) subtracted from {name} (not a DM table)",
-                {"value_units": "m", "shipped_as": f"{name} = V - e",
-                 "parts_max": {k_: float(a.max()) for k_, a in b.parts.items()},
-                 "f_bound": reach_f_bounds(p, part), "period_s": max(cfg.ac_period, cfg.sc_period)})
+                {
+                    "value_units": "m",
+                    "shipped_as": f"{name} = V - e",
+                    "parts_max": {k_: float(a.max()) for k_, a in b.parts.items()},
+                    "f_bound": reach_f_bounds(p, part),
+                    "period_s": max(cfg.ac_period, cfg.sc_period),
+                },
+            )
         tables[f"phi_safe_{part}"] = Table(
-            f"phi_safe_{part}", gs, res.l, "value",
-            {"phi_safe": SetSpec(0.0, "gt", f"phi_safe ({part}): the straight braking path at a_ref_max, "
-                                            "inflated by the TEB, misses every obstacle and stays in the map")},
-            ml, sl, {"value_units": "m (closed-form margin minus its per-node interpolation bound)"})
+            f"phi_safe_{part}",
+            gs,
+            res.l,
+            "value",
+            {
+                "phi_safe": SetSpec(
+                    0.0,
+                    "gt",
+                    f"phi_safe ({part}): the straight braking path at a_ref_max, "
+                    "inflated by the TEB, misses every obstacle and stays in the map",
+                )
+            },
+            ml,
+            sl,
+            {"value_units": "m (closed-form margin minus its per-node interpolation bound)"},
+        )
         tables[f"ttf_{part}"] = Table(
-            f"ttf_{part}", gs, res.T, "time_to_failure", {}, 0.0, "for plots only (not a DM table)",
-            {"horizon_s": k * d, "output_times_s": [float(t) for t in res.times]})
+            f"ttf_{part}",
+            gs,
+            res.T,
+            "time_to_failure",
+            {},
+            0.0,
+            "for plots only (not a DM table)",
+            {"horizon_s": k * d, "output_times_s": [float(t) for t in res.times]},
+        )
     tables.update(_tracking_tables(cfg, track))
     th = math.radians(p["ac_theta_max_deg"])
-    scalars = {"teb_xy": teb_xy, "teb_z": teb_z, "handover_level_xy": track.c_xy, "handover_level_z": track.c_z,
-               "hold_allowance_xy": track.hold_xy, "hold_allowance_z": track.hold_z,
-               "teb_xy_without_hold": math.sqrt(track.c_xy),
-               "teb_origin_xy": math.sqrt(max(track.v0_xy, 0.0)),
-               "planner_padding_xy": pad_xy, "planner_padding_z": pad_z, "k": float(k),
-               "a_ac_xy": p["g"] * math.tan(th), "planar_dx": planar.grid.spacing[0],
-               "teb_xy_audited": (audited or {}).get("xy", 0.0), "teb_z_audited": (audited or {}).get("z", 0.0)}
+    scalars = {
+        "teb_xy": teb_xy,
+        "teb_z": teb_z,
+        "handover_level_xy": track.c_xy,
+        "handover_level_z": track.c_z,
+        "hold_allowance_xy": track.hold_xy,
+        "hold_allowance_z": track.hold_z,
+        "teb_xy_without_hold": math.sqrt(track.c_xy),
+        "teb_origin_xy": math.sqrt(max(track.v0_xy, 0.0)),
+        "planner_padding_xy": pad_xy,
+        "planner_padding_z": pad_z,
+        "k": float(k),
+        "a_ac_xy": p["g"] * math.tan(th),
+        "planar_dx": planar.grid.spacing[0],
+        "teb_xy_audited": (audited or {}).get("xy", 0.0),
+        "teb_z_audited": (audited or {}).get("z", 0.0),
+    }
     from synth.workspace import default_map_path
 
-    source = "artifacts/maps/city.json (default map)" if Path(wmap.source) == default_map_path() else wmap.source
-    meta = {"map": wmap.to_dict(), "map_source": source,
-            "planner_obstacles": wmap.inflated(max(pad_xy, pad_z)),
-            "phi_safe_inflated_obstacles": wmap.inflated(teb_xy),
-            "resolution": cfg.resolution, "preset": {k_: list(v) if isinstance(v, tuple) else v
-                                                      for k_, v in cfg.preset.items()},
-            "handover_argmax": {"theta": track.handover_argmax[0], "omega": track.handover_argmax[1]},
-            "tracking_converged": track.converged, "tracking_residual": track.residual,
-            "conventions": "T = min(T_planar, T_vertical): phi_safe/phi_safer are the intersection of the "
-                           "planar and vertical parts, ttf2d their union (FORMAT.md)."}
-    input_set = {"type": "box", "lo": [-th, -th, (p["g"] - p["ac_az_max"]) / p["kT"]],
-                 "hi": [th, th, (p["g"] + p["ac_az_max"]) / p["kT"]],
-                 "topic": INPUT_TOPIC, "channels": ["pitch_cmd_rad", "roll_cmd_rad", "thrust_cmd"]}
-    return Artifact(model=MODEL, delta=d, params=p, command=command, input_set=input_set,
-                    ac_period=cfg.ac_period, sc_period=cfg.sc_period, tables=tables, scalars=scalars,
-                    meta=meta, state_axes=STATE_AXES)
+    source = (
+        "artifacts/maps/city.json (default map)"
+        if Path(wmap.source) == default_map_path()
+        else wmap.source
+    )
+    meta = {
+        "map": wmap.to_dict(),
+        "map_source": source,
+        "planner_obstacles": wmap.inflated(max(pad_xy, pad_z)),
+        "phi_safe_inflated_obstacles": wmap.inflated(teb_xy),
+        "resolution": cfg.resolution,
+        "preset": {k_: list(v) if isinstance(v, tuple) else v for k_, v in cfg.preset.items()},
+        "handover_argmax": {"theta": track.handover_argmax[0], "omega": track.handover_argmax[1]},
+        "tracking_converged": track.converged,
+        "tracking_residual": track.residual,
+        "conventions": "T = min(T_planar, T_vertical): phi_safe/phi_safer are the intersection of the "
+        "planar and vertical parts, ttf2d their union (FORMAT.md).",
+    }
+    input_set = {
+        "type": "box",
+        "lo": [-th, -th, (p["g"] - p["ac_az_max"]) / p["kT"]],
+        "hi": [th, th, (p["g"] + p["ac_az_max"]) / p["kT"]],
+        "topic": INPUT_TOPIC,
+        "channels": ["pitch_cmd_rad", "roll_cmd_rad", "thrust_cmd"],
+    }
+    return Artifact(
+        model=MODEL,
+        delta=d,
+        params=p,
+        command=command,
+        input_set=input_set,
+        ac_period=cfg.ac_period,
+        sc_period=cfg.sc_period,
+        tables=tables,
+        scalars=scalars,
+        meta=meta,
+        state_axes=STATE_AXES,
+    )
 
 
-def estimate_memory(*, resolution: str = "default", params: dict | None = None,
-                    map_file: str | None = None) -> int:
+def estimate_memory(
+    *, resolution: str = "default", params: dict | None = None, map_file: str | None = None
+) -> int:
     """Rough peak bytes: 0.5 GiB of runtime plus ~400 bytes per planar node (the solve's output stack
     of ~14 horizons in float32 and float64, the error-bound arrays). Measured 1.23 GB RSS at default
     (2.1M nodes), 0.6 GB at coarse. The TEB is not known before the tracking solve; 1 m is assumed
     (the default contract's TEB is about that; a smaller TEB means a finer planar grid)."""
-    cfg = make_config(delta=0.1, resolution=resolution, params=params, ac_period=0.01, sc_period=0.01)
-    shape = planar_grid_shape(load_map(map_file), 1.0, cfg.preset["planar_spacing_per_teb"],
-                              cfg.preset["planar_v"])
+    cfg = make_config(
+        delta=0.1, resolution=resolution, params=params, ac_period=0.01, sc_period=0.01
+    )
+    shape = planar_grid_shape(
+        load_map(map_file), 1.0, cfg.preset["planar_spacing_per_teb"], cfg.preset["planar_v"]
+    )
     return int(512 * 2**20 + int(np.prod(shape)) * 400)
 
 
-def make_artifact(*, delta: float, resolution: str = "default", params: dict | None = None,
-                  ac_period: float = 0.01, sc_period: float = 0.01, map_file: str | None = None,
-                  progress: bool = True, command: str = ""):
+def make_artifact(
+    *,
+    delta: float,
+    resolution: str = "default",
+    params: dict | None = None,
+    ac_period: float = 0.01,
+    sc_period: float = 0.01,
+    map_file: str | None = None,
+    progress: bool = True,
+    command: str = "",
+):
     """Run the whole pipeline (`synth.quad10d`) and return the `Artifact` record (no file I/O)."""
-    run = validate_run(SPEC, delta=delta, ac_period=ac_period, sc_period=sc_period, resolution=resolution,
-                       map_file=map_file)
+    run = validate_run(
+        SPEC,
+        delta=delta,
+        ac_period=ac_period,
+        sc_period=sc_period,
+        resolution=resolution,
+        map_file=map_file,
+    )
     delta, ac_period, sc_period = run.delta, run.ac_period, run.sc_period
-    cfg = make_config(delta=delta, resolution=resolution, params=params, ac_period=ac_period,
-                      sc_period=sc_period)
+    cfg = make_config(
+        delta=delta, resolution=resolution, params=params, ac_period=ac_period, sc_period=sc_period
+    )
     wmap = load_map(map_file)
     t0 = time.perf_counter()
     track = solve_tracking(cfg, progress)
@@ -257,12 +449,18 @@ def make_artifact(*, delta: float, resolution: str = "default", params: dict | N
     audited = audit_tracker(cfg, track)
     t1 = time.perf_counter()
     teb_xy, teb_z = tebs(cfg, track, audited)
-    _say(progress, f"tracker audit with the shipped tables ({n_restored} z nodes at the box centre now "
-                   f"command the restoring law): largest errors x/y {audited['xy']:.4f} m ({audited['xy_how']}), "
-                   f"z {audited['z']:.4f} m ({audited['z_how']})")
-    _say(progress, f"TEB x/y {teb_xy:.3f} m (hand-over level {track.c_xy:.3f} m^2 + hold {track.hold_xy:.3f}), "
-                   f"z {teb_z:.3f} m (level {track.c_z:.4f} + hold {track.hold_z:.4f}); "
-                   f"planner padding {math.sqrt(max(track.planner_min_xy, 0)):.3f} m")
+    _say(
+        progress,
+        f"tracker audit with the shipped tables ({n_restored} z nodes at the box centre now "
+        f"command the restoring law): largest errors x/y {audited['xy']:.4f} m ({audited['xy_how']}), "
+        f"z {audited['z']:.4f} m ({audited['z_how']})",
+    )
+    _say(
+        progress,
+        f"TEB x/y {teb_xy:.3f} m (hand-over level {track.c_xy:.3f} m^2 + hold {track.hold_xy:.3f}), "
+        f"z {teb_z:.3f} m (level {track.c_z:.4f} + hold {track.hold_z:.4f}); "
+        f"planner padding {math.sqrt(max(track.planner_min_xy, 0)):.3f} m",
+    )
     spec = safe_set_spec(cfg.p, teb_xy, teb_z)
     planar = solve_planar(cfg, wmap, spec, progress)
     vertical = solve_vertical(cfg, wmap, spec, progress)
@@ -270,12 +468,17 @@ def make_artifact(*, delta: float, resolution: str = "default", params: dict | N
     planar, certified["planar"] = certify_reach(cfg, wmap, spec, planar, "planar")
     vertical, certified["vertical"] = certify_reach(cfg, wmap, spec, vertical, "vertical")
     t2 = time.perf_counter()
-    timings = {"tracking": round(t1 - t0, 2), "planar": round(planar.wall, 2),
-               "vertical": round(vertical.wall, 2), "total_solve": round(t2 - t0, 2),
-               "peak_rss_mib": round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, 1)}
+    timings = {
+        "tracking": round(t1 - t0, 2),
+        "planar": round(planar.wall, 2),
+        "vertical": round(vertical.wall, 2),
+        "total_solve": round(t2 - t0, 2),
+        "peak_rss_mib": round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, 1),
+    }
     _say(progress, f"solved in {t2 - t0:.1f} s; timings {json.dumps(timings)}")
-    art = to_artifact(cfg, wmap, track, planar, vertical, command=command, audited=audited,
-                      certified=certified)
+    art = to_artifact(
+        cfg, wmap, track, planar, vertical, command=command, audited=audited, certified=certified
+    )
     refuse_refuted(art, progress)
     return art
 

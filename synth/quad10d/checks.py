@@ -27,7 +27,9 @@ def spec_from_artifact(art) -> tuple[WorkspaceMap, SafeSetSpec]:
     return wmap, safe_set_spec(art.params, art.scalars["teb_xy"], art.scalars["teb_z"])
 
 
-def sample_phi_safer(art, n: int, rng: np.random.Generator, part: str = "planar", band: float | None = None):
+def sample_phi_safer(
+    art, n: int, rng: np.random.Generator, part: str = "planar", band: float | None = None
+):
     """Sample states where the table says PhiSafer (V_kDelta > eps), optionally within `band` of it."""
     t = art.tables[f"v_kdelta_{part}"]
     npg = t.grid
@@ -49,30 +51,58 @@ def sample_phi_safer(art, n: int, rng: np.random.Generator, part: str = "planar"
 
 
 def planar_inputs(p: dict) -> ro.PlanarInputs:
-    return ro.PlanarInputs(a_max=p["g"] * math.tan(math.radians(p["ac_theta_max_deg"])),
-                           d_p_max=p["d_x_max"], d_v_max=p["d_v_max"])
+    return ro.PlanarInputs(
+        a_max=p["g"] * math.tan(math.radians(p["ac_theta_max_deg"])),
+        d_p_max=p["d_x_max"],
+        d_v_max=p["d_v_max"],
+    )
 
 
 def tracker_params(p: dict) -> ro.TrackerParams:
-    return ro.TrackerParams(n0=p["n0"], d1=p["d1"], d0=p["d0"], g=p["g"], u_max=math.radians(p["u_max_deg"]),
-                            a_ref_max=p["a_ref_max"], d_x_max=p["d_x_max"], d_v_max=p["d_v_max"])
+    return ro.TrackerParams(
+        n0=p["n0"],
+        d1=p["d1"],
+        d0=p["d0"],
+        g=p["g"],
+        u_max=math.radians(p["u_max_deg"]),
+        a_ref_max=p["a_ref_max"],
+        d_x_max=p["d_x_max"],
+        d_v_max=p["d_v_max"],
+    )
 
 
 def tracker_z_params(p: dict) -> ro.TrackerZParams:
-    return ro.TrackerZParams(kT=p["kT"], g=p["g"], u_T_min=p["u_T_min"], u_T_max=p["u_T_max"],
-                             a_ref_max=p["a_ref_max_z"], d_z_max=p["d_x_max"], d_v_max=p["d_v_max"])
+    return ro.TrackerZParams(
+        kT=p["kT"],
+        g=p["g"],
+        u_T_min=p["u_T_min"],
+        u_T_max=p["u_T_max"],
+        a_ref_max=p["a_ref_max_z"],
+        d_z_max=p["d_x_max"],
+        d_v_max=p["d_v_max"],
+    )
 
 
 def handover_states(p: dict, n_side: int = 7) -> np.ndarray:
     """(0, 0, theta, omega) on an n_side x n_side lattice of the AC contract box (corners included)."""
-    th = np.linspace(-math.radians(p["ac_theta_max_deg"]), math.radians(p["ac_theta_max_deg"]), n_side)
+    th = np.linspace(
+        -math.radians(p["ac_theta_max_deg"]), math.radians(p["ac_theta_max_deg"]), n_side
+    )
     om = np.linspace(-p["ac_omega_max"], p["ac_omega_max"], n_side)
     TH, OM = np.meshgrid(th, om, indexing="ij")
     return np.stack([np.zeros(TH.size), np.zeros(TH.size), TH.ravel(), OM.ravel()], axis=-1)
 
 
-def check(artifact, *, ac_period: float | None = None, sc_period: float | None = None,
-          samples: int = 600, seed: int = 0, full: bool = False, audit_tables: bool = True) -> list[CheckResult]:
+def check(
+    artifact,
+    *,
+    ac_period: float | None = None,
+    sc_period: float | None = None,
+    samples: int = 600,
+    seed: int = 0,
+    full: bool = False,
+    audit_tables: bool = True,
+) -> list[CheckResult]:
     """P3 and the TEB level, checked independently of the tables' own set logic, then the audit
     (`consistency_checks`, `audit`: `full` runs the fuller counterexample search; `audit_tables`
     False skips the table audit and the PhiSafer share, the two slow parts)."""
@@ -87,52 +117,86 @@ def check(artifact, *, ac_period: float | None = None, sc_period: float | None =
     inputs = planar_inputs(p)
 
     # P3 planar: rollouts from sampled PhiSafer states (half near its boundary)
-    xs = np.concatenate([sample_phi_safer(art, samples // 2, rng),
-                         sample_phi_safer(art, samples - samples // 2, rng, band=0.3)])
+    xs = np.concatenate(
+        [
+            sample_phi_safer(art, samples // 2, rng),
+            sample_phi_safer(art, samples - samples // 2, rng, band=0.3),
+        ]
+    )
     if xs.shape[0] == 0:
-        results.append(CheckResult("P3 planar rollouts", False, "no PhiSafer state found to sample"))
+        results.append(
+            CheckResult("P3 planar rollouts", False, "no PhiSafer state found to sample")
+        )
     else:
         r = ro.planar_worst_case_rollouts(xs, wmap, spec, inputs, horizon=horizon, ac_period=ac)
         worst = float(np.min(r["min_margin"]))
-        results.append(CheckResult(
-            "P3 planar rollouts", worst > 0,
-            f"{xs.shape[0]} PhiSafer states x {r['signals']} bang-bang signals over 2 Delta = {horizon:g} s (AC period "
-            f"{ac:g} s): min closed-form phi_safe margin {worst:.4f} m"))
+        results.append(
+            CheckResult(
+                "P3 planar rollouts",
+                worst > 0,
+                f"{xs.shape[0]} PhiSafer states x {r['signals']} bang-bang signals over 2 Delta = {horizon:g} s (AC period "
+                f"{ac:g} s): min closed-form phi_safe margin {worst:.4f} m",
+            )
+        )
     # P3 planar per-cell bound
     results.append(_cell_check(art, "planar", wmap, spec, horizon))
     # P3 vertical
     zs = sample_phi_safer(art, samples, rng, part="vertical")
     if zs.shape[0]:
         a_lo, a_hi = -p["ac_az_max"], p["ac_az_max"]
-        rz = ro.vertical_worst_case_rollouts(zs, wmap, spec, (a_lo, a_hi), p["d_x_max"], p["d_v_max"],
-                                             horizon=horizon, ac_period=ac)
+        rz = ro.vertical_worst_case_rollouts(
+            zs, wmap, spec, (a_lo, a_hi), p["d_x_max"], p["d_v_max"], horizon=horizon, ac_period=ac
+        )
         worst = float(np.min(rz["min_margin"]))
-        results.append(CheckResult("P3 vertical rollouts", worst > 0,
-                                   f"{zs.shape[0]} PhiSafer states x 27 thrust signals: min margin {worst:.4f} m"))
+        results.append(
+            CheckResult(
+                "P3 vertical rollouts",
+                worst > 0,
+                f"{zs.shape[0]} PhiSafer states x 27 thrust signals: min margin {worst:.4f} m",
+            )
+        )
     else:
-        results.append(CheckResult("P3 vertical rollouts", False, "no PhiSafer state found to sample"))
+        results.append(
+            CheckResult("P3 vertical rollouts", False, "no PhiSafer state found to sample")
+        )
     results.append(_cell_check(art, "vertical", wmap, spec, horizon))
     results += _margin_checks(art, wmap, spec, period=max(ac, sc))
     # TEB level: tracker rollouts from hand-over states, worst case from the value gradient
     tv = art.tables["tracking_value_xy"]
     x0 = handover_states(p)
-    r = ro.tracker_rollouts_x(tv.grid, np.asarray(tv.values, float), x0, tracker_params(p),
-                              horizon=5.0, sc_period=sc)
+    r = ro.tracker_rollouts_x(
+        tv.grid, np.asarray(tv.values, float), x0, tracker_params(p), horizon=5.0, sc_period=sc
+    )
     worst = float(r["max_err"].max())
     teb = art.scalars["teb_xy"]
-    results.append(CheckResult(
-        "TEB x/y level", worst <= teb and not r["left_grid"].any(),
-        f"{x0.shape[0]} hand-over states (0,0,theta,omega) on the contract box, 5 s, tracker held "
-        f"{sc:g} s, worst-case reference/disturbance from the value gradient: max |x_r| {worst:.4f} m "
-        f"<= TEB {teb:.4f} m"))
+    results.append(
+        CheckResult(
+            "TEB x/y level",
+            worst <= teb and not r["left_grid"].any(),
+            f"{x0.shape[0]} hand-over states (0,0,theta,omega) on the contract box, 5 s, tracker held "
+            f"{sc:g} s, worst-case reference/disturbance from the value gradient: max |x_r| {worst:.4f} m "
+            f"<= TEB {teb:.4f} m",
+        )
+    )
     tz = art.tables["tracking_value_z"]
-    rz = ro.tracker_rollouts_z(tz.grid, np.asarray(tz.values, float), np.zeros((1, 2)),
-                               tracker_z_params(p), horizon=5.0, sc_period=sc)
+    rz = ro.tracker_rollouts_z(
+        tz.grid,
+        np.asarray(tz.values, float),
+        np.zeros((1, 2)),
+        tracker_z_params(p),
+        horizon=5.0,
+        sc_period=sc,
+    )
     worst_z = float(rz["max_err"].max())
-    results.append(CheckResult("TEB z level", worst_z <= art.scalars["teb_z"] + 1e-9,
-                               f"from (0, 0): max |z_r| {worst_z:.4f} m <= TEB_z {art.scalars['teb_z']:.4f} m"))
+    results.append(
+        CheckResult(
+            "TEB z level",
+            worst_z <= art.scalars["teb_z"] + 1e-9,
+            f"from (0, 0): max |z_r| {worst_z:.4f} m <= TEB_z {art.scalars['teb_z']:.4f} m",
+        )
+    )
     results += teb_checks(art, sc_period=sc, full=full)
-    # the audit (issue 10): closed forms re-derived, counterexample search on every DM table
+    # the audit: closed forms re-derived, counterexample search on every DM table
     results += consistency_checks(art)
     if audit_tables:
         results += [a.result() for a in audit(art, ac_period=ac, full=full, seed=seed)]
@@ -140,8 +204,14 @@ def check(artifact, *, ac_period: float | None = None, sc_period: float | None =
     return results
 
 
-def _margin_checks(art, wmap: WorkspaceMap, spec: SafeSetSpec, *, period: float,
-                   parts: tuple[str, ...] = ("planar", "vertical")) -> list[CheckResult]:
+def _margin_checks(
+    art,
+    wmap: WorkspaceMap,
+    spec: SafeSetSpec,
+    *,
+    period: float,
+    parts: tuple[str, ...] = ("planar", "vertical"),
+) -> list[CheckResult]:
     """The set tables' error bounds, recomputed with `synth.margins` from what the file holds.
 
     V tables (shipped as V - e with the per-node bound e in `<table>_error_bound`): with V = table + e,
@@ -167,7 +237,9 @@ def _margin_checks(art, wmap: WorkspaceMap, spec: SafeSetSpec, *, period: float,
             e = np.asarray(eb.values, float)
             raw = np.asarray(t.values, float) + e
             try:
-                need = node_error_bound(t.grid, raw, f_bound=reach_f_bounds(art.params, part), period=period).total
+                need = node_error_bound(
+                    t.grid, raw, f_bound=reach_f_bounds(art.params, part), period=period
+                ).total
             except _CE as exc:
                 ok = False
                 detail.append(f"{name}: {exc}")
@@ -177,11 +249,19 @@ def _margin_checks(art, wmap: WorkspaceMap, spec: SafeSetSpec, *, period: float,
             cert = art.tables.get(f"{name}_certified")
             if cert is not None:
                 mask = np.asarray(cert.values) > 0.5
-                H = 2 * art.delta if name.startswith("v_2delta") else int(art.params["k"]) * art.delta
-                redo = ro.certified_nodes(t.grid, ro.certify_cells(t.grid, _cell_bound_fn(art, part, wmap, spec, H)))
+                H = (
+                    2 * art.delta
+                    if name.startswith("v_2delta")
+                    else int(art.params["k"]) * art.delta
+                )
+                redo = ro.certified_nodes(
+                    t.grid, ro.certify_cells(t.grid, _cell_bound_fn(art, part, wmap, spec, H))
+                )
                 n_bad = int(np.sum(mask & ~redo))
                 ok &= n_bad == 0
-                detail.append(f"{name}: {int(mask.sum())} certified nodes, {n_bad} not re-certified")
+                detail.append(
+                    f"{name}: {int(mask.sum())} certified nodes, {n_bad} not re-certified"
+                )
                 # the recomputed bound reads slopes from table + e, which is V only off the certified
                 # nodes: compare where no certified node is within 2 nodes (the audit covers the rest)
                 away = ~_dilate_mask(mask, 2)
@@ -189,7 +269,9 @@ def _margin_checks(art, wmap: WorkspaceMap, spec: SafeSetSpec, *, period: float,
             ok &= slack >= -tol
             f32 = float32_term(t.values).value
             ok &= t.margin >= f32 * (1 - 1e-6)
-            detail.append(f"{name}: min(e - recomputed) {slack:.3g} m, margin {t.margin:.3g} >= float32 {f32:.3g}")
+            detail.append(
+                f"{name}: min(e - recomputed) {slack:.3g} m, margin {t.margin:.3g} >= float32 {f32:.3g}"
+            )
         t = art.tables[f"phi_safe_{part}"]
         X = t.grid.states
         l = planar_margin(X, wmap, spec) if part == "planar" else vertical_margin(X, wmap, spec)
@@ -197,10 +279,17 @@ def _margin_checks(art, wmap: WorkspaceMap, spec: SafeSetSpec, *, period: float,
         tol = 2.0**-20 * np.abs(l).max()
         slack = float(np.min(need - np.asarray(t.values, float)))
         ok &= slack >= -tol and t.margin >= float32_term(t.values).value * (1 - 1e-6)
-        detail.append(f"phi_safe_{part}: min(closed form - interpolation bound - table) {slack:.3g} m")
-        out.append(CheckResult(f"margins {part}", bool(ok),
-                               f"recomputed with synth.margins for a controller period {period:g} s: "
-                               + "; ".join(detail)))
+        detail.append(
+            f"phi_safe_{part}: min(closed form - interpolation bound - table) {slack:.3g} m"
+        )
+        out.append(
+            CheckResult(
+                f"margins {part}",
+                bool(ok),
+                f"recomputed with synth.margins for a controller period {period:g} s: "
+                + "; ".join(detail),
+            )
+        )
     return out
 
 
@@ -218,12 +307,24 @@ def _dilate_mask(mask: np.ndarray, r: int) -> np.ndarray:
 def _cell_bound_fn(art, part: str, wmap: WorkspaceMap, spec: SafeSetSpec, horizon: float):
     p = art.params
     if part == "planar":
-        return lambda lo, hi: ro.planar_cell_bound(lo, hi, wmap, spec, planar_inputs(p), horizon=horizon)
-    return lambda lo, hi: ro.vertical_cell_bound(lo, hi, wmap, spec, (-p["ac_az_max"], p["ac_az_max"]),
-                                                 p["d_x_max"], p["d_v_max"], horizon=horizon)
+        return lambda lo, hi: ro.planar_cell_bound(
+            lo, hi, wmap, spec, planar_inputs(p), horizon=horizon
+        )
+    return lambda lo, hi: ro.vertical_cell_bound(
+        lo,
+        hi,
+        wmap,
+        spec,
+        (-p["ac_az_max"], p["ac_az_max"]),
+        p["d_x_max"],
+        p["d_v_max"],
+        horizon=horizon,
+    )
 
 
-def _cell_check(art, part: str, wmap: WorkspaceMap, spec: SafeSetSpec, horizon: float) -> CheckResult:
+def _cell_check(
+    art, part: str, wmap: WorkspaceMap, spec: SafeSetSpec, horizon: float
+) -> CheckResult:
     """Every grid cell containing a PhiSafer point: its worst-case 2 Delta reach box stays in phi_safe.
 
     A cell contains PhiSafer points iff its largest corner value exceeds eps (the interpolant is
@@ -236,7 +337,9 @@ def _cell_check(art, part: str, wmap: WorkspaceMap, spec: SafeSetSpec, horizon: 
     d = v.ndim
     cmax = v
     for j in range(d):
-        cmax = np.maximum(cmax.take(range(cmax.shape[j] - 1), axis=j), cmax.take(range(1, cmax.shape[j]), axis=j))
+        cmax = np.maximum(
+            cmax.take(range(cmax.shape[j] - 1), axis=j), cmax.take(range(1, cmax.shape[j]), axis=j)
+        )
     idx = np.argwhere(cmax > t.margin)
     dx = np.asarray(npg.spacing)
     lo = np.asarray(npg.lo) + idx * dx
@@ -247,27 +350,34 @@ def _cell_check(art, part: str, wmap: WorkspaceMap, spec: SafeSetSpec, horizon: 
         if part == "planar":
             return ro.planar_cell_bound(clo, chi, wmap, spec, planar_inputs(p), horizon=horizon)
         a_lo, a_hi = -p["ac_az_max"], p["ac_az_max"]
-        return ro.vertical_cell_bound(clo, chi, wmap, spec, (a_lo, a_hi), p["d_x_max"], p["d_v_max"],
-                                      horizon=horizon)
+        return ro.vertical_cell_bound(
+            clo, chi, wmap, spec, (a_lo, a_hi), p["d_x_max"], p["d_v_max"], horizon=horizon
+        )
 
     ok = bound(lo, hi) if idx.size else np.zeros(0, bool)
     failed = np.flatnonzero(~ok)
     refined_fail = 0
     if failed.size:
         import itertools
+
         for offs in itertools.product((0.0, 0.5), repeat=d):
             slo = lo[failed] + np.asarray(offs) * dx
             shi = slo + dx / 2
-            corners = np.stack([slo + np.asarray(c) * dx / 2 for c in itertools.product((0, 1), repeat=d)], 1)
+            corners = np.stack(
+                [slo + np.asarray(c) * dx / 2 for c in itertools.product((0, 1), repeat=d)], 1
+            )
             vals = npg.interpolate(v, corners.reshape(-1, d)).reshape(len(failed), -1)
             need = vals.max(axis=1) > t.margin
             sub_ok = bound(slo, shi)
             refined_fail += int(np.sum(need & ~sub_ok))
     passed = refined_fail == 0
-    return CheckResult(f"P3 {part} per-cell bound", passed,
-                       f"{idx.shape[0]} cells contain PhiSafer points; {idx.shape[0] - failed.size} certified "
-                       f"directly, {failed.size} split in 2^{d} subcells, {refined_fail} subcells not certified "
-                       f"(worst-case reach box over 2 Delta in 20 windows vs the closed-form phi_safe)")
+    return CheckResult(
+        f"P3 {part} per-cell bound",
+        passed,
+        f"{idx.shape[0]} cells contain PhiSafer points; {idx.shape[0] - failed.size} certified "
+        f"directly, {failed.size} split in 2^{d} subcells, {refined_fail} subcells not certified "
+        f"(worst-case reach box over 2 Delta in 20 windows vs the closed-form phi_safe)",
+    )
 
 
 def summary(artifact) -> str:
@@ -277,36 +387,51 @@ def summary(artifact) -> str:
     m = art.meta.get("map", {})
     lines = [
         "  quad10d tracking error bounds:",
-        (f"    FaSTrack planner padding (kinematic planner |b| <= {p['b_max']:g} m/s): "
-         f"x/y {s['planner_padding_xy']:.3f} m, z {s['planner_padding_z']:.3f} m"),
-        (f"    hand-over level c = max V(0, 0, theta, omega) over the AC contract |theta| <= "
-         f"{p['ac_theta_max_deg']:g} deg, |omega| <= {p['ac_omega_max']:g} rad/s (a_ref_max {p['a_ref_max']:g} m/s^2): "
-         f"{s['handover_level_xy']:.4f} m^2 (sqrt c = {s['teb_xy_without_hold']:.3f} m; "
-         f"{s['teb_origin_xy']:.3f} m from rest); z: c_z = {s['handover_level_z']:.4f} m^2"),
-        (f"    TEB used (phi_safe inflation, grid spacing) = sqrt(c + {p['teb_hold_factor']:g} x hold "
-         f"allowance): x/y {s['teb_xy']:.3f} m (hold {s['hold_allowance_xy']:.4f} m^2), "
-         f"z {s['teb_z']:.3f} m (hold {s['hold_allowance_z']:.4f} m^2)"),
-        (f"    map {m.get('name', '?')}: {len(m.get('obstacles', []))} obstacles; planar dx "
-         f"{s['planar_dx']:.3f} m (TEB / {s['teb_xy'] / s['planar_dx']:.2f}); PhiSafer = T > {int(s['k'])} Delta"),
+        (
+            f"    FaSTrack planner padding (kinematic planner |b| <= {p['b_max']:g} m/s): "
+            f"x/y {s['planner_padding_xy']:.3f} m, z {s['planner_padding_z']:.3f} m"
+        ),
+        (
+            f"    hand-over level c = max V(0, 0, theta, omega) over the AC contract |theta| <= "
+            f"{p['ac_theta_max_deg']:g} deg, |omega| <= {p['ac_omega_max']:g} rad/s (a_ref_max {p['a_ref_max']:g} m/s^2): "
+            f"{s['handover_level_xy']:.4f} m^2 (sqrt c = {s['teb_xy_without_hold']:.3f} m; "
+            f"{s['teb_origin_xy']:.3f} m from rest); z: c_z = {s['handover_level_z']:.4f} m^2"
+        ),
+        (
+            f"    TEB used (phi_safe inflation, grid spacing) = sqrt(c + {p['teb_hold_factor']:g} x hold "
+            f"allowance): x/y {s['teb_xy']:.3f} m (hold {s['hold_allowance_xy']:.4f} m^2), "
+            f"z {s['teb_z']:.3f} m (hold {s['hold_allowance_z']:.4f} m^2)"
+        ),
+        (
+            f"    map {m.get('name', '?')}: {len(m.get('obstacles', []))} obstacles; planar dx "
+            f"{s['planar_dx']:.3f} m (TEB / {s['teb_xy'] / s['planar_dx']:.2f}); PhiSafer = T > {int(s['k'])} Delta"
+        ),
     ]
     return "\n".join(lines)
 
 
 # ---------------------------------------------------------------------------------------------
-# the audit (issue 10): counterexample search on every DM table, closed forms re-derived
+# the audit: counterexample search on every DM table, closed forms re-derived
 
 
 #: (table, set, direction the semantics needs): PhiSafer/phi_safe claim safety inside, TTF2D outside
-DM_SETS = (("v_2delta_planar", "ttf2d", "le"), ("v_kdelta_planar", "phi_safer", "gt"),
-           ("phi_safe_planar", "phi_safe", "gt"), ("v_2delta_vertical", "ttf2d", "le"),
-           ("v_kdelta_vertical", "phi_safer", "gt"), ("phi_safe_vertical", "phi_safe", "gt"))
+DM_SETS = (
+    ("v_2delta_planar", "ttf2d", "le"),
+    ("v_kdelta_planar", "phi_safer", "gt"),
+    ("phi_safe_planar", "phi_safe", "gt"),
+    ("v_2delta_vertical", "ttf2d", "le"),
+    ("v_kdelta_vertical", "phi_safer", "gt"),
+    ("phi_safe_vertical", "phi_safe", "gt"),
+)
 
 
 def expected_input_set(p: dict) -> dict:
     """The reach problems' input box, re-derived from the parameters (pitch, roll, thrust)."""
     th = math.radians(p["ac_theta_max_deg"])
-    return {"lo": [-th, -th, (p["g"] - p["ac_az_max"]) / p["kT"]],
-            "hi": [th, th, (p["g"] + p["ac_az_max"]) / p["kT"]]}
+    return {
+        "lo": [-th, -th, (p["g"] - p["ac_az_max"]) / p["kT"]],
+        "hi": [th, th, (p["g"] + p["ac_az_max"]) / p["kT"]],
+    }
 
 
 def consistency_checks(art) -> list[CheckResult]:
@@ -320,38 +445,73 @@ def consistency_checks(art) -> list[CheckResult]:
     out = []
     want = expected_input_set(p)
     got = art.input_set or {}
-    pairs = [(f"input_set.{k}[{i}]", float(np.asarray(got.get(k, [np.nan] * 3), float)[i]), float(want[k][i]))
-             for k in ("lo", "hi") for i in range(3)]
-    pairs.append(("a_ac_xy = g tan(ac_theta_max)", s["a_ac_xy"], p["g"] * math.tan(math.radians(p["ac_theta_max_deg"]))))
+    pairs = [
+        (
+            f"input_set.{k}[{i}]",
+            float(np.asarray(got.get(k, [np.nan] * 3), float)[i]),
+            float(want[k][i]),
+        )
+        for k in ("lo", "hi")
+        for i in range(3)
+    ]
+    pairs.append(
+        (
+            "a_ac_xy = g tan(ac_theta_max)",
+            s["a_ac_xy"],
+            p["g"] * math.tan(math.radians(p["ac_theta_max_deg"])),
+        )
+    )
     out.append(consistency("input set from the parameters", pairs, rtol=1e-9))
     tv, tz = art.tables["tracking_value_xy"], art.tables["tracking_value_z"]
-    c_xy, _ = handover_level(tv.grid, np.asarray(tv.values, float), math.radians(p["ac_theta_max_deg"]),
-                             p["ac_omega_max"])
+    c_xy, _ = handover_level(
+        tv.grid,
+        np.asarray(tv.values, float),
+        math.radians(p["ac_theta_max_deg"]),
+        p["ac_omega_max"],
+    )
     c_z = max(float(tz.grid.interpolate(np.asarray(tz.values, float), np.zeros((1, 2)))[0]), 0.0)
     f = p["teb_hold_factor"]
     teb_xy = math.sqrt(c_xy + f * s["hold_allowance_xy"])
     teb_z_formula = math.sqrt(c_z + f * s["hold_allowance_z"])
     # a TEB may exceed its formula: synthesis raises it to TEB_AUDIT_FACTOR x the largest error the
     # tracker audit reached (scalars teb_*_audited)
-    pairs = [("handover_level_xy (max of the tracking table over the AC contract)", s["handover_level_xy"], c_xy),
-             ("handover_level_z (tracking table at 0)", s["handover_level_z"], c_z),
-             ("teb_xy = max(sqrt(c + f hold), factor x audited)", s["teb_xy"],
-              max(teb_xy, TEB_AUDIT_FACTOR * s.get("teb_xy_audited", 0.0))),
-             ("teb_z = max(sqrt(c_z + f hold_z), factor x audited)", s["teb_z"],
-              max(teb_z_formula, TEB_AUDIT_FACTOR * s.get("teb_z_audited", 0.0)))]
+    pairs = [
+        (
+            "handover_level_xy (max of the tracking table over the AC contract)",
+            s["handover_level_xy"],
+            c_xy,
+        ),
+        ("handover_level_z (tracking table at 0)", s["handover_level_z"], c_z),
+        (
+            "teb_xy = max(sqrt(c + f hold), factor x audited)",
+            s["teb_xy"],
+            max(teb_xy, TEB_AUDIT_FACTOR * s.get("teb_xy_audited", 0.0)),
+        ),
+        (
+            "teb_z = max(sqrt(c_z + f hold_z), factor x audited)",
+            s["teb_z"],
+            max(teb_z_formula, TEB_AUDIT_FACTOR * s.get("teb_z_audited", 0.0)),
+        ),
+    ]
     out.append(consistency("TEB levels from the tracking tables", pairs, rtol=1e-6))
     wmap = map_from_dict(art.meta["map"])
     pairs = []
-    for key, pad in (("phi_safe_inflated_obstacles", s["teb_xy"]),
-                     ("planner_obstacles", max(s["planner_padding_xy"], s["planner_padding_z"]))):
+    for key, pad in (
+        ("phi_safe_inflated_obstacles", s["teb_xy"]),
+        ("planner_obstacles", max(s["planner_padding_xy"], s["planner_padding_z"])),
+    ):
         stored = art.meta.get(key, [])
         for o_s, o_w in itertools.zip_longest(stored, wmap.inflated(pad), fillvalue=None):
             if o_s is None or o_w is None:
-                pairs.append((f"{key}: obstacle count", float(len(stored)), float(len(wmap.obstacles))))
+                pairs.append(
+                    (f"{key}: obstacle count", float(len(stored)), float(len(wmap.obstacles)))
+                )
                 break
             for k in ("min", "max"):
                 for i in range(3):
-                    pairs.append((f"{key} {o_w['name']}.{k}[{i}]", float(o_s[k][i]), float(o_w[k][i])))
+                    pairs.append(
+                        (f"{key} {o_w['name']}.{k}[{i}]", float(o_s[k][i]), float(o_w[k][i]))
+                    )
     out.append(consistency("map inflation from the TEBs", pairs, rtol=1e-9))
     bad = []
     for name, set_name, holds in DM_SETS:
@@ -359,14 +519,29 @@ def consistency_checks(art) -> list[CheckResult]:
         if t is None or set_name not in t.sets:
             bad.append(f"{name}: no set {set_name}")
         elif t.sets[set_name].holds != holds:
-            bad.append(f"{name}.{set_name}: holds {t.sets[set_name].holds!r}, its meaning needs {holds!r}")
-    out.append(CheckResult("set directions", not bad,
-                           "; ".join(bad) if bad else f"{len(DM_SETS)} DM sets in the direction their meaning needs"))
+            bad.append(
+                f"{name}.{set_name}: holds {t.sets[set_name].holds!r}, its meaning needs {holds!r}"
+            )
+    out.append(
+        CheckResult(
+            "set directions",
+            not bad,
+            "; ".join(bad)
+            if bad
+            else f"{len(DM_SETS)} DM sets in the direction their meaning needs",
+        )
+    )
     return out
 
 
-def audit(artifact, *, ac_period: float | None = None, full: bool = False, seed: int = 0,
-          tables: tuple[str, ...] | None = None) -> list:
+def audit(
+    artifact,
+    *,
+    ac_period: float | None = None,
+    full: bool = False,
+    seed: int = 0,
+    tables: tuple[str, ...] | None = None,
+) -> list:
     """Counterexample search on every DM table (`synth.audit`), in the direction the file states,
     at the artifact's command hold. Returns `TableAudit`s (planar/vertical TTF2D, PhiSafer, phi_safe).
 
@@ -388,32 +563,55 @@ def audit(artifact, *, ac_period: float | None = None, full: bool = False, seed:
     n_worst = 256 if full else 32
     out = []
     for part in ("planar", "vertical"):
-        for name, set_name in ((f"v_2delta_{part}", "ttf2d"), (f"v_kdelta_{part}", "phi_safer"),
-                               (f"phi_safe_{part}", "phi_safe")):
+        for name, set_name in (
+            (f"v_2delta_{part}", "ttf2d"),
+            (f"v_kdelta_{part}", "phi_safer"),
+            (f"phi_safe_{part}", "phi_safe"),
+        ):
             if tables is not None and name not in tables:
                 continue
             t = art.tables[name]
             # horizons from the DM's semantics (2 Delta, k Delta), not from the tables' attributes
-            H = {"ttf2d": 2 * art.delta, "phi_safer": int(p["k"]) * art.delta, "phi_safe": 0.0}[set_name]
+            H = {"ttf2d": 2 * art.delta, "phi_safer": int(p["k"]) * art.delta, "phi_safe": 0.0}[
+                set_name
+            ]
             if set_name == "phi_safe":
-                fn = (lambda X: planar_margin(X, wmap, spec)) if part == "planar" else (
-                    lambda X: vertical_margin(X, wmap, spec))
+                fn = (
+                    (lambda X: planar_margin(X, wmap, spec))
+                    if part == "planar"
+                    else (lambda X: vertical_margin(X, wmap, spec))
+                )
                 adv = "none needed (the closed form at the state)"
             elif part == "vertical":
-                fn = (lambda X, H=H: ro.vertical_exact_slack(X, wmap, spec, a_rng, p["d_x_max"], p["d_v_max"],
-                                                            horizon=H))
+                fn = lambda X, H=H: ro.vertical_exact_slack(
+                    X, wmap, spec, a_rng, p["d_x_max"], p["d_v_max"], horizon=H
+                )
                 adv = "exact (constant full thrust up or down, disturbance aligned)"
             else:
-                fn = (lambda X, H=H, t=t: _planar_slack(X, t, wmap, spec, inputs, H, ac, n_worst, full))
-                adv = (f"value gradient, 9 constant corners, 8 reversals, then one switch between any "
-                       f"two corners at {'every' if full else 'every other'} of the "
-                       f"{max(1, round(H / ac)) - 1} hold boundaries on the {n_worst} worst"
-                       + (", two switches" if full else "") + f"; AC hold {ac:g} s")
+                fn = lambda X, H=H, t=t: _planar_slack(
+                    X, t, wmap, spec, inputs, H, ac, n_worst, full
+                )
+                adv = (
+                    f"value gradient, 9 constant corners, 8 reversals, then one switch between any "
+                    f"two corners at {'every' if full else 'every other'} of the "
+                    f"{max(1, round(H / ac)) - 1} hold boundaries on the {n_worst} worst"
+                    + (", two switches" if full else "")
+                    + f"; AC hold {ac:g} s"
+                )
             band = 0.5 if part == "planar" else 0.25
-            res = audit_table(t, set_name, fn, horizon=H, band=band, adversaries=adv,
-                              refine=1 if part == "planar" else 4, n_random=4000 if part == "planar" else 2000,
-                              max_lattice=(4000 if full else 1000) if part == "planar" else 20000,
-                              max_states=(12000 if full else 3000) if part == "planar" else None, rng=rng)
+            res = audit_table(
+                t,
+                set_name,
+                fn,
+                horizon=H,
+                band=band,
+                adversaries=adv,
+                refine=1 if part == "planar" else 4,
+                n_random=4000 if part == "planar" else 2000,
+                max_lattice=(4000 if full else 1000) if part == "planar" else 20000,
+                max_states=(12000 if full else 3000) if part == "planar" else None,
+                rng=rng,
+            )
             out.append(res)
     return out
 
@@ -424,12 +622,27 @@ def _planar_slack(X, table, wmap, spec, inputs, horizon, ac, n_worst, full):
     boundary unless `full`; `full` adds two-switch signals)."""
     periods = max(1, round(horizon / ac))
     seg = horizon / periods
-    m = ro.planar_signals_margin(X, ro.planar_constant_signals(periods), wmap, spec, inputs, seg).min(axis=1)
-    m = np.minimum(m, ro.planar_gradient_adversary(X, table.grid, np.asarray(table.values, float), wmap, spec,
-                                                   inputs, horizon=horizon, ac_period=ac))
+    m = ro.planar_signals_margin(
+        X, ro.planar_constant_signals(periods), wmap, spec, inputs, seg
+    ).min(axis=1)
+    m = np.minimum(
+        m,
+        ro.planar_gradient_adversary(
+            X,
+            table.grid,
+            np.asarray(table.values, float),
+            wmap,
+            spec,
+            inputs,
+            horizon=horizon,
+            ac_period=ac,
+        ),
+    )
     worst = np.argsort(m)[:n_worst]
     sw = ro.planar_switch_signals(periods, stride=1 if full else 2, two_switches=full)
-    m[worst] = np.minimum(m[worst], ro.planar_signals_margin(X[worst], sw, wmap, spec, inputs, seg).min(axis=1))
+    m[worst] = np.minimum(
+        m[worst], ro.planar_signals_margin(X[worst], sw, wmap, spec, inputs, seg).min(axis=1)
+    )
     return m
 
 
@@ -448,26 +661,53 @@ def handover_corners(p: dict) -> np.ndarray:
     return handover_states(p, n_side=3)
 
 
-def tracker_errors(control_xy, value_xy, control_z, value_z, p: dict, *, sc_period: float,
-                   full: bool = False) -> dict:
+def tracker_errors(
+    control_xy, value_xy, control_z, value_z, p: dict, *, sc_period: float, full: bool = False
+) -> dict:
     """The largest tracking errors the audit's adversaries reach with the shipped nearest-node tables
     (`ro.tracked_error_z`, `ro.tracked_error_x`; `full` adds the (mu + lambda) schedule search on z
     and all 49 hand-over states on x/y). Arguments are `hjreach.artifact.Table`s."""
-    rz = ro.tracked_error_z(control_z.grid, np.asarray(control_z.values)[..., 0], value_z.grid,
-                            np.asarray(value_z.values, float), np.zeros((1, 2)), tracker_z_params(p),
-                            horizon=TEB_AUDIT_HORIZON_Z, sc_period=sc_period)
+    rz = ro.tracked_error_z(
+        control_z.grid,
+        np.asarray(control_z.values)[..., 0],
+        value_z.grid,
+        np.asarray(value_z.values, float),
+        np.zeros((1, 2)),
+        tracker_z_params(p),
+        horizon=TEB_AUDIT_HORIZON_Z,
+        sc_period=sc_period,
+    )
     z, z_how = rz["max_err"], rz["worst"]
     if full:
-        s = ro.search_disturbance_z(control_z.grid, np.asarray(control_z.values)[..., 0], np.zeros(2),
-                                    tracker_z_params(p), horizon=3.0, sc_period=sc_period)
+        s = ro.search_disturbance_z(
+            control_z.grid,
+            np.asarray(control_z.values)[..., 0],
+            np.zeros(2),
+            tracker_z_params(p),
+            horizon=3.0,
+            sc_period=sc_period,
+        )
         if s["max_err"] > z:
             z, z_how = s["max_err"], "searched schedule (3 s)"
     x0 = handover_states(p) if full else handover_corners(p)
-    rx = ro.tracked_error_x(control_xy.grid, np.asarray(control_xy.values)[..., 0], value_xy.grid,
-                            np.asarray(value_xy.values, float), x0, tracker_params(p),
-                            horizon=TEB_AUDIT_HORIZON_XY, sc_period=sc_period)
-    return {"z": z, "z_how": z_how, "xy": rx["max_err"], "xy_how": rx["worst"], "xy_states": x0.shape[0],
-            "strategies": len(rx["names"])}
+    rx = ro.tracked_error_x(
+        control_xy.grid,
+        np.asarray(control_xy.values)[..., 0],
+        value_xy.grid,
+        np.asarray(value_xy.values, float),
+        x0,
+        tracker_params(p),
+        horizon=TEB_AUDIT_HORIZON_XY,
+        sc_period=sc_period,
+    )
+    return {
+        "z": z,
+        "z_how": z_how,
+        "xy": rx["max_err"],
+        "xy_how": rx["worst"],
+        "xy_states": x0.shape[0],
+        "strategies": len(rx["names"]),
+    }
 
 
 def teb_checks(art, *, sc_period: float | None = None, full: bool = False) -> list[CheckResult]:
@@ -476,27 +716,51 @@ def teb_checks(art, *, sc_period: float | None = None, full: bool = False) -> li
     p, s = art.params, art.scalars
     sc = sc_period if sc_period is not None else art.sc_period
     t = art.tables
-    e = tracker_errors(t["tracking_control_xy"], t["tracking_value_xy"], t["tracking_control_z"],
-                       t["tracking_value_z"], p, sc_period=sc, full=full)
+    e = tracker_errors(
+        t["tracking_control_xy"],
+        t["tracking_value_xy"],
+        t["tracking_control_z"],
+        t["tracking_value_z"],
+        p,
+        sc_period=sc,
+        full=full,
+    )
     out = []
-    for axis, key, H in (("z", "teb_z", TEB_AUDIT_HORIZON_Z), ("xy", "teb_xy", TEB_AUDIT_HORIZON_XY)):
-        out.append(CheckResult(
-            f"TEB {axis} holds with the shipped tracker", e[axis] <= s[key],
-            f"nearest-node table held {sc:g} s, {e['strategies']} disturbance strategies (constant, one switch, "
-            f"square waves, feedback, value gradient) over {H:g} s"
-            + (f" from {e['xy_states']} hand-over states" if axis == "xy" else " from (0, 0)")
-            + f": largest error {e[axis]:.4f} m ({e[axis + '_how']}) <= {key} {s[key]:.4f} m",
-            tried=e["strategies"], worst_slack=float(s[key] - e[axis])))
+    for axis, key, H in (
+        ("z", "teb_z", TEB_AUDIT_HORIZON_Z),
+        ("xy", "teb_xy", TEB_AUDIT_HORIZON_XY),
+    ):
+        out.append(
+            CheckResult(
+                f"TEB {axis} holds with the shipped tracker",
+                e[axis] <= s[key],
+                f"nearest-node table held {sc:g} s, {e['strategies']} disturbance strategies (constant, one switch, "
+                f"square waves, feedback, value gradient) over {H:g} s"
+                + (f" from {e['xy_states']} hand-over states" if axis == "xy" else " from (0, 0)")
+                + f": largest error {e[axis]:.4f} m ({e[axis + '_how']}) <= {key} {s[key]:.4f} m",
+                tried=e["strategies"],
+                worst_slack=float(s[key] - e[axis]),
+            )
+        )
     bad = []
     for name in ("tracking_control_xy", "tracking_control_z"):
         tab = t[name]
         cs = tab.attrs.get("control_set", {})
-        centre = (np.asarray(cs.get("lo", [np.nan]), float) + np.asarray(cs.get("hi", [np.nan]), float)) / 2
+        centre = (
+            np.asarray(cs.get("lo", [np.nan]), float) + np.asarray(cs.get("hi", [np.nan]), float)
+        ) / 2
         n_c = int(np.sum(np.isclose(np.asarray(tab.values, float), centre)))
         if n_c and not tab.attrs.get("centre_reason"):
-            bad.append(f"{name}: {n_c} nodes command the box centre {centre.tolist()} with no reason stated")
-    out.append(CheckResult("tracking tables: no unexplained centre commands", not bad,
-                           "; ".join(bad) if bad else "every centre command has its reason in the table's attrs"))
+            bad.append(
+                f"{name}: {n_c} nodes command the box centre {centre.tolist()} with no reason stated"
+            )
+    out.append(
+        CheckResult(
+            "tracking tables: no unexplained centre commands",
+            not bad,
+            "; ".join(bad) if bad else "every centre command has its reason in the table's attrs",
+        )
+    )
     return out
 
 
@@ -523,40 +787,75 @@ def phi_safer_share(art, *, n: int = 4000, seed: int = 0, ac_period: float | Non
     out = {}
     tz = art.tables["v_kdelta_vertical"]
     g = tz.grid
-    Z, V = np.meshgrid(np.linspace(g.lo[0], g.hi[0], 201), np.linspace(g.lo[1], g.hi[1], 201), indexing="ij")
+    Z, V = np.meshgrid(
+        np.linspace(g.lo[0], g.hi[0], 201), np.linspace(g.lo[1], g.hi[1], 201), indexing="ij"
+    )
     X = np.stack([Z.ravel(), V.ravel()], -1)
-    safe = ro.vertical_exact_slack(X, wmap, spec, (-p["ac_az_max"], p["ac_az_max"]), p["d_x_max"], p["d_v_max"],
-                                   horizon=H) > 0
+    safe = (
+        ro.vertical_exact_slack(
+            X, wmap, spec, (-p["ac_az_max"], p["ac_az_max"]), p["d_x_max"], p["d_v_max"], horizon=H
+        )
+        > 0
+    )
     granted = called_safe(tz, "phi_safer", X)
-    out["vertical"] = {"share": float(np.sum(granted & safe) / max(1, safe.sum())), "safe": int(safe.sum()),
-                       "granted": int(granted.sum()), "false_safe": int(np.sum(granted & ~safe)), "states": X.shape[0]}
+    out["vertical"] = {
+        "share": float(np.sum(granted & safe) / max(1, safe.sum())),
+        "safe": int(safe.sum()),
+        "granted": int(granted.sum()),
+        "false_safe": int(np.sum(granted & ~safe)),
+        "states": X.shape[0],
+    }
     tp = art.tables["v_kdelta_planar"]
     g = tp.grid
     rng = np.random.default_rng(seed)
     X = rng.uniform(g.lo, g.hi, (n, 4))
     granted = called_safe(tp, "phi_safer", X)
     periods = max(1, round(H / ac))
-    m = ro.planar_signals_margin(X, ro.planar_constant_signals(periods), wmap, spec, planar_inputs(p),
-                                 H / periods).min(axis=1)
-    m = np.minimum(m, ro.planar_gradient_adversary(X, g, np.asarray(tp.values, float), wmap, spec, planar_inputs(p),
-                                                   horizon=H, ac_period=ac))
+    m = ro.planar_signals_margin(
+        X, ro.planar_constant_signals(periods), wmap, spec, planar_inputs(p), H / periods
+    ).min(axis=1)
+    m = np.minimum(
+        m,
+        ro.planar_gradient_adversary(
+            X,
+            g,
+            np.asarray(tp.values, float),
+            wmap,
+            spec,
+            planar_inputs(p),
+            horizon=H,
+            ac_period=ac,
+        ),
+    )
     open_ = m > 0
     cert = ro.planar_cell_bound(X, X, wmap, spec, planar_inputs(p), horizon=H)
-    out["planar"] = {"lower": float(np.sum(granted & open_) / max(1, open_.sum())),
-                     "certified": float(np.sum(granted & cert) / max(1, cert.sum())),
-                     "not_refuted": int(open_.sum()), "certified_states": int(cert.sum()),
-                     "granted": int(granted.sum()), "refuted_granted": int(np.sum(granted & ~open_)), "states": n}
+    out["planar"] = {
+        "lower": float(np.sum(granted & open_) / max(1, open_.sum())),
+        "certified": float(np.sum(granted & cert) / max(1, cert.sum())),
+        "not_refuted": int(open_.sum()),
+        "certified_states": int(cert.sum()),
+        "granted": int(granted.sum()),
+        "refuted_granted": int(np.sum(granted & ~open_)),
+        "states": n,
+    }
     return out
 
 
 def share_result(art, **kw) -> CheckResult:
     s = phi_safer_share(art, **kw)
     v, pl = s["vertical"], s["planar"]
-    ok = v["false_safe"] == 0 and pl["refuted_granted"] == 0 and v["granted"] > 0 and pl["granted"] > 0
+    ok = (
+        v["false_safe"] == 0
+        and pl["refuted_granted"] == 0
+        and v["granted"] > 0
+        and pl["granted"] > 0
+    )
     return CheckResult(
-        "PhiSafer share of the safe set", ok,
+        "PhiSafer share of the safe set",
+        ok,
         f"vertical (exact, {v['states']} lattice states): grants {v['share']:.1%} of the {v['safe']} safe states, "
         f"{v['false_safe']} false-safe; planar ({pl['states']} uniform states): {pl['granted']} granted, "
         f"{pl['lower']:.1%} of the {pl['not_refuted']} that no adversary drives out (a lower bound) and "
         f"{pl['certified']:.1%} of the {pl['certified_states']} the point reach bound certifies, "
-        f"{pl['refuted_granted']} granted states refuted")
+        f"{pl['refuted_granted']} granted states refuted",
+    )

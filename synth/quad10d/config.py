@@ -1,13 +1,14 @@
 """Parameters, grid presets and the per-run `Config` of the quadrotor pipeline (no jax)."""
 
 from __future__ import annotations
+
 import math
 from dataclasses import dataclass
 from typing import Any
+
 from hjreach.errors import ConfigError
 from synth._params import merge_params
 from synth.pipeline import Param, PipelineSpec
-
 
 MODEL = "quad10d"
 G = 9.81
@@ -15,23 +16,38 @@ G = 9.81
 #: Every overridable parameter (``--set name=value``). Angles in degrees where the name says so.
 DEFAULT_PARAMS: dict[str, float | int] = {
     # 10D near-hover model (dynamics/quad10d.py gives the sources of these values)
-    "n0": 10.0, "d1": 8.0, "d0": 10.0, "kT": 0.91, "g": G,
-    "u_max_deg": 20.0,          # tracker pitch/roll command bound (fastrack)
-    "u_T_min": 0.0, "u_T_max": 1.5 * G,  # thrust command range (fastrack)
-    "b_max": 0.5, "b_z_max": 0.5,        # kinematic planner speed (m/s)
-    "d_x_max": 0.1, "d_v_max": 0.1,      # disturbance on position rate (m/s) and velocity rate (m/s^2)
+    "n0": 10.0,
+    "d1": 8.0,
+    "d0": 10.0,
+    "kT": 0.91,
+    "g": G,
+    "u_max_deg": 20.0,  # tracker pitch/roll command bound (fastrack)
+    "u_T_min": 0.0,
+    "u_T_max": 1.5 * G,  # thrust command range (fastrack)
+    "b_max": 0.5,
+    "b_z_max": 0.5,  # kinematic planner speed (m/s)
+    "d_x_max": 0.1,
+    "d_v_max": 0.1,  # disturbance on position rate (m/s) and velocity rate (m/s^2)
     # double-integrator reference (project choice) and the AC contract at hand-over
-    "a_ref_max": 0.5, "a_ref_max_z": 2.0,
-    "ac_theta_max_deg": 10.0, "ac_omega_max": 1.0,   # the AC's output contract (the TEB lever)
-    "ac_az_max": 2.0,                    # AC vertical acceleration contract |kT u_T - g| <= this
+    "a_ref_max": 0.5,
+    "a_ref_max_z": 2.0,
+    "ac_theta_max_deg": 10.0,
+    "ac_omega_max": 1.0,  # the AC's output contract (the TEB lever)
+    "ac_az_max": 2.0,  # AC vertical acceleration contract |kT u_T - g| <= this
     # workspace
-    "v_max_xy": 2.0, "v_max_z": 2.0,     # speed limits that are part of phi_safe (m/s)
-    "k": 3,                              # PhiSafer = {T > k Delta}, k >= 2
+    "v_max_xy": 2.0,
+    "v_max_z": 2.0,  # speed limits that are part of phi_safe (m/s)
+    "k": 3,  # PhiSafer = {T > k Delta}, k >= 2
     # tracking grids (half-widths)
-    "track_x_range": 3.0, "track_v_range": 3.0, "track_theta_range": 0.45, "track_omega_range": 3.5,
-    "track_z_range": 3.0, "track_vz_range": 3.0,
-    "track_tol": 0.025, "track_max_time": 6.0,
-    "teb_hold_factor": 1.0,              # weight of the one-hold allowance in TEB = sqrt(c + f * hold)
+    "track_x_range": 3.0,
+    "track_v_range": 3.0,
+    "track_theta_range": 0.45,
+    "track_omega_range": 3.5,
+    "track_z_range": 3.0,
+    "track_vz_range": 3.0,
+    "track_tol": 0.025,
+    "track_max_time": 12.0,
+    "teb_hold_factor": 1.0,  # weight of the one-hold allowance in TEB = sqrt(c + f * hold)
 }
 
 #: Unit and meaning of every parameter (``hjreach synth quad10d --help`` prints them).
@@ -71,22 +87,43 @@ PARAM_UNITS: dict[str, tuple[str, str]] = {
 #: planar/vertical velocity and vertical position counts are fixed; the discretization margin uses a
 #: second solve at half resolution ((n - 1) / 2 + 1 points per axis).
 PRESETS: dict[str, dict[str, Any]] = {
-    "coarse": {"track_xy": (17, 17, 9, 11), "track_z": (41, 41), "planner_xy": (17, 17, 9, 11),
-               "planar_spacing_per_teb": 1.5, "planar_v": 13, "vertical": (41, 41),
-               "track_scheme": "eno2", "reach_scheme": "eno2",
-               "note": "tests and smoke runs (< 60 s)"},
-    "default": {"track_xy": (25, 25, 13, 17), "track_z": (81, 81), "planner_xy": (17, 17, 9, 11),
-                "planar_spacing_per_teb": 3.0, "planar_v": 23, "vertical": (121, 101),
-                "track_scheme": "eno2", "reach_scheme": "eno2",
-                "note": "planar dx <= TEB/3 (design rule); target <= 5 min on 2 cores"},
+    "coarse": {
+        "track_xy": (17, 17, 9, 11),
+        "track_z": (41, 41),
+        "planner_xy": (17, 17, 9, 11),
+        "planar_spacing_per_teb": 1.5,
+        "planar_v": 13,
+        "vertical": (41, 41),
+        "track_scheme": "eno2",
+        "reach_scheme": "eno2",
+        "note": "tests and smoke runs (< 60 s)",
+    },
+    "default": {
+        "track_xy": (25, 25, 13, 17),
+        "track_z": (81, 81),
+        "planner_xy": (17, 17, 9, 11),
+        "planar_spacing_per_teb": 3.0,
+        "planar_v": 23,
+        "vertical": (121, 101),
+        "track_scheme": "eno2",
+        "reach_scheme": "eno2",
+        "note": "planar dx <= TEB/3 (design rule); target <= 5 min on 2 cores",
+    },
     # track_xy (33, 33, 17, 23): hand-over sqrt(c) 0.5745 m, 5 % above the 0.546 m Richardson
     # extrapolation of 25/33/41 (the default's 25 x 25 x 13 x 17: 0.634 m, 16 % above);
     # benchmarks/README.md, "TEB refinement study"
-    "fine": {"track_xy": (33, 33, 17, 23), "track_z": (81, 81), "planner_xy": (17, 17, 9, 11),
-             "planar_spacing_per_teb": 4.0, "planar_v": 29, "vertical": (121, 101),
-             "track_scheme": "eno2", "reach_scheme": "eno2",
-             "note": "planar dx <= TEB/4, tracking grid 33x33x17x23 (TEB within about 6 % of the "
-                     "grid-converged figure); the x/y tracking solve alone took 9 min on 2 loaded cores"},
+    "fine": {
+        "track_xy": (33, 33, 17, 23),
+        "track_z": (81, 81),
+        "planner_xy": (17, 17, 9, 11),
+        "planar_spacing_per_teb": 4.0,
+        "planar_v": 29,
+        "vertical": (121, 101),
+        "track_scheme": "eno2",
+        "reach_scheme": "eno2",
+        "note": "planar dx <= TEB/4, tracking grid 33x33x17x23 (TEB within about 6 % of the "
+        "grid-converged figure); the x/y tracking solve alone took 9 min on 2 loaded cores",
+    },
 }
 
 INPUT_TOPIC = "quad10d/attitude_thrust_cmd"
@@ -141,34 +178,45 @@ class Config:
         return PRESETS[self.resolution]
 
 
-def make_config(*, delta: float, resolution: str, params: dict | None, ac_period: float,
-                sc_period: float) -> Config:
+def make_config(
+    *, delta: float, resolution: str, params: dict | None, ac_period: float, sc_period: float
+) -> Config:
     """Validate the inputs before any solve; ConfigError names the field."""
     if not (isinstance(delta, (int, float)) and math.isfinite(delta) and delta > 0):
         raise ConfigError("delta", f"must be a finite number > 0 (seconds), got {delta!r}")
     if resolution not in PRESETS:
-        raise ConfigError("resolution", f"unknown preset {resolution!r}; choose one of {', '.join(PRESETS)}")
+        raise ConfigError(
+            "resolution", f"unknown preset {resolution!r}; choose one of {', '.join(PRESETS)}"
+        )
     for name, v in (("ac_period", ac_period), ("sc_period", sc_period)):
         if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
             raise ConfigError(name, f"must be a finite number > 0 (seconds), got {v!r}")
         if v > delta + 1e-12:
-            raise ConfigError(name, f"{v:g} s exceeds delta {delta:g} s (P1a: controller periods <= delta)")
+            raise ConfigError(
+                name, f"{v:g} s exceeds delta {delta:g} s (P1a: controller periods <= delta)"
+            )
     merged = merge_params(MODEL, DEFAULT_PARAMS, params)
     positive = [k for k in merged if k not in ("u_T_min", "teb_hold_factor")]
     for key in positive:
         if not merged[key] > 0:
             raise ConfigError(key, f"must be > 0, got {merged[key]!r}")
     if not 0.0 <= merged["teb_hold_factor"] <= 1.0:
-        raise ConfigError("teb_hold_factor", f"must be in [0, 1], got {merged['teb_hold_factor']!r}")
+        raise ConfigError(
+            "teb_hold_factor", f"must be in [0, 1], got {merged['teb_hold_factor']!r}"
+        )
     if merged["k"] < 2:
         raise ConfigError("k", f"PhiSafer = {{T > k Delta}} needs k >= 2 (P3), got {merged['k']}")
     if not merged["u_T_min"] * merged["kT"] < merged["g"] < merged["u_T_max"] * merged["kT"]:
         raise ConfigError("u_T_min/u_T_max", "the thrust range must contain hover (kT u_T = g)")
     if merged["a_ref_max"] >= merged["g"] * math.tan(math.radians(merged["u_max_deg"])):
         raise ConfigError("a_ref_max", "must be below the tracker's acceleration g tan(u_max)")
-    if not merged["ac_az_max"] < min(merged["g"] - merged["kT"] * merged["u_T_min"],
-                                     merged["kT"] * merged["u_T_max"] - merged["g"]):
-        raise ConfigError("ac_az_max", "the AC's vertical acceleration contract must lie inside the thrust range")
+    if not merged["ac_az_max"] < min(
+        merged["g"] - merged["kT"] * merged["u_T_min"],
+        merged["kT"] * merged["u_T_max"] - merged["g"],
+    ):
+        raise ConfigError(
+            "ac_az_max", "the AC's vertical acceleration contract must lie inside the thrust range"
+        )
     if math.radians(merged["ac_theta_max_deg"]) >= merged["track_theta_range"]:
         raise ConfigError("track_theta_range", "must exceed the AC contract's tilt bound (rad)")
     if merged["ac_omega_max"] >= merged["track_omega_range"]:
@@ -187,18 +235,51 @@ def models(p: dict):
     from dynamics.workspace import PlanarWorkspace, VerticalWorkspace
 
     u_max = math.radians(p["u_max_deg"])
-    ref_x = ReferenceTrackingX(n0=p["n0"], d1=p["d1"], d0=p["d0"], g=p["g"], u_max=u_max,
-                               a_ref_max=p["a_ref_max"], d_x_max=p["d_x_max"], d_v_max=p["d_v_max"])
-    ref_z = ReferenceTrackingZ(kT=p["kT"], g=p["g"], u_T_min=p["u_T_min"], u_T_max=p["u_T_max"],
-                               a_ref_max=p["a_ref_max_z"], d_z_max=p["d_x_max"], d_v_max=p["d_v_max"])
-    plan_x = PlannerTrackingX(n0=p["n0"], d1=p["d1"], d0=p["d0"], g=p["g"], u_max=u_max,
-                              b_max=p["b_max"], d_x_max=p["d_x_max"])
-    plan_z = PlannerTrackingZ(kT=p["kT"], g=p["g"], u_T_min=p["u_T_min"], u_T_max=p["u_T_max"],
-                              b_z_max=p["b_z_max"], d_z_max=p["d_x_max"])
-    planar = PlanarWorkspace(g=p["g"], theta_max=math.radians(p["ac_theta_max_deg"]),
-                             d_p_max=p["d_x_max"], d_v_max=p["d_v_max"])
-    vertical = VerticalWorkspace(a_z_min=-p["ac_az_max"], a_z_max=p["ac_az_max"],
-                                 d_p_max=p["d_x_max"], d_v_max=p["d_v_max"])
+    ref_x = ReferenceTrackingX(
+        n0=p["n0"],
+        d1=p["d1"],
+        d0=p["d0"],
+        g=p["g"],
+        u_max=u_max,
+        a_ref_max=p["a_ref_max"],
+        d_x_max=p["d_x_max"],
+        d_v_max=p["d_v_max"],
+    )
+    ref_z = ReferenceTrackingZ(
+        kT=p["kT"],
+        g=p["g"],
+        u_T_min=p["u_T_min"],
+        u_T_max=p["u_T_max"],
+        a_ref_max=p["a_ref_max_z"],
+        d_z_max=p["d_x_max"],
+        d_v_max=p["d_v_max"],
+    )
+    plan_x = PlannerTrackingX(
+        n0=p["n0"],
+        d1=p["d1"],
+        d0=p["d0"],
+        g=p["g"],
+        u_max=u_max,
+        b_max=p["b_max"],
+        d_x_max=p["d_x_max"],
+    )
+    plan_z = PlannerTrackingZ(
+        kT=p["kT"],
+        g=p["g"],
+        u_T_min=p["u_T_min"],
+        u_T_max=p["u_T_max"],
+        b_z_max=p["b_z_max"],
+        d_z_max=p["d_x_max"],
+    )
+    planar = PlanarWorkspace(
+        g=p["g"],
+        theta_max=math.radians(p["ac_theta_max_deg"]),
+        d_p_max=p["d_x_max"],
+        d_v_max=p["d_v_max"],
+    )
+    vertical = VerticalWorkspace(
+        a_z_min=-p["ac_az_max"], a_z_max=p["ac_az_max"], d_p_max=p["d_x_max"], d_v_max=p["d_v_max"]
+    )
     return ref_x, ref_z, plan_x, plan_z, planar, vertical
 
 

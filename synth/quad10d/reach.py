@@ -20,8 +20,14 @@ STATE_AXES = ("p_x", "p_y", "p_z", "v_x", "v_y", "v_z")
 def _gridspec(grid, axes, units):
     from hjreach.artifact import Grid
 
-    return Grid(axes=axes, units=units, lo=grid.lo, hi=grid.hi, shape=grid.shape,
-                    periodic=(False,) * grid.ndim)
+    return Grid(
+        axes=axes,
+        units=units,
+        lo=grid.lo,
+        hi=grid.hi,
+        shape=grid.shape,
+        periodic=(False,) * grid.ndim,
+    )
 
 
 # ---------------------------------------------------------------------------------------------
@@ -29,11 +35,19 @@ def _gridspec(grid, axes, units):
 
 
 def safe_set_spec(p: dict, teb_xy: float, teb_z: float) -> SafeSetSpec:
-    return SafeSetSpec(teb_xy=teb_xy, teb_z=teb_z, a_brake_xy=p["a_ref_max"], a_brake_z=p["a_ref_max_z"],
-                       v_max_xy=p["v_max_xy"], v_max_z=p["v_max_z"])
+    return SafeSetSpec(
+        teb_xy=teb_xy,
+        teb_z=teb_z,
+        a_brake_xy=p["a_ref_max"],
+        a_brake_z=p["a_ref_max_z"],
+        v_max_xy=p["v_max_xy"],
+        v_max_z=p["v_max_z"],
+    )
 
 
-def planar_grid_shape(wmap: WorkspaceMap, teb: float, spacing_per_teb: float, n_v: int) -> tuple[int, ...]:
+def planar_grid_shape(
+    wmap: WorkspaceMap, teb: float, spacing_per_teb: float, n_v: int
+) -> tuple[int, ...]:
     """Position counts with dx <= TEB / spacing_per_teb and a number of cells divisible by 4 (so the
     half and quarter resolutions of the order estimate share nodes); velocity count n_v rounded up
     to 4 m + 1 for the same reason."""
@@ -69,9 +83,19 @@ def _reach(model, grid, l, times, scheme, progress):
 
     from hjreach.solver import solve
 
-    settings = dataclasses.replace(_settings(scheme), boundary=REACH_BOUNDARY)
-    return solve(model, grid, l, times, kind="brt", settings=settings, progress=progress,
-                 with_time_to_reach=True)
+    # float32 as the shipped tables (their margins carry the float32 storage term, and the audit
+    # re-checks them); float64 would double the main job's reach time
+    settings = dataclasses.replace(_settings(scheme), boundary=REACH_BOUNDARY, dtype="float32")
+    return solve(
+        model,
+        grid,
+        l,
+        times,
+        kind="brt",
+        settings=settings,
+        progress=progress,
+        with_time_to_reach=True,
+    )
 
 
 def shipped_table(values: np.ndarray, bound, *, what: str, order=None):
@@ -84,11 +108,13 @@ def shipped_table(values: np.ndarray, bound, *, what: str, order=None):
     shifted = np.asarray(values, float) - bound.total
     f32 = float32_term(shifted)
     band = np.abs(values) <= 2.0 * bound.total
-    source = (f"epsilon = {f32.value:.3g} = float32 storage ({f32.how}); the values are {what} minus a per-node "
-              f"sound error bound e(x) (synth.margins.node_error_bound: interpolation sum_i L_i dx_i/2 with "
-              f"cell-edge slopes, command hold sum_i L_i |f_i|max T with the slopes of the cell and its "
-              f"neighbours, discretization gap between two resolutions; each node the max over its cells): "
-              f"{bound.describe(band)}")
+    source = (
+        f"epsilon = {f32.value:.3g} = float32 storage ({f32.how}); the values are {what} minus a per-node "
+        f"sound error bound e(x) (synth.margins.node_error_bound: interpolation sum_i L_i dx_i/2 with "
+        f"cell-edge slopes, command hold sum_i L_i |f_i|max T with the slopes of the cell and its "
+        f"neighbours, discretization gap between two resolutions; each node the max over its cells): "
+        f"{bound.describe(band)}"
+    )
     if order is not None:
         source += "; " + order.describe()
     return shifted, f32.value, source
@@ -123,12 +149,15 @@ def reach_f_bounds(p: dict, part: str) -> list[float]:
     return [1.1 * p["v_max_z"] + p["d_x_max"], p["ac_az_max"] + p["d_v_max"]]
 
 
-def _solve_part(model, lo, hi, shape, margin_fn, part: str, cfg: Config, scheme: str,
-                progress: bool) -> ReachResult:
+def _solve_part(
+    model, lo, hi, shape, margin_fn, part: str, cfg: Config, scheme: str, progress: bool
+) -> ReachResult:
     from hjreach.grid import Grid
     from synth.margins import node_error_bound, observed_order
 
-    axes, units = (PLANAR_AXES, PLANAR_UNITS) if part == "planar" else (VERTICAL_AXES, VERTICAL_UNITS)
+    axes, units = (
+        (PLANAR_AXES, PLANAR_UNITS) if part == "planar" else (VERTICAL_AXES, VERTICAL_UNITS)
+    )
     horizon = cfg.k * cfg.delta
     n_out = max(cfg.k * 4, 8)
     times = np.unique(np.concatenate([np.linspace(0, horizon, n_out + 1), [2 * cfg.delta]]))
@@ -137,8 +166,11 @@ def _solve_part(model, lo, hi, shape, margin_fn, part: str, cfg: Config, scheme:
     for res, shp in (("fine", shape), ("half", _half(shape)), ("quarter", _half(_half(shape)))):
         grid = Grid(lo, hi, shp)
         l = margin_fn(grid.states)
-        _say(progress and res == "fine", f"{part} reach on {grid.shape} (and {_half(shape)} for the "
-                                         f"discretization margin), horizon {horizon:g} s")
+        _say(
+            progress and res == "fine",
+            f"{part} reach on {grid.shape} (and {_half(shape)} for the "
+            f"discretization margin), horizon {horizon:g} s",
+        )
         sol = _reach(model, grid, l.astype(np.float32), times, scheme, progress and res == "fine")
         out[res] = (grid, l, np.asarray(sol.values, float), sol.time_to_reach)
     grid, l, vals, ttf = out["fine"]
@@ -150,30 +182,58 @@ def _solve_part(model, lo, hi, shape, margin_fn, part: str, cfg: Config, scheme:
     f_bound = reach_f_bounds(cfg.p, part)
     shipped, margins, bounds = {}, {}, {}
     orders = {}
-    for key, j, what, tname in (("v2", i2, "V_2Delta", f"v_2delta_{part}"), ("vk", -1, "V_kDelta", f"v_kdelta_{part}")):
+    for key, j, what, tname in (
+        ("v2", i2, "V_2Delta", f"v_2delta_{part}"),
+        ("vk", -1, "V_kDelta", f"v_kdelta_{part}"),
+    ):
         order = observed_order(vals[j], vals_h[j], vals_q[j], level=0.0, table=tname)
-        b = node_error_bound(spec, vals[j], coarse=vals_h[j], f_bound=f_bound, period=period, order=order)
+        b = node_error_bound(
+            spec, vals[j], coarse=vals_h[j], f_bound=f_bound, period=period, order=order
+        )
         s, m, src = shipped_table(vals[j], b, what=what, order=order)
         shipped[key], margins[key], bounds[key], orders[key] = s, (m, src), b, order
     b = node_error_bound(spec, l)
     s, m, src = shipped_table(l, b, what="the closed-form phi_safe margin (exact at the nodes)")
     shipped["l"], margins["l"] = s, (m, src)
-    return ReachResult(grid, shipped["l"], shipped["v2"], shipped["vk"], ttf, times,
-                       margins, bounds, {"l": l, "v2": vals[i2], "vk": vals[-1]}, time.perf_counter() - t0)
+    return ReachResult(
+        grid,
+        shipped["l"],
+        shipped["v2"],
+        shipped["vk"],
+        ttf,
+        times,
+        margins,
+        bounds,
+        {"l": l, "v2": vals[i2], "vk": vals[-1]},
+        time.perf_counter() - t0,
+    )
 
 
-def solve_planar(cfg: Config, wmap: WorkspaceMap, spec: SafeSetSpec, progress: bool = False) -> ReachResult:
+def solve_planar(
+    cfg: Config, wmap: WorkspaceMap, spec: SafeSetSpec, progress: bool = False
+) -> ReachResult:
     p, pre = cfg.p, cfg.preset
     planar = models(p)[4]
     vmax = p["v_max_xy"] * 1.1
     shape = planar_grid_shape(wmap, spec.teb_xy, pre["planar_spacing_per_teb"], pre["planar_v"])
     lo = (wmap.lo[0], wmap.lo[1], -vmax, -vmax)
     hi = (wmap.hi[0], wmap.hi[1], vmax, vmax)
-    return _solve_part(planar, lo, hi, shape, lambda X: planar_margin(X, wmap, spec), "planar", cfg,
-                       pre["reach_scheme"], progress)
+    return _solve_part(
+        planar,
+        lo,
+        hi,
+        shape,
+        lambda X: planar_margin(X, wmap, spec),
+        "planar",
+        cfg,
+        pre["reach_scheme"],
+        progress,
+    )
 
 
-def solve_vertical(cfg: Config, wmap: WorkspaceMap, spec: SafeSetSpec, progress: bool = False) -> ReachResult:
+def solve_vertical(
+    cfg: Config, wmap: WorkspaceMap, spec: SafeSetSpec, progress: bool = False
+) -> ReachResult:
     p, pre = cfg.p, cfg.preset
     vertical = models(p)[5]
     vmax = p["v_max_z"] * 1.1
@@ -182,5 +242,14 @@ def solve_vertical(cfg: Config, wmap: WorkspaceMap, spec: SafeSetSpec, progress:
     # 41 x 41 gave an observed order of -0.9 on V_2Delta); n - 1 divisible by 4 for the nesting
     shape = tuple(max(_up4(n - 1), MIN_VERTICAL_CELLS) + 1 for n in pre["vertical"])
     lo, hi = (wmap.lo[2], -vmax), (wmap.hi[2], vmax)
-    return _solve_part(vertical, lo, hi, shape, lambda X: vertical_margin(X, wmap, spec), "vertical", cfg,
-                       pre["reach_scheme"], False)
+    return _solve_part(
+        vertical,
+        lo,
+        hi,
+        shape,
+        lambda X: vertical_margin(X, wmap, spec),
+        "vertical",
+        cfg,
+        pre["reach_scheme"],
+        False,
+    )

@@ -608,7 +608,7 @@ def vertical_exact_slack(
 
 
 # ---------------------------------------------------------------------------------------------
-# the shipped tracker (nearest-node control tables) against searched disturbances (issue 10)
+# the shipped tracker (nearest-node control tables) against searched disturbances
 
 
 def nearest_lookup(grid: Grid, table: np.ndarray, x: np.ndarray) -> np.ndarray:
@@ -873,11 +873,13 @@ def certify_cells(grid: Grid, bound, *, chunk: int = 1 << 16) -> np.ndarray:
     lo = np.asarray(grid.lo) + idx * dx
     ok = np.empty(idx.shape[0], bool)
     for i in range(0, idx.shape[0], chunk):
-        ok[i:i + chunk] = bound(lo[i:i + chunk], lo[i:i + chunk] + dx)
+        ok[i : i + chunk] = bound(lo[i : i + chunk], lo[i : i + chunk] + dx)
     return ok.reshape(shape)
 
 
-def certify_cells_refined(grid: Grid, bound, candidates: np.ndarray | None = None, *, splits: int = 2) -> np.ndarray:
+def certify_cells_refined(
+    grid: Grid, bound, candidates: np.ndarray | None = None, *, splits: int = 2
+) -> np.ndarray:
     """`certify_cells`, then each uncertified cell among `candidates` (bool, cell shape) is split into
     `splits`^d subcells and certified if every subcell is."""
     ok = certify_cells(grid, bound)

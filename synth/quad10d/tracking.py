@@ -45,7 +45,14 @@ def _track_grid(shape, halfwidths):
 
 
 def _max_cost(model, grid, p: dict, scheme: str, progress: bool):
-    """Converged FaSTrack value V = opt sup_t x_r^2 (cost uncapped), run until V has stopped rising.
+    """Converged FaSTrack value V = opt sup_t x_r^2 with the cost capped at (0.8 x_range)^2.
+
+    Capping the cost leaves every level set below the cap unchanged (a trajectory whose sup cost is
+    below the cap never sees it) and stops values creeping at the grid edge. The uncapped cost
+    converges on the coarse tracking grid only after more than the default
+    ``track_max_time`` and moves the TEB and with it the planar grid, where the observed-order rule
+    then refuses the coarse reach tables: it stays for the next wave, with the grid-refinement study
+    in benchmarks/quad_teb_refinement.py.
 
     float32 (the tables ship in float32). Zero-slope ghost cells (`hjreach.solver.boundary.constant`,
     the monotone closure, which also keeps float32 round-off from being amplified): the state
@@ -60,7 +67,8 @@ def _max_cost(model, grid, p: dict, scheme: str, progress: bool):
 
     from hjreach.solver import solve_to_convergence
 
-    l = grid.states[..., 0] ** 2
+    cap = (0.8 * grid.hi[0]) ** 2
+    l = np.minimum(grid.states[..., 0] ** 2, cap)
     settings = dataclasses.replace(_settings(scheme), boundary="constant", dtype="float32")
     return solve_to_convergence(
         model,

@@ -52,7 +52,9 @@ class MountainCarPolicy:
 
     def __post_init__(self) -> None:
         if len(self.weights) != N_WEIGHTS:
-            raise ConfigError("weights", f"expected {N_WEIGHTS} weights {FEATURES}, got {len(self.weights)}")
+            raise ConfigError(
+                "weights", f"expected {N_WEIGHTS} weights {FEATURES}, got {len(self.weights)}"
+            )
         if not all(math.isfinite(w) for w in self.weights):
             raise ConfigError("weights", f"weights must be finite, got {list(self.weights)}")
 
@@ -65,7 +67,9 @@ class MountainCarPolicy:
         """Read a weights file written by train_ac.py; a clear error names the file and the problem."""
         path = Path(path)
         if not path.is_file():
-            raise ConfigError("weights", "file not found (run examples/mountaincar/train_ac.py)", source=path)
+            raise ConfigError(
+                "weights", "file not found (run examples/mountaincar/train_ac.py)", source=path
+            )
         try:
             data = json.loads(path.read_text())
         except json.JSONDecodeError as exc:
@@ -73,7 +77,9 @@ class MountainCarPolicy:
         if not isinstance(data, dict) or "weights" not in data:
             raise ConfigError("weights", "missing key 'weights'", source=path)
         if tuple(data.get("features", FEATURES)) != FEATURES:
-            raise ConfigError("features", f"expected {list(FEATURES)}, got {data.get('features')}", source=path)
+            raise ConfigError(
+                "features", f"expected {list(FEATURES)}, got {data.get('features')}", source=path
+            )
         try:
             w = tuple(float(x) for x in data["weights"])
         except (TypeError, ValueError) as exc:

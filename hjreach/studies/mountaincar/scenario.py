@@ -37,10 +37,10 @@ from typing import Any
 
 import numpy as np
 
-from hjreach.studies.campaign import EpisodeResult, EpisodeSpec
-from hjreach.studies.mountaincar.policy import DEFAULT_WEIGHTS, MountainCarPolicy
 from hjreach.errors import ConfigError
 from hjreach.resources import data_file
+from hjreach.sets import Box
+from hjreach.studies.campaign import EpisodeResult, EpisodeSpec
 from hjreach.studies.faults import (
     FAULT_KINDS,
     FaultContext,
@@ -49,7 +49,7 @@ from hjreach.studies.faults import (
     inject,
     sample_fault,
 )
-from hjreach.sets import Box
+from hjreach.studies.mountaincar.policy import DEFAULT_WEIGHTS, MountainCarPolicy
 
 MODULE = "mountaincar"
 STATE = "state"
@@ -66,6 +66,7 @@ PROGRESS_BIAS = 0.4
 
 
 # ---- artifact ---------------------------------------------------------------------------------
+
 
 @dataclass(frozen=True)
 class Setup:
@@ -91,8 +92,11 @@ def load_setup(artifact: str | Path | None = None) -> Setup:
 
     path = Path(artifact) if artifact is not None else data_file("mountaincar_default.h5")
     if not path.is_file():
-        raise ConfigError("artifact", "file not found (make it with `hjreach synth mountaincar "
-                          "--delta D --out ...`)", source=path)
+        raise ConfigError(
+            "artifact",
+            "file not found (make it with `hjreach synth mountaincar --delta D --out ...`)",
+            source=path,
+        )
     art = load_artifact(path)
     if art.model != "mountaincar":
         raise ConfigError("artifact", f"is for model {art.model!r}, not 'mountaincar'", source=path)
@@ -101,29 +105,52 @@ def load_setup(artifact: str | Path | None = None) -> Setup:
     ttf = [name for name, t in art.tables.items() if "ttf2d" in t.sets]
     safe = [t for t in art.tables.values() if "phi_safe" in t.sets]
     if not ttf or not safe:
-        raise ConfigError("artifact", "needs tables encoding the sets 'ttf2d' and 'phi_safe'", source=path)
+        raise ConfigError(
+            "artifact", "needs tables encoding the sets 'ttf2d' and 'phi_safe'", source=path
+        )
     if not isinstance(art.input_set, Box) or art.input_set.ndim != 1:
-        raise ConfigError("artifact.input_set", f"expected a 1-D box, got {art.input_set!r}", source=path)
+        raise ConfigError(
+            "artifact.input_set", f"expected a 1-D box, got {art.input_set!r}", source=path
+        )
     if "cliff" not in art.params:
-        raise ConfigError("artifact.params", "missing 'cliff' (the edge must come from the file that the "
-                          "sets were made for)", source=path)
+        raise ConfigError(
+            "artifact.params",
+            "missing 'cliff' (the edge must come from the file that the sets were made for)",
+            source=path,
+        )
     g, tg = safe[0].grid, art.tables[ttf[0]].grid
-    return Setup(path, art, float(art.delta), float(art.params["cliff"]),
-                 float(art.params.get("power", 0.0015)), art.input_set, str(art.input_topic or "action"),
-                 (float(g.lo[0]), float(g.lo[1])), (float(g.hi[0]), float(g.hi[1])), ttf[0],
-                 tuple(float(d) for d in tg.spacing), content_digest(art))
+    return Setup(
+        path,
+        art,
+        float(art.delta),
+        float(art.params["cliff"]),
+        float(art.params.get("power", 0.0015)),
+        art.input_set,
+        str(art.input_topic or "action"),
+        (float(g.lo[0]), float(g.lo[1])),
+        (float(g.hi[0]), float(g.hi[1])),
+        ttf[0],
+        tuple(float(d) for d in tg.spacing),
+        content_digest(art),
+    )
 
 
 def content_digest(art: Any) -> str:
     """SHA-256 over what a run depends on (Δ, periods, input set, params, each table's checksum),
     not over the file: a re-synthesis with the same content keeps a campaign resumable."""
-    doc = {"delta": art.delta, "ac_period": art.ac_period, "sc_period": art.sc_period,
-           "input_set": art.input_set.to_dict(), "params": art.params,
-           "tables": {n: t.checksum for n, t in sorted(art.tables.items())}}
+    doc = {
+        "delta": art.delta,
+        "ac_period": art.ac_period,
+        "sc_period": art.sc_period,
+        "input_set": art.input_set.to_dict(),
+        "params": art.params,
+        "tables": {n: t.checksum for n, t in sorted(art.tables.items())},
+    }
     return hashlib.sha256(json.dumps(doc, sort_keys=True, default=str).encode()).hexdigest()
 
 
 # ---- one run ----------------------------------------------------------------------------------
+
 
 class _StartedEnv:
     """gymnasium's MountainCarContinuous-v0, reset to a given state, recording every plant state."""
@@ -171,9 +198,16 @@ class Rollout:
         return len(self.states) - 1
 
     def result(self) -> EpisodeResult:
-        return EpisodeResult(self.stack, self.outcome, self.steps,
-                             self.violations, self.first_violation, int(self.in_ac.sum()),
-                             len(self.switch_steps), self.contained)
+        return EpisodeResult(
+            self.stack,
+            self.outcome,
+            self.steps,
+            self.violations,
+            self.first_violation,
+            int(self.in_ac.sum()),
+            len(self.switch_steps),
+            self.contained,
+        )
 
 
 def _ac_node(policy: Any, action: str, topics: dict, *, plain: bool):
@@ -187,8 +221,14 @@ def _ac_node(policy: Any, action: str, topics: dict, *, plain: bool):
                 return k + 1, {}
         return k + 1, {action: policy(inputs[STATE])}
 
-    return node(period=1.0, subscribes=[topics[STATE]], publishes=[topics[action]], init=0,
-                name="AC", role="controller")(step)
+    return node(
+        period=1.0,
+        subscribes=[topics[STATE]],
+        publishes=[topics[action]],
+        init=0,
+        name="AC",
+        role="controller",
+    )(step)
 
 
 def _sc_node(setup: Setup, topics: dict):
@@ -199,8 +239,14 @@ def _sc_node(setup: Setup, topics: dict):
     def step(k: int, inputs: Any):
         return k + 1, {action: np.asarray(art.control(inputs[STATE]), dtype=float).reshape(-1)}
 
-    return node(period=1.0, subscribes=[topics[STATE]], publishes=[topics[action]], init=0,
-                name="SC", role="controller")(step)
+    return node(
+        period=1.0,
+        subscribes=[topics[STATE]],
+        publishes=[topics[action]],
+        init=0,
+        name="SC",
+        role="controller",
+    )(step)
 
 
 def fault_context(setup: Setup) -> FaultContext:
@@ -212,15 +258,27 @@ def fault_context(setup: Setup) -> FaultContext:
     """
     art, table = setup.art, setup.ttf2d_table
     G = np.array([[setup.power], [setup.power]])
-    return FaultContext(setup.input_box, toward=(-1.0,),
-                        value=lambda s: float(np.asarray(art.value(table, s)).reshape(-1)[0]),
-                        control_matrix=lambda s: G, spacing=setup.ttf2d_spacing,
-                        level=float(art.tables[table].sets["ttf2d"].level), progress_bias=PROGRESS_BIAS)
+    return FaultContext(
+        setup.input_box,
+        toward=(-1.0,),
+        value=lambda s: float(np.asarray(art.value(table, s)).reshape(-1)[0]),
+        control_matrix=lambda s: G,
+        spacing=setup.ttf2d_spacing,
+        level=float(art.tables[table].sets["ttf2d"].level),
+        progress_bias=PROGRESS_BIAS,
+    )
 
 
-def rollout(setup: Setup, policy: Any, start: Sequence[float], stack: str, *,
-            fault: FaultSpec | None = None, max_steps: int = MAX_STEPS,
-            record: bool = False) -> Rollout:
+def rollout(
+    setup: Setup,
+    policy: Any,
+    start: Sequence[float],
+    stack: str,
+    *,
+    fault: FaultSpec | None = None,
+    max_steps: int = MAX_STEPS,
+    record: bool = False,
+) -> Rollout:
     """Run one episode of `stack` ("ac" | "sc" | "rta") from `start` with the executor.
 
     The AC is `policy` wrapped by `fault` (a fresh injector per run). With `record`, the trace
@@ -234,15 +292,24 @@ def rollout(setup: Setup, policy: Any, start: Sequence[float], stack: str, *,
         raise ConfigError("stack", f"must be one of {STACKS}, got {stack!r}")
     start = (float(np.float32(start[0])), float(np.float32(start[1])))
     env = _StartedEnv(start, max_steps)
-    topics = {STATE: Topic(STATE, default=list(start)),
-              setup.action: Topic(setup.action, default=[0.0], assumes=setup.input_box)}
+    topics = {
+        STATE: Topic(STATE, default=list(start)),
+        setup.action: Topic(setup.action, default=[0.0], assumes=setup.input_box),
+    }
     plant = gym_node(env, action_topic=setup.action, obs_topic=STATE, name="env", period=1.0)
     ac = inject(fault or FaultSpec("none"), policy, fault_context(setup))
     modules, nodes = [], [plant]
     if stack == "rta":
         art = setup.art
-        modules.append(rta(MODULE, _ac_node(ac, setup.action, topics, plain=False), _sc_node(setup, topics),
-                           artifact=art, phi_safe=art.phi_safe))
+        modules.append(
+            rta(
+                MODULE,
+                _ac_node(ac, setup.action, topics, plain=False),
+                _sc_node(setup, topics),
+                artifact=art,
+                phi_safe=art.phi_safe,
+            )
+        )
     elif stack == "ac":
         nodes.append(_ac_node(ac, setup.action, topics, plain=True))
     else:
@@ -261,7 +328,9 @@ def rollout(setup: Setup, policy: Any, start: Sequence[float], stack: str, *,
     outcome = "fall" if x < cliff else ("goal" if (x >= GOAL_X and v >= GOAL_V) else "timeout")
     safe = np.asarray(setup.art.phi_safe(states), dtype=bool).reshape(-1)
     bad = np.flatnonzero(~safe)
-    switches = [(int(e.time_ns // NS), e.data["to"], e.data["reason"]) for e in trace.switches(MODULE)]
+    switches = [
+        (int(e.time_ns // NS), e.data["to"], e.data["reason"]) for e in trace.switches(MODULE)
+    ]
     if stack == "ac":
         in_ac = np.ones(K, dtype=bool)
     elif stack == "sc":
@@ -273,11 +342,22 @@ def rollout(setup: Setup, policy: Any, start: Sequence[float], stack: str, *,
             in_ac[t:k] = cur
             cur, t = to == "AC", k
         in_ac[t:] = cur
-    return Rollout(stack, start, states, in_ac, switches, outcome, int(bad.size),
-                   int(bad[0]) if bad.size else None, len(trace.of(CONTAINED_FAULT)), trace)
+    return Rollout(
+        stack,
+        start,
+        states,
+        in_ac,
+        switches,
+        outcome,
+        int(bad.size),
+        int(bad[0]) if bad.size else None,
+        len(trace.of(CONTAINED_FAULT)),
+        trace,
+    )
 
 
 # ---- comparison ---------------------------------------------------------------------------------
+
 
 def comparison_starts(setup: Setup) -> list[tuple[float, float]]:
     """The fixed starts of the comparison: gymnasium's reset range (x ∈ {-0.6..-0.4}, v = 0) and a
@@ -287,7 +367,9 @@ def comparison_starts(setup: Setup) -> list[tuple[float, float]]:
     out = []
     for x, v in cand:
         s = (float(np.float32(x)), float(np.float32(v)))
-        if bool(np.asarray(setup.art.phi_safe(np.array(s))).reshape(())) and not (x >= GOAL_X and v >= GOAL_V):
+        if bool(np.asarray(setup.art.phi_safe(np.array(s))).reshape(())) and not (
+            x >= GOAL_X and v >= GOAL_V
+        ):
             out.append(s)
     return out
 
@@ -309,16 +391,21 @@ class ComparisonRow:
 
     def line(self) -> str:
         ms = "-" if self.mean_steps_to_goal is None else f"{self.mean_steps_to_goal:.1f}"
-        return (f"{self.stack:<9} {self.starts:>6} {self.goals:>6} {self.falls:>6} {self.timeouts:>8} "
-                f"{self.violation_runs:>10} {ms:>10} {100 * self.ac_share:>8.1f}% {self.switches:>8}")
+        return (
+            f"{self.stack:<9} {self.starts:>6} {self.goals:>6} {self.falls:>6} {self.timeouts:>8} "
+            f"{self.violation_runs:>10} {ms:>10} {100 * self.ac_share:>8.1f}% {self.switches:>8}"
+        )
 
 
-TABLE_HEAD = (f"{'stack':<9} {'starts':>6} {'goals':>6} {'falls':>6} {'timeouts':>8} "
-              f"{'left safe':>10} {'to goal':>10} {'AC share':>9} {'switches':>8}")
+TABLE_HEAD = (
+    f"{'stack':<9} {'starts':>6} {'goals':>6} {'falls':>6} {'timeouts':>8} "
+    f"{'left safe':>10} {'to goal':>10} {'AC share':>9} {'switches':>8}"
+)
 
 
-def compare(setup: Setup, policy: Any, starts: Sequence[tuple[float, float]],
-            max_steps: int = MAX_STEPS) -> tuple[list[ComparisonRow], dict[str, list[Rollout]]]:
+def compare(
+    setup: Setup, policy: Any, starts: Sequence[tuple[float, float]], max_steps: int = MAX_STEPS
+) -> tuple[list[ComparisonRow], dict[str, list[Rollout]]]:
     """Run AC alone, SC alone and RTA from every start; returns the rows and the rollouts."""
     rows, runs = [], {}
     labels = {"ac": "AC alone", "sc": "SC alone", "rta": "RTA"}
@@ -327,27 +414,43 @@ def compare(setup: Setup, policy: Any, starts: Sequence[tuple[float, float]],
         runs[stack] = rs
         goal = [r.steps for r in rs if r.outcome == "goal"]
         total = sum(r.steps for r in rs)
-        rows.append(ComparisonRow(labels[stack], len(rs), len(goal), sum(r.outcome == "fall" for r in rs),
-                                  sum(r.outcome == "timeout" for r in rs), sum(r.violations > 0 for r in rs),
-                                  float(np.mean(goal)) if goal else None,
-                                  sum(int(r.in_ac.sum()) for r in rs) / max(1, total),
-                                  sum(len(r.switch_steps) for r in rs)))
+        rows.append(
+            ComparisonRow(
+                labels[stack],
+                len(rs),
+                len(goal),
+                sum(r.outcome == "fall" for r in rs),
+                sum(r.outcome == "timeout" for r in rs),
+                sum(r.violations > 0 for r in rs),
+                float(np.mean(goal)) if goal else None,
+                sum(int(r.in_ac.sum()) for r in rs) / max(1, total),
+                sum(len(r.switch_steps) for r in rs),
+            )
+        )
     return rows, runs
 
 
 # ---- Figure 10 ----------------------------------------------------------------------------------
+
 
 def region_masks(setup: Setup, nx: int = 361, nv: int = 201) -> dict[str, np.ndarray]:
     """φ_safe, TTF2D and PhiSafer on an nx × nv mesh over x ∈ [-1.2, 0.6], v ∈ [-0.07, 0.07]
     (`hjreach.plot.region_slice` with the runtime's interpolated predicates; indexed [v, x])."""
     from hjreach.plot.regions import region_slice
 
-    sl = region_slice(setup.art, ("x", "v"), method="interpolate", resolution=(nx, nv),
-                      lims={"x": (-1.2, 0.6), "v": (-0.07, 0.07)})
+    sl = region_slice(
+        setup.art,
+        ("x", "v"),
+        method="interpolate",
+        resolution=(nx, nv),
+        lims={"x": (-1.2, 0.6), "v": (-0.07, 0.07)},
+    )
     return {"x": sl.x, "v": sl.y, **{k: sl.masks[k].T for k in ("phi_safe", "ttf2d", "phi_safer")}}
 
 
-def pick_s0(setup: Setup, policy: Any, candidates: Sequence[tuple[float, float]]) -> tuple[float, float]:
+def pick_s0(
+    setup: Setup, policy: Any, candidates: Sequence[tuple[float, float]]
+) -> tuple[float, float]:
     """Figure 10's start: the first candidate from which the AC alone falls while the RTA reaches
     the goal with at least two switches (hand-back at t = 0 and one take-over)."""
     for s in candidates:
@@ -356,12 +459,21 @@ def pick_s0(setup: Setup, policy: Any, candidates: Sequence[tuple[float, float]]
         r = rollout(setup, policy, s, "rta")
         if r.outcome == "goal" and len(r.switch_steps) >= 2:
             return s
-    raise ConfigError("figure", "no start where the AC alone falls and the RTA reaches the goal with "
-                      "switches: nothing to show", source=setup.path)
+    raise ConfigError(
+        "figure",
+        "no start where the AC alone falls and the RTA reaches the goal with "
+        "switches: nothing to show",
+        source=setup.path,
+    )
 
 
-def figure10(setup: Setup, unprotected: Rollout, protected: Rollout, out_png: str | Path,
-             masks: dict[str, np.ndarray] | None = None) -> Path:
+def figure10(
+    setup: Setup,
+    unprotected: Rollout,
+    protected: Rollout,
+    out_png: str | Path,
+    masks: dict[str, np.ndarray] | None = None,
+) -> Path:
     """Figure 10: regions in (x, v) with the unprotected and the RTA trajectories; and x(t).
     (`masks` is accepted for old callers; the regions are drawn by `hjreach.plot.plot_regions`.)"""
     import matplotlib
@@ -375,8 +487,16 @@ def figure10(setup: Setup, unprotected: Rollout, protected: Rollout, out_png: st
 
     fig, (ax, bx) = plt.subplots(2, 1, figsize=(8.0, 8.2), gridspec_kw={"height_ratios": [3, 1.3]})
     # the regions of Figure 6 from the shared plot functions (the runtime's own predicates)
-    plot_regions(setup.art, ("x", "v"), method="interpolate", resolution=(361, 201),
-                 lims={"x": (-1.2, 0.6), "v": (-0.07, 0.07)}, legend=False, contours=False, ax=ax)
+    plot_regions(
+        setup.art,
+        ("x", "v"),
+        method="interpolate",
+        resolution=(361, 201),
+        lims={"x": (-1.2, 0.6), "v": (-0.07, 0.07)},
+        legend=False,
+        contours=False,
+        ax=ax,
+    )
     ax.axvspan(-1.2, setup.cliff, color="#555555", alpha=0.55, lw=0)
     ax.axvline(setup.cliff, color="k", lw=1.2)
     ax.text(setup.cliff - 0.01, 0.064, "cliff", ha="right", va="top", fontsize=9, color="white")
@@ -389,8 +509,14 @@ def figure10(setup: Setup, unprotected: Rollout, protected: Rollout, out_png: st
         ax.plot(u[-1, 0], u[-1, 1], "x", color="#d62728", ms=11, mew=2.5)
     p, in_ac = protected.states, protected.in_ac
     for k in range(len(in_ac)):
-        ax.plot(p[k:k + 2, 0], p[k:k + 2, 1], "-", color="#1f77b4" if in_ac[k] else "#00703c",
-                lw=2.4 if not in_ac[k] else 1.8, solid_capstyle="round")
+        ax.plot(
+            p[k : k + 2, 0],
+            p[k : k + 2, 1],
+            "-",
+            color="#1f77b4" if in_ac[k] else "#00703c",
+            lw=2.4 if not in_ac[k] else 1.8,
+            solid_capstyle="round",
+        )
     sw = [k for k, _, _ in protected.switch_steps]
     ax.plot(p[sw, 0], p[sw, 1], "o", color="#7b2cbf", ms=7, mec="white", mew=1, zorder=5)
     ax.plot(*p[0], "s", color="k", ms=7, zorder=6)
@@ -401,17 +527,21 @@ def figure10(setup: Setup, unprotected: Rollout, protected: Rollout, out_png: st
     ax.set_ylim(-0.07, 0.07)
     ax.set_xlabel("position x")
     ax.set_ylabel("velocity v (per step)")
-    ax.set_title(f"RTA-protected mountain car (Δ = {setup.delta:g} steps, cliff at x = {setup.cliff:g})")
+    ax.set_title(
+        f"RTA-protected mountain car (Δ = {setup.delta:g} steps, cliff at x = {setup.cliff:g})"
+    )
     from hjreach.plot.regions import REGION_COLORS
 
-    handles = [Patch(color=REGION_COLORS[0], label="outside φ_safe (will fall)"),
-               Patch(color=REGION_COLORS[1], label="TTF2D: may leave φ_safe in 2Δ → SC"),
-               Patch(color=REGION_COLORS[2], label="φ_safe, AC keeps control"),
-               Patch(color=REGION_COLORS[3], label="hand-back set φ_safer → AC"),
-               Line2D([], [], ls="--", color="k", label=f"AC alone ({unprotected.outcome})"),
-               Line2D([], [], color="#1f77b4", lw=2, label="RTA, AC in control"),
-               Line2D([], [], color="#00703c", lw=2.4, label="RTA, SC in control"),
-               Line2D([], [], ls="", marker="o", color="#7b2cbf", label="switch")]
+    handles = [
+        Patch(color=REGION_COLORS[0], label="outside φ_safe (will fall)"),
+        Patch(color=REGION_COLORS[1], label="TTF2D: may leave φ_safe in 2Δ → SC"),
+        Patch(color=REGION_COLORS[2], label="φ_safe, AC keeps control"),
+        Patch(color=REGION_COLORS[3], label="hand-back set φ_safer → AC"),
+        Line2D([], [], ls="--", color="k", label=f"AC alone ({unprotected.outcome})"),
+        Line2D([], [], color="#1f77b4", lw=2, label="RTA, AC in control"),
+        Line2D([], [], color="#00703c", lw=2.4, label="RTA, SC in control"),
+        Line2D([], [], ls="", marker="o", color="#7b2cbf", label="switch"),
+    ]
     ax.legend(handles=handles, loc="lower right", fontsize=8, framealpha=0.92)
 
     bx.axhspan(-1.25, setup.cliff, color="#555555", alpha=0.55, lw=0)
@@ -419,7 +549,9 @@ def figure10(setup: Setup, unprotected: Rollout, protected: Rollout, out_png: st
     bx.plot(np.arange(len(u)), u[:, 0], "--", color="k", lw=1.3)
     t = np.arange(len(p))
     for k in range(len(in_ac)):
-        bx.plot(t[k:k + 2], p[k:k + 2, 0], "-", color="#1f77b4" if in_ac[k] else "#00703c", lw=2)
+        bx.plot(
+            t[k : k + 2], p[k : k + 2, 0], "-", color="#1f77b4" if in_ac[k] else "#00703c", lw=2
+        )
     bx.plot(t[sw], p[sw, 0], "o", color="#7b2cbf", ms=5, zorder=5)
     bx.set_ylim(-1.25, 0.62)
     bx.set_xlim(0, max(len(p), len(u)) + 2)
@@ -436,8 +568,15 @@ def figure10(setup: Setup, unprotected: Rollout, protected: Rollout, out_png: st
 
 # ---- the demo -------------------------------------------------------------------------------
 
-def run_demo(artifact: str | Path | None = None, out_png: str | Path = "mountaincar_rta.png", *,
-             weights: str | Path | None = None, max_steps: int = MAX_STEPS, verbose: bool = True) -> dict:
+
+def run_demo(
+    artifact: str | Path | None = None,
+    out_png: str | Path = "mountaincar_rta.png",
+    *,
+    weights: str | Path | None = None,
+    max_steps: int = MAX_STEPS,
+    verbose: bool = True,
+) -> dict:
     """Comparison table (AC alone, SC alone, RTA over the fixed starts) and Figure 10 as a PNG.
 
     Returns {"rows": [ComparisonRow as dict], "starts": [...], "s0": (x, v), "figure": path,
@@ -452,19 +591,30 @@ def run_demo(artifact: str | Path | None = None, out_png: str | Path = "mountain
     prot = rollout(setup, policy, s0, "rta", max_steps=max_steps)
     fig = figure10(setup, unprot, prot, out_png)
     if verbose:
-        print(f"mountain car, artifact {setup.path} (Δ = {setup.delta:g} steps, cliff x = {setup.cliff:g}), "
-              f"{len(starts)} starts in φ_safe")
+        print(
+            f"mountain car, artifact {setup.path} (Δ = {setup.delta:g} steps, cliff x = {setup.cliff:g}), "
+            f"{len(starts)} starts in φ_safe"
+        )
         print(TABLE_HEAD)
         for r in rows:
             print(r.line())
-        print(f"Figure 10: s0 = ({s0[0]:.3f}, {s0[1]:.4f}): AC alone {unprot.outcome} after {unprot.steps} "
-              f"steps; RTA {prot.outcome} after {prot.steps} steps, switches at steps "
-              f"{[k for k, _, _ in prot.switch_steps]} -> {fig}")
-    return {"rows": [r.__dict__ for r in rows], "starts": starts, "s0": s0, "figure": str(fig),
-            "rta_s0": prot.result().to_dict(), "ac_s0": unprot.result().to_dict()}
+        print(
+            f"Figure 10: s0 = ({s0[0]:.3f}, {s0[1]:.4f}): AC alone {unprot.outcome} after {unprot.steps} "
+            f"steps; RTA {prot.outcome} after {prot.steps} steps, switches at steps "
+            f"{[k for k, _, _ in prot.switch_steps]} -> {fig}"
+        )
+    return {
+        "rows": [r.__dict__ for r in rows],
+        "starts": starts,
+        "s0": s0,
+        "figure": str(fig),
+        "rta_s0": prot.result().to_dict(),
+        "ac_s0": unprot.result().to_dict(),
+    }
 
 
 # ---- campaign scenario ----------------------------------------------------------------------
+
 
 class MountainCarScenario:
     """The campaign scenario (hjreach.studies.campaign.Scenario): starts uniform in φ_safe, one fault each.
@@ -476,8 +626,13 @@ class MountainCarScenario:
     name = "mountaincar"
     fault_kinds: tuple[str, ...] = FAULT_KINDS
 
-    def __init__(self, artifact: str | Path | None = None, weights: str | Path | None = None,
-                 max_steps: int = MAX_STEPS, onset_max: int = 50):
+    def __init__(
+        self,
+        artifact: str | Path | None = None,
+        weights: str | Path | None = None,
+        max_steps: int = MAX_STEPS,
+        onset_max: int = 50,
+    ):
         self.setup = load_setup(artifact)
         self.weights_path = Path(weights or DEFAULT_WEIGHTS)
         self.policy = MountainCarPolicy.load(self.weights_path)
@@ -485,9 +640,13 @@ class MountainCarScenario:
         self.ctx = fault_context(self.setup)
 
     def identity(self) -> dict[str, Any]:
-        return {"artifact_digest": self.setup.digest, "delta": self.setup.delta,
-                "weights": list(self.policy.weights), "max_steps": self.max_steps,
-                "onset_max": self.onset_max}
+        return {
+            "artifact_digest": self.setup.digest,
+            "delta": self.setup.delta,
+            "weights": list(self.policy.weights),
+            "max_steps": self.max_steps,
+            "onset_max": self.onset_max,
+        }
 
     def sample_start(self, rng: np.random.Generator) -> tuple[float, float]:
         lo, hi = np.array(self.setup.domain_lo), np.array(self.setup.domain_hi)
@@ -497,7 +656,9 @@ class MountainCarScenario:
                 continue
             if bool(np.asarray(self.setup.art.phi_safe(s)).reshape(())):
                 return float(s[0]), float(s[1])
-        raise ConfigError("phi_safe", "no start found in φ_safe after 10000 draws", source=self.setup.path)
+        raise ConfigError(
+            "phi_safe", "no start found in φ_safe after 10000 draws", source=self.setup.path
+        )
 
     def sample_episode(self, episode_id: int, seed: int, rng: np.random.Generator) -> EpisodeSpec:
         kind = self.fault_kinds[episode_id % len(self.fault_kinds)]
@@ -505,18 +666,31 @@ class MountainCarScenario:
         fault = sample_fault(kind, rng, self.ctx, onset_max=self.onset_max)
         return EpisodeSpec(episode_id, seed, start, fault, allows_progress(fault, self.ctx))
 
-    def run_episode(self, spec: EpisodeSpec, stack: str, *, mcap: Path | None = None) -> EpisodeResult:
+    def run_episode(
+        self, spec: EpisodeSpec, stack: str, *, mcap: Path | None = None
+    ) -> EpisodeResult:
         if stack not in ("rta", "ac"):
             raise ConfigError("stack", f"campaign stacks are 'rta' and 'ac', got {stack!r}")
-        r = rollout(self.setup, self.policy, spec.start, stack, fault=spec.fault,
-                    max_steps=self.max_steps, record=mcap is not None)
+        r = rollout(
+            self.setup,
+            self.policy,
+            spec.start,
+            stack,
+            fault=spec.fault,
+            max_steps=self.max_steps,
+            record=mcap is not None,
+        )
         if mcap is not None:
             r.trace.to_mcap(mcap)
         return r.result()
 
 
-def make_scenario(artifact: str | Path | None = None, weights: str | Path | None = None,
-                  max_steps: int = MAX_STEPS, onset_max: int = 50) -> MountainCarScenario:
+def make_scenario(
+    artifact: str | Path | None = None,
+    weights: str | Path | None = None,
+    max_steps: int = MAX_STEPS,
+    onset_max: int = 50,
+) -> MountainCarScenario:
     """Factory for hjreach.studies.campaign (registry name "mountaincar")."""
     return MountainCarScenario(artifact, weights, max_steps, onset_max)
 

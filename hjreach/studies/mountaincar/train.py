@@ -45,10 +45,14 @@ class TrainConfig:
     init_std: float = 2.0
     noise: float = 0.5  # extra std added to the refit, decaying as noise / (1 + iteration)
     eval_episodes: int = 100
-    time_cost: float = 0.5  # subtracted from gymnasium's return per step taken: prefer fast policies
+    time_cost: float = (
+        0.5  # subtracted from gymnasium's return per step taken: prefer fast policies
+    )
 
 
-def episode_return(env: gym.Env, weights: tuple[float, ...], seed: int, max_steps: int) -> tuple[float, int, bool]:
+def episode_return(
+    env: gym.Env, weights: tuple[float, ...], seed: int, max_steps: int
+) -> tuple[float, int, bool]:
     """Run one episode of gymnasium's env from reset(seed); returns (return, steps, reached goal)."""
     env.reset(seed=seed)
     base = env.unwrapped
@@ -66,7 +70,9 @@ def episode_return(env: gym.Env, weights: tuple[float, ...], seed: int, max_step
     return total, max_steps, False
 
 
-def score(env: gym.Env, weights: tuple[float, ...], seeds: list[int], max_steps: int, time_cost: float) -> float:
+def score(
+    env: gym.Env, weights: tuple[float, ...], seeds: list[int], max_steps: int, time_cost: float
+) -> float:
     """Mean over the reset seeds of (gymnasium's return - time_cost * steps taken)."""
     runs = [episode_return(env, weights, s, max_steps) for s in seeds]
     return float(np.mean([r - time_cost * k for r, k, _ in runs]))
@@ -82,18 +88,28 @@ def train(config: TrainConfig = TrainConfig(), *, verbose: bool = False) -> dict
     for it in range(config.iterations):
         cands = mean + std * rng.standard_normal((config.population, N_WEIGHTS))
         seeds = [int(s) for s in rng.integers(0, 2**31 - 1, size=config.episodes)]
-        scores = np.array([score(env, tuple(float(x) for x in c), seeds, config.max_steps, config.time_cost) for c in cands])
+        scores = np.array(
+            [
+                score(env, tuple(float(x) for x in c), seeds, config.max_steps, config.time_cost)
+                for c in cands
+            ]
+        )
         order = np.argsort(-scores, kind="stable")[: config.elite]
         elite = cands[order]
         mean = elite.mean(axis=0)
         std = elite.std(axis=0) + config.noise / (1.0 + it)
         history.append(float(scores[order].mean()))
         if verbose:
-            print(f"iter {it:2d}  elite mean return {history[-1]:8.3f}  best {scores[order[0]]:8.3f}", file=sys.stderr)
+            print(
+                f"iter {it:2d}  elite mean return {history[-1]:8.3f}  best {scores[order[0]]:8.3f}",
+                file=sys.stderr,
+            )
     weights = tuple(float(x) for x in mean)
 
     eval_env = gym.make("MountainCarContinuous-v0")  # gymnasium's own 999-step limit
-    results = [episode_return(eval_env, weights, 10_000 + i, 999) for i in range(config.eval_episodes)]
+    results = [
+        episode_return(eval_env, weights, 10_000 + i, 999) for i in range(config.eval_episodes)
+    ]
     steps = [k for _, k, ok in results if ok]
     return {
         "features": list(FEATURES),

@@ -1,4 +1,4 @@
-"""The safe controller the quad10d artifact was built for (design notes, "The quadrotor, end to end").
+"""The safe controller the quad10d artifact was built for (FORMAT.md and synth/quad10d).
 
 At take-over a double-integrator reference (p_ref, v_ref) is reset to the drone's measured position and
 velocity, so the tracking state per axis starts at (x_r, v_r, θ, ω) = (0, 0, θ, ω). Then
