@@ -111,7 +111,7 @@ PRESETS: dict[str, dict[str, Any]] = {
     },
     # track_xy (33, 33, 17, 23): hand-over sqrt(c) 0.5745 m, 5 % above the 0.546 m Richardson
     # extrapolation of 25/33/41 (the default's 25 x 25 x 13 x 17: 0.634 m, 16 % above);
-    # benchmarks/README.md, "TEB refinement study"
+    # benchmarks/README.md, "quad_teb_refinement.py"
     "fine": {
         "track_xy": (33, 33, 17, 23),
         "track_z": (81, 81),
@@ -122,7 +122,7 @@ PRESETS: dict[str, dict[str, Any]] = {
         "track_scheme": "eno2",
         "reach_scheme": "eno2",
         "note": "planar dx <= TEB/4, tracking grid 33x33x17x23 (TEB within about 6 % of the "
-        "grid-converged figure); the x/y tracking solve alone took 9 min on 2 loaded cores",
+        "grid-converged figure); the x/y tracking solve alone takes about 85 s on 2 cores",
     },
 }
 
