@@ -213,9 +213,18 @@ def assess(art: Any, spec: Any, checks: list) -> list[str]:
 
 def _summary_lines(art: Any, shares: dict, wall: float, path: Path | None) -> list[str]:
     lines = [_shares_line(shares)]
-    tebs = {k: v for k, v in art.scalars.items() if k.startswith("teb_") and "without" not in k}
+    sc = art.scalars
+    names = [("teb_xy", "x/y"), ("teb_z", "z")]
+    tebs = [f"{label} {sc[k]:.3g} m" for k, label in names if k in sc]
     if tebs:
-        lines.append("TEB " + ", ".join(f"{k[4:]} {v:.3g} m" for k, v in sorted(tebs.items())))
+        audited = [
+            f"{label} {sc[k + '_audited']:.3g} m" for k, label in names if k + "_audited" in sc
+        ]
+        lines.append(
+            "TEB "
+            + ", ".join(tebs)
+            + (f" (largest error the audit reached: {', '.join(audited)})" if audited else "")
+        )
     margins = [
         (n, t.margin)
         for n, t in art.tables.items()

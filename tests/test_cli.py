@@ -89,8 +89,9 @@ def quad(tmp_path_factory):
 @pytest.mark.slow
 def test_quad_synth_shows_progress_with_eta_and_info_shows_the_tebs(quad):
     out, stdout, err = quad
-    assert "max_cost to convergence" in err and "brt (" in err  # tqdm bars: tracking, reach
-    assert "<" in err and "%|" in err  # elapsed<remaining: the ETA
+    assert "max_cost to convergence" in err and "brt (" in err  # progress of tracking and reach
+    assert "\r" not in err and "%)" in err  # a non-terminal gets plain lines with the share done
+    assert "still working" in err or "stopped at" in err  # no silent stretch, early stops said
     assert "TEB x/y" in stdout
     rc, text, _ = run(["info", out])
     art = read_artifact(out)
