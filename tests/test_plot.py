@@ -213,7 +213,9 @@ def test_nearest_method_snaps_each_table_to_its_node(loaded):
     assert sl.at_used["v_2delta_planar"]["v_x"] == pytest.approx(
         vx_nodes[np.argmin(np.abs(vx_nodes - 0.31))]
     )
-    assert sl.at_used["phi_safe_vertical"]["p_z"] == pytest.approx(3.0)
+    pz_nodes = loaded["quad10d"].tables["phi_safe_vertical"].grid.coordinates[0]
+    pz = pz_nodes[np.argmin(np.abs(pz_nodes - 3.07))]
+    assert pz != pytest.approx(3.07) and sl.at_used["phi_safe_vertical"]["p_z"] == pytest.approx(pz)
     assert "nearest node" in sl.fixed_text()
     assert (
         "interpolated"
