@@ -187,13 +187,14 @@ def _shares_line(shares: dict) -> str:
     )
 
 
-def assess(art: Any, spec: Any, checks: list) -> list[str]:
+def assess(art: Any, spec: Any, checks: list, shares: dict | None = None) -> list[str]:
     """Why an artifact is useless (empty if it is not): failed well-formedness checks, an empty or
     too small φ_safe or PhiSafer (the pipeline's declared minimum shares), naming the lever."""
     from hjreach.rta.lookup import LoadedArtifact
 
     problems = [f"check failed: {r.name}: {r.detail}" for r in checks if not r.passed]
-    shares = LoadedArtifact(art).region_shares()
+    if shares is None:
+        shares = LoadedArtifact(art).region_shares()
     ps, pr = shares["phi_safe"], shares["phi_safer"]
     levers = dict(spec.levers)
     if ps is not None and ps < spec.min_phi_safe_share:
@@ -296,9 +297,9 @@ def cmd_synth(args: argparse.Namespace) -> int:
         if show:
             progress.say("checking the artifact (well-formedness, region sizes)")
         checks = pipeline.check(art, ac_period=run.ac_period, sc_period=run.sc_period)
-        problems = assess(art, spec, checks)
+        shares = LoadedArtifact(art).region_shares()
+        problems = assess(art, spec, checks, shares)
     wall = time.perf_counter() - t0
-    shares = LoadedArtifact(art).region_shares()
     if problems and not args.allow_degenerate:
         print(
             f"hjreach synth: the {args.model} artifact is not usable; nothing was written at {out}",

@@ -221,8 +221,8 @@ def evaluate_task(
     art = _from_bytes(solved["bytes"])
     t0 = time.perf_counter()
     checks = pipe.check(art, ac_period=ac_period, sc_period=sc_period)
-    problems = assess(art, pipe.SPEC, checks)
     shares = LoadedArtifact(art).region_shares()
+    problems = assess(art, pipe.SPEC, checks, shares)
     return {
         "model": art.model,
         "delta": float(art.delta),
