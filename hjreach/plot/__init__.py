@@ -9,6 +9,8 @@
 - `isosurface`: a 3D view of one set over three axes (marching cubes, scikit-image).
 - `trace_path` / `overlay_trace` / `plot_trace`: a run's trajectory from a `hjreach.rta.Trace` or an
   MCAP file, AC and SC segments in different colours, switch points marked.
+- `flight_map` / `tracking_error` / `write_figures`: the quadrotor study's flight over the city map
+  (SOTER Figure 8) and its tracking error against the TEB during SC episodes (`hjreach.plot.quad`).
 
 matplotlib (and scikit-image for `isosurface`) are imported inside the functions, so importing
 this package is cheap; `hjreach plot` (`hjreach.plot.cli`) is the command line.
@@ -32,6 +34,9 @@ _EXPORTS = {
     "plot_trace": "hjreach.plot.trace",
     "AC_COLOR": "hjreach.plot.trace",
     "SC_COLOR": "hjreach.plot.trace",
+    "flight_map": "hjreach.plot.quad",
+    "tracking_error": "hjreach.plot.quad",
+    "write_figures": "hjreach.plot.quad",
 }
 
 __all__ = [  # noqa: RUF022  (the names of _EXPORTS)
@@ -41,6 +46,7 @@ __all__ = [  # noqa: RUF022  (the names of _EXPORTS)
     "RegionSlice",
     "SC_COLOR",
     "TracePath",
+    "flight_map",
     "isosurface",
     "overlay_trace",
     "plot_regions",
@@ -48,6 +54,8 @@ __all__ = [  # noqa: RUF022  (the names of _EXPORTS)
     "plot_trace",
     "region_slice",
     "trace_path",
+    "tracking_error",
+    "write_figures",
 ]
 
 
