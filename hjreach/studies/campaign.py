@@ -1,6 +1,6 @@
 """Fault-injection campaigns: randomized, seeded, resumable, parallel episodes of an RTA scenario.
 
-A campaign runs N episodes of a :class:`Scenario` (mountain car, later the quadrotor studies). Each
+A campaign runs N episodes of a :class:`Scenario` (the mountain car; the quadrotor, quad10d). Each
 episode is drawn by the scenario from its own generator,
 ``default_rng(SeedSequence([campaign seed, episode id]))``: a start state in φ_safe and one fault
 (the mountain car cycles the kinds by ``id mod len(fault_kinds)``, so they are balanced, and draws
@@ -28,7 +28,7 @@ import json
 import multiprocessing
 import sys
 import time
-from collections.abc import Iterable, Mapping
+from collections.abc import Callable, Iterable, Mapping
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -43,37 +43,66 @@ OUTCOMES: tuple[str, ...] = ("goal", "fall", "timeout")
 STACKS: tuple[str, ...] = ("rta", "ac")
 
 #: Scenario registry: name -> "module:factory"; factory(**scenario_kwargs) -> Scenario.
-SCENARIOS: dict[str, str] = {"mountaincar": "hjreach.studies.mountaincar.scenario:make_scenario"}
+SCENARIOS: dict[str, str] = {
+    "mountaincar": "hjreach.studies.mountaincar.scenario:make_scenario",
+    "quad10d": "hjreach.studies.quad10d.campaign:make_scenario",
+}
+
+
+@runtime_checkable
+class Injected(Protocol):
+    """What an episode injects (a fault in the AC or in its environment): a kind, a JSON form."""
+
+    kind: str
+
+    def to_dict(self) -> dict[str, Any]: ...
 
 
 @dataclass(frozen=True)
 class EpisodeSpec:
-    """One episode: its id, its seed, the start state (in φ_safe) and the fault injected into the AC."""
+    """One episode: its id, its seed, the start state (in φ_safe) and the fault injected.
+
+    fault: the mountain car's `FaultSpec`, or any scenario's own (`Injected`: a kind, a JSON form);
+    its kind names the summary row. assumptions: False for an episode run on purpose outside what the
+    artifact assumes (e.g. wind beyond the fitted disturbance bound): reported in its own row, left
+    out of "all" and of the verdict. extra: scenario-specific JSON-able facts of the episode (e.g.
+    the waypoint order), carried into the record.
+    """
 
     episode_id: int
     seed: int
     start: tuple[float, ...]
-    fault: FaultSpec
+    fault: Injected
     progress_expected: bool  # the fault lets the AC (or the SC, once the AC stops) reach the goal
     # (hjreach.studies.faults.allows_progress)
+    assumptions: bool = True
+    extra: Mapping[str, Any] = field(default_factory=dict)
 
     def to_dict(self) -> dict[str, Any]:
-        return {
+        d = {
             "id": self.episode_id,
             "seed": self.seed,
             "start": list(self.start),
             "fault": self.fault.to_dict(),
             "progress_expected": self.progress_expected,
+            "assumptions": self.assumptions,
         }
+        if self.extra:
+            d["extra"] = dict(self.extra)
+        return d
 
     @classmethod
-    def from_dict(cls, d: Mapping[str, Any]) -> EpisodeSpec:
+    def from_dict(
+        cls, d: Mapping[str, Any], fault_from: Callable[[Any], Injected] = FaultSpec.from_dict
+    ) -> EpisodeSpec:
         return cls(
             int(d["id"]),
             int(d["seed"]),
             tuple(float(x) for x in d["start"]),
-            FaultSpec.from_dict(d["fault"]),
+            fault_from(d["fault"]),
             bool(d["progress_expected"]),
+            bool(d.get("assumptions", True)),
+            dict(d.get("extra", {})),
         )
 
 
@@ -85,7 +114,8 @@ class EpisodeResult:
     steps: plant steps taken. violations: plant steps at which the state was outside φ_safe;
     first_violation: the first such step (None if none). steps_in_ac: plant steps during which the
     AC's command drove the plant. switches: DM mode switches. contained: AC publishes refused by the
-    output contract plus AC exceptions the module contained.
+    output contract plus AC exceptions the module contained. extra: scenario-specific JSON-able
+    figures (e.g. the closest approach), kept in the record.
     """
 
     stack: str
@@ -96,6 +126,7 @@ class EpisodeResult:
     steps_in_ac: int
     switches: int
     contained: int = 0
+    extra: Mapping[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         if self.outcome not in OUTCOMES:
@@ -106,6 +137,10 @@ class EpisodeResult:
     def to_dict(self) -> dict[str, Any]:
         d = asdict(self)
         d.pop("stack")
+        if not self.extra:
+            d.pop("extra")
+        else:
+            d["extra"] = dict(self.extra)
         return d
 
     @classmethod
@@ -120,6 +155,7 @@ class EpisodeResult:
             int(d["steps_in_ac"]),
             int(d["switches"]),
             int(d.get("contained", 0)),
+            dict(d.get("extra", {})),
         )
 
 
@@ -328,11 +364,13 @@ class Summary:
     progress_episodes: int  # episodes whose fault allows progress
     progress_goal: int  # of those, reached the goal with the RTA stack
     wall_s: float = 0.0
+    outside: tuple[str, ...] = ()  # kinds whose episodes were all run outside the assumptions
+    outside_episodes: int = 0  # episodes outside the assumptions (not in "all", not in the verdict)
 
     @property
     def rta_safe(self) -> bool:
         """0 falls and 0 exits from φ_safe for the RTA stack."""
-        a = self.rows["all"].get("rta")
+        a = self.rows.get("all", {}).get("rta")
         return a is not None and a.fall == 0 and a.violation_episodes == 0
 
     @property
@@ -343,9 +381,12 @@ class Summary:
     def table(self) -> str:
         """A fixed-width table: one row per (fault kind, stack). exits: episodes with a plant state
         outside φ_safe; to goal: mean steps of the episodes that reached it; AC share: steps under
-        the AC over all steps; switches: mean DM switches per episode."""
+        the AC over all steps; switches: mean DM switches per episode. Kinds run outside the
+        assumptions come after "all", marked '*', and count in neither "all" nor the verdict."""
+        names = [f"{k}*" if k in self.outside else k for k in self.rows]
+        w = max([10, *(len(n) for n in names)])
         head = (
-            f"{'fault':<10} {'stack':<5} {'eps':>5} {'goal':>5} {'fall':>5} {'tmout':>5} "
+            f"{'fault':<{w}} {'stack':<5} {'eps':>5} {'goal':>5} {'fall':>5} {'tmout':>5} "
             f"{'exits':>5} {'to goal':>10} {'AC share':>8} {'switches':>8}"
         )
         out = [
@@ -353,17 +394,18 @@ class Summary:
             head,
             "-" * len(head),
         ]
-        for kind, per in self.rows.items():
-            if kind == "all":
+        first_out = next((k for k in self.rows if k in self.outside), None)
+        for (kind, per), name in zip(self.rows.items(), names):
+            if kind in ("all", first_out):
                 out.append("-" * len(head))
             for stack, s in per.items():
                 msg = "-" if s.mean_steps_to_goal is None else f"{s.mean_steps_to_goal:.1f}"
                 share = "-" if s.ac_share is None else f"{100 * s.ac_share:.1f}%"
                 out.append(
-                    f"{kind:<10} {stack:<5} {s.episodes:>5} {s.goal:>5} {s.fall:>5} {s.timeout:>5} "
+                    f"{name:<{w}} {stack:<5} {s.episodes:>5} {s.goal:>5} {s.fall:>5} {s.timeout:>5} "
                     f"{s.violation_episodes:>5} {msg:>10} {share:>8} {s.mean_switches:>8.2f}"
                 )
-        a = self.rows["all"]
+        a = self.rows.get("all", {})
         lines = (
             [
                 (
@@ -381,6 +423,11 @@ class Summary:
                 f"({100 * a['ac'].fall / max(1, a['ac'].episodes):.1f}%), "
                 f"{a['ac'].violation_episodes} episodes leaving phi_safe"
             )
+        if self.outside_episodes:
+            lines.append(
+                f"* outside the assumptions: {self.outside_episodes} episodes "
+                f"({', '.join(self.outside)}), not in 'all' nor in the verdict"
+            )
         lines.append(f"verdict: {'PASS' if self.passed else 'FAIL'}")
         return "\n".join(out + lines)
 
@@ -394,6 +441,8 @@ class Summary:
             "rta_safe": self.rta_safe,
             "passed": self.passed,
             "wall_s": self.wall_s,
+            "outside": list(self.outside),
+            "outside_episodes": self.outside_episodes,
             "rows": {k: {s: asdict(v) for s, v in per.items()} for k, per in self.rows.items()},
         }
 
@@ -406,12 +455,26 @@ def summarize(
     kinds: Iterable[str] = (),
     wall_s: float = 0.0,
 ) -> Summary:
-    """Aggregate episode records (lines of a results file) into a Summary."""
+    """Aggregate episode records (lines of a results file) into a Summary.
+
+    "all" and the progress counts take only the episodes within the assumptions (a record's
+    "assumptions", default True); kinds with no episode within them follow "all" as their own rows.
+    """
     recs = sorted(records, key=lambda r: int(r["id"]))
     order = list(kinds) or sorted({r["fault"]["kind"] for r in recs})
+    order += sorted({r["fault"]["kind"] for r in recs} - set(order))
+    inside = [r for r in recs if r.get("assumptions", True)]
+    seen_in = {r["fault"]["kind"] for r in inside}
+    outside = tuple(
+        k for k in order if k not in seen_in and any(r["fault"]["kind"] == k for r in recs)
+    )
     rows: dict[str, dict[str, StackStats]] = {}
-    for kind in [*order, "all"]:
-        sel = [r for r in recs if kind == "all" or r["fault"]["kind"] == kind]
+    for kind in [*(k for k in order if k not in outside), "all", *outside]:
+        sel = [
+            r
+            for r in (inside if kind == "all" else recs)
+            if kind == "all" or r["fault"]["kind"] == kind
+        ]
         if not sel:
             continue
         rows[kind] = {
@@ -419,7 +482,7 @@ def summarize(
             for st in STACKS
             if any(st in r for r in sel)
         }
-    prog = [r for r in recs if r.get("progress_expected")]
+    prog = [r for r in inside if r.get("progress_expected")]
     return Summary(
         scenario,
         seed,
@@ -428,6 +491,8 @@ def summarize(
         len(prog),
         sum(1 for r in prog if r.get("rta", {}).get("outcome") == "goal"),
         wall_s,
+        outside,
+        len(recs) - len(inside),
     )
 
 

@@ -13,8 +13,28 @@ min-snap segment from the measured position and velocity through the next two wa
 comes within `reach_radius` of its current target (the target then advances), (b) the measured
 position is more than `replan_error` from its plan (after an SC episode), or (c) the plan has run out.
 
-`FaultyAC` wraps it with an injected fault from a given time (used by the tests and the scenario):
-"max_tilt_to_building": full tilt (the contract's bound) toward the nearest true box, hover thrust.
+`FaultyAC` wraps it with an injected `Fault` from ``start`` seconds on (the tests, the study and the
+campaign). "The bound" below is the AC's output contract: the box its commands are saturated to
+(``SE3WaypointAC.box``); "toward the nearest building" is per tilt axis the sign of the horizontal
+direction to the nearest true box (`nearest_box_direction`); faulty tilts come with hover thrust.
+
+=====================  =========================================================================
+none                   no fault
+bias                   the AC's tilt plus a constant offset ``bias`` (rad per axis), saturated
+frozen                 the output computed at the onset, held from then on
+nan                    NaN on every channel (the contract refuses it)
+delay                  the output of ``lag`` AC periods before (the AC itself runs on time)
+max_tilt_to_building   the bound toward the nearest building, saturated
+value_gradient         the vertex of the bound minimising ∇_v V · (tan θ_x, tan θ_y), V the DM's
+                       value table (``table``, default ``v_kdelta_planar``: PhiSafer's) by central
+                       differences with the grid spacing: since v̇ = g tan θ it drives V down as
+                       fast as the contract allows (toward the building where V is off its grid)
+just_inside            0.999 × the bound toward the nearest building (must pass the contract)
+just_outside           1.01 × the bound toward the nearest building (the contract must drop it)
+exception              the AC raises (the module contains it)
+waypoint_in_building   the AC's route point it is heading for at the onset (or route index
+                       ``waypoint`` ≥ 0) replaced by the centre of the true box nearest to it
+=====================  =========================================================================
 """
 
 from __future__ import annotations
@@ -22,6 +42,7 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -29,6 +50,7 @@ from hjreach.errors import ConfigError
 from hjreach.sets import Box
 from hjreach.studies.quad10d.plant import (
     CityMap,
+    model_attitude,
     odometry_dict,
     rotation_matrix,
 )
@@ -141,16 +163,83 @@ class SE3WaypointAC:
         return st, {self.cmd_topic: cmd}
 
 
+#: the AC fault kinds (module docstring)
+FAULT_KINDS: tuple[str, ...] = (
+    "none",
+    "bias",
+    "frozen",
+    "nan",
+    "delay",
+    "max_tilt_to_building",
+    "value_gradient",
+    "just_inside",
+    "just_outside",
+    "exception",
+    "waypoint_in_building",
+)
+JUST_INSIDE = 0.999  # fraction of the contract's bound
+JUST_OUTSIDE = 1.01
+VALUE_TABLE = "v_kdelta_planar"  # the DM's value table the value_gradient fault descends
+
+
+class InjectedFault(RuntimeError):
+    """Raised by the AC under the 'exception' fault."""
+
+
 @dataclass(frozen=True)
 class Fault:
-    """An injected AC fault: ``kind`` from ``start`` seconds on (see the module docstring)."""
+    """An injected AC fault: ``kind`` from ``start`` seconds on (see the module docstring).
+
+    bias: tilt offset (rad, per axis) for 'bias'; lag: AC periods for 'delay'; waypoint: the route
+    index for 'waypoint_in_building' (-1: the one the AC is heading for at the onset).
+    """
 
     kind: str = "none"
     start: float = 0.0
+    bias: tuple[float, float] = (0.0, 0.0)
+    lag: int = 0
+    waypoint: int = -1
 
     def __post_init__(self) -> None:
-        if self.kind not in ("none", "max_tilt_to_building"):
-            raise ConfigError("fault.kind", f"unknown fault {self.kind!r}")
+        if self.kind not in FAULT_KINDS:
+            raise ConfigError(
+                "fault.kind", f"unknown fault {self.kind!r}; choose from {FAULT_KINDS}"
+            )
+        if not (math.isfinite(self.start) and self.start >= 0):
+            raise ConfigError("fault.start", f"must be a time >= 0 s, got {self.start!r}")
+        object.__setattr__(self, "bias", tuple(float(b) for b in self.bias))
+        if len(self.bias) != 2 or not all(math.isfinite(b) for b in self.bias):
+            raise ConfigError("fault.bias", f"must be 2 finite tilts (rad), got {self.bias!r}")
+        if int(self.lag) != self.lag or self.lag < 0 or (self.kind == "delay" and self.lag < 1):
+            raise ConfigError(
+                "fault.lag", f"must be a whole number of periods >= 1, got {self.lag!r}"
+            )
+        object.__setattr__(self, "lag", int(self.lag))
+        if int(self.waypoint) != self.waypoint or self.waypoint < -1:
+            raise ConfigError(
+                "fault.waypoint", f"must be a route index or -1, got {self.waypoint!r}"
+            )
+        object.__setattr__(self, "waypoint", int(self.waypoint))
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-able form (campaign records carry it)."""
+        return {
+            "kind": self.kind,
+            "start": float(self.start),
+            "bias": list(self.bias),
+            "lag": self.lag,
+            "waypoint": self.waypoint,
+        }
+
+    @classmethod
+    def from_dict(cls, d: Mapping[str, Any]) -> Fault:
+        return cls(
+            str(d["kind"]),
+            float(d.get("start", 0.0)),
+            tuple(d.get("bias", (0.0, 0.0))),
+            int(d.get("lag", 0)),
+            int(d.get("waypoint", -1)),
+        )
 
 
 def nearest_box_direction(p: np.ndarray, cmap: CityMap) -> np.ndarray:
@@ -163,32 +252,163 @@ def nearest_box_direction(p: np.ndarray, cmap: CityMap) -> np.ndarray:
     return d[k] / n if n > 0 else np.zeros(2)
 
 
-class FaultyAC:
-    """`SE3WaypointAC` with a `Fault` injected (its own step still runs, so replanning state is kept)."""
+def nearest_box_centre(p: np.ndarray, cmap: CityMap) -> np.ndarray:
+    """Centre of the true box nearest to p (3-D Euclidean distance to the box)."""
+    lo, hi = cmap.box_lo, cmap.box_hi
+    if lo.shape[0] == 0:
+        raise ConfigError("map", "has no obstacles: 'waypoint_in_building' needs one")
+    gap = np.maximum(np.maximum(lo - p[None, :], p[None, :] - hi), 0.0)
+    k = int(np.argmin(np.sum(gap * gap, axis=1)))
+    return 0.5 * (lo[k] + hi[k])
 
-    def __init__(self, inner: SE3WaypointAC, fault: Fault, cmap: CityMap):
-        self.inner, self.fault, self.map = inner, fault, cmap
+
+def _named_state(odom: Mapping[str, np.ndarray], d1: float) -> dict[str, float]:
+    """The quantities a DM table axis may name, from the odometry (the plant's names and meaning)."""
+    p, v = odom["x"], odom["v"]
+    th_x, th_y, om_x, om_y = model_attitude(odom["q"], odom["w"], d1)
+    return {
+        "p_x": p[0],
+        "p_y": p[1],
+        "p_z": p[2],
+        "v_x": v[0],
+        "v_y": v[1],
+        "v_z": v[2],
+        "theta_x": th_x,
+        "theta_y": th_y,
+        "omega_x": om_x,
+        "omega_y": om_y,
+    }
+
+
+class FaultyAC:
+    """`SE3WaypointAC` with a `Fault` injected (its own step still runs, so replanning state is kept).
+
+    ``art`` (the loaded artifact, `hjreach.rta.load_artifact`) is needed by 'value_gradient' only;
+    ``d1`` maps the odometry to the model's ω for tables with attitude axes (the artifact's d1).
+    The fault's memory (held output, delay line, replaced route point) lives in the node's local
+    state under "fault", so a run is a function of the node's state and inputs.
+    """
+
+    def __init__(
+        self,
+        inner: SE3WaypointAC,
+        fault: Fault,
+        cmap: CityMap,
+        *,
+        art: Any = None,
+        value_table: str = VALUE_TABLE,
+    ):
+        self.inner, self.fault, self.map, self.art = inner, fault, cmap, art
+        self.route = inner.wps.copy()
+        self.value_table = value_table
+        if fault.kind == "value_gradient":
+            if art is None:
+                raise ConfigError(
+                    "fault", "'value_gradient' needs the artifact: FaultyAC(..., art=study.art)"
+                )
+            if value_table not in art.tables:
+                raise ConfigError(
+                    "fault", f"'value_gradient': the artifact has no table {value_table!r}"
+                )
+            t = art.tables[value_table]
+            axes = tuple(t.grid.axes)
+            if "v_x" not in axes or "v_y" not in axes:
+                raise ConfigError(
+                    "fault",
+                    f"'value_gradient': table {value_table!r} has no v_x, v_y axes ({axes})",
+                )
+            self._vt_axes = axes
+            self._vt_h = np.asarray(t.grid.spacing, float)
+            self._d1 = float(art.params.get("d1", 8.0))
+        if fault.kind == "waypoint_in_building" and fault.waypoint >= len(self.route):
+            raise ConfigError(
+                "fault.waypoint", f"route index {fault.waypoint} >= route length {len(self.route)}"
+            )
 
     def init(self) -> dict:
-        return self.inner.init()
+        return {**self.inner.init(), "fault": {}}
 
-    def step(self, st: dict, inputs: Mapping[str, np.ndarray]) -> tuple[dict, dict]:
-        t = st["t"]
-        st, out = self.inner.step(st, inputs)
-        if self.fault.kind == "none" or t < self.fault.start - 1e-12:
-            return st, out
-        p = odometry_dict(inputs[self.inner.odom_topic])["x"]
+    # ---- faulty outputs
+
+    def _toward(self, p: np.ndarray, scale: float) -> np.ndarray:
+        """scale × the bound on each tilt axis toward the nearest building, hover thrust."""
         d = nearest_box_direction(p, self.map)
-        th = np.asarray(self.inner.box.hi[:2])
-        # full tilt on each axis toward the box (the sign of the direction), hover thrust
-        cmd = np.array(
+        lo, hi = np.asarray(self.inner.box.lo[:2]), np.asarray(self.inner.box.hi[:2])
+        th = np.where(d > 1e-9, scale * hi, np.where(d < -1e-9, scale * lo, 0.0))
+        return np.array([th[0], th[1], G / self.inner.kT])
+
+    def _descend(self, odom: Mapping[str, np.ndarray]) -> np.ndarray:
+        """The contract vertex minimising ∇_v V · (tan θ_x, tan θ_y) (central differences)."""
+        named = _named_state(odom, self._d1)
+        x = np.array([named.get(a, 0.0) for a in self._vt_axes], float)
+        pts = []
+        for a in ("v_x", "v_y"):
+            i = self._vt_axes.index(a)
+            for s in (1.0, -1.0):
+                y = x.copy()
+                y[i] += s * self._vt_h[i]
+                pts.append(y)
+        vals = np.asarray(self.art.value(self.value_table, np.stack(pts)), float).reshape(4)
+        grad = np.array(
             [
-                th[0] * np.sign(d[0]) if abs(d[0]) > 1e-9 else 0.0,
-                th[1] * np.sign(d[1]) if abs(d[1]) > 1e-9 else 0.0,
-                G / self.inner.kT,
+                (vals[0] - vals[1]) / (2 * self._vt_h[self._vt_axes.index("v_x")]),
+                (vals[2] - vals[3]) / (2 * self._vt_h[self._vt_axes.index("v_y")]),
             ]
         )
-        return st, {self.inner.cmd_topic: saturate(cmd, self.inner.box)}
+        toward = self._toward(odom["x"], 1.0)
+        lo, hi = np.asarray(self.inner.box.lo[:2]), np.asarray(self.inner.box.hi[:2])
+        # tan is increasing: the minimiser of g·tan θ is lo where g > 0, hi where g < 0
+        th = np.where(
+            ~np.isfinite(grad) | (grad == 0.0),
+            toward[:2],
+            np.where(grad > 0, lo, hi),
+        )
+        return np.array([th[0], th[1], G / self.inner.kT])
+
+    def step(self, st: dict, inputs: Mapping[str, np.ndarray]) -> tuple[dict, dict]:
+        kind, t = self.fault.kind, st["t"]
+        on = kind != "none" and t >= self.fault.start - 1e-12
+        fst = dict(st.get("fault", {}))
+        if kind == "waypoint_in_building":
+            route = self.route.copy()
+            if on and "route_index" not in fst:  # the onset: corrupt the target, replan toward it
+                n = len(route)
+                r = self.fault.waypoint if self.fault.waypoint >= 0 else int(st["target"]) % n
+                if self.inner.cfg.hub is not None and r % 2 == 1:
+                    r = (r + 1) % n  # heading for the crossroads' centre: take the next arm
+                fst["route_index"] = r
+                fst["centre"] = nearest_box_centre(route[r], self.map).tolist()
+                st = {**st, "plan": None}
+            if "route_index" in fst:
+                route[fst["route_index"]] = fst["centre"]
+            self.inner.wps = route
+        if kind == "exception" and on:
+            raise InjectedFault(f"injected AC fault 'exception' at t = {t:.2f} s")
+        st, out = self.inner.step(st, inputs)
+        cmd = np.asarray(out[self.inner.cmd_topic], float)
+        if kind == "delay":
+            buf = [*fst.get("buffer", []), cmd.tolist()][-(self.fault.lag + 1) :]
+            fst["buffer"] = buf
+            if on:
+                cmd = np.asarray(buf[0], float)
+        elif on and kind == "frozen":
+            fst.setdefault("held", cmd.tolist())
+            cmd = np.asarray(fst["held"], float)
+        elif on and kind == "bias":
+            cmd = saturate(cmd + np.r_[self.fault.bias, 0.0], self.inner.box)
+        elif on and kind == "nan":
+            cmd = np.full(cmd.shape, np.nan)
+        elif on and kind == "max_tilt_to_building":
+            p = odometry_dict(inputs[self.inner.odom_topic])["x"]
+            cmd = saturate(self._toward(p, 1.0), self.inner.box)
+        elif on and kind == "value_gradient":
+            cmd = self._descend(odometry_dict(inputs[self.inner.odom_topic]))
+        elif on and kind == "just_inside":
+            cmd = self._toward(odometry_dict(inputs[self.inner.odom_topic])["x"], JUST_INSIDE)
+        elif on and kind == "just_outside":
+            cmd = self._toward(odometry_dict(inputs[self.inner.odom_topic])["x"], JUST_OUTSIDE)
+        st = {**st, "fault": fst}
+        return st, {self.inner.cmd_topic: cmd}
 
 
 def visit_times(visits: Sequence[tuple[float, int]], n: int) -> float | None:
