@@ -29,7 +29,7 @@ DEFAULT_GRIDS = ("17,17,9,11", "25,25,13,17", "33,33,17,23")
 def one(shape: tuple[int, ...], max_time: float, scheme: str) -> dict:
     import numpy as np
 
-    from synth.quad10d.config import make_config, models
+    from synth.quad10d.config import handover_set, make_config, models
     from synth.quad10d.tracking import _max_cost, _track_grid, handover_level, hold_allowance
 
     cfg = make_config(
@@ -48,7 +48,7 @@ def one(shape: tuple[int, ...], max_time: float, scheme: str) -> dict:
     sol = _max_cost(models(p)[0], g, p, scheme, False)
     wall = time.perf_counter() - t0
     v = np.asarray(sol.final, float)
-    c, arg = handover_level(g, v, math.radians(p["ac_theta_max_deg"]), p["ac_omega_max"])
+    c, arg = handover_level(g, v, handover_set(p))
     hold = hold_allowance(models(p)[0], g, v, c, cfg.sc_period)
     return {
         "shape": list(shape),

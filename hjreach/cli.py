@@ -1,6 +1,6 @@
 """The `hjreach` command line: short verbs over the library.
 
-    hjreach synth MODEL --delta D [--out PATH] [--force] [--resolution R] [--set NAME=VALUE ...]
+    hjreach synth MODEL --delta D [--out PATH] [--force] [--resolution R] [--preset NAME] [--set NAME=VALUE ...]
     hjreach info FILE [--json]
     hjreach check FILE [--ac-period P --sc-period P] [--json]
     hjreach plot FILE [--table NAME] [--axes A B] [--at NAME=VALUE ...] [--trace TRACE] -o out.png
@@ -113,6 +113,19 @@ def _parse_sets(model: str, items: Sequence[str], defaults: dict) -> dict:
         given[name.strip()] = text.strip()
     merged = merge_params(model, defaults, given)
     return {name: merged[name] for name in given}
+
+
+def _preset_params(spec, name: str | None) -> dict:
+    """The values of the pipeline's parameter preset `name` (``--preset``); {} for none."""
+    if not name:
+        return {}
+    presets = getattr(spec, "param_presets", {}) or {}
+    if name not in presets:
+        known = ", ".join(sorted(presets)) or "none"
+        raise ConfigError(
+            "--preset", f"{spec.name} has no parameter preset {name!r} (its presets: {known})"
+        )
+    return dict(presets[name].values)
 
 
 def _available_memory_bytes() -> int | None:
@@ -252,7 +265,10 @@ def cmd_synth(args: argparse.Namespace) -> int:
         resolution=args.resolution,
         map_file=args.map,
     )
-    params = _parse_sets(args.model, args.set or [], spec.defaults)
+    params = {
+        **_preset_params(spec, getattr(args, "preset", None)),
+        **_parse_sets(args.model, args.set or [], spec.defaults),
+    }
     resolve = getattr(pipeline, "resolve_params", None)
     if (
         resolve is not None
@@ -617,6 +633,13 @@ def build_parser(with_epilog: bool = True) -> argparse.ArgumentParser:
         default=None,
         help="SC period the margins assume, in the model's time unit (default 0.01 s; 1 step "
         "for mountaincar)",
+    )
+    s.add_argument(
+        "--preset",
+        default=None,
+        metavar="NAME",
+        help="a named parameter set of the model (quad10d: rotorpy, the model fitted to RotorPy's "
+        "crazyflie); --set overrides it (default: the model's defaults)",
     )
     s.add_argument(
         "--set",

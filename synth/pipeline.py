@@ -46,6 +46,15 @@ class Param:
 
 
 @dataclass(frozen=True)
+class ParamPreset:
+    """A named parameter set: the overriding values and how they were obtained (recorded in the
+    artifact's meta "parameter_source")."""
+
+    values: Mapping[str, Any]
+    source: str
+
+
+@dataclass(frozen=True)
 class PipelineSpec:
     """What the CLI and the shared validation know about a pipeline before anything is solved.
 
@@ -72,6 +81,9 @@ class PipelineSpec:
     #: what shrinks φ_safe and PhiSafer, for the refusal message: {"phi_safe": ..., "phi_safer": ...}
     levers: Mapping[str, str] = field(default_factory=dict)
     extra: Mapping[str, Any] = field(default_factory=dict)
+    #: named parameter sets (``hjreach synth MODEL --preset NAME``): values that override the
+    #: defaults (``--set`` overrides them in turn) and where the values came from
+    param_presets: Mapping[str, ParamPreset] = field(default_factory=dict)
 
     @property
     def defaults(self) -> dict[str, Any]:

@@ -40,7 +40,7 @@ def _loaded(code: str) -> list[str]:
         ),
         (
             "from hjreach.rta import load_artifact; a = load_artifact('artifacts/quad10d_default.h5'); "
-            "a.ttf2d([5.0, 5.0, 2.0, 0.0, 0.0, 0.0])"
+            "a.ttf2d([5.0, 5.0, 2.0] + [0.0] * 7)"
         ),
         "from hjreach.rta import load_artifact; load_artifact('artifacts/mountaincar_default.h5')",
         "import hjreach.rta.transport",

@@ -185,7 +185,7 @@ def test_widened_input_set_is_refused(shipped, tmp_path):
             12.0,
             {"input set from the parameters", "TEB levels from the tracking tables"},
         ),
-        ("ac_omega_max", 1.5, {"TEB levels from the tracking tables"}),
+        ("d1", 6.0, {"input set from the parameters", "TEB levels from the tracking tables"}),
         ("ac_az_max", 2.5, {"input set from the parameters"}),
     ],
 )

@@ -305,7 +305,7 @@ def test_uncapped_fastrack_max_cost_converges_with_the_monotone_boundary():
     assert sol.converged is True and sol.times[-1] < 15.0
     assert sol.settings.boundary == "constant"
     assert sol.final.max() <= p["track_x_range"] ** 2 * (1 + 1e-5)  # bounded by the max cost
-    c, _ = handover_level(
-        g, sol.final.astype(float), math.radians(p["ac_theta_max_deg"]), p["ac_omega_max"]
-    )
-    assert 0.55 < math.sqrt(c) < 0.75
+    from synth.quad10d.config import handover_set
+
+    c, _ = handover_level(g, sol.final.astype(float), handover_set(p))
+    assert 0.75 < math.sqrt(c) < 1.0

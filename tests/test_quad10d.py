@@ -214,13 +214,15 @@ def _simulate_ac_then_sc(art, lo_art, x0, rng):
         )
         x = np.where(in_ac[:, None], step, x)
         ac_min = np.minimum(ac_min, planar_margin(x, wmap, spec))
-    # SC phase from the switch states: per axis, hand-over attitude at the contract's corner that
-    # keeps accelerating along the velocity (the worst sign)
+    # SC phase from the switch states: per axis, hand-over attitude at the hand-over set's extreme
+    # (largest tilt, with its largest rate) that keeps accelerating along the velocity (the worst sign)
     tv = art.tables["tracking_value_xy"]
     tg = tv.grid
     tgrad = tg.gradient(np.asarray(tv.values, float))
     tp = qcheck.tracker_params(p)
-    th, om = math.radians(p["ac_theta_max_deg"]), p["ac_omega_max"]
+    hs = qcheck.handover_set(p)
+    th = hs.theta_max
+    om = float(hs.vertices[np.argmax(hs.vertices[:, 0]), 1])
     p_ref, v_ref = x[:, :2].copy(), x[:, 2:].copy()
     rel = []
     for axis in range(2):
@@ -301,7 +303,9 @@ def test_teb_shrinks_as_the_reference_acceleration_bound_shrinks():
             "eno2",
             False,
         )
-        c, _ = qtrack.handover_level(grid, np.asarray(sol.final, float), math.radians(10), 1.0)
+        c, _ = qtrack.handover_level(
+            grid, np.asarray(sol.final, float), q.handover_set(q.DEFAULT_PARAMS)
+        )
         levels.append(c)
     assert levels[0] < levels[1] < levels[2], levels
 

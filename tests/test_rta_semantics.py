@@ -562,3 +562,59 @@ def test_plant_that_raises_stops_the_run_with_its_trace():
     with pytest.raises(NodeError, match="plant.*dynamics raised FloatingPointError") as ei:
         simulate(RTASystem([di_module()]), 5.0, plant=plant)
     assert ei.value.trace.switches()[0].data["to"] == AC and ei.value.trace.end_ns > 0
+
+
+# --------------------------------------------------------------------------- AC-only contract
+def _wide_module(ac_law, sc_value, ac_box):
+    Wide = Topic("Wide", default=[0.0], assumes=Box([-2.0], [2.0]))
+    Obs = Topic("Obs", default=[0.0])
+
+    @node(period=0.1, subscribes=[Obs], publishes=[Wide], init=0, name="wAC")
+    def ac(n, inputs):
+        return n + 1, {"Wide": [ac_law(n)]}
+
+    @node(period=0.1, subscribes=[Obs], publishes=[Wide], init=0, name="wSC")
+    def sc(n, inputs):
+        return n + 1, {"Wide": [sc_value]}
+
+    m = rta(
+        "W",
+        ac,
+        sc,
+        0.1,
+        lambda s: True,
+        lambda s: False,
+        state_of=lambda tp: tp["Obs"],
+        ac_assumes={"Wide": ac_box},
+    )
+    return RTASystem([m], topics=[Wide, Obs])
+
+
+def test_ac_contract_refuses_what_the_topic_admits_and_the_sc_may_still_send_it():
+    # the AC sends 1.5 from its 4th step on: inside the topic's [-2, 2], outside its own [-1, 1]
+    sys_ = _wide_module(lambda n: 0.5 if n < 3 else 1.5, 1.8, Box([-1.0], [1.0]))
+    tr = simulate(sys_, 1.0)
+    dropped = tr.of("dropped_publish")
+    assert dropped and all("AC contract" in e.data["reason"] for e in dropped)
+    assert {e.source for e in dropped} == {"wAC"}
+    assert round(dropped[0].time, 9) == 0.3
+    # the contained fault hands control to the SC, whose 1.8 (outside the AC's box) is admitted
+    vals = {round(t / 1e9, 9): v[0] for t, name, v in tr.samples if name == "Wide"}
+    assert vals[0.0] == 0.5 and vals[0.3] == 1.8
+    assert all(v in (0.5, 1.8) for v in vals.values())
+
+
+def test_ac_contract_must_name_an_output_and_be_a_set():
+    with pytest.raises(ConfigError, match="not an output"):
+        Obs = Topic("Obs", default=[0.0])
+        Wide = Topic("Wide", default=[0.0])
+
+        @node(period=0.1, subscribes=[Obs], publishes=[Wide], name="a")
+        def a(_, i):
+            return None, {}
+
+        @node(period=0.1, subscribes=[Obs], publishes=[Wide], name="b")
+        def b(_, i):
+            return None, {}
+
+        rta("X", a, b, 0.1, lambda s: True, lambda s: False, ac_assumes={"Other": Box([0], [1])})

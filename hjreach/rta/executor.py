@@ -449,8 +449,13 @@ class _Run:
                 self.trace.ignored_publishes[name] = self.trace.ignored_publishes.get(name, 0) + 1
             return
         admitted, refused = {}, []
+        own = e.module.ac_contracts if e.kind == "ac" and e.module is not None else {}
         for t, v in outputs.items():
             arr, why = self.sys.topics[t].admit(v)
+            if arr is not None and t in own:
+                why = own[t].violation(arr)
+                if why is not None:
+                    arr, why = None, f"AC contract: {why}"
             if arr is None:
                 refused.append((t, v, why))
             else:

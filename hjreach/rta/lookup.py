@@ -69,7 +69,8 @@ class LoadedArtifact:
     """An artifact ready for the DM and SC: sound predicates, value and control lookups.
 
     Attributes: path, artifact (the verified records), delta [s], ac_period, sc_period [s],
-    input_set (hjreach.sets Box/Ball the reach problem ranged over), input_topic, axes (the state
+    input_set (hjreach.sets Box/Ball the reach problem ranged over), sc_input_set (what the SC may
+    command, meta "sc_command_set", None if unrecorded), input_topic, axes (the state
     axes predicates take, in order), scalars, params, tables (name -> Table), sets (set names).
     """
 
@@ -90,6 +91,8 @@ class LoadedArtifact:
         self.input_set = set_from_dict(
             {k: v for k, v in artifact.input_set.items() if k != "topic"}
         )
+        sc_set = (artifact.meta or {}).get("sc_command_set")
+        self.sc_input_set = None if sc_set is None else set_from_dict(sc_set)
         self.axes = tuple(artifact.state_axes)
         self.tables = dict(artifact.tables)
         self._interp = {
@@ -200,9 +203,18 @@ class LoadedArtifact:
     def region_shares(self, samples: int = 200_000, seed: int = 0) -> dict[str, float | None]:
         """Sizes of the DM's regions, estimated by the runtime's own predicates on uniform samples of
         `domain()`: "phi_safe" (share of the box), and as shares of φ_safe "phi_safer" (hand back),
-        "ttf2d_band" (switch to SC) and "ac_keeps" (¬TTF2D: the AC may stay). None: set absent."""
+        "ttf2d_band" (switch to SC) and "ac_keeps" (¬TTF2D: the AC may stay). None: set absent.
+
+        Axes that no φ_safe table reads (e.g. the quadrotor's attitude, read only by PhiSafer's
+        hand-back gate) are held at the centre of their domain instead of sampled: the shares are
+        those of the states φ_safe is about, not diluted by the volume of an auxiliary axis."""
         lo, hi = self.domain()
         X = np.random.default_rng(seed).uniform(lo, hi, size=(int(samples), self._n))
+        read = {a for t in self.tables.values() if "phi_safe" in t.sets for a in t.grid.axes}
+        if read:
+            for i, a in enumerate(self.axes):
+                if a not in read:
+                    X[:, i] = 0.5 * (lo[i] + hi[i])
         have = set(self.sets)
         safe = self.holds("phi_safe", X) if "phi_safe" in have else np.ones(len(X), bool)
         n_safe = int(safe.sum())

@@ -47,7 +47,7 @@ import numpy as np
 
 from hjreach.errors import ConfigError, WellFormednessError
 from hjreach.rta.node import Node, to_ns
-from hjreach.rta.topics import Topic, truth
+from hjreach.rta.topics import Contract, Topic, truth
 from hjreach.sets import Ball, Box, set_from_dict
 
 AC = "AC"
@@ -83,6 +83,7 @@ class RTAModule:
     subscribes: tuple[str, ...]
     artifact: Any = field(default=None, repr=False)
     delta_ns: int = field(default=0, compare=False)
+    ac_contracts: Mapping[str, Contract] = field(default_factory=dict)
 
     @property
     def dm_name(self) -> str:
@@ -183,7 +184,9 @@ class RTAModule:
             raise WellFormednessError(
                 self.name, "artifact input set", f"output topic '{outs[0]}' is not declared"
             )
-        declared = t.declared_set
+        topic_set = t.declared_set
+        own = self.ac_contracts.get(outs[0])
+        declared = own.set if own is not None and own.set is not None else topic_set
         if declared is None:
             raise WellFormednessError(
                 self.name,
@@ -191,11 +194,24 @@ class RTAModule:
                 f"output topic '{outs[0]}' has no declared set (assumes=Box/Ball)"
                 f", so it cannot imply the artifact's input set {input_set}",
             )
+        sc_set = getattr(art, "sc_input_set", None)
+        if (
+            own is not None
+            and sc_set is not None
+            and (topic_set is None or not topic_set.is_subset_of(sc_set))
+        ):
+            raise WellFormednessError(
+                self.name,
+                "artifact SC command set",
+                f"output topic '{outs[0]}' admits "
+                f"{None if topic_set is None else topic_set.to_dict()}, which is not inside "
+                f"the SC command set {sc_set.to_dict()} the tracking tables were made for",
+            )
         if not declared.is_subset_of(input_set):
             raise WellFormednessError(
                 self.name,
                 "artifact input set",
-                f"output topic '{outs[0]}' admits {declared.to_dict()}, which is "
+                f"the AC's commands on '{outs[0]}' may be {declared.to_dict()}, which is "
                 f"not inside the artifact's input set {input_set.to_dict()}: "
                 "Reach(s, *, t) did not range over every admissible command",
             )
@@ -267,6 +283,7 @@ def rta(
     state_of: StateOf | None = None,
     subscribes: Iterable[str | Topic] = (),
     artifact: Any = None,
+    ac_assumes: Mapping[str, Box | Ball | Contract] | None = None,
 ) -> RTAModule:
     """Declare an RTA module (Figure 7: `rta M = {AC, SC, Δ, PhiSafer, TTF2D}`).
 
@@ -282,6 +299,12 @@ def rta(
         subscribes: extra topics for the DM beyond I(N_ac) ∪ I(N_sc).
         artifact: a `LoadedArtifact` (duck-typed: .delta, .ac_period, .sc_period, .input_set,
             .phi_safer, .ttf2d, .phi_safe) whose consistency with the module is checked.
+        ac_assumes: per output topic, a contract the AC's publishes must meet *in addition to* the
+            topic's own (which the SC's also meet): an SC may command more than the AC is trusted
+            with (the quadrotor's tracker tilts ±20°, the AC ±10°). A refused AC publish is
+            contained like one the topic refuses. With an artifact, the AC's set (this contract,
+            else the topic's) must lie inside the artifact's input set, and the topic's declared
+            set inside the artifact's SC command set when it records one.
 
     Raises:
         WellFormednessError: P1a, P1b or an artifact check fails.
@@ -346,8 +369,33 @@ def rta(
         def state_of(topics: Mapping[str, np.ndarray], _t: str = only) -> np.ndarray:
             return topics[_t]
 
+    contracts: dict[str, Contract] = {}
+    for t, c in dict(ac_assumes or {}).items():
+        if t not in ac.publishes:
+            raise ConfigError(
+                f"rta '{name}'.ac_assumes", f"'{t}' is not an output of the AC ({ac.publishes})"
+            )
+        if isinstance(c, (Box, Ball)):
+            c = Contract(c)
+        if not isinstance(c, Contract):
+            raise ConfigError(
+                f"rta '{name}'.ac_assumes['{t}']",
+                f"expected a Box, Ball or Contract, got {type(c).__name__}",
+            )
+        contracts[t] = c
     mod = RTAModule(
-        name, ac, sc, float(delta), phi_safer, ttf2d, phi_safe, state_of, subs, artifact, delta_ns
+        name,
+        ac,
+        sc,
+        float(delta),
+        phi_safer,
+        ttf2d,
+        phi_safe,
+        state_of,
+        subs,
+        artifact,
+        delta_ns,
+        contracts,
     )
     if artifact is not None and all(o in decls for o in mod.outputs):
         mod.check_topics(decls)

@@ -8,19 +8,24 @@
 
    - kinematic planner (|b| <= 0.5 m/s): FaSTrack's bound sqrt(min V) -> the planner's padding;
    - double-integrator reference (|a_ref| <= a_ref_max): the hand-over level
-     c = max V(0, 0, theta, omega) over the AC contract |theta| <= ac_theta_max, |omega| <= ac_omega_max
-     (z: c_z = V_z(0, 0)); TEB = sqrt(c) inflates phi_safe and sets the planar grid spacing.
+     c = max V(0, 0, theta, omega) over the hand-over set, the attitudes the AC's contract
+     |u| <= ac_theta_max can produce from rest (`dynamics.attitude`, an outer polygon of the linear
+     attitude loop's reachable set; forward invariant under the AC), z: c_z = V_z(0, 0);
+     TEB = sqrt(c + hold) inflates phi_safe and sets the planar grid spacing.
 
    The tracking controller is stored as tables of optimal (bang-bang) controls
    (`hjreach.solver.control.optimal_control_table`).
 
-   **Default AC contract: |theta| <= 10 deg, |omega| <= 1 rad/s** (`ac_theta_max_deg`,
-   `ac_omega_max`), not the issue's starting point 20 deg / 2 rad/s. With a_ref_max = 0.5 m/s^2 the
-   hand-over bound at 20 deg / 2 rad/s is sqrt(c) = 1.444 m, and the TEB-inflated phi_safe then
-   leaves PhiSafer empty on the default city map; at 10 deg / 1 rad/s it is sqrt(c) = 0.652 m
-   (both measured by the pipeline's author on the default tracking grid). The price: the AC may
-   tilt at most 10 deg, so it accelerates at most g tan 10 deg = 1.73 m/s^2 per axis (the reach
-   tables' input bound). Override with `--set ac_theta_max_deg=20 --set ac_omega_max=2`.
+   **Two command sets on one topic.** The SC (the tracking tables) may tilt ±u_max_deg = 20 deg;
+   the AC is held to ±ac_theta_max_deg = 10 deg by its own contract (the artifact's input set;
+   `hjreach.rta.rta(..., ac_assumes=...)`). With both at 10 deg the tracker is too weak (measured on
+   the default tracking grid: sqrt(c) = 1.91 m, not converged at track_max_time); with both at 20 deg
+   the AC's reachable attitudes give sqrt(c) = 1.44 m (box estimate) and PhiSafer is empty on the
+   default city map. At 20/10 deg: sqrt(c) = 0.87 m over the hand-over set on the default grid
+   (0.64 m over the old assumed box |theta| <= 10 deg, |omega| <= 1 rad/s, which the AC's attitude
+   loop leaves: its steady state under 10 deg is omega = d1 theta = 1.40 rad/s). Because the SC may
+   leave the hand-over set, PhiSafer also requires the attitude to be inside it (tables
+   `attitude_gate_x/y`, FORMAT.md). The AC's acceleration is g tan(theta_max of the set).
 2. **Workspace** (`dynamics.workspace`, `synth.workspace`). phi_safe in closed form (the SC brakes the
    reference at a_ref_max along a straight line; the TEB-inflated path misses every obstacle), then
    the BRT of "leave phi_safe" with the AC's input and the disturbance cooperating, on the planar
@@ -62,6 +67,7 @@ from synth.quad10d.config import DEFAULT_PARAMS as DEFAULT_PARAMS
 from synth.quad10d.config import MODEL as MODEL
 from synth.quad10d.config import PRESETS as PRESETS
 from synth.quad10d.config import SPEC as SPEC
+from synth.quad10d.config import handover_set as handover_set
 
 
 def synthesize(*, out: str | Path, **kwargs: Any) -> Path:
@@ -76,6 +82,7 @@ __all__ = [
     "SPEC",
     "check",
     "estimate_memory",
+    "handover_set",
     "make_artifact",
     "summary",
     "synthesize",

@@ -11,7 +11,17 @@ from pathlib import Path
 import numpy as np
 
 from synth.pipeline import validate_run
-from synth.quad10d.config import INPUT_TOPIC, MODEL, SPEC, Config, _say, make_config
+from synth.quad10d.config import (
+    INPUT_TOPIC,
+    MODEL,
+    SPEC,
+    Config,
+    _say,
+    ac_acceleration,
+    handover_set,
+    make_config,
+    parameter_source,
+)
 from synth.quad10d.reach import (
     PLANAR_AXES,
     PLANAR_UNITS,
@@ -210,6 +220,50 @@ def certify_reach(cfg: Config, wmap: WorkspaceMap, spec, res: ReachResult, part:
     return dataclasses.replace(res, v2=shipped["v2"], vk=shipped["vk"], margins=margins), masks
 
 
+#: nodes per axis of the attitude gate tables
+GATE_NODES = 81
+
+
+def attitude_gate_tables(p: dict) -> dict:
+    """PhiSafer's hand-back gate per horizontal axis: {(theta, omega) in the hand-over set}.
+
+    The value is the polygon's gauge max_i (n_i z - o_i) (<= 0 inside), a convex function, so the
+    bilinear interpolant of its node values is never below it (Jensen on the cell's corner weights):
+    {interpolant <= 0} lies inside the polygon, and the table needs no interpolation margin.
+    """
+    from hjreach.artifact import Grid, SetSpec, Table
+
+    hs = handover_set(p)
+    out = {}
+    for ax in ("x", "y"):
+        lo = (-1.25 * hs.theta_max, -1.25 * hs.omega_max)
+        hi = (1.25 * hs.theta_max, 1.25 * hs.omega_max)
+        g = Grid.named(
+            (f"theta_{ax}", f"omega_{ax}"), ("rad", "rad/s"), lo, hi, (GATE_NODES, GATE_NODES), None
+        )
+        TH, OM = np.meshgrid(*g.coordinates, indexing="ij")
+        vals = hs.excess(np.stack([TH, OM], axis=-1))
+        name = f"attitude_gate_{ax}"
+        out[name] = Table(
+            name,
+            g,
+            vals,
+            "value",
+            {
+                "phi_safer": SetSpec(
+                    0.0,
+                    "le",
+                    f"PhiSafer (attitude, {ax}): (theta_{ax}, omega_{ax}) inside the attitudes the "
+                    "AC contract can produce, where the hand-over level c was taken",
+                )
+            },
+            0.0,
+            "none needed: a convex gauge, whose bilinear interpolant is never below it",
+            {"value_units": "gauge of the hand-over polygon (mixed rad, rad/s; <= 0 inside)"},
+        )
+    return out
+
+
 def to_artifact(
     cfg: Config,
     wmap: WorkspaceMap,
@@ -342,7 +396,9 @@ def to_artifact(
             {"horizon_s": k * d, "output_times_s": [float(t) for t in res.times]},
         )
     tables.update(_tracking_tables(cfg, track))
+    tables.update(attitude_gate_tables(p))
     th = math.radians(p["ac_theta_max_deg"])
+    hs = handover_set(p)
     scalars = {
         "teb_xy": teb_xy,
         "teb_z": teb_z,
@@ -355,7 +411,9 @@ def to_artifact(
         "planner_padding_xy": pad_xy,
         "planner_padding_z": pad_z,
         "k": float(k),
-        "a_ac_xy": p["g"] * math.tan(th),
+        "a_ac_xy": ac_acceleration(p),
+        "handover_theta_max": hs.theta_max,
+        "handover_omega_max": hs.omega_max,
         "planar_dx": planar.grid.spacing[0],
         "teb_xy_audited": (audited or {}).get("xy", 0.0),
         "teb_z_audited": (audited or {}).get("z", 0.0),
@@ -373,8 +431,21 @@ def to_artifact(
         "planner_obstacles": wmap.inflated(max(pad_xy, pad_z)),
         "phi_safe_inflated_obstacles": wmap.inflated(teb_xy),
         "resolution": cfg.resolution,
+        "parameter_source": parameter_source(p),
         "preset": {k_: list(v) if isinstance(v, tuple) else v for k_, v in cfg.preset.items()},
         "handover_argmax": {"theta": track.handover_argmax[0], "omega": track.handover_argmax[1]},
+        "handover_set": {
+            **hs.to_dict(),
+            "what": "outer polygon {z: normals z <= offsets}, z = (theta, omega) per horizontal "
+            "axis, of the attitudes the AC contract can produce from rest (dynamics/attitude.py)",
+        },
+        "sc_command_set": {
+            "type": "box",
+            "lo": [-math.radians(p["u_max_deg"]), -math.radians(p["u_max_deg"]), p["u_T_min"]],
+            "hi": [math.radians(p["u_max_deg"]), math.radians(p["u_max_deg"]), p["u_T_max"]],
+            "what": "what the SC (the tracking tables) may command on the input topic; the "
+            "input_set is the AC's contract, a subset",
+        },
         "tracking_converged": track.converged,
         "tracking_residual": track.residual,
         "conventions": "T = min(T_planar, T_vertical): phi_safe/phi_safer are the intersection of the "

@@ -9,6 +9,7 @@ import numpy as np
 
 from synth.checks import CheckResult
 from synth.quad10d import rollouts as ro
+from synth.quad10d.config import ac_acceleration, handover_set
 from synth.quad10d.reach import reach_f_bounds, safe_set_spec
 from synth.workspace import SafeSetSpec, WorkspaceMap, map_from_dict, planar_margin, vertical_margin
 
@@ -52,7 +53,7 @@ def sample_phi_safer(
 
 def planar_inputs(p: dict) -> ro.PlanarInputs:
     return ro.PlanarInputs(
-        a_max=p["g"] * math.tan(math.radians(p["ac_theta_max_deg"])),
+        a_max=ac_acceleration(p),
         d_p_max=p["d_x_max"],
         d_v_max=p["d_v_max"],
     )
@@ -84,13 +85,15 @@ def tracker_z_params(p: dict) -> ro.TrackerZParams:
 
 
 def handover_states(p: dict, n_side: int = 7) -> np.ndarray:
-    """(0, 0, theta, omega) on an n_side x n_side lattice of the AC contract box (corners included)."""
-    th = np.linspace(
-        -math.radians(p["ac_theta_max_deg"]), math.radians(p["ac_theta_max_deg"]), n_side
-    )
-    om = np.linspace(-p["ac_omega_max"], p["ac_omega_max"], n_side)
+    """(0, 0, theta, omega) at the hand-over set's vertices and on an n_side x n_side lattice of its
+    bounding box kept inside it (the attitudes the AC's contract can produce, `handover_set`)."""
+    hs = handover_set(p)
+    th = np.linspace(-hs.theta_max, hs.theta_max, n_side)
+    om = np.linspace(-hs.omega_max, hs.omega_max, n_side)
     TH, OM = np.meshgrid(th, om, indexing="ij")
-    return np.stack([np.zeros(TH.size), np.zeros(TH.size), TH.ravel(), OM.ravel()], axis=-1)
+    Z = np.stack([TH.ravel(), OM.ravel()], axis=-1)
+    Z = np.concatenate([Z[hs.contains(Z)], hs.vertices[:: max(1, len(hs.vertices) // 24)]])
+    return np.concatenate([np.zeros((len(Z), 2)), Z], axis=-1)
 
 
 def check(
@@ -392,8 +395,10 @@ def summary(artifact) -> str:
             f"x/y {s['planner_padding_xy']:.3f} m, z {s['planner_padding_z']:.3f} m"
         ),
         (
-            f"    hand-over level c = max V(0, 0, theta, omega) over the AC contract |theta| <= "
-            f"{p['ac_theta_max_deg']:g} deg, |omega| <= {p['ac_omega_max']:g} rad/s (a_ref_max {p['a_ref_max']:g} m/s^2): "
+            f"    hand-over level c = max V(0, 0, theta, omega) over the attitudes the AC contract "
+            f"|u| <= {p['ac_theta_max_deg']:g} deg can produce (|theta| <= "
+            f"{math.degrees(handover_set(p).theta_max):.2f} deg, |omega| <= "
+            f"{handover_set(p).omega_max:.2f} rad/s; a_ref_max {p['a_ref_max']:g} m/s^2): "
             f"{s['handover_level_xy']:.4f} m^2 (sqrt c = {s['teb_xy_without_hold']:.3f} m; "
             f"{s['teb_origin_xy']:.3f} m from rest); z: c_z = {s['handover_level_z']:.4f} m^2"
         ),
@@ -456,19 +461,14 @@ def consistency_checks(art) -> list[CheckResult]:
     ]
     pairs.append(
         (
-            "a_ac_xy = g tan(ac_theta_max)",
+            "a_ac_xy = g tan(theta_max of the hand-over set)",
             s["a_ac_xy"],
-            p["g"] * math.tan(math.radians(p["ac_theta_max_deg"])),
+            ac_acceleration(p),
         )
     )
     out.append(consistency("input set from the parameters", pairs, rtol=1e-9))
     tv, tz = art.tables["tracking_value_xy"], art.tables["tracking_value_z"]
-    c_xy, _ = handover_level(
-        tv.grid,
-        np.asarray(tv.values, float),
-        math.radians(p["ac_theta_max_deg"]),
-        p["ac_omega_max"],
-    )
+    c_xy, _ = handover_level(tv.grid, np.asarray(tv.values, float), handover_set(p))
     c_z = max(float(tz.grid.interpolate(np.asarray(tz.values, float), np.zeros((1, 2)))[0]), 0.0)
     f = p["teb_hold_factor"]
     teb_xy = math.sqrt(c_xy + f * s["hold_allowance_xy"])
@@ -477,7 +477,7 @@ def consistency_checks(art) -> list[CheckResult]:
     # tracker audit reached (scalars teb_*_audited)
     pairs = [
         (
-            "handover_level_xy (max of the tracking table over the AC contract)",
+            "handover_level_xy (max of the tracking table over the hand-over set)",
             s["handover_level_xy"],
             c_xy,
         ),

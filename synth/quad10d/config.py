@@ -2,13 +2,14 @@
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 from typing import Any
 
 from hjreach.errors import ConfigError
 from synth._params import merge_params
-from synth.pipeline import Param, PipelineSpec
+from synth.pipeline import Param, ParamPreset, PipelineSpec
 
 MODEL = "quad10d"
 G = 9.81
@@ -31,8 +32,7 @@ DEFAULT_PARAMS: dict[str, float | int] = {
     # double-integrator reference (project choice) and the AC contract at hand-over
     "a_ref_max": 0.5,
     "a_ref_max_z": 2.0,
-    "ac_theta_max_deg": 10.0,
-    "ac_omega_max": 1.0,  # the AC's output contract (the TEB lever)
+    "ac_theta_max_deg": 10.0,  # the AC's own output contract (the TEB lever)
     "ac_az_max": 2.0,  # AC vertical acceleration contract |kT u_T - g| <= this
     # workspace
     "v_max_xy": 2.0,
@@ -66,8 +66,10 @@ PARAM_UNITS: dict[str, tuple[str, str]] = {
     "d_v_max": ("m/s^2", "disturbance bound on the velocity rate"),
     "a_ref_max": ("m/s^2", "braking reference acceleration per horizontal axis"),
     "a_ref_max_z": ("m/s^2", "braking reference vertical acceleration"),
-    "ac_theta_max_deg": ("deg", "AC tilt contract at hand-over (the TEB lever)"),
-    "ac_omega_max": ("rad/s", "AC attitude-rate contract at hand-over"),
+    "ac_theta_max_deg": (
+        "deg",
+        "AC tilt command contract (the TEB lever; the attitudes it can produce are the hand-over set)",
+    ),
     "ac_az_max": ("m/s^2", "AC vertical acceleration contract"),
     "v_max_xy": ("m/s", "horizontal speed limit, part of phi_safe"),
     "v_max_z": ("m/s", "vertical speed limit, part of phi_safe"),
@@ -98,16 +100,21 @@ PRESETS: dict[str, dict[str, Any]] = {
         "reach_scheme": "eno2",
         "note": "tests and smoke runs (< 60 s)",
     },
+    # planar dx = TEB/2, not the design rule's TEB/3: with the hand-over set's TEB (1.20 m) the
+    # observed-order rule (synth.margins.observed_order) refuses V_2Delta at TEB/3 with 25 velocity
+    # nodes (order -0.08), TEB/3 with 29 (0.10), TEB/2 with 25 (-0.25), TEB/2.5 with 21 (0.15), and
+    # passes at TEB/2 with 13 (solve_planar alone at TEB 1.196 m with these presets; issue 10 note)
     "default": {
         "track_xy": (25, 25, 13, 17),
         "track_z": (81, 81),
         "planner_xy": (17, 17, 9, 11),
-        "planar_spacing_per_teb": 3.0,
-        "planar_v": 23,
+        "planar_spacing_per_teb": 2.0,
+        "planar_v": 13,
         "vertical": (121, 101),
         "track_scheme": "eno2",
         "reach_scheme": "eno2",
-        "note": "planar dx <= TEB/3 (design rule); target <= 5 min on 2 cores",
+        "note": "planar dx <= TEB/2 (the design rule's TEB/3 is refused by the observed-order rule "
+        "at this TEB); target <= 5 min on 2 cores",
     },
     # track_xy (33, 33, 17, 23): hand-over sqrt(c) 0.5745 m, 5 % above the 0.546 m Richardson
     # extrapolation of 25/33/41 (the default's 25 x 25 x 13 x 17: 0.634 m, 16 % above);
@@ -128,6 +135,26 @@ PRESETS: dict[str, dict[str, Any]] = {
 
 INPUT_TOPIC = "quad10d/attitude_thrust_cmd"
 
+#: ``hjreach synth quad10d --preset rotorpy``: the attitude loop and thrust gain fitted to RotorPy's
+#: crazyflie under cmd_ctatt, and the disturbance bound sized from the fit's residuals and the wind
+#: flown (`python -m hjreach.studies.quad10d.fit`, hjreach/studies/quad10d/fit.py).
+ROTORPY_PRESET = ParamPreset(
+    values={
+        "n0": 253.85,
+        "d0": 255.69,
+        "d1": 43.38,
+        "kT": 0.909,
+        "d_v_max": 1.0,
+        "d_x_max": 0.01,
+        "track_omega_range": 10.0,
+    },
+    source="fitted to RotorPy's crazyflie (cmd_ctatt) by `python -m hjreach.studies.quad10d.fit`: "
+    "n0, d0, d1 by output-error least squares on tilt steps of 2-10 deg, kT by least squares on "
+    "thrust steps, d_v_max = attitude-model residual + translational residual (drag, rotor drag, "
+    "wind up to 1 m/s) rounded up; d_x_max 0.01 m/s (RotorPy's velocity is exact; > 0 for the "
+    "solver); track_omega_range widened for omega = theta' + d1 theta at d1 = 43",
+)
+
 SPEC = PipelineSpec(
     name=MODEL,
     title="near-hover 10D quadrotor in a city map (SOTER 5.1)",
@@ -145,12 +172,29 @@ SPEC = PipelineSpec(
     min_phi_safe_share=0.01,
     min_phi_safer_share=0.004,
     levers={
-        "phi_safe": "the TEB inflates every obstacle (AC contract --set ac_theta_max_deg/ac_omega_max, "
+        "phi_safe": "the TEB inflates every obstacle (AC contract --set ac_theta_max_deg, "
         "a_ref_max, d_x_max/d_v_max) and the map's free space (--map)",
         "phi_safer": "the k*delta look-ahead (--delta, --set k) at the AC's acceleration "
-        "g tan(ac_theta_max_deg)",
+        "g tan(theta_max), theta_max the largest tilt its contract can produce",
     },
+    param_presets={"rotorpy": ROTORPY_PRESET},
 )
+
+
+def parameter_source(p: dict) -> str:
+    """How the parameters were obtained: the preset they match, else the defaults and the overrides."""
+    for name, pre in SPEC.param_presets.items():
+        if all(math.isclose(float(p[k]), float(v)) for k, v in pre.values.items()):
+            rest = {
+                k: p[k]
+                for k in p
+                if k not in pre.values and not math.isclose(float(p[k]), float(DEFAULT_PARAMS[k]))
+            }
+            return f"preset {name}: {pre.source}" + (f"; overrides {rest}" if rest else "")
+    over = {k: p[k] for k in p if not math.isclose(float(p[k]), float(DEFAULT_PARAMS[k]))}
+    return "defaults (the paper's near-hover model, dynamics/quad10d.py)" + (
+        f"; overrides {over}" if over else ""
+    )
 
 
 # ---------------------------------------------------------------------------------------------
@@ -217,11 +261,47 @@ def make_config(
         raise ConfigError(
             "ac_az_max", "the AC's vertical acceleration contract must lie inside the thrust range"
         )
-    if math.radians(merged["ac_theta_max_deg"]) >= merged["track_theta_range"]:
-        raise ConfigError("track_theta_range", "must exceed the AC contract's tilt bound (rad)")
-    if merged["ac_omega_max"] >= merged["track_omega_range"]:
-        raise ConfigError("track_omega_range", "must exceed the AC contract's rate bound (rad/s)")
+    if merged["ac_theta_max_deg"] > merged["u_max_deg"]:
+        raise ConfigError(
+            "ac_theta_max_deg",
+            "must not exceed the tracker's bound u_max_deg: the topic admits the SC's commands, "
+            "and the AC's contract is a subset of them",
+        )
+    hs = handover_set(merged)
+    if hs.theta_max >= merged["track_theta_range"]:
+        raise ConfigError(
+            "track_theta_range",
+            f"must exceed the largest tilt the AC contract can produce, {hs.theta_max:.4f} rad",
+        )
+    if hs.omega_max >= merged["track_omega_range"]:
+        raise ConfigError(
+            "track_omega_range",
+            f"must exceed the largest attitude rate the AC contract can produce, "
+            f"{hs.omega_max:.4f} rad/s",
+        )
     return Config(float(delta), resolution, merged, float(ac_period), float(sc_period))
+
+
+def handover_set(p: dict):
+    """The attitudes (theta, omega) per horizontal axis the AC's contract can produce from rest (an
+    outer polygon, `dynamics.attitude`): the hand-over set of the tracking game and the hand-back gate
+    of PhiSafer."""
+    return _handover_set(
+        float(p["n0"]), float(p["d0"]), float(p["d1"]), math.radians(p["ac_theta_max_deg"])
+    )
+
+
+@functools.lru_cache(maxsize=16)
+def _handover_set(n0: float, d0: float, d1: float, u_bar: float):
+    from dynamics.attitude import reachable_attitudes
+
+    return reachable_attitudes(n0, d0, d1, u_bar)
+
+
+def ac_acceleration(p: dict) -> float:
+    """The AC's largest horizontal acceleration per axis, g tan(theta_max) (m/s^2), theta_max the
+    largest tilt its contract can produce (not the command bound: the loop may overshoot it)."""
+    return p["g"] * math.tan(handover_set(p).theta_max)
 
 
 def models(p: dict):
@@ -273,7 +353,7 @@ def models(p: dict):
     )
     planar = PlanarWorkspace(
         g=p["g"],
-        theta_max=math.radians(p["ac_theta_max_deg"]),
+        theta_max=handover_set(p).theta_max,
         d_p_max=p["d_x_max"],
         d_v_max=p["d_v_max"],
     )

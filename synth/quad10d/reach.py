@@ -9,12 +9,15 @@ from typing import Any
 
 import numpy as np
 
-from synth.quad10d.config import Config, _say, _settings, models
+from synth.quad10d.config import Config, _say, _settings, ac_acceleration, models
 from synth.workspace import SafeSetSpec, WorkspaceMap, planar_margin, vertical_margin
 
 PLANAR_AXES, PLANAR_UNITS = ("p_x", "p_y", "v_x", "v_y"), ("m", "m", "m/s", "m/s")
 VERTICAL_AXES, VERTICAL_UNITS = ("p_z", "v_z"), ("m", "m/s")
-STATE_AXES = ("p_x", "p_y", "p_z", "v_x", "v_y", "v_z")
+ATTITUDE_AXES = ("theta_x", "theta_y", "omega_x", "omega_y")
+#: the DM's state: position and velocity (the reach tables), then the model's attitude per horizontal
+#: axis (the hand-back gate of PhiSafer, FORMAT.md "attitude gate")
+STATE_AXES = ("p_x", "p_y", "p_z", "v_x", "v_y", "v_z", *ATTITUDE_AXES)
 
 
 def _gridspec(grid, axes, units):
@@ -140,10 +143,10 @@ class ReachResult:
 
 def reach_f_bounds(p: dict, part: str) -> list[float]:
     """|ds_i/dt| bounds on the reach grid over every admissible input and disturbance (per axis):
-    planar |p'| <= 1.1 v_max + d_x, |v'| <= g tan(theta_max) + d_v; vertical |z'| <= 1.1 v_max_z + d_x,
+    planar |p'| <= 1.1 v_max + d_x, |v'| <= g tan(theta_max) + d_v (theta_max of the hand-over set); vertical |z'| <= 1.1 v_max_z + d_x,
     |v_z'| <= ac_az_max + d_v (the grids span 1.1 v_max)."""
     if part == "planar":
-        a = p["g"] * math.tan(math.radians(p["ac_theta_max_deg"]))
+        a = ac_acceleration(p)
         vmax = 1.1 * p["v_max_xy"]
         return [vmax + p["d_x_max"]] * 2 + [a + p["d_v_max"]] * 2
     return [1.1 * p["v_max_z"] + p["d_x_max"], p["ac_az_max"] + p["d_v_max"]]

@@ -2,13 +2,12 @@
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
-from synth.quad10d.config import Config, _say, _settings, models
+from synth.quad10d.config import Config, _say, _settings, handover_set, models
 
 # ---------------------------------------------------------------------------------------------
 # 1. tracking
@@ -106,22 +105,93 @@ def _require_converged(sols: dict, p: dict) -> None:
         )
 
 
-def handover_level(grid, values, theta_max: float, omega_max: float, samples: int = 81):
-    """c = max over |theta| <= theta_max, |omega| <= omega_max of the interpolated V(0, 0, theta, omega).
+def _clip(poly: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """Sutherland-Hodgman: the convex polygon `poly` (k, 2) clipped to the box [lo, hi]."""
+    out = poly
+    for axis, bound, sign in ((0, lo[0], 1.0), (0, hi[0], -1.0), (1, lo[1], 1.0), (1, hi[1], -1.0)):
+        if not len(out):
+            break
+        res = []
+        for i in range(len(out)):
+            cur, nxt = out[i], out[(i + 1) % len(out)]
+            ci, ni = sign * (cur[axis] - bound) >= 0, sign * (nxt[axis] - bound) >= 0
+            if ci:
+                res.append(cur)
+            if ci != ni:
+                t = (bound - cur[axis]) / (nxt[axis] - cur[axis])
+                res.append(cur + t * (nxt - cur))
+        out = np.asarray(res, float).reshape(-1, 2)
+    return out
 
-    The interpolant is multilinear, so its max over the box is attained on the box's grid lines or at
-    its boundary: a dense sample that contains every node in the box and the box's edges is exact.
+
+def handover_level(grid, values, aset):
+    """c = max of the interpolated V(0, 0, theta, omega) over the hand-over set `aset` (a polygon).
+
+    At (x_r, v_r) = (0, 0) the multilinear interpolant is bilinear in (theta, omega) on each cell of
+    the (theta, omega) grid (corner values: V interpolated in (x_r, v_r)). A bilinear function has no
+    interior maximum (it is a saddle or linear), so its max over cell ∩ polygon lies on that region's
+    boundary: at a vertex of the clipped polygon, or, along a slanted polygon edge where it is a
+    quadratic, at the quadratic's critical point. Both are evaluated: c is exact for the interpolant.
+    Returns (c, (theta, omega) where it is attained).
     """
-    npg = grid
-    th_nodes = npg.coordinates[2][np.abs(npg.coordinates[2]) <= theta_max]
-    om_nodes = npg.coordinates[3][np.abs(npg.coordinates[3]) <= omega_max]
-    th = np.unique(np.concatenate([np.linspace(-theta_max, theta_max, samples), th_nodes]))
-    om = np.unique(np.concatenate([np.linspace(-omega_max, omega_max, samples), om_nodes]))
+    th, om = grid.coordinates[2], grid.coordinates[3]
     TH, OM = np.meshgrid(th, om, indexing="ij")
     pts = np.stack([np.zeros(TH.size), np.zeros(TH.size), TH.ravel(), OM.ravel()], axis=-1)
-    vals = npg.interpolate(np.asarray(values, float), pts)
-    i = int(np.argmax(vals))
-    return float(vals[i]), (float(pts[i, 2]), float(pts[i, 3]))
+    corner = np.asarray(grid.interpolate(np.asarray(values, float), pts)).reshape(TH.shape)
+    poly = np.asarray(aset.vertices, float)
+    vlo, vhi = poly.min(axis=0), poly.max(axis=0)
+    best, arg = -np.inf, (0.0, 0.0)
+    i0 = max(int(np.searchsorted(th, vlo[0], side="right")) - 1, 0)
+    i1 = min(int(np.searchsorted(th, vhi[0], side="left")), len(th) - 1)
+    j0 = max(int(np.searchsorted(om, vlo[1], side="right")) - 1, 0)
+    j1 = min(int(np.searchsorted(om, vhi[1], side="left")), len(om) - 1)
+    if vlo[0] < th[0] or vhi[0] > th[-1] or vlo[1] < om[0] or vhi[1] > om[-1]:
+        raise ValueError("the hand-over set reaches beyond the tracking grid")
+    for i in range(i0, i1):
+        for j in range(j0, j1):
+            lo = np.array([th[i], om[j]])
+            hi = np.array([th[i + 1], om[j + 1]])
+            region = _clip(poly, lo, hi)
+            if not len(region):
+                continue
+            f00, f10, f01, f11 = (
+                corner[i, j],
+                corner[i + 1, j],
+                corner[i, j + 1],
+                corner[i + 1, j + 1],
+            )
+
+            def f(q, lo=lo, hi=hi, f00=f00, f10=f10, f01=f01, f11=f11):
+                s_, t_ = (
+                    (q[..., 0] - lo[0]) / (hi[0] - lo[0]),
+                    (q[..., 1] - lo[1]) / (hi[1] - lo[1]),
+                )
+                return (
+                    f00 * (1 - s_) * (1 - t_)
+                    + f10 * s_ * (1 - t_)
+                    + f01 * (1 - s_) * t_
+                    + f11 * s_ * t_
+                )
+
+            cand = [region]
+            a_, b_ = region, np.roll(region, -1, axis=0)
+            # along each edge q(u) = a + u (b - a), f is quadratic: f(0), f(1/2), f(1) give it
+            fa, fm, fb = f(a_), f(0.5 * (a_ + b_)), f(b_)
+            C = 2.0 * (fa - 2.0 * fm + fb)  # f(u) = fa + B u + C u^2
+            B = fb - fa - C
+            with np.errstate(divide="ignore", invalid="ignore"):
+                u = np.where(np.abs(C) > 0, -B / (2 * C), -1.0)
+            ok = (u > 0) & (u < 1)
+            if ok.any():
+                cand.append(a_[ok] + u[ok, None] * (b_[ok] - a_[ok]))
+            q = np.concatenate(cand)
+            vals = f(q)
+            k = int(np.argmax(vals))
+            if vals[k] > best:
+                best, arg = float(vals[k]), (float(q[k, 0]), float(q[k, 1]))
+    if not np.isfinite(best):
+        raise ValueError("the hand-over set lies outside the tracking grid")
+    return best, arg
 
 
 def hold_allowance(model, grid, values: np.ndarray, level: float, period: float) -> float:
@@ -175,7 +245,7 @@ def solve_tracking(cfg: Config, progress: bool = False) -> Tracking:
     spz = _max_cost(plan_z, gz, p, pre["track_scheme"], progress)
     _require_converged({"ref_xy": sx, "ref_z": sz, "planner_xy": spx, "planner_z": spz}, p)
     vx, vz = np.asarray(sx.final, float), np.asarray(sz.final, float)
-    c, arg = handover_level(gx, vx, math.radians(p["ac_theta_max_deg"]), p["ac_omega_max"])
+    c, arg = handover_level(gx, vx, handover_set(p))
     npz = gz
     c_z = max(float(npz.interpolate(vz, np.zeros((1, 2)))[0]), 0.0)
     hold_xy = hold_allowance(ref_x, gx, vx, c, cfg.sc_period)

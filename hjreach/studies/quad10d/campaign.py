@@ -35,12 +35,10 @@ longer than 10 s), so ``progress_expected`` is False and the verdict is the RTA'
 
 from __future__ import annotations
 
-import functools
 import hashlib
 import json
 import math
 from collections.abc import Mapping, Sequence
-from contextlib import contextmanager
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
@@ -147,21 +145,6 @@ def dm_state(axes: Sequence[str], p: Sequence[float], v: Sequence[float]) -> np.
     """The artifact's state vector by axis name: p_x.. and v_x.. placed, 0 on every other axis."""
     src = dict(zip(("p_x", "p_y", "p_z", "v_x", "v_y", "v_z"), [*p, *v], strict=True))
     return np.array([float(src.get(a, 0.0)) for a in axes], float)
-
-
-@contextmanager
-def _value_gradient_ready(art: Any):
-    """Let `Study.build` construct FaultyAC with the artifact (the 'value_gradient' fault needs it).
-
-    Stopgap while `Study.build` calls ``FaultyAC(acb, spec.fault, self.map)``: within the block the
-    study module's FaultyAC is the same class with ``art`` bound (an explicit ``art=`` overrides it).
-    """
-    orig = study_mod.FaultyAC
-    study_mod.FaultyAC = functools.partial(orig, art=art)
-    try:
-        yield
-    finally:
-        study_mod.FaultyAC = orig
 
 
 def _plain(v: Any) -> Any:
@@ -309,8 +292,7 @@ class QuadScenario:
         if stack not in ("rta", "ac"):
             raise ConfigError("stack", f"campaign stacks are 'rta' and 'ac', got {stack!r}")
         qs = self.study_spec(spec, stack)
-        with _value_gradient_ready(self.art):
-            r, trace = self.study.run(qs, mcap=mcap)
+        r, trace = self.study.run(qs, mcap=mcap)
         dt = self.study.plant_cfg.period
         exits = [e for e in trace.violations if e.source == study_mod.MODULE]
         outcome = (

@@ -230,9 +230,14 @@ def model_attitude(q: np.ndarray, w: np.ndarray, d1: float) -> np.ndarray:
     return np.array([out[0][0], out[1][0], out[0][1], out[1][1]])
 
 
-def state_vector(axes: Sequence[str], p: np.ndarray, v: np.ndarray) -> np.ndarray:
-    """The DM state in the artifact's `state_axes` order, mapped by name (p_x.., v_x..)."""
+def state_vector(
+    axes: Sequence[str], p: np.ndarray, v: np.ndarray, att: np.ndarray | None = None
+) -> np.ndarray:
+    """The DM state in the artifact's `state_axes` order, mapped by name (p_x.., v_x.., and the
+    model attitude theta_x, theta_y, omega_x, omega_y of `model_attitude` when given)."""
     src = {"p_x": p[0], "p_y": p[1], "p_z": p[2], "v_x": v[0], "v_y": v[1], "v_z": v[2]}
+    if att is not None:
+        src.update(theta_x=att[0], theta_y=att[1], omega_x=att[2], omega_y=att[3])
     try:
         return np.array([src[a] for a in axes], float)
     except KeyError as exc:
@@ -420,9 +425,10 @@ class RotorPyPlant:
     def observe(self, x: np.ndarray) -> dict[str, np.ndarray]:
         """Topic values: DM state, model attitude, odometry (for SE3) and the applied command."""
         p, v, q, w = x[IDX["x"]], x[IDX["v"]], x[IDX["q"]], x[IDX["w"]]
+        att = model_attitude(q, w, self.cfg.d1)
         return {
-            STATE_TOPIC: state_vector(self.axes, p, v),
-            ATTITUDE_TOPIC: model_attitude(q, w, self.cfg.d1),
+            STATE_TOPIC: state_vector(self.axes, p, v, att),
+            ATTITUDE_TOPIC: att,
             ODOM_TOPIC: np.concatenate([p, v, q, w]),
             APPLIED_TOPIC: x[IDX["u"]].copy(),
         }

@@ -12,9 +12,16 @@ velocity, so the tracking state per axis starts at (x_r, v_r, θ, ω) = (0, 0, �
    the slow speed. In the SC-only mission (`mission=True`) the point is instead the next waypoint,
    routed through the crossroads' centre (straight segments between the arms would cut the houses),
    at `v_mission`.
-3. **track**: every SC period the bang-bang tracking tables give the commands, per horizontal axis
-   u = tracking_control_xy(x_r, v_r, θ, ω) and vertically u_T = tracking_control_z(z_r, v_zr), looked up
-   with `outside="clamp"` and saturated to the command topic's declared set.
+3. **track**: every SC period, per horizontal axis, where the tracking value
+   V = tracking_value_xy(x_r, v_r, θ, ω) is at most c − hold (``handover_level_xy`` −
+   ``hold_allowance_xy``) a smooth PD law θ_cmd = atan((−k_p x_r − k_d v_r)/g), clipped to the AC's
+   tilt bound; elsewhere (and off the grid) the bang-bang table u = tracking_control_xy(x_r, v_r, θ, ω).
+   Vertically u_T = tracking_control_z(z_r, v_zr). Tables are looked up with `outside="clamp"`, commands
+   saturated to the command topic's declared set. Why: FaSTrack's guarantee needs the optimal control
+   only near the level set's edge, and bang-bang everywhere chatters at ±20° at rest, which keeps the
+   attitude rate outside the hand-over set (and so outside PhiSafer's attitude gate) forever. Sound:
+   from V ≤ c − hold one held period of any command leaves V ≤ c (the hold allowance bounds the rise
+   of V over a period for every input), and from there the table keeps V ≤ c + hold = TEB².
 
 **Take-over detection.** A node steps whether or not it is in control (Figure 5) and is not told. The
 plant publishes the command it held over the last interval (``quad10d/applied_cmd``); when that differs
@@ -23,10 +30,12 @@ reference is reset (while the AC flies, the disabled SC resets at every step, wh
 episode counts once the SC sees its own command applied; its end (the hand-back) is detected the same
 way, and its statistics are stored.
 
-**Known gap (reported):** the shipped tracking tables assume the tracker may tilt ±u_max_deg = 20°, but
-the SC publishes on the same topic as the AC (P1b), whose contract is the artifact's input set, ±10°: the
-SC saturates its bang-bang commands to ±10°, so the TEB of the tables is not guaranteed for it. The
-episode statistics (largest |x_r| per axis against the TEB) measure what happens.
+**Command set.** The SC publishes on the AC's topic (P1b). The topic admits the SC's set, the
+tracking tables' bound (the artifact's ``sc_command_set``, ±u_max_deg = 20° by default); the AC is held
+to its own, smaller contract (the artifact's input set, ±10°) by the module (``rta(..., ac_assumes=)``).
+The hand-over level c of the tables is taken over every attitude the AC's contract can produce, and
+PhiSafer hands back only inside that set, so the SC's wider tilt never leaves the AC a take-over
+state that c did not cover (FORMAT.md, "attitude gate").
 """
 
 from __future__ import annotations
@@ -43,13 +52,15 @@ from hjreach.sets import Box
 
 @dataclass(frozen=True)
 class SCConfig:
-    """SC tuning: slow speed (m/s) of the move to the hand-back point, lattice (m), period (s)."""
+    """SC tuning: slow speed (m/s) of the move to the hand-back point, lattice (m), period (s), and
+    the PD gains (1/s^2, 1/s) of the smooth law used deep inside the TEB's level set."""
 
     v_slow: float = 0.3
     v_mission: float = 0.6
     lattice: float = 0.25
     period: float = 0.01
     mission: bool = False
+    smooth_gains: tuple[float, float] = (1.0, 1.6)
     waypoints: tuple[tuple[float, float, float], ...] = ()
     hub: tuple[float, float, float] = (10.5, 10.0, 2.0)
 
@@ -94,6 +105,12 @@ class TrackingSC:
         self._ip = [ax.index(a) for a in ("p_x", "p_y", "p_z")]
         self._iv = [ax.index(a) for a in ("v_x", "v_y", "v_z")]
         self._lo, self._hi = np.asarray(box.lo), np.asarray(box.hi)
+        # the smooth law runs where V <= c - hold: one held period of any command then leaves
+        # V <= c, and the table's optimal control keeps it there (the TEB's sqrt(c + hold))
+        sc_ = art.scalars
+        self.c_smooth = float(sc_["handover_level_xy"]) - float(sc_["hold_allowance_xy"])
+        # within the AC's tilt contract, so that the attitude returns into the hand-over set
+        self.theta_smooth = float(art.input_set.hi[0])
         self._cand: dict[float, np.ndarray] = {}
 
     # ------------------------------------------------------------------ state helpers
@@ -224,12 +241,8 @@ class TrackingSC:
         # the tracker
         err = p - pr
         verr = v - vr
-        ux = self.art.control(
-            [err[0], verr[0], att[0], att[2]], "tracking_control_xy", outside="clamp"
-        )[0]
-        uy = self.art.control(
-            [err[1], verr[1], att[1], att[3]], "tracking_control_xy", outside="clamp"
-        )[0]
+        ux = self._axis_command(err[0], verr[0], att[0], att[2])
+        uy = self._axis_command(err[1], verr[1], att[1], att[3])
         uT = self.art.control([err[2], verr[2]], "tracking_control_z", outside="clamp")[0]
         cmd = np.clip(np.array([ux, uy, uT]), self._lo, self._hi)
         ep = dict(st["episode"])
@@ -240,6 +253,18 @@ class TrackingSC:
         st["last_out"] = cmd
         st["t"] += dt
         return st, {cmd_topic: cmd}
+
+    def _axis_command(self, e: float, ev: float, th: float, om: float) -> float:
+        """Tilt command for one horizontal axis: a smooth PD law deep inside the TEB's level set, the
+        bang-bang table near its edge (see `SCConfig.smooth_gains` and the module text)."""
+        x = [e, ev, th, om]
+        if self.c_smooth > 0.0:
+            v = float(self.art.value("tracking_value_xy", x))
+            if v <= self.c_smooth:  # NaN (off the grid) fails this: the table decides there
+                kp, kd = self.cfg.smooth_gains
+                a = -kp * e - kd * ev
+                return float(np.clip(math.atan(a / 9.81), -self.theta_smooth, self.theta_smooth))
+        return float(self.art.control(x, "tracking_control_xy", outside="clamp")[0])
 
     def _move(self, pr: np.ndarray, vr: np.ndarray, goal: np.ndarray, dt: float):
         """Reference step toward goal: speed toward it <= min(v_slow, sqrt(2 a d)), |Δv_i| <= a dt."""

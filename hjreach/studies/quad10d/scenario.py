@@ -148,7 +148,9 @@ class Study:
             period=self.art.ac_period, waypoints=self.map.waypoints or ACConfig().waypoints
         )
         self.sc_cfg = sc or SCConfig(period=self.art.sc_period)
-        self.box = self.art.input_set
+        self.box = self.art.input_set  # the AC's contract (what the reach tables ranged over)
+        # the topic admits what the SC may command (the tracking tables' bound), a superset
+        self.sc_box = self.art.sc_input_set or self.box
         self.cmd_topic = self.art.input_topic
 
     def topics(self):
@@ -161,7 +163,7 @@ class Study:
             Topic(ATTITUDE_TOPIC, np.zeros(4)),
             Topic(ODOM_TOPIC, np.r_[np.zeros(6), [0, 0, 0, 1.0], np.zeros(3)]),
             Topic(APPLIED_TOPIC, hover),
-            Topic(self.cmd_topic, hover, assumes=self.box),
+            Topic(self.cmd_topic, hover, assumes=self.sc_box),
         ]
 
     def build(self, spec: EpisodeSpec):
@@ -185,11 +187,13 @@ class Study:
             odom_topic=ODOM_TOPIC,
             cmd_topic=self.cmd_topic,
         )
-        ac_body: Any = FaultyAC(acb, spec.fault, self.map) if spec.fault.kind != "none" else acb
+        ac_body: Any = (
+            FaultyAC(acb, spec.fault, self.map, art=self.art) if spec.fault.kind != "none" else acb
+        )
         scb = TrackingSC(
             self.art,
             replace(self.sc_cfg, mission=spec.stack == "sc", waypoints=wps),
-            self.box,
+            self.sc_box,
             state_topic=STATE_TOPIC,
             attitude_topic=ATTITUDE_TOPIC,
             applied_topic=APPLIED_TOPIC,
@@ -227,6 +231,7 @@ class Study:
             phi_safe=art.phi_safe,
             state_of=lambda tp: tp[STATE_TOPIC],
             artifact=art,
+            ac_assumes={self.cmd_topic: self.box},
         )
         system = RTASystem([mod], topics=list(tps.values()))
         x0 = plant.initial_state(spec.start, spec.velocity)
