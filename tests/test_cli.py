@@ -174,6 +174,30 @@ def test_unknown_parameter_is_refused_listing_the_valid_ones(model, tmp_path):
     assert not (tmp_path / "x.h5").exists()
 
 
+def test_unknown_parameter_preset_is_refused_naming_the_known_ones(tmp_path):
+    rc, _, err = run(
+        ["synth", "quad10d", "--delta", 0.1, "--preset", "nope", "--out", tmp_path / "x.h5"]
+    )
+    assert rc == 2 and "no parameter preset 'nope'" in err and "rotorpy" in err
+    rc, _, err = run(
+        ["synth", "battery", "--delta", 0.1, "--preset", "rotorpy", "--out", tmp_path / "y.h5"]
+    )
+    assert rc == 2 and "its presets: none" in err
+    assert not (tmp_path / "x.h5").exists() and not (tmp_path / "y.h5").exists()
+
+
+def test_parameter_preset_values_and_their_recorded_source():
+    from synth.quad10d.config import DEFAULT_PARAMS, SPEC, parameter_source
+
+    pre = SPEC.param_presets["rotorpy"]
+    merged = {**DEFAULT_PARAMS, **cli._preset_params(SPEC, "rotorpy")}
+    assert merged["d1"] == pre.values["d1"] != DEFAULT_PARAMS["d1"]
+    assert parameter_source(merged).startswith("preset rotorpy: fitted to RotorPy")
+    # --set on top of a preset is recorded as an override of it
+    assert "overrides {'k': 4}" in parameter_source({**merged, "k": 4})
+    assert parameter_source(dict(DEFAULT_PARAMS)).startswith("defaults")
+
+
 @pytest.mark.parametrize(
     "item, problem",
     [

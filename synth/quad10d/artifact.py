@@ -44,15 +44,19 @@ from synth.workspace import WorkspaceMap, load_map
 
 
 def tebs(cfg: Config, track: Tracking, audited: dict | None = None) -> tuple[float, float]:
-    """TEB = max(sqrt(c + f hold), TEB_AUDIT_FACTOR x the largest error the tracker audit reached
-    with the shipped tables), per axis group (x/y, z)."""
+    """TEB = max(sqrt(c + f hold [+ hold]), TEB_AUDIT_FACTOR x the largest error the tracker audit
+    reached with the shipped tables), per axis group (x/y, z).
+
+    Both add one more hold: the SC may use any command (its smooth law) where V <= the smooth level
+    (``smooth_level_xy`` >= c, ``smooth_level_z`` >= c_z, from ``smooth_teb_xy``/``_z``), which lifts V by at
+    most one hold allowance before the table acts."""
     from synth.quad10d.checks import TEB_AUDIT_FACTOR
 
     f = cfg.p["teb_hold_factor"]
     a = audited or {"xy": 0.0, "z": 0.0}
     return (
-        max(math.sqrt(track.c_xy + f * track.hold_xy), TEB_AUDIT_FACTOR * a["xy"]),
-        max(math.sqrt(track.c_z + f * track.hold_z), TEB_AUDIT_FACTOR * a["z"]),
+        max(math.sqrt(track.smooth_xy + (f + 1.0) * track.hold_xy), TEB_AUDIT_FACTOR * a["xy"]),
+        max(math.sqrt(track.smooth_z + (f + 1.0) * track.hold_z), TEB_AUDIT_FACTOR * a["z"]),
     )
 
 
@@ -404,6 +408,8 @@ def to_artifact(
         "teb_z": teb_z,
         "handover_level_xy": track.c_xy,
         "handover_level_z": track.c_z,
+        "smooth_level_xy": track.smooth_xy,
+        "smooth_level_z": track.smooth_z,
         "hold_allowance_xy": track.hold_xy,
         "hold_allowance_z": track.hold_z,
         "teb_xy_without_hold": math.sqrt(track.c_xy),

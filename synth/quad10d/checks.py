@@ -403,7 +403,7 @@ def summary(artifact) -> str:
             f"{s['teb_origin_xy']:.3f} m from rest); z: c_z = {s['handover_level_z']:.4f} m^2"
         ),
         (
-            f"    TEB used (phi_safe inflation, grid spacing) = sqrt(c + {p['teb_hold_factor']:g} x hold "
+            f"    TEB used (phi_safe inflation, grid spacing) = sqrt(c + ({p['teb_hold_factor']:g} + 1) x hold "
             f"allowance): x/y {s['teb_xy']:.3f} m (hold {s['hold_allowance_xy']:.4f} m^2), "
             f"z {s['teb_z']:.3f} m (hold {s['hold_allowance_z']:.4f} m^2)"
         ),
@@ -471,8 +471,17 @@ def consistency_checks(art) -> list[CheckResult]:
     c_xy, _ = handover_level(tv.grid, np.asarray(tv.values, float), handover_set(p))
     c_z = max(float(tz.grid.interpolate(np.asarray(tz.values, float), np.zeros((1, 2)))[0]), 0.0)
     f = p["teb_hold_factor"]
-    teb_xy = math.sqrt(c_xy + f * s["hold_allowance_xy"])
-    teb_z_formula = math.sqrt(c_z + f * s["hold_allowance_z"])
+    # one hold more where the SC's smooth law may run (V <= smooth_level_xy = c), FORMAT.md
+    if "smooth_level_xy" in s:
+        lxy = max(c_xy, p["smooth_teb_xy"] ** 2 - (f + 1.0) * s["hold_allowance_xy"])
+        teb_xy = math.sqrt(lxy + (f + 1.0) * s["hold_allowance_xy"])
+    else:
+        teb_xy = math.sqrt(c_xy + f * s["hold_allowance_xy"])
+    if "smooth_level_z" in s:
+        lz = max(c_z, p["smooth_teb_z"] ** 2 - (f + 1.0) * s["hold_allowance_z"])
+        teb_z_formula = math.sqrt(lz + (f + 1.0) * s["hold_allowance_z"])
+    else:
+        teb_z_formula = math.sqrt(c_z + f * s["hold_allowance_z"])
     # a TEB may exceed its formula: synthesis raises it to TEB_AUDIT_FACTOR x the largest error the
     # tracker audit reached (scalars teb_*_audited)
     pairs = [
@@ -483,16 +492,24 @@ def consistency_checks(art) -> list[CheckResult]:
         ),
         ("handover_level_z (tracking table at 0)", s["handover_level_z"], c_z),
         (
-            "teb_xy = max(sqrt(c + f hold), factor x audited)",
+            "teb_xy = max(sqrt(smooth level + (f + 1) hold), factor x audited)",
             s["teb_xy"],
             max(teb_xy, TEB_AUDIT_FACTOR * s.get("teb_xy_audited", 0.0)),
         ),
         (
-            "teb_z = max(sqrt(c_z + f hold_z), factor x audited)",
+            "teb_z = max(sqrt(smooth level + (f + 1) hold_z), factor x audited)",
             s["teb_z"],
             max(teb_z_formula, TEB_AUDIT_FACTOR * s.get("teb_z_audited", 0.0)),
         ),
     ]
+    if "smooth_level_z" in s:
+        pairs.append(
+            ("smooth_level_z = max(c_z, smooth_teb_z^2 - (f + 1) hold_z)", s["smooth_level_z"], lz)
+        )
+    if "smooth_level_xy" in s:
+        pairs.append(
+            ("smooth_level_xy = max(c, smooth_teb_xy^2 - (f + 1) hold)", s["smooth_level_xy"], lxy)
+        )
     out.append(consistency("TEB levels from the tracking tables", pairs, rtol=1e-6))
     wmap = map_from_dict(art.meta["map"])
     pairs = []

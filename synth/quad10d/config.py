@@ -48,6 +48,8 @@ DEFAULT_PARAMS: dict[str, float | int] = {
     "track_tol": 0.025,
     "track_max_time": 12.0,
     "teb_hold_factor": 1.0,  # weight of the one-hold allowance in TEB = sqrt(c + f * hold)
+    "smooth_teb_xy": 1.0,  # horizontal TEB the SC's smooth tilt law may use (FORMAT.md)
+    "smooth_teb_z": 0.25,  # vertical TEB the SC's smooth thrust law may use (FORMAT.md)
 }
 
 #: Unit and meaning of every parameter (``hjreach synth quad10d --help`` prints them).
@@ -83,6 +85,14 @@ PARAM_UNITS: dict[str, tuple[str, str]] = {
     "track_tol": ("m^2", "convergence tolerance of the max-cost tracking solves"),
     "track_max_time": ("s", "longest horizon of the tracking solves"),
     "teb_hold_factor": ("1", "weight of the one-hold allowance in TEB = sqrt(c + f hold)"),
+    "smooth_teb_xy": (
+        "m",
+        "horizontal TEB the SC's smooth tilt law may use (it runs where V <= level, FORMAT.md)",
+    ),
+    "smooth_teb_z": (
+        "m",
+        "vertical TEB the SC's smooth thrust law may use (it runs where V_z <= level, FORMAT.md)",
+    ),
 }
 
 #: Grid presets. "planar_spacing_per_teb" = TEB / dx (the default's 3 is the design rule dx <= TEB/3);
@@ -100,21 +110,20 @@ PRESETS: dict[str, dict[str, Any]] = {
         "reach_scheme": "eno2",
         "note": "tests and smoke runs (< 60 s)",
     },
-    # planar dx = TEB/2, not the design rule's TEB/3: with the hand-over set's TEB (1.20 m) the
-    # observed-order rule (synth.margins.observed_order) refuses V_2Delta at TEB/3 with 25 velocity
-    # nodes (order -0.08), TEB/3 with 29 (0.10), TEB/2 with 25 (-0.25), TEB/2.5 with 21 (0.15), and
-    # passes at TEB/2 with 13 (solve_planar alone at TEB 1.196 m with these presets; issue 10 note)
+    # planar_v 13: with 23-29 velocity nodes the observed-order rule (synth.margins.observed_order)
+    # refused V_2Delta at the hand-over set's TEBs (orders -0.25 to 0.26 at dx = TEB/2 .. TEB/3;
+    # solve_planar alone, 2026-12-17); with 13 it passes at dx = TEB/3 for the default (TEB 1.47 m)
+    # and the rotorpy (0.88 m) parameters. Issue 10's note.
     "default": {
         "track_xy": (25, 25, 13, 17),
         "track_z": (81, 81),
         "planner_xy": (17, 17, 9, 11),
-        "planar_spacing_per_teb": 2.0,
+        "planar_spacing_per_teb": 3.0,
         "planar_v": 13,
         "vertical": (121, 101),
         "track_scheme": "eno2",
         "reach_scheme": "eno2",
-        "note": "planar dx <= TEB/2 (the design rule's TEB/3 is refused by the observed-order rule "
-        "at this TEB); target <= 5 min on 2 cores",
+        "note": "planar dx <= TEB/3 (design rule), 13 velocity nodes; target <= 5 min on 2 cores",
     },
     # track_xy (33, 33, 17, 23): hand-over sqrt(c) 0.5745 m, 5 % above the 0.546 m Richardson
     # extrapolation of 25/33/41 (the default's 25 x 25 x 13 x 17: 0.634 m, 16 % above);
@@ -144,15 +153,30 @@ ROTORPY_PRESET = ParamPreset(
         "d0": 255.69,
         "d1": 43.38,
         "kT": 0.909,
-        "d_v_max": 1.0,
+        "d_v_max": 0.9,
         "d_x_max": 0.01,
-        "track_omega_range": 10.0,
+        "track_omega_range": 18.0,
+        "track_max_time": 40.0,
+        "a_ref_max": 1.0,
+        "ac_az_max": 1.5,
+        "a_ref_max_z": 1.0,
+        "u_T_min": 4.0,
     },
     source="fitted to RotorPy's crazyflie (cmd_ctatt) by `python -m hjreach.studies.quad10d.fit`: "
-    "n0, d0, d1 by output-error least squares on tilt steps of 2-10 deg, kT by least squares on "
-    "thrust steps, d_v_max = attitude-model residual + translational residual (drag, rotor drag, "
-    "wind up to 1 m/s) rounded up; d_x_max 0.01 m/s (RotorPy's velocity is exact; > 0 for the "
-    "solver); track_omega_range widened for omega = theta' + d1 theta at d1 = 43",
+    "n0, d0, d1 by output-error least squares on tilt steps of 2.5-10 deg (theta residual rms "
+    "0.53 deg, max 1.48 deg), kT by least squares on thrust steps (rms 0.20 m/s^2); "
+    "d_v_max = attitude-model residual 0.258 + largest translational residual 0.621 m/s^2 (drag, "
+    "rotor drag, wind up to 1 m/s constant or sinusoid) = 0.878, rounded up to 0.9; d_x_max "
+    "0.01 m/s (RotorPy's velocity is exact; > 0 for the solver); track_omega_range 18 rad/s: "
+    "omega = theta' + d1 theta reaches d1 u_max = 15 rad/s at the tracker's 20 deg with d1 = 43 "
+    "(at 10 rad/s the grid clipped the tracker); a_ref_max 1.0 m/s^2: the fast fitted loop "
+    "tracks a reference braking twice as hard with a TEB of 0.88 m (0.97 m at 0.5 m/s^2 on the "
+    "narrower grid); the stiffer fitted loop needs a longer safeguard "
+    "track_max_time; ac_az_max 1.5 and a_ref_max_z 1.0 m/s^2 keep the vertical tracking game "
+    "winnable with d_v = 0.9 (kT u_T_max - g = 3.57 m/s^2) and a held command within one vertical "
+    "cell; u_T_min 4.0 m/s^2 (kT u_T_min = 0.37 g): RotorPy's attitude controller has no authority "
+    "at zero collective thrust, and the bang-bang thrust table swinging to 0 let the vertical "
+    "tracking error exceed its TEB on the plant",
 )
 
 SPEC = PipelineSpec(

@@ -34,6 +34,8 @@ class Tracking:
     planner_min_z: float
     converged: dict
     residual: dict
+    smooth_z: float = 0.0
+    smooth_xy: float = 0.0
 
 
 def _track_grid(shape, halfwidths):
@@ -248,8 +250,18 @@ def solve_tracking(cfg: Config, progress: bool = False) -> Tracking:
     c, arg = handover_level(gx, vx, handover_set(p))
     npz = gz
     c_z = max(float(npz.interpolate(vz, np.zeros((1, 2)))[0]), 0.0)
+    # the SC may use any command where V <= its smooth level l >= c (from smooth_teb_xy), so the
+    # table starts from V <= l + hold and the slopes must cover the region up to l + 2 hold
+    f = p["teb_hold_factor"]
     hold_xy = hold_allowance(ref_x, gx, vx, c, cfg.sc_period)
+    smooth_xy = max(c, p["smooth_teb_xy"] ** 2 - (f + 1.0) * hold_xy)
+    hold_xy = hold_allowance(ref_x, gx, vx, smooth_xy + hold_xy, cfg.sc_period)
+    smooth_xy = max(c, p["smooth_teb_xy"] ** 2 - (f + 1.0) * hold_xy)
     hold_z = hold_allowance(ref_z, gz, vz, c_z, cfg.sc_period)
+    # the vertical smooth law likewise, from smooth_teb_z
+    smooth_z = max(c_z, p["smooth_teb_z"] ** 2 - (f + 1.0) * hold_z)
+    hold_z = hold_allowance(ref_z, gz, vz, smooth_z + hold_z, cfg.sc_period)
+    smooth_z = max(c_z, p["smooth_teb_z"] ** 2 - (f + 1.0) * hold_z)
     v0 = float(gx.interpolate(vx, np.zeros((1, 4)))[0])
     # bang-bang tracker: u*(x) from the central-difference gradient of V (float32, as solved)
     ux = optimal_control_table(ref_x, gx, vx.astype(np.float32))
@@ -263,6 +275,8 @@ def solve_tracking(cfg: Config, progress: bool = False) -> Tracking:
         control_z=uz,
         c_xy=c,
         c_z=c_z,
+        smooth_z=smooth_z,
+        smooth_xy=smooth_xy,
         handover_argmax=arg,
         hold_xy=hold_xy,
         hold_z=hold_z,

@@ -198,10 +198,21 @@ def translational_residual(
     return worst
 
 
+#: The winds the disturbance bound is sized for: the campaign's "wind" faults stay within them
+#: (speed up to WIND_BOUND m/s, constant or sinusoid); its "wind_beyond" row flies outside them.
+WIND_BOUND = 1.0
 WINDS = {
     "none": Wind(),
-    "constant 2 m/s": Wind("constant", (2.0, 0.0, 0.0)),
-    "sinusoid 1.5 m/s 0.5 Hz": Wind("sinusoid", (1.5, 1.5, 0.0), (0.5, 0.5, 0.5)),
+    f"constant {WIND_BOUND:g} m/s x": Wind("constant", (WIND_BOUND, 0.0, 0.0)),
+    f"constant {WIND_BOUND:g} m/s diagonal": Wind(
+        "constant", (WIND_BOUND / math.sqrt(2), WIND_BOUND / math.sqrt(2), 0.0)
+    ),
+    f"sinusoid {WIND_BOUND:g} m/s 0.5 Hz": Wind(
+        "sinusoid", (WIND_BOUND, WIND_BOUND, 0.0), (0.5, 0.5, 0.5)
+    ),
+    f"sinusoid {WIND_BOUND:g} m/s 2 Hz": Wind(
+        "sinusoid", (WIND_BOUND, WIND_BOUND, 0.0), (2.0, 2.0, 2.0)
+    ),
 }
 
 

@@ -13,15 +13,18 @@ velocity, so the tracking state per axis starts at (x_r, v_r, θ, ω) = (0, 0, �
    routed through the crossroads' centre (straight segments between the arms would cut the houses),
    at `v_mission`.
 3. **track**: every SC period, per horizontal axis, where the tracking value
-   V = tracking_value_xy(x_r, v_r, θ, ω) is at most c − hold (``handover_level_xy`` −
-   ``hold_allowance_xy``) a smooth PD law θ_cmd = atan((−k_p x_r − k_d v_r)/g), clipped to the AC's
-   tilt bound; elsewhere (and off the grid) the bang-bang table u = tracking_control_xy(x_r, v_r, θ, ω).
-   Vertically u_T = tracking_control_z(z_r, v_zr). Tables are looked up with `outside="clamp"`, commands
+   V = tracking_value_xy(x_r, v_r, θ, ω) is at most ``smooth_level_xy`` (= c, the hand-over level) a
+   smooth PD law θ_cmd = atan((−k_p x_r − k_d v_r)/g), clipped to the AC's tilt bound; elsewhere (and
+   off the grid) the bang-bang table u = tracking_control_xy(x_r, v_r, θ, ω).
+   Vertically likewise: where V_z ≤ ``smooth_level_z`` a PD thrust law u_T = (g − k_p z_r −
+   k_d v_zr)/kT, elsewhere u_T = tracking_control_z(z_r, v_zr) (RotorPy's rotors lag 72 ms: a
+   bang-bang thrust table at 100 Hz is not what the model's instant thrust assumes). Tables are looked up with `outside="clamp"`, commands
    saturated to the command topic's declared set. Why: FaSTrack's guarantee needs the optimal control
    only near the level set's edge, and bang-bang everywhere chatters at ±20° at rest, which keeps the
    attitude rate outside the hand-over set (and so outside PhiSafer's attitude gate) forever. Sound:
-   from V ≤ c − hold one held period of any command leaves V ≤ c (the hold allowance bounds the rise
-   of V over a period for every input), and from there the table keeps V ≤ c + hold = TEB².
+   from V ≤ c one held period of any command lifts V by at most the hold allowance (its bound holds
+   for every input), to c + hold; from there the table's optimal control holds V ≤ c + 2 hold, and
+   the artifact's TEB is sqrt(c + 2 hold) (FORMAT.md, "smooth_level_xy").
 
 **Take-over detection.** A node steps whether or not it is in control (Figure 5) and is not told. The
 plant publishes the command it held over the last interval (``quad10d/applied_cmd``); when that differs
@@ -61,6 +64,7 @@ class SCConfig:
     period: float = 0.01
     mission: bool = False
     smooth_gains: tuple[float, float] = (1.0, 1.6)
+    smooth_gains_z: tuple[float, float] = (2.0, 2.5)
     waypoints: tuple[tuple[float, float, float], ...] = ()
     hub: tuple[float, float, float] = (10.5, 10.0, 2.0)
 
@@ -105,10 +109,12 @@ class TrackingSC:
         self._ip = [ax.index(a) for a in ("p_x", "p_y", "p_z")]
         self._iv = [ax.index(a) for a in ("v_x", "v_y", "v_z")]
         self._lo, self._hi = np.asarray(box.lo), np.asarray(box.hi)
-        # the smooth law runs where V <= c - hold: one held period of any command then leaves
-        # V <= c, and the table's optimal control keeps it there (the TEB's sqrt(c + hold))
-        sc_ = art.scalars
-        self.c_smooth = float(sc_["handover_level_xy"]) - float(sc_["hold_allowance_xy"])
+        # the smooth law runs where V <= smooth_level_xy (= c): one held period of any command then
+        # lifts V by at most the hold allowance, which the artifact's TEB counts (FORMAT.md); an
+        # artifact without that scalar gets the bang-bang table everywhere
+        self.c_smooth = float(art.scalars.get("smooth_level_xy", -np.inf))
+        self.cz_smooth = float(art.scalars.get("smooth_level_z", -np.inf))
+        self.kT = float(p["kT"])
         # within the AC's tilt contract, so that the attitude returns into the hand-over set
         self.theta_smooth = float(art.input_set.hi[0])
         self._cand: dict[float, np.ndarray] = {}
@@ -243,7 +249,7 @@ class TrackingSC:
         verr = v - vr
         ux = self._axis_command(err[0], verr[0], att[0], att[2])
         uy = self._axis_command(err[1], verr[1], att[1], att[3])
-        uT = self.art.control([err[2], verr[2]], "tracking_control_z", outside="clamp")[0]
+        uT = self._thrust_command(err[2], verr[2])
         cmd = np.clip(np.array([ux, uy, uT]), self._lo, self._hi)
         ep = dict(st["episode"])
         ep["confirmed"] = ep["confirmed"] or in_control
@@ -258,13 +264,23 @@ class TrackingSC:
         """Tilt command for one horizontal axis: a smooth PD law deep inside the TEB's level set, the
         bang-bang table near its edge (see `SCConfig.smooth_gains` and the module text)."""
         x = [e, ev, th, om]
-        if self.c_smooth > 0.0:
+        if np.isfinite(self.c_smooth):
             v = float(self.art.value("tracking_value_xy", x))
             if v <= self.c_smooth:  # NaN (off the grid) fails this: the table decides there
                 kp, kd = self.cfg.smooth_gains
                 a = -kp * e - kd * ev
                 return float(np.clip(math.atan(a / 9.81), -self.theta_smooth, self.theta_smooth))
         return float(self.art.control(x, "tracking_control_xy", outside="clamp")[0])
+
+    def _thrust_command(self, e: float, ev: float) -> float:
+        """Thrust command: a smooth PD law where V_z <= smooth_level_z, else the bang-bang table."""
+        x = [e, ev]
+        if np.isfinite(self.cz_smooth):
+            v = float(self.art.value("tracking_value_z", x))
+            if v <= self.cz_smooth:
+                kp, kd = self.cfg.smooth_gains_z
+                return float((9.81 - kp * e - kd * ev) / self.kT)
+        return float(self.art.control(x, "tracking_control_z", outside="clamp")[0])
 
     def _move(self, pr: np.ndarray, vr: np.ndarray, goal: np.ndarray, dt: float):
         """Reference step toward goal: speed toward it <= min(v_slow, sqrt(2 a d)), |Δv_i| <= a dt."""

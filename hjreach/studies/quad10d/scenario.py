@@ -28,7 +28,8 @@ from typing import Any
 import numpy as np
 
 from hjreach.errors import ConfigError
-from hjreach.studies.quad10d.ac import ACConfig, Fault, FaultyAC, SE3WaypointAC
+from hjreach.resources import data_file
+from hjreach.studies.quad10d.ac import FAULT_KINDS, ACConfig, Fault, FaultyAC, SE3WaypointAC
 from hjreach.studies.quad10d.plant import (
     APPLIED_TOPIC,
     ATTITUDE_TOPIC,
@@ -42,7 +43,10 @@ from hjreach.studies.quad10d.plant import (
 )
 from hjreach.studies.quad10d.sc import SCConfig, TrackingSC, finished_episodes
 
-DEFAULT_ARTIFACT = Path(__file__).resolve().parents[3] / "artifacts" / "quad10d_default.h5"
+#: the study flies the artifact made for its plant: the model fitted to RotorPy
+#: (`hjreach synth quad10d --delta 0.1 --resolution coarse --preset rotorpy`); the main job's
+#: default artifact keeps the paper's parameters, whose attitude loop RotorPy's is not
+DEFAULT_ARTIFACT = "quad10d_rotorpy.h5"
 STACKS = ("ac", "rta", "sc")
 MODULE = "quad10d"
 
@@ -137,7 +141,7 @@ class Study:
     ):
         from hjreach.rta import load_artifact
 
-        self.path = Path(artifact) if artifact is not None else DEFAULT_ARTIFACT
+        self.path = Path(artifact) if artifact is not None else data_file(DEFAULT_ARTIFACT)
         self.art = load_artifact(self.path)
         p = self.art.params
         self.map = CityMap.from_meta(self.art.artifact.meta["map"], source=str(self.path))
@@ -342,8 +346,11 @@ def compare(
     start=(10.0, 10.0, 2.0),
     wind: Wind | None = None,
     fault: Fault | None = None,
+    figures: str | Path | None = None,
 ) -> list[EpisodeResult]:
-    """The paper's comparison: the mission flown by each stack from the same start."""
+    """The paper's comparison: the mission flown by each stack from the same start. With
+    `figures`, the RTA run's trace is stored there (``rta.mcap``) and drawn (Figure 8 and the
+    tracking error against the TEB, `hjreach.plot.quad.write_figures`)."""
     out = []
     for stack in STACKS:
         spec = EpisodeSpec(
@@ -353,7 +360,17 @@ def compare(
             wind=wind or Wind(),
             fault=fault or Fault(),
         )
-        out.append(study.run(spec)[0])
+        if stack == "rta" and figures is not None:
+            from hjreach.plot.quad import write_figures
+
+            d = Path(figures)
+            d.mkdir(parents=True, exist_ok=True)
+            res, trace = study.run(spec, mcap=d / "rta.mcap")
+            for f in write_figures(trace, study.art, d):
+                print(f"wrote {f}")
+            out.append(res)
+        else:
+            out.append(study.run(spec)[0])
     return out
 
 
@@ -363,13 +380,18 @@ def main(argv=None) -> int:
     ap.add_argument("--horizon", type=float, default=60.0)
     ap.add_argument("--wind", default="none", choices=("none", "constant", "sinusoid"))
     ap.add_argument("--wind-speed", type=float, default=1.0)
-    ap.add_argument("--fault", default="none", choices=("none", "max_tilt_to_building"))
+    ap.add_argument("--fault", default="none", choices=FAULT_KINDS)
     ap.add_argument("--fault-start", type=float, default=2.0)
     ap.add_argument("--json", default=None)
+    ap.add_argument(
+        "--figures", default=None, help="folder for the RTA run's trace (MCAP) and its two figures"
+    )
     a = ap.parse_args(argv)
     study = Study(a.artifact)
     w = Wind() if a.wind == "none" else Wind(a.wind, (a.wind_speed, 0.0, 0.0))
-    rows = compare(study, horizon=a.horizon, wind=w, fault=Fault(a.fault, a.fault_start))
+    rows = compare(
+        study, horizon=a.horizon, wind=w, fault=Fault(a.fault, a.fault_start), figures=a.figures
+    )
     print(f"artifact {study.path}, waypoints {study.ac_cfg.waypoints}, wind {w}, fault {a.fault}")
     print(HEADER)
     for r in rows:
@@ -380,8 +402,12 @@ def main(argv=None) -> int:
 
 
 def demo_main(args) -> int:
-    """`hjreach demo quad10d [--artifact F]`: the comparison table on the default horizon."""
-    return main(["--artifact", args.artifact] if getattr(args, "artifact", None) else [])
+    """`hjreach demo quad10d [--artifact F]`: the comparison table on the default horizon, and the
+    RTA run's figures in ./quad10d_figures."""
+    argv = ["--figures", "quad10d_figures"]
+    if getattr(args, "artifact", None):
+        argv += ["--artifact", args.artifact]
+    return main(argv)
 
 
 if __name__ == "__main__":
