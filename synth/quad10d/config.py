@@ -48,7 +48,7 @@ DEFAULT_PARAMS: dict[str, float | int] = {
     "track_tol": 0.025,
     "track_max_time": 12.0,
     "teb_hold_factor": 1.0,  # weight of the one-hold allowance in TEB = sqrt(c + f * hold)
-    "smooth_teb_xy": 1.0,  # horizontal TEB the SC's smooth tilt law may use (FORMAT.md)
+    "smooth_teb_xy": 0.0,  # horizontal TEB the SC's smooth tilt law may use (0: level c; FORMAT.md)
     "smooth_teb_z": 0.25,  # vertical TEB the SC's smooth thrust law may use (FORMAT.md)
 }
 
@@ -264,7 +264,11 @@ def make_config(
                 name, f"{v:g} s exceeds delta {delta:g} s (P1a: controller periods <= delta)"
             )
     merged = merge_params(MODEL, DEFAULT_PARAMS, params)
-    positive = [k for k in merged if k not in ("u_T_min", "teb_hold_factor")]
+    non_negative = ("u_T_min", "teb_hold_factor", "smooth_teb_xy", "smooth_teb_z")
+    positive = [k for k in merged if k not in non_negative]
+    for key in non_negative[2:]:
+        if not merged[key] >= 0:
+            raise ConfigError(key, f"must be >= 0 m, got {merged[key]!r}")
     for key in positive:
         if not merged[key] > 0:
             raise ConfigError(key, f"must be > 0, got {merged[key]!r}")

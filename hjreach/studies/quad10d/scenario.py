@@ -43,10 +43,10 @@ from hjreach.studies.quad10d.plant import (
 )
 from hjreach.studies.quad10d.sc import SCConfig, TrackingSC, finished_episodes
 
-#: the study flies the artifact made for its plant: the model fitted to RotorPy
-#: (`hjreach synth quad10d --delta 0.1 --resolution coarse --preset rotorpy`); the main job's
-#: default artifact keeps the paper's parameters, whose attitude loop RotorPy's is not
-DEFAULT_ARTIFACT = "quad10d_rotorpy.h5"
+#: the shipped artifact (the paper's model, coarse). The artifact made for this plant is
+#: `hjreach synth quad10d --delta 0.1 --preset rotorpy` (pass it with --artifact): its fitted
+#: attitude loop matches RotorPy's, but its SC's smooth-law zone is too small to hand back (issue 12)
+DEFAULT_ARTIFACT = "quad10d_default.h5"
 STACKS = ("ac", "rta", "sc")
 MODULE = "quad10d"
 
