@@ -67,12 +67,6 @@ def _inside(recs):
     return [r for r in recs if r["assumptions"]]
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="known defect (issue 12): phi_safe is judged on the drone's own (p, v), which the SC's "
-    "tracking error (velocity) can carry out of phi_safe while the reference's TEB-inflated braking "
-    "path stays clear: the value_gradient episode leaves phi_safe once with 0 collisions",
-)
 def test_rta_is_safe_within_the_assumptions(campaign):
     _, summary, recs = campaign
     assert len(recs) == len(SETTINGS["kinds"])

@@ -105,9 +105,7 @@ def test_model_step_response_dc_gain():
 
 def test_sc_only_is_collision_free_and_tracks_within_the_teb(study):
     r, _ = study.run(EpisodeSpec(stack="sc", start=(10.5, 10.0, 2.0), horizon=12.0))
-    # collision-free (the issue's claim for the SC alone); its mission route (hub -> waypoint, not
-    # planned inside phi_safe) may leave phi_safe, which is judged on the drone's own state
-    assert r.collisions == 0
+    assert r.collisions == 0 and r.phi_safe_exits == 0  # phi_safe: the closed form (the monitor)
     assert r.ac_share == 0.0
     assert r.visited >= 1  # the slow mission makes progress (g1 is 5 m away)
     assert r.max_err_xy < r.teb_xy and r.max_err_z < r.teb_z
@@ -142,3 +140,31 @@ def test_rta_nominal_flight_hands_back_every_episode(study):
     assert r.collisions == 0
     assert r.ac_share > 0.0
     assert r.handed_back >= r.sc_episodes - 1
+
+
+def test_the_monitor_judges_phi_safe_on_its_closed_form(study):
+    """The study's phi_safe is the closed form: it contains the tables' under-approximation, holds
+    at a street state the coarse tables cannot decide, and fails in a house, toward a wall and on
+    NaN."""
+    from synth.quad10d.checks import spec_from_artifact
+    from synth.workspace import planar_margin
+
+    art = study.art
+    wmap, spec = spec_from_artifact(art.artifact)
+    rng = np.random.default_rng(0)
+    lo, hi = art.domain()
+    X = rng.uniform(lo, hi, size=(400, len(art.axes)))
+    X[:, 6:] = 0.0
+    for s in X:
+        if art.phi_safe(s):
+            assert study.phi_safe(s)
+    s = np.zeros(len(art.axes))
+    s[:3], s[4] = (10.95, 10.0, 2.0), 0.5  # crossroads, heading north at 0.5 m/s
+    assert study.phi_safe(s) and planar_margin(s[[0, 1, 3, 4]][None], wmap, spec)[0] > 0
+    inside = s.copy()
+    inside[:2] = (4.0, 4.0)  # house_sw
+    assert not study.phi_safe(inside)
+    toward = s.copy()
+    toward[:2], toward[3], toward[4] = (7.5, 4.0), -2.0, 0.0  # at the speed limit toward house_sw
+    assert not study.phi_safe(toward)
+    assert not study.phi_safe(np.full(len(art.axes), np.nan))

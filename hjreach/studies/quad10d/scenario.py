@@ -10,7 +10,8 @@ Three stacks, all run by the same executor so their figures compare:
 
 All nodes run at the plant rate (0.01 s, the artifact's AC/SC periods), the DM every Δ = 0.1 s. The DM
 reads ``quad10d/state`` (p, v in the artifact's `state_axes` order). φ_safe exits are the module's
-violations; collisions are the plant's (true boxes, segment test between steps). A run ends at the
+violations, judged on φ_safe's closed form (`exact_phi_safe`; the DM reads the tables); collisions are
+the plant's (true boxes, segment test between steps). A run ends at the
 horizon, at the first collision, or when every waypoint has been visited in order (within 1 m).
 
 Run ``python -m hjreach.studies.quad10d.scenario`` for the comparison table.
@@ -152,6 +153,7 @@ class Study:
             period=self.art.ac_period, waypoints=self.map.waypoints or ACConfig().waypoints
         )
         self.sc_cfg = sc or SCConfig(period=self.art.sc_period)
+        self.phi_safe = exact_phi_safe(self.art)
         self.box = self.art.input_set  # the AC's contract (what the reach tables ranged over)
         # the topic admits what the SC may command (the tracking tables' bound), a superset
         self.sc_box = self.art.sc_input_set or self.box
@@ -232,7 +234,7 @@ class Study:
             art.delta,
             phi_safer,
             ttf2d,
-            phi_safe=art.phi_safe,
+            phi_safe=self.phi_safe,
             state_of=lambda tp: tp[STATE_TOPIC],
             artifact=art,
             ac_assumes={self.cmd_topic: self.box},
@@ -332,6 +334,36 @@ class Study:
         )
         v = np.asarray(self.art.value("tracking_value_xy", pts), float)
         return float(np.nan if np.isnan(v).any() else v.max())
+
+
+def exact_phi_safe(art):
+    """φ_safe in closed form (`synth.workspace`: the TEB-inflated braking path misses every true box
+    and stays in the map, speeds within the limits), on the DM state; the monitor of the study.
+
+    The artifact's φ_safe tables are that closed form minus its per-node interpolation bound (a
+    sound under-approximation for the DM); judging the flight on them would count states within the
+    bound of the edge as exits (on the coarse shipped grid the bound is about 1 m), so the study
+    judges the set itself. The tables answer first (microseconds; a state they call safe is in the
+    set), the closed form only where they cannot. NaN or non-finite states are outside."""
+    from synth.quad10d.checks import spec_from_artifact
+    from synth.workspace import planar_margin, vertical_margin
+
+    wmap, spec = spec_from_artifact(art.artifact)
+    ix = [art.axes.index(a) for a in ("p_x", "p_y", "v_x", "v_y")]
+    iz = [art.axes.index(a) for a in ("p_z", "v_z")]
+
+    def phi_safe(s) -> bool:
+        s = np.asarray(s, float)
+        if not np.all(np.isfinite(s)):
+            return False
+        if art.phi_safe(s):  # the tables under-approximate the set: inside them is inside it
+            return True
+        return bool(
+            planar_margin(s[ix][None, :], wmap, spec)[0] > 0
+            and vertical_margin(s[iz][None, :], wmap, spec)[0] > 0
+        )
+
+    return phi_safe
 
 
 def cp_name() -> str:
