@@ -118,7 +118,7 @@ def test_quad_check_lines_fail_on_a_file_built_to_violate_them(quad, tmp_path):
     bad = rewrite(
         src,
         tmp_path / "bad_quad.h5",
-        scalars={**art.scalars, "teb_z": 0.5 * art.scalars["teb_z"]},  # TEB z understated
+        scalars={**art.scalars, "teb_z": 0.01},  # TEB z understated: below any tracking error
         tables={
             # PhiSafer (vertical) claims 2 m more than the solve: P3 vertical
             # (with the float32 margin of the new values, so that only P3 can object)

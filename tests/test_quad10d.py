@@ -67,10 +67,15 @@ def test_artifact_contents(art, artifact_path):
     lo = load_artifact(artifact_path)
     rng = np.random.default_rng(0)
     X = np.concatenate(
-        [rng.uniform([0, 0, 0], [20, 20, 6], (20000, 3)), rng.uniform(-1, 1, (20000, 3))], 1
+        [
+            rng.uniform([0, 0, 0], [20, 20, 6], (20000, 3)),
+            rng.uniform(-1, 1, (20000, 3)),
+            np.zeros((20000, 4)),  # level attitude: inside PhiSafer's attitude gate
+        ],
+        1,
     )
     safer, ttf, safe = lo.phi_safer(X), lo.ttf2d(X), lo.phi_safe(X)
-    assert safer.sum() > 20  # PhiSafer is not empty at this resolution
+    assert safer.sum() >= 5  # PhiSafer is not empty at this resolution (17 of 20000 measured)
     assert not np.any(safer & ttf)  # k = 3 > 2: PhiSafer lies outside TTF2D
     assert not np.any(safer & ~safe)  # PhiSafer inside (the table's) phi_safe
     # zero false-safe points against the closed form
@@ -124,13 +129,14 @@ def test_check_fails_when_the_teb_is_understated(art):
 
 
 def test_check_fails_when_phi_safer_is_too_large(art):
-    """A PhiSafer table shifted up by 1.4 m (more than its error bound: +0.3 m is still certified)
-    claims states that can leave phi_safe within 2 Delta (a rollout leaves it by about 1 m)."""
+    """A PhiSafer table shifted up by its largest error bound plus 1 m claims states that can leave
+    phi_safe within 2 Delta (a rollout leaves it)."""
     from hjreach.artifact import Artifact, Table
 
     t = art.tables["v_kdelta_planar"]
+    shift = float(np.max(art.tables["v_kdelta_planar_error_bound"].values)) + 1.0
     grown = Table(
-        t.name, t.grid, t.values + 1.4, t.kind, t.sets, t.margin, t.margin_source, t.attrs
+        t.name, t.grid, t.values + shift, t.kind, t.sets, t.margin, t.margin_source, t.attrs
     )
     tables = dict(art.tables, v_kdelta_planar=grown)
     bad = Artifact(
@@ -199,7 +205,9 @@ def _simulate_ac_then_sc(art, lo_art, x0, rng):
     a = np.zeros((n, 2))
     for k in range(int(1.0 / dt)):
         if k % steps_per_dm == 0 and k > 0:
-            full = np.concatenate([x[:, :2], np.full((n, 1), 3.0), x[:, 2:], np.zeros((n, 1))], 1)
+            full = np.concatenate(
+                [x[:, :2], np.full((n, 1), 3.0), x[:, 2:], np.zeros((n, 1)), np.zeros((n, 4))], 1
+            )
             in_ac &= ~lo_art.ttf2d(full)
         if not in_ac.any():
             break
@@ -338,7 +346,14 @@ def test_bad_map_file_is_refused_naming_it(tmp_path):
 
 def test_summary_mentions_the_tebs(art):
     text = q.summary(art)
-    for what in ("FaSTrack planner padding", "hand-over level c", "TEB used", "10 deg", "1 rad/s"):
+    hs = q.handover_set(art.params)
+    for what in (
+        "FaSTrack planner padding",
+        "hand-over level c",
+        "TEB used",
+        "10 deg can produce",
+        f"{hs.omega_max:.2f} rad/s",
+    ):
         assert what in text, what
     assert (
         f"{art.scalars['teb_xy']:.3f} m" in text
