@@ -42,6 +42,7 @@ def test_theta_bound_is_the_dc_gain_when_the_loop_is_overdamped(name):
     assert aset.theta_max >= U * n0 / d0  # an outer bound
 
 
+@pytest.mark.slow  # simulation loops: kept out of the fast subset
 @pytest.mark.parametrize("name", PARAMS)
 def test_every_contract_abiding_trajectory_stays_inside(name):
     n0, d0, d1 = PARAMS[name]
@@ -58,6 +59,7 @@ def test_every_contract_abiding_trajectory_stays_inside(name):
         assert aset.contains(z, tol=1e-12).all()
 
 
+@pytest.mark.slow  # simulation loops: kept out of the fast subset
 @pytest.mark.parametrize("name", PARAMS)
 def test_the_polygon_is_tight_against_the_worst_sequence(name):
     n0, d0, d1 = PARAMS[name]
@@ -90,6 +92,7 @@ def test_unstable_loop_is_refused():
         reachable_attitudes(10.0, -1.0, 8.0, U)
 
 
+@pytest.mark.slow  # simulation loops: kept out of the fast subset
 def test_shipped_handover_level_covers_the_worst_sequence_and_the_old_box_does_not():
     from hjreach.resources import data_file
     from hjreach.rta import load_artifact
