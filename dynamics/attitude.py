@@ -79,12 +79,24 @@ def _impulse_response(n0: float, d0: float, d1: float, steps: int = 40_000):
     return ts, g
 
 
+def zoh(n0: float, d0: float, d1: float, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """The loop's exact zero-order-hold step: z_{k+1} = Ad z_k + Bd u_k over a period dt."""
+    from scipy.linalg import expm
+
+    A = np.array([[-d1, 1.0], [-d0, 0.0]])
+    M = expm(np.block([[A, np.array([[0.0], [n0]])], [np.zeros((1, 3))]]) * dt)
+    return M[:2, :2], M[:2, 2]
+
+
+def _support_of(ts: np.ndarray, g: np.ndarray, directions: np.ndarray, u_bar: float) -> np.ndarray:
+    """u_bar integral |l . g(s)| ds per row l, from an impulse response g sampled at ts (inflated)."""
+    f = np.abs(np.asarray(directions, float) @ g.T)  # (m, K)
+    return u_bar * np.trapezoid(f, ts, axis=1) * (1.0 + SUPPORT_INFLATION)
+
+
 def support(n0: float, d0: float, d1: float, u_bar: float, directions: np.ndarray) -> np.ndarray:
     """h_R(l) = u_bar integral_0^inf |l . e^{A s} b| ds for each row l of `directions` (inflated)."""
-    ts, g = _impulse_response(n0, d0, d1)
-    f = np.abs(np.asarray(directions, float) @ g.T)  # (m, K)
-    integral = np.trapezoid(f, ts, axis=1)
-    return u_bar * integral * (1.0 + SUPPORT_INFLATION)
+    return _support_of(*_impulse_response(n0, d0, d1), directions, u_bar)
 
 
 def reachable_attitudes(
@@ -99,7 +111,7 @@ def reachable_attitudes(
     scale = float(np.trapezoid(np.abs(g[:, 1]), ts) / max(np.trapezoid(np.abs(g[:, 0]), ts), 1e-12))
     raw = np.stack([np.cos(ang), np.sin(ang) / scale], axis=1)
     normals = raw / np.linalg.norm(raw, axis=1, keepdims=True)
-    offsets = u_bar * np.trapezoid(np.abs(normals @ g.T), ts, axis=1) * (1.0 + SUPPORT_INFLATION)
+    offsets = _support_of(ts, g, normals, u_bar)
     # consecutive half-plane intersections are the vertices (the normals are sorted by angle)
     order = np.argsort(np.arctan2(normals[:, 1], normals[:, 0]))
     normals, offsets = normals[order], offsets[order]
@@ -127,13 +139,9 @@ def worst_command(
     maximum over |u_k| <= u_bar is u_k = u_bar sign(g_k). Used to test that a hand-over level covers
     what a contract-abiding command sequence can do.
     """
-    from scipy.linalg import expm
-
-    A = np.array([[-d1, 1.0], [-d0, 0.0]])
     n = round(horizon / dt)
-    # one period's effect of a unit command, then propagated to the end: g_k = l . E^(n-1-k) Bd
-    M = expm(np.block([[A, np.array([[0.0], [n0]])], [np.zeros((1, 3))]]) * dt)
-    Ad, Bd = M[:2, :2], M[:2, 2]
+    # one period's effect of a unit command, then propagated to the end: g_k = l . Ad^(n-1-k) Bd
+    Ad, Bd = zoh(n0, d0, d1, dt)
     back = np.empty(n)
     row = np.asarray(direction, float)
     for k in range(n):  # row = l . Ad^k, from the last period backwards
@@ -142,4 +150,11 @@ def worst_command(
     return u_bar * np.sign(back[::-1])
 
 
-__all__ = ["SUPPORT_INFLATION", "AttitudeSet", "reachable_attitudes", "support", "worst_command"]
+__all__ = [
+    "SUPPORT_INFLATION",
+    "AttitudeSet",
+    "reachable_attitudes",
+    "support",
+    "worst_command",
+    "zoh",
+]

@@ -13,9 +13,8 @@ import math
 
 import numpy as np
 import pytest
-from scipy.linalg import expm
 
-from dynamics.attitude import _impulse_response, reachable_attitudes, support, worst_command
+from dynamics.attitude import _impulse_response, reachable_attitudes, support, worst_command, zoh
 
 PARAMS = {"paper": (10.0, 10.0, 8.0), "rotorpy fit": (253.85, 255.69, 43.38)}
 U = math.radians(10.0)
@@ -23,9 +22,7 @@ U = math.radians(10.0)
 
 def simulate(n0, d0, d1, us, dt):
     """Exact zero-order-hold response of the attitude loop from rest: (theta, omega) after each step."""
-    A = np.array([[-d1, 1.0], [-d0, 0.0]])
-    M = expm(np.block([[A, np.array([[0.0], [n0]])], [np.zeros((1, 3))]]) * dt)
-    Ad, Bd = M[:2, :2], M[:2, 2]
+    Ad, Bd = zoh(n0, d0, d1, dt)
     z, out = np.zeros(2), []
     for u in us:
         z = Ad @ z + Bd * u
