@@ -21,6 +21,7 @@ from synth.quad10d.config import (
     handover_set,
     make_config,
     parameter_source,
+    teb_from_level,
 )
 from synth.quad10d.reach import (
     PLANAR_AXES,
@@ -55,8 +56,8 @@ def tebs(cfg: Config, track: Tracking, audited: dict | None = None) -> tuple[flo
     f = cfg.p["teb_hold_factor"]
     a = audited or {"xy": 0.0, "z": 0.0}
     return (
-        max(math.sqrt(track.smooth_xy + (f + 1.0) * track.hold_xy), TEB_AUDIT_FACTOR * a["xy"]),
-        max(math.sqrt(track.smooth_z + (f + 1.0) * track.hold_z), TEB_AUDIT_FACTOR * a["z"]),
+        max(teb_from_level(track.smooth_xy, track.hold_xy, f), TEB_AUDIT_FACTOR * a["xy"]),
+        max(teb_from_level(track.smooth_z, track.hold_z, f), TEB_AUDIT_FACTOR * a["z"]),
     )
 
 

@@ -9,7 +9,12 @@ import numpy as np
 
 from synth.checks import CheckResult
 from synth.quad10d import rollouts as ro
-from synth.quad10d.config import ac_acceleration, handover_set
+from synth.quad10d.config import (
+    ac_acceleration,
+    handover_set,
+    smooth_level,
+    teb_from_level,
+)
 from synth.quad10d.reach import reach_f_bounds, safe_set_spec
 from synth.workspace import SafeSetSpec, WorkspaceMap, map_from_dict, planar_margin, vertical_margin
 
@@ -473,13 +478,13 @@ def consistency_checks(art) -> list[CheckResult]:
     f = p["teb_hold_factor"]
     # one hold more where the SC's smooth law may run (V <= smooth_level_xy = c), FORMAT.md
     if "smooth_level_xy" in s:
-        lxy = max(c_xy, p["smooth_teb_xy"] ** 2 - (f + 1.0) * s["hold_allowance_xy"])
-        teb_xy = math.sqrt(lxy + (f + 1.0) * s["hold_allowance_xy"])
+        lxy = smooth_level(c_xy, p["smooth_teb_xy"], s["hold_allowance_xy"], f)
+        teb_xy = teb_from_level(lxy, s["hold_allowance_xy"], f)
     else:
         teb_xy = math.sqrt(c_xy + f * s["hold_allowance_xy"])
     if "smooth_level_z" in s:
-        lz = max(c_z, p["smooth_teb_z"] ** 2 - (f + 1.0) * s["hold_allowance_z"])
-        teb_z_formula = math.sqrt(lz + (f + 1.0) * s["hold_allowance_z"])
+        lz = smooth_level(c_z, p["smooth_teb_z"], s["hold_allowance_z"], f)
+        teb_z_formula = teb_from_level(lz, s["hold_allowance_z"], f)
     else:
         teb_z_formula = math.sqrt(c_z + f * s["hold_allowance_z"])
     # a TEB may exceed its formula: synthesis raises it to TEB_AUDIT_FACTOR x the largest error the

@@ -326,6 +326,18 @@ def _handover_set(n0: float, d0: float, d1: float, u_bar: float):
     return reachable_attitudes(n0, d0, d1, u_bar)
 
 
+def smooth_level(c: float, target_teb: float, hold: float, f: float) -> float:
+    """Level l >= c below which the SC may use its smooth law: max(c, target^2 - (f + 1) hold), so
+    that the TEB `teb_from_level(l, hold, f)` is the target wherever the target exceeds the bound
+    the table alone gives (FORMAT.md, the TEB)."""
+    return max(c, target_teb**2 - (f + 1.0) * hold)
+
+
+def teb_from_level(level: float, hold: float, f: float) -> float:
+    """sqrt(l + (f + 1) hold): one hold of any command above the smooth level, f more for the table."""
+    return math.sqrt(level + (f + 1.0) * hold)
+
+
 def ac_acceleration(p: dict) -> float:
     """The AC's largest horizontal acceleration per axis, g tan(theta_max) (m/s^2), theta_max the
     largest tilt its contract can produce (not the command bound: the loop may overshoot it)."""

@@ -7,7 +7,14 @@ from typing import Any
 
 import numpy as np
 
-from synth.quad10d.config import Config, _say, _settings, handover_set, models
+from synth.quad10d.config import (
+    Config,
+    _say,
+    _settings,
+    handover_set,
+    models,
+    smooth_level,
+)
 
 # ---------------------------------------------------------------------------------------------
 # 1. tracking
@@ -223,6 +230,16 @@ def hold_allowance(model, grid, values: np.ndarray, level: float, period: float)
     return total
 
 
+def _smooth_and_hold(model, grid, values, c: float, target_teb: float, f: float, period: float):
+    """(smooth level l, hold allowance) of one axis group. The SC may use any command where V <= l
+    (`smooth_level`), so the table starts from V <= l + hold and the slopes must cover the region up
+    to l + 2 hold: the allowance is taken there, after a first estimate at the level c."""
+    hold = hold_allowance(model, grid, values, c, period)
+    level = smooth_level(c, target_teb, hold, f)
+    hold = hold_allowance(model, grid, values, level + hold, period)
+    return smooth_level(c, target_teb, hold, f), hold
+
+
 def solve_tracking(cfg: Config, progress: bool = False) -> Tracking:
     from hjreach.solver.control import optimal_control_table
 
@@ -250,18 +267,9 @@ def solve_tracking(cfg: Config, progress: bool = False) -> Tracking:
     c, arg = handover_level(gx, vx, handover_set(p))
     npz = gz
     c_z = max(float(npz.interpolate(vz, np.zeros((1, 2)))[0]), 0.0)
-    # the SC may use any command where V <= its smooth level l >= c (from smooth_teb_xy), so the
-    # table starts from V <= l + hold and the slopes must cover the region up to l + 2 hold
     f = p["teb_hold_factor"]
-    hold_xy = hold_allowance(ref_x, gx, vx, c, cfg.sc_period)
-    smooth_xy = max(c, p["smooth_teb_xy"] ** 2 - (f + 1.0) * hold_xy)
-    hold_xy = hold_allowance(ref_x, gx, vx, smooth_xy + hold_xy, cfg.sc_period)
-    smooth_xy = max(c, p["smooth_teb_xy"] ** 2 - (f + 1.0) * hold_xy)
-    hold_z = hold_allowance(ref_z, gz, vz, c_z, cfg.sc_period)
-    # the vertical smooth law likewise, from smooth_teb_z
-    smooth_z = max(c_z, p["smooth_teb_z"] ** 2 - (f + 1.0) * hold_z)
-    hold_z = hold_allowance(ref_z, gz, vz, smooth_z + hold_z, cfg.sc_period)
-    smooth_z = max(c_z, p["smooth_teb_z"] ** 2 - (f + 1.0) * hold_z)
+    smooth_xy, hold_xy = _smooth_and_hold(ref_x, gx, vx, c, p["smooth_teb_xy"], f, cfg.sc_period)
+    smooth_z, hold_z = _smooth_and_hold(ref_z, gz, vz, c_z, p["smooth_teb_z"], f, cfg.sc_period)
     v0 = float(gx.interpolate(vx, np.zeros((1, 4)))[0])
     # bang-bang tracker: u*(x) from the central-difference gradient of V (float32, as solved)
     ux = optimal_control_table(ref_x, gx, vx.astype(np.float32))
