@@ -364,3 +364,48 @@ def test_cli_scheduler_address_runs_on_that_cluster(dask_result, cache, capsys):
         assert table(on_cluster) == table(serial) and "recommended delta" in serial
     finally:
         cluster.close()
+
+
+def test_quad_rows_count_plant_steps_in_seconds_and_the_loop_from_the_waypoint_rate(
+    monkeypatch, tmp_path
+):
+    """quad10d has a campaign scenario: its rows get campaign columns. Its plant steps are 0.01 s
+    (not the artifact's unit, seconds): switches per minute and mission time are converted by the
+    scenario's `step_seconds`; mission is the scenario's own `mission_time` (a loop extrapolated
+    from the waypoint rate). The solve and the checks are stood in for by the shipped artifact and
+    a passing check (the real ones are the pipeline's tests); the campaign is real, on 2 s."""
+    pytest.importorskip("rotorpy")
+    import synth.quad10d as q
+    from hjreach.artifact.io import read_artifact
+    from hjreach.resources import data_file
+    from hjreach.studies import campaign as C
+    from hjreach.studies.quad10d import campaign as QC
+
+    shipped = data_file("quad10d_default.h5")
+    monkeypatch.setattr(q, "make_artifact", lambda **kw: read_artifact(shipped))
+    monkeypatch.setattr(q, "check", lambda art, **kw: [CheckResult("stand-in", True, "test")])
+    short = QC.make_scenario
+    monkeypatch.setattr(
+        QC, "make_scenario", lambda artifact=None, **kw: short(artifact, horizon=2.0)
+    )
+    res = T.tune(T.TuneConfig("quad10d", (0.1,), episodes=2, shard=2, cache=tmp_path))
+    (row,) = res.rows
+    assert res.campaign == "quad10d" and row.well_formed and row.episodes == 2
+    lines = [json.loads(s)["rta"] for s in Path(row.campaign_file).read_text().splitlines()]
+    steps = sum(r["steps"] for r in lines)
+    assert steps == 2 * 200  # 2 s at 0.01 s a plant step, per episode
+    switches = sum(r["switches"] for r in lines)
+    assert row.switches_per_min == pytest.approx(switches / (steps * 0.01 / 60.0))
+    visited = sum(r["extra"]["visited"] for r in lines)
+    want = 4 * steps * 0.01 / visited if visited else None
+    assert row.mission == (pytest.approx(want) if want else None)
+    assert "waypoint" in row.mission_how and "waypoint" in res.table()
+    # the hook itself: 3 waypoints in 1500 steps -> a 4-waypoint loop of 2000 steps
+    runs = [
+        C.EpisodeResult("rta", "timeout", 1000, 0, None, 500, 2, 0, {"visited": 2}),
+        C.EpisodeResult("rta", "timeout", 500, 0, None, 500, 0, 0, {"visited": 1}),
+    ]
+    assert C.mission_time("quad10d", runs).steps == pytest.approx(2000.0)
+    assert (
+        C.mission_time("quad10d", runs[:0] + [dataclasses.replace(runs[0], extra={})]).steps is None
+    )

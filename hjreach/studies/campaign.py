@@ -28,7 +28,7 @@ import json
 import multiprocessing
 import sys
 import time
-from collections.abc import Callable, Iterable, Mapping
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -163,7 +163,8 @@ class EpisodeResult:
 class Scenario(Protocol):
     """A case study the campaign can drive: how to draw an episode and how to run it on a stack.
 
-    name: registry name. fault_kinds: the kinds drawn, cycled by episode id.
+    name: registry name. fault_kinds: the kinds drawn, cycled by episode id. A scenario whose plant
+    step is not the artifact's time unit also has ``step_seconds`` (the quadrotor: 0.01 s).
     identity(): JSON-able facts a results file must agree on to be resumed (e.g. the artifact's
     checksum and Δ, the AC weights, the step limit).
     sample_episode(id, seed, rng): an EpisodeSpec with a start in φ_safe and a fault, from rng only.
@@ -227,6 +228,32 @@ def make_scenario(ref: str, kwargs: Mapping[str, Any] | None = None) -> Scenario
             "identity, sample_episode, run_episode)",
         )
     return scen
+
+
+@dataclass(frozen=True)
+class Mission:
+    """A stack's mission time over a set of episodes, and what it measures.
+
+    steps: plant steps (None when no episode made the progress it counts); how: one line for tables.
+    """
+
+    steps: float | None
+    how: str
+
+
+def mission_time(scenario: str, results: Sequence[EpisodeResult]) -> Mission:
+    """The mission time of `results` (one stack's episodes). A scenario module may define its own
+    ``mission_time(results) -> Mission`` (the quadrotor's ten-second episodes rarely close the loop,
+    so it extrapolates a loop from the waypoint rate); otherwise it is the mean steps to the goal
+    over the episodes that reached it."""
+    target = SCENARIOS.get(scenario, scenario)
+    own = getattr(importlib.import_module(target.split(":", 1)[0]), "mission_time", None)
+    if own is not None:
+        return own(results)
+    return Mission(
+        StackStats.of(list(results)).mean_steps_to_goal,
+        "mean steps to the goal over the episodes that reached it",
+    )
 
 
 def episode_seed(campaign_seed: int, episode_id: int) -> int:

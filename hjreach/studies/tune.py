@@ -12,10 +12,11 @@ Per Δ (in the model's time unit, `PipelineSpec.time_unit`, which the artifact s
    Well-formedness alone decides whether a Δ may be recommended.
 3. **Campaign.** A short fault-injection campaign with that artifact (`hjreach.studies.campaign`,
    the model's scenario in `SCENARIOS`, episodes drawn from (seed, id) exactly as `hjreach campaign`
-   draws them). Models without a campaign scenario (quad10d, for now) get the synthesis columns only.
+   draws them). Models without a campaign scenario (battery, for now) get the synthesis columns only.
 
-The table: Δ, P3 margin, PhiSafer share of φ_safe, AC share of mission time, mission time (mean
-steps/seconds to the goal under RTA), DM switches per minute, violations (RTA episodes leaving
+The table: Δ, P3 margin, PhiSafer share of φ_safe, AC share of mission time, mission time under RTA
+(the scenario's `mission_time`: the mean time to the goal, or for the quadrotor a loop's time from
+its waypoint rate), DM switches per minute, violations (RTA episodes leaving
 φ_safe or falling). The recommendation is the well-formed Δ with the largest AC share among those
 whose campaign saw no violation. A violation of a well-formed artifact is a *bug* (the artifact's
 guarantee or the runtime is wrong): it is reported with the episode to replay, the Δ is not
@@ -259,7 +260,12 @@ def campaign_shard_task(
         scen = make_scenario(scenario, {"artifact": str(path)})
         header = {"scenario": scen.name, "seed": int(seed), "identity": scen.identity()}
         lines = [run_one(scen, seed, int(i)) for i in ids]
-    return {"header": header, "lines": lines, "kinds": list(scen.fault_kinds)}
+    return {
+        "header": header,
+        "lines": lines,
+        "kinds": list(scen.fault_kinds),
+        "step_seconds": getattr(scen, "step_seconds", None),
+    }
 
 
 # ---------------------------------------------------------------------------------- executors
@@ -314,8 +320,9 @@ class DeltaRow:
     """One Δ of the sweep. status: "ok" (well-formed), "ill-formed", "refused" (not admissible, or
     the pipeline refused the solve by one of its rules, e.g. a convergence order too low to bound
     the discretization error; no artifact) or "failed" (a solve, check or campaign crashed: a bug). Campaign fields are None when no
-    campaign ran. ac_share: RTA steps under the AC / all RTA steps; mission: mean RTA time to the
-    goal (time unit); switches_per_min: DM switches per minute of RTA run time; violation_episodes:
+    campaign ran. ac_share: RTA steps under the AC / all RTA steps; mission: the RTA's mission time
+    in the time unit, as `mission_how` says (the scenario's `mission_time`: mean time to the goal,
+    or the quadrotor's loop time from its waypoint rate); switches_per_min: DM switches per minute of RTA run time; violation_episodes:
     RTA episodes with a plant state outside φ_safe; falls: RTA episodes that fell (the model's
     failure set)."""
 
@@ -329,6 +336,7 @@ class DeltaRow:
     phi_safer_share: float | None = None
     ac_share: float | None = None
     mission: float | None = None
+    mission_how: str | None = None
     switches_per_min: float | None = None
     episodes: int = 0
     violation_episodes: int | None = None
@@ -453,9 +461,9 @@ def format_table(res: TuneResult) -> str:
             notes.append(f"  delta {r.delta:g} {r.status}: {why}")
     out.append("-" * len(head))
     unit = "steps" if u == "step" else "s"
+    how = next((r.mission_how for r in res.rows if r.mission_how), "mean to the goal")
     out.append(
-        f"PhiSafer: share of phi_safe; AC share: RTA time under the AC; mission: mean {unit} to the goal "
-        "(RTA, over the episodes that reached it); goal: RTA episodes reaching it; sw/min: DM switches per minute; violations: RTA episodes leaving phi_safe (+falls); "
+        f"PhiSafer: share of phi_safe; AC share: RTA time under the AC; mission: RTA, {unit}, {how}; goal: RTA episodes reaching it; sw/min: DM switches per minute; violations: RTA episodes leaving phi_safe (+falls); "
         "(c): artifact from the cache"
     )
     out += notes
@@ -658,7 +666,7 @@ def _collect(
     note: Callable[[str], None],
 ) -> DeltaRow:
     """Wait for one Δ's tasks and make its row (errors of this Δ become its row, not the sweep's)."""
-    from hjreach.studies.campaign import EpisodeResult, summarize
+    from hjreach.studies.campaign import EpisodeResult, mission_time, summarize
 
     d = entry["delta"]
     if "refused" in entry:
@@ -740,12 +748,18 @@ def _collect(
     )
     rta = summary.rows["all"]["rta"]
     rta_runs = [EpisodeResult.from_dict("rta", ln["rta"]) for ln in lines]
-    seconds_per_unit = (
-        (float(ev["plant_step"]) if ev.get("plant_step") else 1.0) if time_unit == "step" else 1.0
+    # a campaign step is a plant step: the scenario says its length (quadrotor 0.01 s), else it is
+    # the artifact's own step (mountain car) or one second
+    step_s = shards[0].get("step_seconds")
+    if step_s is None:
+        step_s = float(ev["plant_step"]) if time_unit == "step" and ev.get("plant_step") else 1.0
+    run_minutes = sum(r.steps for r in rta_runs) * step_s / 60.0
+    # mission time in the artifact's time unit (steps for a "step" artifact, else seconds)
+    m = mission_time(scenario, rta_runs)
+    per_unit = step_s / (
+        float(ev["plant_step"]) if time_unit == "step" and ev.get("plant_step") else 1.0
     )
-    run_minutes = sum(r.steps for r in rta_runs) * seconds_per_unit / 60.0
-    # mission time: plant steps to the goal; for a time unit of seconds the scenario's steps are seconds
-    mission = rta.mean_steps_to_goal
+    mission = None if m.steps is None else m.steps * per_unit
     bad = tuple(
         sorted(
             int(ln["id"])
@@ -772,6 +786,7 @@ def _collect(
             **base,
             "ac_share": rta.ac_share,
             "mission": mission,
+            "mission_how": m.how,
             "switches_per_min": (sum(r.switches for r in rta_runs) / run_minutes)
             if run_minutes
             else None,

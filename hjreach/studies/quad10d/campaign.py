@@ -46,7 +46,8 @@ from typing import Any
 import numpy as np
 
 from hjreach.errors import ConfigError
-from hjreach.studies.campaign import EpisodeResult, EpisodeSpec
+from hjreach.studies.campaign import EpisodeResult, EpisodeSpec, Mission
+from hjreach.studies.quad10d import ac as ac_mod
 from hjreach.studies.quad10d import scenario as study_mod
 from hjreach.studies.quad10d.ac import FAULT_KINDS, Fault
 from hjreach.studies.quad10d.plant import Wind, clearance, segment_hits_boxes
@@ -169,6 +170,7 @@ class QuadScenario:
         self.art = self.study.art
         self.digest = content_digest(self.art)
         self.waypoints = tuple(tuple(float(c) for c in w) for w in self.study.ac_cfg.waypoints)
+        self.step_seconds = float(self.study.plant_cfg.period)
         self._lo, self._hi = self.study.map.box_lo, self.study.map.box_hi
 
     def identity(self) -> dict[str, Any]:
@@ -330,6 +332,17 @@ class QuadScenario:
         self, spec: EpisodeSpec, stack: str, *, mcap: Path | None = None
     ) -> EpisodeResult:
         return self.run(spec, stack, mcap=mcap)[0]
+
+
+def mission_time(results: Sequence[EpisodeResult]) -> Mission:
+    """A loop's time in plant steps, extrapolated from the waypoint rate: all steps flown over all
+    waypoints visited, times the loop's length. A ten-second episode rarely closes the four-waypoint
+    loop, so the mean time to the goal would count almost no episode."""
+    visited = sum(int(r.extra.get("visited", 0)) for r in results)
+    steps = sum(r.steps for r in results)
+    n = len(ac_mod.DEFAULT_WAYPOINTS)
+    how = f"{n} x time flown per waypoint visited (all episodes; the {n}-waypoint loop extrapolated)"
+    return Mission(n * steps / visited if visited else None, how)
 
 
 def make_scenario(
