@@ -246,6 +246,12 @@ def _summary_lines(art: Any, shares: dict, wall: float, path: Path | None) -> li
     ]
     if margins:
         lines.append("margins " + ", ".join(f"{n} {m:.3g}" for n, m in margins))
+    only = [n for n, t in art.tables.items() if "certified_only" in t.attrs]
+    if only:
+        lines.append(
+            f"certified-only (no convergence order observed; only proven cells granted, FORMAT.md): "
+            f"{', '.join(only)}"
+        )
     lines.append(f"time {wall:.1f} s")
     if path is not None:
         lines.append(f"next: hjreach check {shlex.quote(str(path))}")

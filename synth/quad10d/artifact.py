@@ -213,9 +213,20 @@ def certify_reach(cfg: Config, wmap: WorkspaceMap, spec, res: ReachResult, part:
         mask = ro.certified_nodes(res.grid, cells)
         t = getattr(res, key)
         raw = res.raw[key]
-        shipped[key] = np.where(mask, np.maximum(t, np.maximum(raw, CERT_FLOOR)), t)
-        masks[key] = mask
+        granted = np.maximum(t, np.maximum(raw, CERT_FLOOR))
         m, src = margins[key]
+        if key in res.uncertain:
+            # certified-only: no node the proof does not cover is positive, so no cell without a
+            # certificate has a positive corner and its interpolant is <= -CERT_FLOOR throughout
+            shipped[key] = np.where(mask, granted, np.minimum(t, -CERT_FLOOR))
+            src = (
+                f"CERTIFIED-ONLY: the HJ values are not trusted ({res.uncertain[key]}); every node "
+                f"the reach-box proof does not certify holds min(V - e, -{CERT_FLOOR:g}) (not safe); "
+                + src
+            )
+        else:
+            shipped[key] = np.where(mask, granted, t)
+        masks[key] = mask
         margins[key] = (
             m,
             src + f"; certified: {int(cells.sum())} of {cells.size} cells proven safe over "
@@ -223,6 +234,11 @@ def certify_reach(cfg: Config, wmap: WorkspaceMap, spec, res: ReachResult, part:
             f"are all certified hold max(V - e, V, {CERT_FLOOR:g}) (table {{name}}_certified)",
         )
     return dataclasses.replace(res, v2=shipped["v2"], vk=shipped["vk"], margins=margins), masks
+
+
+def _certified_only(res: ReachResult, key: str) -> dict:
+    """The table attr that marks a table shipped certified-only (FORMAT.md), with the reason."""
+    return {"certified_only": res.uncertain[key]} if key in res.uncertain else {}
 
 
 #: nodes per axis of the attitude gate tables
@@ -314,7 +330,7 @@ def to_artifact(
             },
             m2,
             s2,
-            {**common, "horizon_s": 2 * d},
+            {**common, "horizon_s": 2 * d, **_certified_only(res, "v2")},
         )
         tables[f"v_kdelta_{part}"] = Table(
             f"v_kdelta_{part}",
@@ -331,7 +347,7 @@ def to_artifact(
             },
             mk,
             sk,
-            {**common, "horizon_s": k * d, "k": k},
+            {**common, "horizon_s": k * d, "k": k, **_certified_only(res, "vk")},
         )
         for key, name in (("v2", f"v_2delta_{part}"), ("vk", f"v_kdelta_{part}")):
             t_ = tables[name]

@@ -273,6 +273,19 @@ def _margin_checks(
                 # the recomputed bound reads slopes from table + e, which is V only off the certified
                 # nodes: compare where no certified node is within 2 nodes (the audit covers the rest)
                 away = ~_dilate_mask(mask, 2)
+            if "certified_only" in t.attrs:
+                # the HJ values are not evidence here: only certified nodes may be positive
+                n_pos = int(np.sum((np.asarray(t.values) > 0) & ~mask)) if cert is not None else -1
+                ok &= n_pos == 0
+                detail.append(
+                    f"{name}: certified-only ({t.attrs['certified_only'][:80]}...): "
+                    + (
+                        f"{n_pos} positive nodes without a certificate"
+                        if n_pos >= 0
+                        else "no certificate table"
+                    )
+                )
+                away = np.zeros(raw.shape, bool)
             slack = float(np.min((e - need)[away])) if away.any() else 0.0
             ok &= slack >= -tol
             f32 = float32_term(t.values).value

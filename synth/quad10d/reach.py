@@ -4,11 +4,12 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
+from hjreach.errors import ConfigError
 from synth.quad10d.config import Config, _say, _settings, ac_acceleration, models
 from synth.workspace import SafeSetSpec, WorkspaceMap, planar_margin, vertical_margin
 
@@ -139,6 +140,9 @@ class ReachResult:
     bounds: dict
     raw: dict
     wall: float
+    # key ("v2" | "vk") -> why its convergence order could not be observed: that table's HJ values
+    # are not trusted, and `artifact.certify_reach` ships it certified-only
+    uncertain: dict = field(default_factory=dict)
 
 
 def reach_f_bounds(p: dict, part: str) -> list[float]:
@@ -185,13 +189,26 @@ def _solve_part(
     f_bound = reach_f_bounds(cfg.p, part)
     shipped, margins, bounds = {}, {}, {}
     orders = {}
+    uncertain = {}
     for key, j, what, tname in (
         ("v2", i2, "V_2Delta", f"v_2delta_{part}"),
         ("vk", -1, "V_kDelta", f"v_kdelta_{part}"),
     ):
-        order = observed_order(vals[j], vals_h[j], vals_q[j], level=0.0, table=tname)
+        try:
+            order = observed_order(vals[j], vals_h[j], vals_q[j], level=0.0, table=tname)
+        except ConfigError as exc:
+            # no discretization bound can be derived: the HJ values are refused as evidence, and
+            # only the cells the reach-box proof certifies will be granted (`certify_reach`)
+            order = None
+            uncertain[key] = str(exc)
+            _say(progress, f"{exc} -> {tname} ships certified-only (the reach-box proof)")
         b = node_error_bound(
-            spec, vals[j], coarse=vals_h[j], f_bound=f_bound, period=period, order=order
+            spec,
+            vals[j],
+            coarse=None if order is None else vals_h[j],
+            f_bound=f_bound,
+            period=period,
+            order=1.0 if order is None else order,
         )
         s, m, src = shipped_table(vals[j], b, what=what, order=order)
         shipped[key], margins[key], bounds[key], orders[key] = s, (m, src), b, order
@@ -209,6 +226,7 @@ def _solve_part(
         bounds,
         {"l": l, "v2": vals[i2], "vk": vals[-1]},
         time.perf_counter() - t0,
+        uncertain,
     )
 
 
