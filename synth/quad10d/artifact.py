@@ -589,5 +589,5 @@ def refuse_refuted(art, progress: bool = False) -> None:
             raise ConfigError(r.name, f"refused by the audit: {r.detail}")
     for a in audit(art):
         _say(progress, a.result().line())
-        if not a.passed:
-            raise a.refusal()
+        if a.counterexamples:  # a table that calls nothing safe is useless, not refuted: the
+            raise a.refusal()  # region-share rule (`hjreach.cli.assess`) judges it
