@@ -204,30 +204,45 @@ def handover_level(grid, values, aset):
 
 
 def hold_allowance(model, grid, values: np.ndarray, level: float, period: float) -> float:
-    """Rise of V during one held tracker command: sum_i L_i |f_i|max T (m^2).
+    """Rise of V during one held tracker command, at most T (max H*^+ + max |grad V . B| diam U)
+    (m^2); the TEB is sqrt(level + (f + 1) allowance): the continuous-time game does not see the
+    SC's command hold.
 
-    L_i is the largest finite-difference slope of V along axis i between nodes of the region the
-    tracker holds ({V <= 2 level}, at least the 3^d nodes around the origin), and |f_i|max the bound on
-    |dx_i/dt| there over every input (the model's Lax-Friedrichs partial bound at p = e_i). The TEB is
-    sqrt(level + allowance): the continuous-time game does not see the SC's command hold.
+    Why: for a control-affine model x' = f + B u + D d and any command u_h held in the box U,
+    dV/dt = grad V . (f + B u_h + D d) <= H*(x) + grad V . B (u_h - u*(x)) <= H*(x) +
+    sum_j |(grad V . B)_j| w_j, with H* = min_u max_d grad V . x' the game's Hamiltonian and w_j the
+    box's widths. For the value H* <= 0 (V does not rise under optimal play); for the solved table
+    its positive part (round-off and the converged rate) is measured at the nodes with central
+    differences and added. |(grad V . B)_j| <= sum_i L_i |B_ij|, L_i the largest slope of V along
+    axis i between nodes of the region the tracker holds: {V <= 2 level} (at least the 3^d nodes
+    around the origin), grown by one node so that every cell touching it counts. Only the
+    mismatch between the held and the optimal command costs anything: the drift and the
+    disturbance are already in H*. (The earlier bound sum_i L_i |f_i|max T charged every axis at
+    its full speed and was 4-5 times larger.)
     """
     import jax
     import jax.numpy as jnp
+    from scipy.ndimage import binary_dilation
 
     v = np.asarray(values, float)
     region = v <= max(2.0 * level, 1e-9)
     centre = tuple(slice(n // 2 - 1, n // 2 + 2) for n in grid.shape)
     region[centre] = True
+    region = binary_dilation(region, np.ones((3,) * v.ndim, bool))
     xs = jnp.asarray(grid.states[region], dtype=jnp.float32)
-    fmax = np.asarray(jax.vmap(model.partial_bounds)(xs)).max(axis=0)
-    total = 0.0
+    grad = np.stack(np.gradient(v, *grid.spacing), axis=-1)[region]
+    h_star = np.asarray(jax.vmap(model.hamiltonian)(xs, jnp.asarray(grad, jnp.float32)), float)
+    B = np.abs(np.asarray(jax.vmap(model.control_matrix)(xs), float)).max(axis=0)  # (d, m)
+    U = model.control_set
+    widths = np.asarray(U.hi, float) - np.asarray(U.lo, float)
+    L = np.zeros(v.ndim)
     for i, dx in enumerate(grid.spacing):
         d = np.abs(np.diff(v, axis=i)) / dx
         n = region.shape[i]
         pair = region.take(range(n - 1), axis=i) | region.take(range(1, n), axis=i)
-        L = float(d[pair].max()) if pair.any() else 0.0
-        total += L * float(fmax[i]) * period
-    return total
+        L[i] = float(d[pair].max()) if pair.any() else 0.0
+    mismatch = float(np.sum((L @ B) * widths))
+    return period * (max(float(h_star.max()), 0.0) + mismatch)
 
 
 def _smooth_and_hold(model, grid, values, c: float, target_teb: float, f: float, period: float):
