@@ -1,6 +1,6 @@
 """The advanced controller: RotorPy's SE3 controller on fast minimum-snap segments, g1 → g2 → g3 → g4 → g1 …
 
-Untrusted by design: it is tuned for speed (v_avg 1.2 m/s per segment, RotorPy's `MinSnap` through the
+Untrusted by design: it is tuned for speed (v_avg 0.6 m/s per segment, RotorPy's `MinSnap` through the
 next two route points, so it rounds — and cuts — the corners) and knows nothing about the buildings
 except the route: g1, centre, g2, centre, g3, … (the crossroads' centre `hub` between arms; without it
 the min-snap curve between two arms swings into the corner houses: measured, it hits house_se on the
@@ -67,7 +67,11 @@ class ACConfig:
     """Tuning of the AC (speeds in m/s, distances in m)."""
 
     waypoints: tuple[tuple[float, float, float], ...] = DEFAULT_WAYPOINTS
-    v_avg: float = 1.2
+    # 0.6 m/s: the min-snap peaks near twice that, still cuts corners (1.38 m from a house alone)
+    # and leaves phi_safe about once a minute; at 1.2 m/s its own route leaves phi_safe 4 times a
+    # minute (braking at a_ref_max plus the TEB needs more room than the 7 m streets give), and the
+    # RTA then spends two thirds of the mission in SC (issue 12's note: 60 s runs at 0.6-1.2 m/s)
+    v_avg: float = 0.6
     reach_radius: float = 1.0
     replan_error: float = 0.8
     period: float = 0.01
