@@ -423,7 +423,7 @@ def format_table(res: TuneResult) -> str:
     recommendation."""
     u = res.time_unit
     head = (
-        f"{'delta':>7} {'status':<10} {'P3 margin':>12} {'PhiSafer':>8} {'AC share':>8} "
+        f"{'delta':>7} {'status':<13} {'P3 margin':>12} {'PhiSafer':>8} {'AC share':>8} "
         f"{'mission':>9} {'goal':>7} {'sw/min':>7} {'violations':>10}"
     )
     out = [
@@ -454,7 +454,7 @@ def format_table(res: TuneResult) -> str:
         mark = "*" if res.recommended is not None and r.delta == res.recommended else " "
         status = r.status + ("(c)" if r.cached else "")
         out.append(
-            f"{r.delta:>6g}{mark} {status:<10} {margin:>12} {_pct(r.phi_safer_share):>8} "
+            f"{r.delta:>6g}{mark} {status:<13} {margin:>12} {_pct(r.phi_safer_share):>8} "
             f"{_pct(r.ac_share):>8} {mission:>9} {goal:>7} {sw:>7} {viol:>10}"
         )
         for why in r.reasons:
@@ -736,7 +736,9 @@ def _collect(
         return DeltaRow(
             **{
                 **base,
-                "status": "failed",
+                # an ill-formed artifact (e.g. an empty PhiSafer: no start to draw) stays ill-formed;
+                # a campaign that crashes on a well-formed one is a failure (a bug)
+                "status": "failed" if status == "ok" else status,
                 "reasons": problems + (f"campaign: {type(exc).__name__}: {exc}",),
             }
         )
