@@ -341,7 +341,9 @@ def mission_time(results: Sequence[EpisodeResult]) -> Mission:
     visited = sum(int(r.extra.get("visited", 0)) for r in results)
     steps = sum(r.steps for r in results)
     n = len(ac_mod.DEFAULT_WAYPOINTS)
-    how = f"{n} x time flown per waypoint visited (all episodes; the {n}-waypoint loop extrapolated)"
+    how = (
+        f"{n} x time flown per waypoint visited (all episodes; the {n}-waypoint loop extrapolated)"
+    )
     return Mission(n * steps / visited if visited else None, how)
 
 
