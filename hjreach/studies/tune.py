@@ -750,18 +750,13 @@ def _collect(
     )
     rta = summary.rows["all"]["rta"]
     rta_runs = [EpisodeResult.from_dict("rta", ln["rta"]) for ln in lines]
-    # a campaign step is a plant step: the scenario says its length (quadrotor 0.01 s), else it is
-    # the artifact's own step (mountain car) or one second
-    step_s = shards[0].get("step_seconds")
-    if step_s is None:
-        step_s = float(ev["plant_step"]) if time_unit == "step" and ev.get("plant_step") else 1.0
+    # seconds per artifact time unit (its plant step for a "step" artifact); a campaign step is a
+    # plant step, whose length the scenario states (quadrotor 0.01 s) or else is that unit
+    unit_s = float(ev["plant_step"]) if time_unit == "step" and ev.get("plant_step") else 1.0
+    step_s = shards[0].get("step_seconds") or unit_s
     run_minutes = sum(r.steps for r in rta_runs) * step_s / 60.0
-    # mission time in the artifact's time unit (steps for a "step" artifact, else seconds)
-    m = mission_time(scenario, rta_runs)
-    per_unit = step_s / (
-        float(ev["plant_step"]) if time_unit == "step" and ev.get("plant_step") else 1.0
-    )
-    mission = None if m.steps is None else m.steps * per_unit
+    m = mission_time(scenario, rta_runs)  # in plant steps; the row holds the artifact's unit
+    mission = None if m.steps is None else m.steps * step_s / unit_s
     bad = tuple(
         sorted(
             int(ln["id"])
