@@ -218,7 +218,7 @@ def hold_allowance(model, grid, values: np.ndarray, level: float, period: float)
     around the origin), grown by one node so that every cell touching it counts. Only the
     mismatch between the held and the optimal command costs anything: the drift and the
     disturbance are already in H*. (The earlier bound sum_i L_i |f_i|max T charged every axis at
-    its full speed and was 4-5 times larger.)
+    its full speed: 0.763 m^2 against 0.238 m^2 on the default x/y grid.)
     """
     import jax
     import jax.numpy as jnp
