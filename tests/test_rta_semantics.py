@@ -618,3 +618,34 @@ def test_ac_contract_must_name_an_output_and_be_a_set():
             return None, {}
 
         rta("X", a, b, 0.1, lambda s: True, lambda s: False, ac_assumes={"Other": Box([0], [1])})
+
+
+@pytest.mark.parametrize("fault", ["raise", "nan", "out_of_contract"])
+def test_a_faulty_ac_is_not_handed_control_back_until_it_proposes_a_valid_command(fault):
+    """The hand-back guard: after an AC fault φ_safer alone does not hand back; the AC must first
+    make a valid proposal. An AC faulty over [0.2, 1.2) s, at rest deep inside φ_safer (every DM
+    step there would hand back by Figure 4 alone), gets control back only at the first DM step
+    after its first valid proposal."""
+    calls = {"n": 0}
+    bad = {"raise": None, "nan": float("nan"), "out_of_contract": 2 * di.A}[fault]
+
+    def law(s):
+        calls["n"] += 1  # call k runs at t = (k - 1) * 0.01 s
+        if 21 <= calls["n"] <= 120:
+            if bad is None:
+                raise RuntimeError("policy crashed")
+            return bad
+        return 0.0
+
+    tr = simulate(RTASystem([di_module(ac_law=law)]), 2.0, plant=di_plant([0.0, 0.0]))
+    sw = tr.switches()
+    assert [e.data["to"] for e in sw] == [AC, SC, AC]
+    assert sw[1].time_ns == to_ns(0.2) and sw[1].data["reason"] == "ac_fault"
+    # the first valid proposal is the step at 1.2 s; the DM at 1.2 s decides before it (default
+    # order: DMs, then controllers), so the hand-back is the DM step at 1.3 s
+    assert sw[2].time_ns == to_ns(1.3) and sw[2].data["reason"] == "phi_safer"
+    assert tr.withheld_handbacks == {"M": 10}  # the DM steps at 0.3 .. 1.2 s
+    assert not tr.violations
+    # a disabled AC's raise is still traced; its out-of-contract proposals are not publishes
+    faults = tr.of("contained_fault", "AC")
+    assert len(faults) == (100 if fault == "raise" else 1)

@@ -225,7 +225,11 @@ def test_bad_agent_actions_hand_control_to_the_sc(bad, why, art):
     assert kinds.count("contained_fault") == 1 and ("dropped_publish" in kinds) == (
         why != "raised RuntimeError"
     )
-    # next DM step: still in φ_safer, so the AC gets control back
+    # next DM step: still in φ_safer, but the AC has not proposed a valid action since its
+    # fault (the DM decides before this step's proposal): the hand-back is withheld
+    _, _, _, _, info = sh.step(np.array([0.3], dtype=np.float32))
+    assert info["rta"]["mode"] == "SC" and sh.trace.withheld_handbacks == {"shield": 1}
+    # that proposal was valid, so the DM step after it gives the AC control back
     _, _, _, _, info = sh.step(np.array([0.3], dtype=np.float32))
     assert info["rta"]["mode"] == "AC" and info["rta"]["switch"] == "phi_safer"
     # while the SC is in control a bad proposal is ignored (no switch, no fault: OE is off)

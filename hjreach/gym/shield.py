@@ -23,7 +23,8 @@ default same-instant order), on the observation x_k the env returned last:
    is in control and the proposal raises or is refused by the actuator contract (NaN, wrong shape,
    outside the artifact's input box), nothing of it is applied and the module switches to SC at
    once (reason "ac_fault"); while the SC is in control the proposal is ignored (a raise is still
-   traced as a contained fault).
+   traced as a contained fault). After a fault the DM hands back only once a later proposal was
+   valid (the executor's hand-back guard, `hjreach.rta.module`).
 3. SC, when t is a multiple of its period: computes from x_k (always, as its local state advances
    whatever OE says); if in control its command is applied. An SC that raises, or publishes out of
    contract while in control, raises `SafeControllerError` (with `.trace`).
@@ -225,6 +226,7 @@ class RTAShield(gymnasium.Wrapper):
     def _reset_state(self) -> None:
         self._k = 0
         self._mode = SC
+        self._ac_suspect = False  # the executor's hand-back guard (hjreach.rta.module)
         self._reason = "initial"
         self._switches = 0
         self._topics: dict[str, np.ndarray] = {
@@ -369,7 +371,10 @@ class RTAShield(gymnasium.Wrapper):
         switch = fault = None
         dm = t % self._delta_ns == 0
         if dm:
-            d = m.decide(self._mode, self._topics, self._unknown)
+            d = m.decide(self._mode, self._topics, self._unknown, not self._ac_suspect)
+            if d.withheld:
+                w = self.trace.withheld_handbacks
+                w[self.name] = w.get(self.name, 0) + 1
             if d.reason is not None:
                 self._set_mode(d.mode, d.reason, d.state)
                 switch = d.reason
@@ -418,7 +423,10 @@ class RTAShield(gymnasium.Wrapper):
             self.trace.ignored_publishes[m.ac.name] = (
                 self.trace.ignored_publishes.get(m.ac.name, 0) + 1
             )
+            if self._ac_suspect:  # a valid proposal while disabled re-arms the hand-back
+                self._ac_suspect = _admit(self._act_t, proposal)[0] is None
         if ac_fault is not None:
+            self._ac_suspect = True
             fault = ac_fault
             st = self._state()
             self.trace.add(

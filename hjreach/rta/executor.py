@@ -35,8 +35,11 @@ Faults (design choices, documented):
   as "contained_fault", and if the AC was in control its module switches to SC *at that event*
   (the paper's DM acts only every Δ; switching at once is safe because the refused publish never
   reached the plant, which holds the last admitted command, and the invariant of Theorem 4.1 in AC
-  mode gives at least Δ ≥ δ(SC) before φ_safe can be left). The DM may hand back at its next step
-  if the state is in φ_safer. The AC's local state is not advanced by a step that raised.
+  mode gives at least Δ ≥ δ(SC) before φ_safe can be left). The DM hands back at a later step
+  where the state is in φ_safer only once the AC has made a valid proposal since (a disabled step
+  whose outputs all contracts admit: the hand-back guard of `hjreach.rta.module`; withheld
+  hand-backs are counted in ``Trace.withheld_handbacks``). The AC's local state is not advanced by
+  a step that raised.
 - A DM predicate that raises or answers anything but one bool, or a non-finite DM state: treated
   as unsafe (mode SC) and traced as "contained_fault" (source the DM), also when SC stays SC.
 - SC raises (enabled or not), or publishes out of contract while enabled: traced as "sc_fault",
@@ -248,6 +251,8 @@ class _Run:
                 self.OE[e.node.name] = e.kind == "sc"  # OE0: SC enabled, AC disabled
         for m in sysm.modules:
             self.mode[m.name] = SC
+        # module -> True from an AC fault until the AC's next valid proposal (the hand-back guard)
+        self.ac_suspect: dict[str, bool] = {m.name: False for m in sysm.modules}
         self.next_ns = [0 for _ in ex._entries]
         self.x = ex.plant.initial_state() if ex.plant else None
         self.outside: dict[str, bool] = {}
@@ -409,7 +414,12 @@ class _Run:
         self.trace.steps[name] = self.trace.steps.get(name, 0) + 1
         if e.kind == "dm":
             m = e.module
-            d = m.decide(self.mode[m.name], self.topics, self.unknown)
+            d = m.decide(
+                self.mode[m.name], self.topics, self.unknown, not self.ac_suspect[m.name]
+            )
+            if d.withheld:
+                w = self.trace.withheld_handbacks
+                w[m.name] = w.get(m.name, 0) + 1
             if d.reason is not None:
                 self._set_mode(m, d.mode, d.reason, d.state)
             if d.fault is not None:
@@ -444,12 +454,19 @@ class _Run:
             for t, v in outputs.items():
                 self._publish(name, t, v, observation=e.node.role in ("plant", "sensor"))
             return
+        own = e.module.ac_contracts if e.kind == "ac" and e.module is not None else {}
         if not self.OE[name]:
             if outputs:
                 self.trace.ignored_publishes[name] = self.trace.ignored_publishes.get(name, 0) + 1
+            if e.kind == "ac" and self.ac_suspect[e.module.name]:
+                # the hand-back guard: a disabled AC's step is a valid proposal when it offers
+                # every output and every contract on them admits it (nothing is published)
+                self.ac_suspect[e.module.name] = not (
+                    set(outputs) == set(e.node.publishes)
+                    and all(self._admissible(t, v, own) for t, v in outputs.items())
+                )
             return
         admitted, refused = {}, []
-        own = e.module.ac_contracts if e.kind == "ac" and e.module is not None else {}
         for t, v in outputs.items():
             arr, why = self.sys.topics[t].admit(v)
             if arr is not None and t in own:
@@ -479,6 +496,11 @@ class _Run:
         for t, arr in admitted.items():
             self.topics[t] = arr
             self._record(t, arr)
+
+    def _admissible(self, topic: str, value: Any, own: Mapping) -> bool:
+        """Would the topic's contract and the AC's own contract (if any) admit ``value``?"""
+        arr, _ = self.sys.topics[topic].admit(value)
+        return arr is not None and (topic not in own or own[topic].violation(arr) is None)
 
     def _node_raised(self, e: _Entry, exc: Exception) -> None:
         detail = f"raised {type(exc).__name__}: {exc}"
@@ -513,6 +535,7 @@ class _Run:
             module=m.name,
             in_control=self.mode[m.name] == AC,
         )
+        self.ac_suspect[m.name] = True
         if self.mode[m.name] == AC:
             self._set_mode(m, SC, "ac_fault", st)
 

@@ -11,6 +11,16 @@ s = state_of(inputs)::
     elif mode == AC and ttf2d(s):      mode = SC      # Reach(s, *, 2Δ) ⊄ φ_safe: take over
     else: unchanged
 
+**Hand-back guard** (beyond Figure 4, only ever more conservative): after an AC fault (it raised,
+returned an undeclared topic, or published out of contract; the executor switches to SC at that
+event) the DM hands back only once the AC has since made a *valid proposal*: a step, taken while
+disabled (Figure 5 steps a disabled node too), whose outputs every contract on them admits. A
+still-faulty AC is not handed control at every Δ only to fault again (the quadrotor campaign
+measured 82-158 switches per 10 s after NaN, exception and just-outside faults without it). The
+guard only withholds AC mode, and SC mode is safe by P2a, so Theorem 4.1 is untouched; P2b then
+means "φ_safer is reached and the AC gets control back once it proposes valid commands". The Zenoh
+AC proxy applies the same guard with a freshness test (`hjreach.rta.transport.zenoh`).
+
 `phi_safer` and `ttf2d` are plain callables `state -> bool`: write them by hand (appendix B.2) or
 take `LoadedArtifact.phi_safer` / `.ttf2d` from `hjreach.rta.load_artifact`. A state with a
 non-finite entry, a `state_of` or predicate that raises, or a predicate answer that is not one
@@ -60,12 +70,15 @@ StateOf = Callable[[Mapping[str, np.ndarray]], Any]
 class Decision:
     """One DM step: the new mode, why it changed (None when unchanged), the state it saw, and the
     contained fault behind it (state_of or a predicate raised, non-finite state; None if none).
-    A fault is reported even when the mode does not change (SC stays SC)."""
+    A fault is reported even when the mode does not change (SC stays SC). ``withheld``: φ_safer
+    held but the hand-back was withheld because the AC has not made a valid proposal since its
+    last fault."""
 
     mode: str
     reason: str | None
     state: np.ndarray | None
     fault: str | None = None
+    withheld: bool = False
 
 
 @dataclass(frozen=True)
@@ -115,11 +128,17 @@ class RTAModule:
         return truth(self.phi_safe(s), f"{self.name}.phi_safe")
 
     def decide(
-        self, mode: str, topics: Mapping[str, np.ndarray], unknown: Collection[str] = ()
+        self,
+        mode: str,
+        topics: Mapping[str, np.ndarray],
+        unknown: Collection[str] = (),
+        ac_ready: bool = True,
     ) -> Decision:
         """Figure 4 on s = state_of(topics). Errors and non-finite states count as unsafe (SC), and
         so does a state read from a topic in `unknown` (its latest observation was refused by the
-        topic's contract, so the value there is stale: the true state is not known)."""
+        topic's contract, so the value there is stale: the true state is not known).
+        ``ac_ready`` False (the AC faulted and has not proposed a valid command since) keeps SC
+        even where φ_safer holds (the hand-back guard, module docstring)."""
         try:
             s = self.state(topics)
         except Exception as exc:  # noqa: BLE001 (fault containment: any error counts as unsafe)
@@ -134,6 +153,8 @@ class RTAModule:
         try:
             if mode == SC:
                 if truth(self.phi_safer(s), f"{self.name}.phi_safer"):
+                    if not ac_ready:
+                        return Decision(SC, None, s, withheld=True)
                     return Decision(AC, "phi_safer", s)
                 return Decision(SC, None, s)
             if truth(self.ttf2d(s), f"{self.name}.ttf2d"):

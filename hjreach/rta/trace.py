@@ -115,6 +115,7 @@ class Trace:
     start_ns: int = 0
     end_ns: int = 0
     ignored_publishes: dict[str, int] = field(default_factory=dict)
+    withheld_handbacks: dict[str, int] = field(default_factory=dict)
     steps: dict[str, int] = field(default_factory=dict)
     final_topics: dict[str, np.ndarray] = field(default_factory=dict)
     final_states: dict[str, Any] = field(default_factory=dict)
@@ -186,6 +187,7 @@ class Trace:
             "contained_faults": len(self.of(CONTAINED_FAULT)),
             "sc_faults": len(self.of(SC_FAULT)),
             "ignored_publishes": dict(self.ignored_publishes),
+            "withheld_handbacks": dict(self.withheld_handbacks),
         }
 
     def safety_line(self) -> str:
