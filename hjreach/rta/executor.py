@@ -414,9 +414,7 @@ class _Run:
         self.trace.steps[name] = self.trace.steps.get(name, 0) + 1
         if e.kind == "dm":
             m = e.module
-            d = m.decide(
-                self.mode[m.name], self.topics, self.unknown, not self.ac_suspect[m.name]
-            )
+            d = m.decide(self.mode[m.name], self.topics, self.unknown, not self.ac_suspect[m.name])
             if d.withheld:
                 w = self.trace.withheld_handbacks
                 w[m.name] = w.get(m.name, 0) + 1
