@@ -12,6 +12,7 @@ from hjreach.rta import (
     SC,
     ContinuousPlant,
     Contract,
+    Executor,
     NodeError,
     RTASystem,
     Topic,
@@ -649,3 +650,24 @@ def test_a_faulty_ac_is_not_handed_control_back_until_it_proposes_a_valid_comman
     # a disabled AC's raise is still traced; its out-of-contract proposals are not publishes
     faults = tr.of("contained_fault", "AC")
     assert len(faults) == (100 if fault == "raise" else 1)
+
+
+def test_a_module_may_start_in_ac_only_where_ttf2d_is_false():
+    """initial_modes resumes a mission mid-way: the AC drives from t = 0 (its time counts from
+    0), the DM still takes over when TTF2D fires; a start in AC inside TTF2D is refused."""
+    m = di_module(ac_law=lambda s: di.A)  # accelerates toward the wall
+    x0 = [0.0, 0.0]
+    assert not m.ttf2d(np.array(x0))
+    tr = Executor(RTASystem([m]), plant=di_plant(x0)).run(20.0, initial_modes={"M": AC})
+    sw = tr.switches()
+    assert sw and sw[0].data == {"from": AC, "to": SC, "reason": "ttf2d"}
+    assert tr.initial_modes == {"M": AC}
+    first = next(tr.mode_intervals("M"))
+    assert first == (0, sw[0].time_ns, AC)
+    assert not tr.violations
+    near = di.state_at_ttf(0.15, 1.0)  # T = 0.15 s <= 2Δ: inside TTF2D
+    assert m.ttf2d(np.asarray(near))
+    with pytest.raises(UnsafeStartError, match="starts in AC mode where TTF2D holds"):
+        Executor(RTASystem([m]), plant=di_plant(list(near))).run(1.0, initial_modes={"M": AC})
+    with pytest.raises(ConfigError, match="no module named 'X'"):
+        Executor(RTASystem([m]), plant=di_plant(x0)).run(1.0, initial_modes={"X": AC})

@@ -156,6 +156,7 @@ class Executor:
         wall_clock: bool = False,
         stop_when: Callable[[Mapping[str, np.ndarray]], bool] | None = None,
         stop_on_violation: bool = False,
+        initial_modes: Mapping[str, str] | None = None,
     ) -> Trace:
         """Run from t = 0 to `until` seconds (events at t < until) and return the trace.
 
@@ -166,6 +167,11 @@ class Executor:
             wall_clock: keep the periods in real time and report deadline misses.
             stop_when: predicate on the topic values checked after every instant; true ends the run.
             stop_on_violation: end the run at the first φ_safe violation.
+            initial_modes: module name -> "AC" or "SC" at t = 0 (default SC, Figure 5's OE0). A run
+                that resumes a mission mid-way (the AC handed control long before) may start a
+                module in AC; the start check then also requires TTF2D to be false on the first
+                observation: with the state in φ_safe and not in TTF2D, Theorem 4.1's AC-mode
+                invariant holds at t = 0 (else `UnsafeStartError`).
         """
         return _Run(
             self,
@@ -175,6 +181,7 @@ class Executor:
             wall_clock,
             stop_when,
             stop_on_violation,
+            initial_modes or {},
         ).execute()
 
 
@@ -205,6 +212,7 @@ class _Run:
         wall_clock: bool,
         stop_when: Any,
         stop_on_violation: bool,
+        initial_modes: Mapping[str, str] = {},
     ):
         sysm = ex.system
         self.ex, self.sys, self.until_ns = ex, sysm, until_ns
@@ -249,8 +257,20 @@ class _Run:
             self.L[e.node.name] = SC if e.kind == "dm" else e.node.initial_state()
             if e.kind in ("ac", "sc"):
                 self.OE[e.node.name] = e.kind == "sc"  # OE0: SC enabled, AC disabled
+        names = {m.name for m in sysm.modules}
+        for name, mode in initial_modes.items():
+            if name not in names:
+                raise ConfigError(
+                    "initial_modes", f"no module named '{name}' (have {sorted(names)})"
+                )
+            if mode not in (AC, SC):
+                raise ConfigError(f"initial_modes['{name}']", f"must be 'AC' or 'SC', got {mode!r}")
         for m in sysm.modules:
-            self.mode[m.name] = SC
+            self.mode[m.name] = initial_modes.get(m.name, SC)
+            self.L[m.dm_name] = self.mode[m.name]
+            self.OE[m.ac.name] = self.mode[m.name] == AC
+            self.OE[m.sc.name] = self.mode[m.name] == SC
+        self.trace.initial_modes = dict(self.mode)
         # module -> True from an AC fault until the AC's next valid proposal (the hand-back guard)
         self.ac_suspect: dict[str, bool] = {m.name: False for m in sysm.modules}
         self.next_ns = [0 for _ in ex._entries]
@@ -626,6 +646,15 @@ class _Run:
                     ok = False
                 if not ok:
                     raise UnsafeStartError(m.name, _try_state(m, view))
+            if self.mode[m.name] == AC:
+                d = m.decide(AC, view, self.unknown)
+                if d.mode != AC:
+                    raise UnsafeStartError(
+                        m.name,
+                        d.state,
+                        "starts in AC mode where TTF2D holds (or the DM cannot decide: "
+                        f"{d.fault or 'ttf2d'})",
+                    )
         if p is not None and p.phi_safe is not None and not _plant_safe(p, self.x)[0]:
             raise UnsafeStartError(p.name, self.x)
 

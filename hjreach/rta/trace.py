@@ -121,6 +121,9 @@ class Trace:
     final_states: dict[str, Any] = field(default_factory=dict)
     checked: tuple[str, ...] = ()
     unchecked: tuple[str, ...] = ()
+    initial_modes: dict[str, str] = field(
+        default_factory=dict
+    )  # module -> mode at t = 0 (SC if absent)
 
     def add(
         self, time_ns: int, kind: str, source: str, detail: str, state: Any = None, **data: Any
@@ -148,8 +151,9 @@ class Trace:
         return self.of(VIOLATION)
 
     def mode_intervals(self, module: str) -> Iterator[tuple[int, int, str]]:
-        """(start_ns, end_ns, mode) pieces of the run for one module; every module starts in SC."""
-        t, mode = self.start_ns, "SC"
+        """(start_ns, end_ns, mode) pieces of the run for one module (starting in its initial mode,
+        SC unless the run said otherwise)."""
+        t, mode = self.start_ns, self.initial_modes.get(module, "SC")
         for e in self.switches(module):
             if e.time_ns > t:
                 yield t, e.time_ns, mode
