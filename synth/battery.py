@@ -20,7 +20,9 @@ Model: `dynamics.battery.BatteryQuad` (momentum-theory power, ḃ = -P/E). The p
   (a lower bound; ipopt lands on it: the slew limit makes thrust oscillations cost more descent
   time than their convexity gains) and the chord bound that holds for every admissible landing
   (`BatteryQuad.landing_charge_upper_bound`). T_max is stored per altitude node (table `t_max`) and
-  at h_max (scalar `T_max`, the paper's constant).
+  at h_max (scalar `T_max`, the paper's constant). With ``--set landing_delay=D`` (s, default 0)
+  every node also pays D seconds at P_max before the descent (`delay_charge`): the wait a composed
+  stack's motion module may impose before it flies the landing (hjreach.studies.patrol).
 - **TTF2D** (paper's rule) b - cost* < T_max(h_max), stored as a 1-D table V(b) = b over b with the
   set {b ≤ cost* + T_max} (FORMAT.md); **φ_safer** = {b > safer_level}; **φ_safe** = {b ≥ T_max(h)}
   (the SC-invariant set: charge enough to land from here; landing ends the mission, so P2b does
@@ -77,6 +79,9 @@ DEFAULT_PARAMS: dict[str, Any] = {
     **{name: float(getattr(BatteryQuad(), name)) for name in _MODEL_FIELDS},
     "h_max": 6.0,  # m: the highest altitude the mission flies (the workspace's ceiling)
     "safer_level": 0.85,  # φ_safer = {b > safer_level} (SOTER: 85%; the public SOTER code: 90%)
+    # s: time the landing may wait before its descent starts (a composed stack's motion module
+    # finishing an SC episode first), paid at the power cost* is computed for (`delay_charge`)
+    "landing_delay": 0.0,
     "solve_hj": 1,  # 1: also solve the HJ reserve table with hjreach.solver.solvers (0: skip)
 }
 
@@ -100,6 +105,7 @@ _UNITS: dict[str, tuple[str, str]] = {
     "g": ("m/s^2", "gravity"),
     "h_max": ("m", "highest altitude the mission flies"),
     "safer_level": ("1 (charge)", "phi_safer = {b > safer_level}"),
+    "landing_delay": ("s", "wait before the landing's descent, paid at P_max (composed stacks)"),
     "solve_hj": ("flag", "1: also solve the HJ reserve table over (b, h); 0: skip"),
 }
 
@@ -246,6 +252,11 @@ def landing_ocp(
             f"the landing OCP from h = {h0:g} m failed to converge from every start {starts}"
         )
     return best
+
+
+def delay_charge(model: BatteryQuad, delay: float) -> float:
+    """Charge of waiting ``delay`` seconds at the largest power any command draws (P_max, cost*'s)."""
+    return float(model.max_power()) * float(delay) / model.energy
 
 
 def t_max_profile(
@@ -443,6 +454,9 @@ def solve(
     altitudes = np.concatenate([[-dh], np.linspace(0.0, p["h_max"], n_h)])
     t0 = time.perf_counter()
     tm, gap = t_max_profile(model, altitudes, pre["ocp_intervals"], progress)
+    # the wait before the descent, at every node (on the ground too: a constant keeps the table's
+    # interpolation error that of the landing curve; a landed drone needing it only errs safe)
+    tm = tm + delay_charge(model, p["landing_delay"])
     hj = (
         hj_reserve(model, p["h_max"], pre["hj_nb"], 2 * n_h - 1, progress)
         if p["solve_hj"]
@@ -659,8 +673,10 @@ def to_artifact(
         "hover_power_W": float(m.power(m.weight)),
         "max_power_W": m.max_power(),
         "energy_J": m.energy,
-        "T_max_lower_bound": float(m.constant_rate_landing_charge(params["h_max"])),
-        "T_max_upper_bound": float(m.landing_charge_upper_bound(params["h_max"])),
+        "T_max_lower_bound": float(m.constant_rate_landing_charge(params["h_max"]))
+        + delay_charge(m, params["landing_delay"]),
+        "T_max_upper_bound": float(m.landing_charge_upper_bound(params["h_max"]))
+        + delay_charge(m, params["landing_delay"]),
     }
     full_params = {**params, "resolution": resolution, **PRESETS[resolution]}
     return Artifact(
@@ -719,9 +735,10 @@ def check(
         )
     )
     h_max = float(p["h_max"])
-    lb = float(model.constant_rate_landing_charge(h_max))
-    ub = float(model.landing_charge_upper_bound(h_max))
-    sim = _nominal_landing_charge(model, h_max)
+    wait = delay_charge(model, float(p.get("landing_delay", 0.0)))
+    lb = float(model.constant_rate_landing_charge(h_max)) + wait
+    ub = float(model.landing_charge_upper_bound(h_max)) + wait
+    sim = _nominal_landing_charge(model, h_max) + wait
     tmax = s["T_max"]
     ok = sim - 1e-6 <= tmax <= ub + 1e-9
     results.append(

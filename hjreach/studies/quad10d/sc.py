@@ -75,6 +75,20 @@ class SCConfig:
             raise ConfigError("waypoints", "the SC-only mission needs at least 2 waypoints")
 
 
+def rest_points(art, z: float, lattice: float) -> np.ndarray:
+    """Points (x, y, z) of a square lattice over the planar tables' grid where the artifact's
+    PhiSafer holds at rest (level, zero velocity): where the SC can hand back, and where a plan
+    may send the drone (`hjreach.studies.patrol`)."""
+    t = art.tables["v_kdelta_planar"].grid
+    xs = np.arange(t.lo[0], t.hi[0] + 1e-9, lattice)
+    ys = np.arange(t.lo[1], t.hi[1] + 1e-9, lattice)
+    X, Y = np.meshgrid(xs, ys, indexing="ij")
+    P = np.stack([X.ravel(), Y.ravel(), np.full(X.size, float(z))], axis=1)
+    S = np.zeros((P.shape[0], len(art.axes)))
+    S[:, [art.axes.index(a) for a in ("p_x", "p_y", "p_z")]] = P
+    return P[np.asarray(art.phi_safer(S), bool)]
+
+
 def brake_step(p: np.ndarray, v: np.ndarray, a: float, dt: float) -> tuple[np.ndarray, np.ndarray]:
     """Straight-line braking of a planar (or 1-D) double integrator over dt, stopping exactly at rest."""
     vm = float(np.max(np.abs(v))) if v.size else 0.0
@@ -144,15 +158,7 @@ class TrackingSC:
         """Lattice points (x, y, z) where PhiSafer holds at rest (cached per altitude)."""
         key = round(z, 1)
         if key not in self._cand:
-            t = self.art.tables["v_kdelta_planar"].grid
-            xs = np.arange(t.lo[0], t.hi[0] + 1e-9, self.cfg.lattice)
-            ys = np.arange(t.lo[1], t.hi[1] + 1e-9, self.cfg.lattice)
-            X, Y = np.meshgrid(xs, ys, indexing="ij")
-            P = np.stack([X.ravel(), Y.ravel(), np.full(X.size, key)], axis=1)
-            S = np.zeros((P.shape[0], len(self.art.axes)))
-            S[:, self._ip] = P
-            ok = np.asarray(self.art.phi_safer(S), bool)
-            self._cand[key] = P[ok]
+            self._cand[key] = rest_points(self.art, key, self.cfg.lattice)
         return self._cand[key]
 
     def _segment_safe(self, a: np.ndarray, b: np.ndarray) -> bool:

@@ -1,0 +1,8 @@
+"""The composed surveillance stack of SOTER Figure 2c on the RotorPy drone (§4, §5.2).
+
+planner (a waypoint planner behind a contract) → battery module (AC forwards the plan, SC sends a
+landing plan, DM on the battery artifact) → motion-primitive module (the quad10d study's SE3 AC on
+the plan, its tracking SC, DM on the quad10d artifact). Modules: `battery` (power model, plant,
+nodes, rules), `motion` (the plan-following AC and its landing profile), `planner`, `stack` (the
+study: build, run, the two comparison tables and figures), `campaign` (the two campaign scenarios).
+"""
