@@ -21,12 +21,14 @@ Model: `dynamics.battery.BatteryQuad` (momentum-theory power, ḃ = -P/E). The p
   time than their convexity gains) and the chord bound that holds for every admissible landing
   (`BatteryQuad.landing_charge_upper_bound`). T_max is stored per altitude node (table `t_max`) and
   at h_max (scalar `T_max`, the paper's constant). With ``--set landing_delay=D`` (s, default 0)
-  every node also pays D seconds at P_max before the descent (`delay_charge`): the wait a composed
-  stack's motion module may impose before it flies the landing (hjreach.studies.patrol).
+  both TTF2D thresholds also keep D seconds at P_max in hand (`delay_charge`, scalar
+  ``delay_charge``): the wait a composed stack's motion module may impose before it flies the
+  landing (hjreach.studies.patrol). φ_safe stays b ≥ T_max(h), so a wait of up to D seconds after
+  the take-over is paid from the band between TTF2D and φ_safe.
 - **TTF2D** (paper's rule) b - cost* < T_max(h_max), stored as a 1-D table V(b) = b over b with the
   set {b ≤ cost* + T_max} (FORMAT.md); **φ_safer** = {b > safer_level}; **φ_safe** = {b ≥ T_max(h)}
   (the SC-invariant set: charge enough to land from here; landing ends the mission, so P2b does
-  not apply), a 2-D table over (b, h). P3 holds iff safer_level - cost* > T_max(h_max).
+  not apply), a 2-D table over (b, h). P3 holds iff safer_level - cost* (- the delay charge) > T_max(h_max).
 - **Beyond the paper**: the altitude-dependent rule b - cost* < T_max(h) (table
   `v_2delta_altitude`, set `ttf2d_altitude`), and an HJ value over (b, h) from `hjreach.solver.solvers`
   (table `hj_reserve`, set `phi_safe_hj`): the reach-avoid game "the SC's descent rate, chosen
@@ -454,9 +456,6 @@ def solve(
     altitudes = np.concatenate([[-dh], np.linspace(0.0, p["h_max"], n_h)])
     t0 = time.perf_counter()
     tm, gap = t_max_profile(model, altitudes, pre["ocp_intervals"], progress)
-    # the wait before the descent, at every node (on the ground too: a constant keeps the table's
-    # interpolation error that of the landing curve; a landed drone needing it only errs safe)
-    tm = tm + delay_charge(model, p["landing_delay"])
     hj = (
         hj_reserve(model, p["h_max"], pre["hj_nb"], 2 * n_h - 1, progress)
         if p["solve_hj"]
@@ -530,6 +529,7 @@ def to_artifact(
 
     m = sol.model
     cs, tmax = sol.cost_star, sol.t_max_top
+    wait = delay_charge(m, float(params["landing_delay"]))
     safer = float(params["safer_level"])
     hs = sol.altitudes
     b_grid = Grid.named(("b",), ("1",), (B_LO,), (B_HI,), (2,))
@@ -539,7 +539,7 @@ def to_artifact(
     h_grid = Grid.named(("h",), ("m",), (float(hs[0]),), (float(hs[-1]),), (hs.size,))
     bvals = np.array([B_LO, B_HI])
     phi = bvals[:, None] - sol.t_max[None, :]
-    alt = phi - cs
+    alt = phi - cs - wait
     m_interp = MarginTerm(
         "interpolation along h",
         _interp_error_h(m, hs, sol.t_max),
@@ -572,10 +572,11 @@ def to_artifact(
             margin_source=mg_b.source,
             sets={
                 "ttf2d": SetSpec(
-                    cs + tmax,
+                    cs + tmax + wait,
                     "le",
                     f"SOTER's TTF2D: b - cost* < T_max(h_max) "
-                    f"(cost* = {cs:.4g}, T_max = {tmax:.4g})",
+                    f"(cost* = {cs:.4g}, T_max = {tmax:.4g})"
+                    + (f" + the landing delay's {wait:.4g}" if wait else ""),
                 )
             },
             attrs={
@@ -606,11 +607,15 @@ def to_artifact(
                 "ttf2d_altitude": SetSpec(
                     0.0,
                     "le",
-                    "altitude-dependent TTF2D: b - cost* < T_max(h) (beyond the paper)",
+                    "altitude-dependent TTF2D: b - cost* < T_max(h) (beyond the paper)"
+                    + (f" + the landing delay's {wait:.4g}" if wait else ""),
                     when_unsure=True,
                 )
             },
-            attrs={"value_units": "charge fraction", "definition": "b - cost* - T_max(h)"},
+            attrs={
+                "value_units": "charge fraction",
+                "definition": "b - cost* - T_max(h) - delay charge",
+            },
         ),
         "t_max": Table(
             "t_max",
@@ -668,15 +673,14 @@ def to_artifact(
         "cost_star": cs,
         "T_max": tmax,
         "safer_level": safer,
-        "P3_margin": safer - cs - tmax,
+        "P3_margin": safer - cs - tmax - wait,
         "h_max": float(params["h_max"]),
         "hover_power_W": float(m.power(m.weight)),
         "max_power_W": m.max_power(),
         "energy_J": m.energy,
-        "T_max_lower_bound": float(m.constant_rate_landing_charge(params["h_max"]))
-        + delay_charge(m, params["landing_delay"]),
-        "T_max_upper_bound": float(m.landing_charge_upper_bound(params["h_max"]))
-        + delay_charge(m, params["landing_delay"]),
+        "T_max_lower_bound": float(m.constant_rate_landing_charge(params["h_max"])),
+        "T_max_upper_bound": float(m.landing_charge_upper_bound(params["h_max"])),
+        "delay_charge": wait,
     }
     full_params = {**params, "resolution": resolution, **PRESETS[resolution]}
     return Artifact(
@@ -736,9 +740,9 @@ def check(
     )
     h_max = float(p["h_max"])
     wait = delay_charge(model, float(p.get("landing_delay", 0.0)))
-    lb = float(model.constant_rate_landing_charge(h_max)) + wait
-    ub = float(model.landing_charge_upper_bound(h_max)) + wait
-    sim = _nominal_landing_charge(model, h_max) + wait
+    lb = float(model.constant_rate_landing_charge(h_max))
+    ub = float(model.landing_charge_upper_bound(h_max))
+    sim = _nominal_landing_charge(model, h_max)
     tmax = s["T_max"]
     ok = sim - 1e-6 <= tmax <= ub + 1e-9
     results.append(
@@ -749,12 +753,12 @@ def check(
         )
     )
     safer = s["safer_level"]
-    margin = safer - cs - tmax
+    margin = safer - cs - tmax - wait
     results.append(
         CheckResult(
             "P3: safer_level - cost* > T_max(h_max)",
             margin > 0,
-            f"{safer:g} - {cs:.4g} - {tmax:.4g} = {margin:.4g}",
+            f"{safer:g} - {cs:.4g} - {wait:.4g} - {tmax:.4g} = {margin:.4g}",
         )
     )
     # nestedness on a grid of states, through the runtime's own lookups

@@ -46,6 +46,8 @@ STACKS: tuple[str, ...] = ("rta", "ac")
 SCENARIOS: dict[str, str] = {
     "mountaincar": "hjreach.studies.mountaincar.scenario:make_scenario",
     "quad10d": "hjreach.studies.quad10d.campaign:make_scenario",
+    "battery": "hjreach.studies.patrol.campaign:make_battery_scenario",
+    "patrol": "hjreach.studies.patrol.campaign:make_patrol_scenario",
 }
 
 

@@ -127,6 +127,7 @@ class PatrolResult:
     handed_back: int
     open_at_end: int
     dropped_plans: int
+    landing_time: float | None  # s from the battery's take-over to touchdown (None: no touchdown)
     wall_s: float
 
     def row(self) -> str:
@@ -207,6 +208,25 @@ class PatrolStudy:
             return (lambda s: True), (lambda s: False)
         return (lambda s: False), (lambda s: False)
 
+    def _motion_predicates(self, stack: str):
+        """The motion DM's predicates on (state, plan kind). With the RTA, a landing plan makes
+        TTF2D true and PhiSafer false: the landing is flown by the tracking SC (to the spot, at its
+        slow speed), so the battery SC's promise (P2a: it lands inside the reserve) rests on
+        certified controllers only, never on the untrusted AC following the plan (a frozen or
+        biased AC would hover on until the battery is empty)."""
+        art = self.art
+        if stack != "rta":
+            safer, ttf = self._predicates(stack, art)
+            return (lambda s: safer(s[:-1])), (lambda s: ttf(s[:-1]))
+
+        def phi_safer(s):
+            return s[-1] != LANDING and bool(art.phi_safer(s[:-1]))
+
+        def ttf2d(s):
+            return s[-1] == LANDING or bool(art.ttf2d(s[:-1]))
+
+        return phi_safer, ttf2d
+
     def units(self, spec: PatrolSpec, tps: dict, plant: RotorPyPlant):
         """(planner node, battery module, motion module) for one episode."""
         from hjreach.rta import node, rta
@@ -275,21 +295,28 @@ class PatrolStudy:
         )(body)
         scb = TrackingSC(
             art,
-            self.quad.sc_cfg,
+            replace(self.quad.sc_cfg, mission=spec.motion == "sc", waypoints=wps),
             self.quad.sc_box,
             state_topic=STATE_TOPIC,
             attitude_topic=ATTITUDE_TOPIC,
             applied_topic=APPLIED_TOPIC,
             cmd_topic=cmd,
+            landing_topic=SAFE_PLAN_TOPIC,
+            landing_kind=LANDING,
         )
         m_sc = node(
             period=self.quad.sc_cfg.period,
-            subscribes=[tps[STATE_TOPIC], tps[ATTITUDE_TOPIC], tps[APPLIED_TOPIC]],
+            subscribes=[
+                tps[STATE_TOPIC],
+                tps[ATTITUDE_TOPIC],
+                tps[APPLIED_TOPIC],
+                tps[SAFE_PLAN_TOPIC],
+            ],
             publishes=[tps[cmd]],
             name="motion.SC",
             role="controller",
         )(scb)
-        safer, ttf = self._predicates(spec.motion, art)
+        safer, ttf = self._motion_predicates(spec.motion)
         motion = rta(
             MOTION,
             m_ac,
@@ -297,8 +324,8 @@ class PatrolStudy:
             art.delta,
             safer,
             ttf,
-            phi_safe=self.quad.phi_safe,
-            state_of=lambda tp: tp[STATE_TOPIC],
+            phi_safe=lambda s: self.quad.phi_safe(s[:-1]),
+            state_of=lambda tp: np.r_[tp[STATE_TOPIC], tp[SAFE_PLAN_TOPIC][3]],
             artifact=art,
             ac_assumes={cmd: self.quad.box},
         )
@@ -387,7 +414,9 @@ class PatrolStudy:
             rule=spec.rule,
             duration=dur,
             landed=touch is not None,
-            landing_start=take[0] if take else (0.0 if spec.battery == "sc" else None),
+            landing_start=take[0]
+            if take
+            else (0.0 if trace.initial_modes.get(BATTERY) == SC else None),
             touchdown_charge=None
             if touch is None
             else touchdown_charge(self.batt, touch[1], touch[2]),
@@ -405,6 +434,7 @@ class PatrolStudy:
             handed_back=back,
             open_at_end=len(eps) - back,
             dropped_plans=len(plans),
+            landing_time=None if touch is None else touch[0] - (take[0] if take else 0.0),
             wall_s=wall,
         )
 
@@ -430,7 +460,7 @@ class PatrolStudy:
         )
         planner, battery, motion = self.units(spec, tps, inner)
         cmd = self.quad.cmd_topic
-        hover = inner.hover_cmd()
+        hover = inner.hover_cmd
         b_ac = node(
             period=self.batt.ac_period,
             subscribes=[tps[PLAN_TOPIC]],

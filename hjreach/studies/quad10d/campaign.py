@@ -127,6 +127,11 @@ class Settings:
 def content_digest(art: Any) -> str:
     """SHA-256 over what a run depends on (axes, Δ, periods, input set, params, scalars, table
     checksums, map), not over the file: a re-synthesis with the same content stays resumable."""
+    return content_digest_plain(art, map=art.artifact.meta.get("map"))
+
+
+def content_digest_plain(art: Any, **more: Any) -> str:
+    """`content_digest` without the map (an artifact that has none, e.g. the battery's)."""
     doc = {
         "axes": list(art.axes),
         "delta": art.delta,
@@ -137,7 +142,7 @@ def content_digest(art: Any) -> str:
         "params": art.params,
         "scalars": art.scalars,
         "tables": {n: t.checksum for n, t in sorted(art.tables.items())},
-        "map": art.artifact.meta.get("map"),
+        **more,
     }
     return hashlib.sha256(json.dumps(doc, sort_keys=True, default=str).encode()).hexdigest()
 

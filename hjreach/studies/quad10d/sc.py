@@ -113,9 +113,13 @@ class TrackingSC:
         attitude_topic: str,
         applied_topic: str,
         cmd_topic: str,
+        landing_topic: str | None = None,
+        landing_kind: float = 1.0,
     ):
         self.art, self.cfg, self.box = art, cfg, box
         self.topics = (state_topic, attitude_topic, applied_topic, cmd_topic)
+        # a plan topic (x, y, z, kind): while its kind is landing_kind, the spot is the move's goal
+        self.landing = None if landing_topic is None else (landing_topic, float(landing_kind))
         p = art.params
         self.a_xy, self.a_z = float(p["a_ref_max"]), float(p["a_ref_max_z"])
         self.teb_xy, self.teb_z = float(art.scalars["teb_xy"]), float(art.scalars["teb_z"])
@@ -220,6 +224,12 @@ class TrackingSC:
                     "confirmed": False,
                 },
             )
+        if self.landing is not None:  # a landing plan: the spot is where the slow move goes
+            plan = np.asarray(inputs[self.landing[0]], float)
+            spot = plan[:3] if plan[3] == self.landing[1] else None
+            moving = st["phase"] in ("move", "rest")
+            if spot is not None and moving and not np.array_equal(st["goal"], spot):
+                st["goal"], st["phase"] = spot.copy(), "move"
         # the reference
         pr, vr = st["p_ref"], st["v_ref"]
         if st["phase"] == "brake":
