@@ -38,11 +38,23 @@ def _series(trace: Any, topic: str) -> tuple[np.ndarray, np.ndarray]:
     return ts / 1e9, vs
 
 
+def _written(fig: Any, path: str | Path | None, dpi: int) -> Any:
+    """The figure, or (with a path) the path it was written to (the figure closed)."""
+    import matplotlib.pyplot as plt
+
+    if path is None:
+        return fig
+    p = Path(path)
+    p.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(p, dpi=dpi, bbox_inches="tight")
+    plt.close(fig)
+    return p
+
+
 def patrol_map(trace: Any, study: Any, path: str | Path | None = None, *, dpi: int = 130) -> Any:
     """The patrol figure (module docstring); written to `path` when given. Returns the Figure
     (with `path`: the path). Artist gids: those of `flight_map` plus "battery to SC", "battery to
     AC", "landing spot", "battery exit"."""
-    import matplotlib.pyplot as plt
     from matplotlib.lines import Line2D
 
     motion_only = replace(
@@ -102,13 +114,7 @@ def patrol_map(trace: Any, study: Any, path: str | Path | None = None, *, dpi: i
         f"{len(trace.switches('battery'))} battery switches, {len(exits)} battery exits",
         fontsize=10,
     )
-    if path is None:
-        return fig
-    p = Path(path)
-    p.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(p, dpi=dpi, bbox_inches="tight")
-    plt.close(fig)
-    return p
+    return _written(fig, path, dpi)
 
 
 def charge_plot(
@@ -160,10 +166,4 @@ def charge_plot(
         fontsize=10,
     )
     ax.legend(fontsize=8)
-    if path is None:
-        return fig
-    p = Path(path)
-    p.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(p, dpi=dpi, bbox_inches="tight")
-    plt.close(fig)
-    return p
+    return _written(fig, path, dpi)

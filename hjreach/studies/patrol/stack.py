@@ -14,7 +14,10 @@ planner control at a full charge long before (φ_safer = b > 0.85), and the star
 start in TTF2D.
 
 The battery module resumes in AC mode where its rule allows (`starts_in_ac`). A run ends at the horizon, at a collision, when the battery is empty (b ≤ 0), or at touchdown (the
-landing plan applied, the drone within `TOUCH_RADIUS` of its spot and slower than `TOUCH_SPEED`).
+landing plan applied, the drone over its spot: within `TOUCH_XY` horizontally and `TOUCH_Z` vertically,
+slower than `TOUCH_SPEED`; the final descent from there is the certified one the touchdown charge
+pays for). The horizontal tolerance is the tracking SC's: under a 1 m/s wind it holds the spot with
+a steady 0.2-0.25 m offset (measured), so a tighter test would let the drone hover until empty.
 
     study = PatrolStudy();  fig, trace = study.run(PatrolSpec(b0=0.02));  print(fig.row())
 
@@ -56,6 +59,16 @@ from hjreach.studies.patrol.planner import (
     WaypointPlanner,
     plan_contract,
 )
+from hjreach.studies.patrol.sampling import (
+    SEGMENT_TOPIC,
+    SPEED,
+    Padding,
+    PlannerFault,
+    SamplingConfig,
+    SamplingPlanner,
+    SegmentFollower,
+    pack,
+)
 from hjreach.studies.quad10d import scenario as quad
 from hjreach.studies.quad10d.ac import Fault, FaultyAC
 from hjreach.studies.quad10d.plant import (
@@ -72,13 +85,16 @@ PLAN_TOPIC = "patrol/plan"
 SAFE_PLAN_TOPIC = "battery/plan"
 BATTERY, MOTION, PLANNER = "battery", "motion", "planner"
 STACKS = ("rta", "ac", "sc")
-TOUCH_RADIUS, TOUCH_SPEED = 0.15, 0.15
+TOUCH_XY, TOUCH_Z, TOUCH_SPEED = 0.5, 0.2, 0.3
 
 
 @dataclass(frozen=True)
 class PatrolSpec:
     """One episode: per-module stacks, battery rule, start (m, m/s, charge), horizon (s), wind,
-    the motion AC's fault, the drain and the planner's waypoint order (None: the study's)."""
+    the motion AC's fault, the drain and the planner's waypoint order (None: the study's).
+    planner: None flies the waypoint planner; a `PlannerFault` (kind "none" for no bug) the RRT*
+    sampling planner (`hjreach.studies.patrol.sampling`) with that bug. contracts: False drops the
+    plan topics' contracts (the unprotected planner stack)."""
 
     battery: str = "rta"
     motion: str = "rta"
@@ -91,6 +107,8 @@ class PatrolSpec:
     fault: Fault = field(default_factory=Fault)
     drain: Drain = field(default_factory=Drain)
     waypoints: tuple[tuple[float, float, float], ...] | None = None
+    planner: PlannerFault | None = None
+    contracts: bool = True
 
     def __post_init__(self) -> None:
         for what in ("battery", "motion"):
@@ -158,6 +176,7 @@ class PatrolStudy:
         *,
         landing_z: float = 1.0,
         descent: Descent = FLOWN,
+        sampling: SamplingConfig | None = None,
     ):
         from hjreach.rta import load_artifact
 
@@ -187,19 +206,29 @@ class PatrolStudy:
         self.plan_box = (m.lo, m.hi)
         self.waypoints = tuple(self.quad.ac_cfg.waypoints)
         self._ip = [self.art.axes.index(a) for a in ("p_x", "p_y", "p_z")]
+        self.sampling = sampling or SamplingConfig()
+        self.padding = Padding.from_artifact(self.art)
 
     # ------------------------------------------------------------------ topics and units
-    def topics(self):
+    def topics(self, spec: PatrolSpec | None = None):
+        """The stack's topics; with a sampling planner also its segment topic (a hold at the
+        start until the first plan). Contracts unless ``spec.contracts`` is False."""
         from hjreach.rta import Topic
 
-        contract = plan_contract(self.art, *self.plan_box)
+        on = spec is None or spec.contracts
+        contract = plan_contract(self.art, *self.plan_box) if on else None
         first = np.r_[self.waypoints[0], PATROL]
-        return [
+        tps = [
             *self.quad.topics(),
             Topic(BATTERY_TOPIC, [1.0, 0.0]),
             Topic(PLAN_TOPIC, first, assumes=contract),
             Topic(SAFE_PLAN_TOPIC, first, assumes=contract),
         ]
+        if spec is not None and spec.planner is not None:
+            hold = pack([spec.start, spec.start], self.padding.speed)
+            seg = self.padding.contract() if on else None
+            tps.append(Topic(SEGMENT_TOPIC, hold, assumes=seg))
+        return tps
 
     def _predicates(self, stack: str, art, ttf2d_set: str = "ttf2d"):
         if stack == "rta":
@@ -227,12 +256,40 @@ class PatrolStudy:
 
         return phi_safer, ttf2d
 
+    def _sampling_nodes(self, spec: PatrolSpec, tps: dict, wps) -> list:
+        """The RRT* planner (node "planner") and its segment follower (node "follower")."""
+        from hjreach.rta import node
+
+        cfg = self.sampling
+        route = PlannerConfig(wps, hub=self.quad.ac_cfg.hub).route()
+        planner = node(
+            period=cfg.period,
+            subscribes=[tps[STATE_TOPIC]],
+            publishes=[tps[SEGMENT_TOPIC]],
+            name="planner",
+            role="app",
+        )(
+            SamplingPlanner(
+                route, self.padding, cfg, spec.planner, self.art.axes, state_topic=STATE_TOPIC
+            )
+        )
+        follower = node(
+            period=self.quad.ac_cfg.period,
+            subscribes=[tps[STATE_TOPIC], tps[SEGMENT_TOPIC]],
+            publishes=[tps[PLAN_TOPIC]],
+            name="follower",
+            role="app",
+        )(SegmentFollower(self.art.axes, state_topic=STATE_TOPIC, plan_topic=PLAN_TOPIC))
+        return [planner, follower]
+
     def units(self, spec: PatrolSpec, tps: dict, plant: RotorPyPlant):
-        """(planner node, battery module, motion module) for one episode."""
+        """([planner nodes], battery module, motion module) for one episode."""
         from hjreach.rta import node, rta
 
         art, cmd = self.art, self.quad.cmd_topic
         wps = spec.waypoints or self.waypoints
+        sampling = spec.planner is not None
+        planners = self._sampling_nodes(spec, tps, wps) if sampling else []
         planner = node(
             period=self.quad.ac_cfg.period,
             subscribes=[tps[STATE_TOPIC]],
@@ -282,13 +339,18 @@ class PatrolStudy:
             odom_topic=ODOM_TOPIC,
             plan_topic=SAFE_PLAN_TOPIC,
             cmd_topic=cmd,
+            speed_of=(lambda inp: inp[SEGMENT_TOPIC][SPEED]) if sampling else None,
         )
         body: Any = (
             FaultyAC(acb, spec.fault, self.quad.map, art=art) if spec.fault.kind != "none" else acb
         )
         m_ac = node(
             period=self.quad.ac_cfg.period,
-            subscribes=[tps[ODOM_TOPIC], tps[SAFE_PLAN_TOPIC]],
+            subscribes=[
+                tps[ODOM_TOPIC],
+                tps[SAFE_PLAN_TOPIC],
+                *([tps[SEGMENT_TOPIC]] if sampling else []),
+            ],
             publishes=[tps[cmd]],
             name="motion.AC",
             role="controller",
@@ -329,7 +391,7 @@ class PatrolStudy:
             artifact=art,
             ac_assumes={cmd: self.quad.box},
         )
-        return planner, battery, motion
+        return planners or [planner], battery, motion
 
     def build(self, spec: PatrolSpec):
         """(system, continuous plant, battery plant) for one episode."""
@@ -341,9 +403,9 @@ class PatrolStudy:
             self.art.axes,
             cmd_topic=self.quad.cmd_topic,
         )
-        tps = {t.name: t for t in self.topics()}
-        planner, battery, motion = self.units(spec, tps, inner)
-        system = RTASystem([battery, motion], nodes=[planner], topics=list(tps.values()))
+        tps = {t.name: t for t in self.topics(spec)}
+        planners, battery, motion = self.units(spec, tps, inner)
+        system = RTASystem([battery, motion], nodes=planners, topics=list(tps.values()))
         bp = BatteryPlant(inner, self.model, spec.drain, self.quad.plant_cfg.kT)
         x0 = bp.initial_state(inner.initial_state(spec.start, spec.velocity), spec.b0)
         return system, bp.continuous_plant(x0), bp
@@ -370,7 +432,9 @@ class PatrolStudy:
             s = np.asarray(topics[STATE_TOPIC], float)
             if plan[3] == LANDING and end["touch"] is None:
                 p, v = s[self._ip], s[[self.art.axes.index(a) for a in ("v_x", "v_y", "v_z")]]
-                if np.linalg.norm(p - plan[:3]) < TOUCH_RADIUS and np.linalg.norm(v) < TOUCH_SPEED:
+                d = p - plan[:3]
+                over = np.linalg.norm(d[:2]) <= TOUCH_XY and abs(d[2]) <= TOUCH_Z
+                if over and np.linalg.norm(v) <= TOUCH_SPEED:
                     end["touch"] = (clock["t"], b, float(p[2]))
             if b <= 0:
                 end["empty"] = True
@@ -406,7 +470,7 @@ class PatrolStudy:
         plans = [
             e
             for e in trace.of(DROPPED_PUBLISH)
-            if e.data.get("topic") in (PLAN_TOPIC, SAFE_PLAN_TOPIC)
+            if e.data.get("topic") in (PLAN_TOPIC, SAFE_PLAN_TOPIC, SEGMENT_TOPIC)
         ]
         return PatrolResult(
             battery=spec.battery,
@@ -458,7 +522,7 @@ class PatrolStudy:
         inner = RotorPyPlant(
             self.quad.plant_cfg, self.quad.map, self.art.axes, cmd_topic=self.quad.cmd_topic
         )
-        planner, battery, motion = self.units(spec, tps, inner)
+        planners, battery, motion = self.units(spec, tps, inner)
         cmd = self.quad.cmd_topic
         hover = inner.hover_cmd
         b_ac = node(
@@ -484,7 +548,7 @@ class PatrolStudy:
             state_of=lambda tp: tp[BATTERY_TOPIC],
             subscribes=[tps[BATTERY_TOPIC]],
         )
-        return RTASystem([wrong, motion], nodes=[planner], topics=list(tps.values()))
+        return RTASystem([wrong, motion], nodes=planners, topics=list(tps.values()))
 
 
 def compare(study: PatrolStudy, spec: PatrolSpec, figures: str | Path | None = None):
