@@ -1,6 +1,6 @@
 """The `hjreach` command line: short verbs over the library.
 
-    hjreach synth MODEL --delta D [--out PATH] [--force] [--resolution R] [--preset NAME] [--set NAME=VALUE ...]
+    hjreach synth MODEL --delta D [--out PATH] [--force] [--resolution R] [--preset NAME] [--set NAME=VALUE ...] [--devices N]
     hjreach info FILE [--json]
     hjreach check FILE [--ac-period P --sc-period P] [--json]
     hjreach plot FILE [--table NAME] [--axes A B] [--at NAME=VALUE ...] [--trace TRACE] -o out.png
@@ -258,6 +258,17 @@ def _summary_lines(art: Any, shares: dict, wall: float, path: Path | None) -> li
     return lines
 
 
+def _sharding(devices: int):
+    """``--devices N``: the `Sharding` every solve of the pipeline uses (None for 1). On CPU the
+    N devices are made here, before jax starts (`hjreach.solver.sharding.request_cpu_devices`)."""
+    if devices is None or devices == 1:
+        return None
+    from hjreach.solver.sharding import Sharding, request_cpu_devices
+
+    request_cpu_devices(devices)
+    return Sharding(devices=devices)
+
+
 def cmd_synth(args: argparse.Namespace) -> int:
     from synth.pipeline import validate_run
 
@@ -291,21 +302,24 @@ def cmd_synth(args: argparse.Namespace) -> int:
             f"the {run.resolution} grids need about {need / 2**30:.1f} GiB "
             f"but only {avail / 2**30:.1f} GiB is available; use a coarser preset",
         )
+    sharded = _sharding(getattr(args, "devices", 1))  # before anything starts jax's backends
     from hjreach import progress
     from hjreach.artifact import write_artifact
     from hjreach.rta.lookup import LoadedArtifact
     from hjreach.solver import enable_compilation_cache
+    from hjreach.solver.sharding import use_sharding
 
     enable_compilation_cache()
     command = "hjreach " + " ".join(shlex.quote(a) for a in sys.argv[1:])
     show = not args.quiet
     if show:
+        on = f", {sharded.devices} devices" if sharded is not None else ""
         progress.say(
-            f"synthesizing {args.model} (delta {run.delta:g} {spec.time_unit}, {run.resolution}) "
-            f"-> {out}"
+            f"synthesizing {args.model} (delta {run.delta:g} {spec.time_unit}, {run.resolution}"
+            f"{on}) -> {out}"
         )
     t0 = time.perf_counter()
-    with progress.heartbeat(f"synth {args.model}", enabled=show):
+    with progress.heartbeat(f"synth {args.model}", enabled=show), use_sharding(sharded):
         art = pipeline.make_artifact(
             delta=run.delta,
             resolution=run.resolution,
@@ -652,6 +666,14 @@ def build_parser(with_epilog: bool = True) -> argparse.ArgumentParser:
         action="append",
         metavar="NAME=VALUE",
         help="override a model parameter (repeatable; names, units and defaults below)",
+    )
+    s.add_argument(
+        "--devices",
+        type=_count("--devices"),
+        default=1,
+        metavar="N",
+        help="split every solve's grid over N devices (GPUs; on CPU, N host devices are made "
+        "before jax starts); each solve cuts its longest axis that N blocks fit (default: 1)",
     )
     s.add_argument(
         "--quiet", action="store_true", help="no progress output (default: progress on stderr)"

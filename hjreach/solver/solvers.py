@@ -41,7 +41,9 @@ between requested output times takes full CFL steps and one shorter last step (t
 ToolboxLS and hj_reachability), so every output time is hit exactly. The stepping between output
 times is one jitted ``lax.fori_loop`` (no Python and no reductions in the loop); it is compiled
 once per (dynamics, grid, settings, kind) and reused, and `enable_compilation_cache` keeps the
-compiled program across processes.
+compiled program across processes. With ``sharding=`` (`hjreach.solver.sharding`) the same loop
+runs on every block of a device mesh under `jax.shard_map` (halo layers by collective permutes,
+the CFL bound and the convergence test reduced over the blocks); without it nothing changes.
 
 A model in a few lines::
 
@@ -65,6 +67,7 @@ A model in a few lines::
 
 from __future__ import annotations
 
+import functools
 import math
 import os
 import time as _time
@@ -82,7 +85,9 @@ from hjreach.errors import ConfigError, SolverError
 from hjreach.grid import Grid
 from hjreach.solver import boundary as _bc
 from hjreach.solver import grid_ops
+from hjreach.solver import sharding as _sh
 from hjreach.solver.dissipation import DISSIPATIONS, lax_friedrichs
+from hjreach.solver.sharding import Sharding
 from hjreach.solver.system import AffineDynamics, Dynamics, check_partial_bounds
 from hjreach.solver.time_integration import INTEGRATORS
 from hjreach.solver.upwind import SCHEMES
@@ -172,6 +177,9 @@ class Solution:
     dt: the CFL step limit used (s); steps: number of time steps taken.
     converged / residual: `solve_to_convergence` only (residual = final max |dV/dtau| in the
     interior). time_to_reach: `time_to_reach` only (``T(x)``, ``np.inf`` where never reached).
+    device_bytes: bytes the stepping loop's arrays (V, T, obstacle, cost) held on each of this
+    process's devices, from their ``addressable_shards`` (XLA's stage temporaries come on top).
+    sharding: how the grid was split (`hjreach.solver.sharding.ShardPlan`), None if it was not.
     """
 
     times: np.ndarray
@@ -186,6 +194,8 @@ class Solution:
     converged: bool | None = None
     residual: float | None = None
     time_to_reach: np.ndarray | None = field(default=None, repr=False)
+    device_bytes: dict[str, int] | None = field(default=None, repr=False)
+    sharding: _sh.ShardPlan | None = None
 
     @property
     def final(self) -> np.ndarray:
@@ -207,9 +217,14 @@ class _Program:
     dtype: str
 
 
-def _alpha_grid(dynamics: Dynamics, grid: Grid, dtype) -> list:
-    """Global partial bounds at every node: list of ndim arrays of the grid's shape."""
-    b = _gridmap(dynamics.partial_bounds, grid.ndim)(grid_ops.states(grid, dtype)).astype(dtype)
+def _states(grid: Grid, dtype, plan):
+    """The nodes (of this block, under a sharded solve)."""
+    return grid_ops.states(grid, dtype) if plan is None else _sh.local_states(grid, dtype, plan)
+
+
+def _alpha_grid(dynamics: Dynamics, grid: Grid, dtype, plan=None) -> list:
+    """Global partial bounds at every node: list of ndim arrays of the grid's (block's) shape."""
+    b = _gridmap(dynamics.partial_bounds, grid.ndim)(_states(grid, dtype, plan)).astype(dtype)
     return [b[..., i] for i in range(grid.ndim)]
 
 
@@ -221,18 +236,40 @@ def _gridmap(fn, nd: int):
     return fn
 
 
-def _make_rhs(dynamics: Dynamics, grid: Grid, prog: _Program, alpha):
+def _make_rhs(dynamics: Dynamics, grid: Grid, prog: _Program, alpha, plan=None):
+    """``Hhat`` (``min(0, Hhat)`` for a tube) of a grid-shaped V; under a sharded solve
+    (``plan``) of this block's V, with ghost cells from the neighbours (`sharding.pad`)."""
     scheme, width = SCHEMES[prog.scheme]
     dtype = jnp.dtype(prog.dtype)
-    xs = grid_ops.states(grid, dtype)
+    xs = _states(grid, dtype, plan)
     nd = grid.ndim
     ham = _gridmap(dynamics.hamiltonian, nd)
+    pads = []
+    for i in range(nd):
+        bc = _bc.periodic if grid.periodic[i] else _bc.BOUNDARIES[prog.boundary]
+        split = plan.split(i) if plan is not None else None
+        if split is not None:
+            bc = functools.partial(
+                _sh.pad,
+                split=split,
+                boundary=_bc.BOUNDARIES[prog.boundary],
+                periodic=grid.periodic[i],
+            )
+        pads.append(bc)
+    real = _sh.mask(grid, plan) if plan is not None else None
+
+    def box(a, op):
+        """The whole grid's min or max of a gradient component (real nodes only when sharded)."""
+        if plan is None:
+            return op(a)
+        fill = jnp.inf if op is jnp.min else -jnp.inf
+        local = op(a if real is None else jnp.where(real, a, fill))
+        return _sh.all_min(local, plan) if op is jnp.min else lax.pmax(local, plan.names)
 
     def rhs(v):
         left, right = [], []
         for i in range(nd):
-            pad = _bc.periodic if grid.periodic[i] else _bc.BOUNDARIES[prog.boundary]
-            pl, pr = scheme(pad(v, i, width), i, grid.spacing[i])
+            pl, pr = scheme(pads[i](v, i, width), i, grid.spacing[i])
             left.append(pl)
             right.append(pr)
         pavg = jnp.stack([(a + b) * 0.5 for a, b in zip(left, right)], axis=-1)
@@ -241,8 +278,8 @@ def _make_rhs(dynamics: Dynamics, grid: Grid, prog: _Program, alpha):
             lo = [jnp.minimum(a, b) for a, b in zip(left, right)]
             hi = [jnp.maximum(a, b) for a, b in zip(left, right)]
             if prog.dissipation == "local":  # LLF: the whole grid's gradient box at every node
-                lo = [jnp.broadcast_to(jnp.min(a), a.shape) for a in lo]
-                hi = [jnp.broadcast_to(jnp.max(a), a.shape) for a in hi]
+                lo = [jnp.broadcast_to(box(a, jnp.min), a.shape) for a in lo]
+                hi = [jnp.broadcast_to(box(a, jnp.max), a.shape) for a in hi]
             b = _gridmap(dynamics.local_partial_bounds, nd)(
                 xs, jnp.stack(lo, -1), jnp.stack(hi, -1)
             ).astype(dtype)
@@ -257,13 +294,14 @@ def _make_rhs(dynamics: Dynamics, grid: Grid, prog: _Program, alpha):
     return rhs
 
 
-def _advance_impl(dynamics, grid, prog, v, ttr, tau0, n, dt_max, last, aux):
+def _advance_impl(dynamics, grid, prog, v, ttr, tau0, n, dt_max, last, aux, plan=None):
     """``n`` steps from tau0: ``n - 1`` full CFL steps ``dt_max`` and a last one of ``last`` (the
     schedule of ToolboxLS and hj_reachability; `_schedule` computes ``n`` and ``last`` on the host
-    in float64, so no step count is formed in the solve's dtype or in int32 arithmetic)."""
+    in float64, so no step count is formed in the solve's dtype or in int32 arithmetic).
+    With ``plan`` it runs on one block inside `shard_map` (`_advance_sharded`)."""
     dtype = jnp.dtype(prog.dtype)
-    alpha = _alpha_grid(dynamics, grid, dtype) if prog.dissipation == "global" else None
-    rhs = _make_rhs(dynamics, grid, prog, alpha)
+    alpha = _alpha_grid(dynamics, grid, dtype, plan) if prog.dissipation == "global" else None
+    rhs = _make_rhs(dynamics, grid, prog, alpha, plan)
     integrate = INTEGRATORS[prog.integrator]
 
     def body(k, carry):
@@ -288,6 +326,24 @@ def _advance_impl(dynamics, grid, prog, v, ttr, tau0, n, dt_max, last, aux):
 _advance = jax.jit(_advance_impl, static_argnums=(0, 1, 2))
 
 
+def _block_specs(plan, prog, aux):
+    blk, rep = plan.spec(), _sh.PartitionSpec()
+    return blk, rep, (blk if prog.track_ttr else rep), {k: blk for k in aux}
+
+
+@functools.partial(jax.jit, static_argnums=(0, 1, 2, 3))
+def _advance_sharded(plan, dynamics, grid, prog, v, ttr, tau0, n, dt_max, last, aux):
+    """`_advance_impl` on every block of the plan's mesh (`hjreach.solver.sharding`)."""
+    blk, rep, t_spec, a_spec = _block_specs(plan, prog, aux)
+    f = functools.partial(_advance_impl, dynamics, grid, prog, plan=plan)
+    return jax.shard_map(
+        f,
+        mesh=plan.mesh(),
+        in_specs=(blk, t_spec, rep, rep, rep, rep, a_spec),
+        out_specs=(blk, t_spec),
+    )(v, ttr, tau0, n, dt_max, last, aux)
+
+
 def _converge_impl(
     dynamics,
     grid,
@@ -303,14 +359,29 @@ def _converge_impl(
     margin,
     max_checks,
     aux,
+    plan=None,
 ):
     """Chunks of `check_every` steps until the interior rate is below both ``tol`` and ``rtol``
-    times the largest rate seen so far (``peak``), or n_total steps, or max_checks chunks."""
+    times the largest rate seen so far (``peak``), or n_total steps, or max_checks chunks.
+    With ``plan`` it runs on one block inside `shard_map`: the interior maxima are masked block
+    maxima reduced over the mesh, so every block takes the same decision."""
     dtype = jnp.dtype(prog.dtype)
     dummy = jnp.zeros((), dtype)
     sl = tuple(
         slice(None) if p else slice(margin, n - margin) for p, n in zip(grid.periodic, grid.shape)
     )
+    if plan is None:
+
+        def interior_max(a, b=None):
+            return jnp.max(jnp.abs(a[sl] - b[sl]) if b is not None else jnp.abs(a[sl]))
+
+    else:
+        inner = _sh.mask(grid, plan, margin)
+
+        def interior_max(a, b=None):
+            x = jnp.abs(a - b) if b is not None else jnp.abs(a)
+            x = x if inner is None else jnp.where(inner, x, jnp.zeros((), x.dtype))
+            return _sh.all_max(jnp.max(x), plan)
 
     def cond(c):
         _, step, _, _, done, checks = c
@@ -320,12 +391,12 @@ def _converge_impl(
         v, step, rate, peak, done, checks = c
         k = jnp.minimum(check_every, n_total - step)
         tau0 = step.astype(dtype) * dt
-        v1, _ = _advance_impl(dynamics, grid, prog, v, dummy, tau0, k, dt, dt, aux)
+        v1, _ = _advance_impl(dynamics, grid, prog, v, dummy, tau0, k, dt, dt, aux, plan)
         span = k.astype(dtype) * dt
-        rate = jnp.max(jnp.abs(v1[sl] - v[sl])) / span
+        rate = interior_max(v1, v) / span
         peak = jnp.maximum(peak, rate)
         # below the dtype's round-off of the values over the span: as stopped as it can be
-        floor = 16 * jnp.finfo(dtype).eps * jnp.max(jnp.abs(v1[sl])) / span
+        floor = 16 * jnp.finfo(dtype).eps * interior_max(v1) / span
         done = (rate < tol) & ((rate <= rtol * peak) | (rate <= floor))
         return v1, step + k, rate, peak, done, checks + 1
 
@@ -342,6 +413,39 @@ def _converge_impl(
 
 
 _converge = jax.jit(_converge_impl, static_argnums=(0, 1, 2, 11))
+
+
+@functools.partial(jax.jit, static_argnums=(0, 1, 2, 3, 12))
+def _converge_sharded(plan, dynamics, grid, prog, v, *args):
+    """`_converge_impl` on every block of the plan's mesh (scalars replicated)."""
+    blk, rep, _, a_spec = _block_specs(plan, prog, args[-1])
+    step0, dt, n_total, check_every, tol, rtol, peak0, margin, max_checks, aux = args
+
+    def f(v, step0, dt, n_total, check_every, tol, rtol, peak0, max_checks, aux):
+        return _converge_impl(
+            dynamics,
+            grid,
+            prog,
+            v,
+            step0,
+            dt,
+            n_total,
+            check_every,
+            tol,
+            rtol,
+            peak0,
+            margin,
+            max_checks,
+            aux,
+            plan=plan,
+        )
+
+    return jax.shard_map(
+        f,
+        mesh=plan.mesh(),
+        in_specs=(blk, *([rep] * 8), a_spec),
+        out_specs=(blk, rep, rep, rep, rep),
+    )(v, step0, dt, n_total, check_every, tol, rtol, peak0, max_checks, aux)
 
 
 # ------------------------------------------------------------------------------------------------
@@ -421,20 +525,59 @@ def _derived_bounds(dynamics: Dynamics) -> bool:
     )
 
 
-def _cfl_dt(dynamics, grid, prog, cfl, zero_step: float) -> float:
+@functools.partial(jax.jit, static_argnums=(0, 1, 2, 3))
+def _rate_sharded(plan, dynamics, grid, dtype, spacing):
+    """``max_x sum_i alpha_i(x) / dx_i`` in float64 (alpha in the solve's dtype, as `_cfl_dt`
+    computes it on the host), whether every bound is finite and whether one is negative: block
+    reductions over the mesh, so no device holds more than its block of alpha. ``spacing`` is an
+    argument, not a constant, so XLA divides as numpy does (by a constant it would multiply by
+    the reciprocal, and the step would differ from the unsharded one in the last bit)."""
+
+    def f(spacing):
+        alpha = [a.astype(jnp.float64) for a in _alpha_grid(dynamics, grid, dtype, plan)]
+        real = _sh.mask(grid, plan)
+
+        def keep(x, fill):
+            return x if real is None else jnp.where(real, x, fill)
+
+        finite = jnp.stack([jnp.all(keep(jnp.isfinite(a), True)) for a in alpha]).all()
+        negative = jnp.stack([jnp.any(keep(a < 0, False)) for a in alpha]).any()
+        rate = jnp.max(keep(sum(a / spacing[i] for i, a in enumerate(alpha)), 0.0))
+        return (
+            _sh.all_max(rate, plan),
+            _sh.all_min(finite.astype(jnp.int32), plan),
+            lax.pmax(negative.astype(jnp.int32), plan.names),
+        )
+
+    rep = _sh.PartitionSpec()
+    return jax.shard_map(f, mesh=plan.mesh(), in_specs=(rep,), out_specs=(rep, rep, rep))(spacing)
+
+
+def _cfl_dt(dynamics, grid, prog, cfl, zero_step: float, plan=None) -> float:
     """The CFL step (s); ``zero_step`` where every partial bound is zero (H does not depend on
     grad V, so V is constant and any step is exact); NaN where a bound is not finite."""
     dtype = jnp.dtype(prog.dtype)
-    alpha = jax.jit(_alpha_grid, static_argnums=(0, 1, 2))(dynamics, grid, dtype)
-    alpha = [np.asarray(a, dtype=np.float64) for a in alpha]
-    if not all(np.all(np.isfinite(a)) for a in alpha):
+    if plan is None:
+        alpha = jax.jit(_alpha_grid, static_argnums=(0, 1, 2))(dynamics, grid, dtype)
+        alpha = [np.asarray(a, dtype=np.float64) for a in alpha]
+        finite = all(np.all(np.isfinite(a)) for a in alpha)
+        negative = finite and any(np.any(a < 0) for a in alpha)
+    else:
+        with jax.enable_x64(True):
+            spacing = np.asarray(grid.spacing, np.float64)
+            rate_j, finite_j, negative_j = _rate_sharded(plan, dynamics, grid, dtype, spacing)
+        finite, negative = bool(finite_j), bool(negative_j)
+    if not finite:
         return float("nan")
-    if any(np.any(a < 0) for a in alpha):
+    if negative:
         raise ConfigError(
             f"{type(dynamics).__name__}.partial_bounds",
             "returned negative values (they bound |dH/dp_i| and must be >= 0)",
         )
-    rate = np.max(sum(a / d for a, d in zip(alpha, grid.spacing)))
+    if plan is None:
+        rate = np.max(sum(a / d for a, d in zip(alpha, grid.spacing)))
+    else:
+        rate = float(rate_j)
     if rate == 0.0:
         return float(zero_step)
     return float(cfl / rate)
@@ -501,46 +644,71 @@ def _nan_solution(grid, times, kind, dynamics, dt, throw):
     return np.full((len(times), *grid.shape), np.nan)
 
 
-def _run_intervals(dynamics, grid, prog, settings, v0, aux, times, progress, throw, kind):
+def _plan(sharding, grid, settings) -> _sh.ShardPlan | None:
+    """The solve's `ShardPlan` (``sharding``, else the `use_sharding` default); None: unsharded."""
+    if sharding is None:
+        sharding = _sh.current()
+    if sharding is not None and not isinstance(sharding, Sharding):
+        raise ConfigError(
+            "sharding",
+            f"expected hjreach.solver.sharding.Sharding, got {type(sharding).__name__}",
+        )
+    return _sh.plan(sharding, grid, SCHEMES[settings.scheme][1])
+
+
+def _run_intervals(dynamics, grid, prog, settings, v0, aux, times, progress, throw, kind, shard):
     t_start = _time.perf_counter()
     dtype = jnp.dtype(prog.dtype)
     spans = np.diff(np.concatenate([[0.0], times]))
-    dt = _cfl_dt(dynamics, grid, prog, settings.cfl, zero_step=max(float(spans.max()), 1.0))
+    dt = _cfl_dt(
+        dynamics, grid, prog, settings.cfl, zero_step=max(float(spans.max()), 1.0), plan=shard
+    )
     if not np.isfinite(dt):
         values = _nan_solution(grid, times, kind, dynamics, dt, throw)
         ttr = np.full(grid.shape, np.nan) if prog.track_ttr else None
-        return values, ttr, dt, 0, "nan", _time.perf_counter() - t_start
+        return values, ttr, dt, 0, "nan", _time.perf_counter() - t_start, None
     plan = [_schedule(float(sp), dt) for sp in spans]
     _check_steps(sum(n for n, _ in plan), "times", dt)
-    v = jnp.asarray(v0, dtype)
+    if shard is None:
+        v = jnp.asarray(v0, dtype)
+        aux_j = {k: jnp.asarray(a, dtype) for k, a in aux.items()}
+        scalar = jnp.asarray
+        advance = _advance
+    else:  # blocks on the mesh; scalars as numpy (replicated, also across processes)
+        v = _sh.place(v0, shard, dtype)
+        aux_j = {k: _sh.place(a, shard, dtype) for k, a in aux.items()}
+        scalar = np.asarray
+        advance = functools.partial(_advance_sharded, shard)
     ttr = (
         jnp.where(v <= 0, jnp.asarray(0, dtype), jnp.asarray(jnp.inf, dtype))
         if prog.track_ttr
-        else jnp.zeros((), dtype)
+        else scalar(0, dtype)
     )
-    aux_j = {k: jnp.asarray(a, dtype) for k, a in aux.items()}
     outs, steps, tau, status = [], 0, 0.0, "ok"
-    bar = _progress_bar(progress, float(times[-1]), f"{kind} {grid.shape}")
+    on = f" on {shard.devices} devices" if shard is not None else ""
+    bar = _progress_bar(progress, float(times[-1]), f"{kind} {grid.shape}{on}")
     for t, (n, last) in zip(times, plan):
-        v, ttr = _advance(
+        v, ttr = advance(
             dynamics,
             grid,
             prog,
             v,
             ttr,
-            jnp.asarray(tau, dtype),
-            jnp.asarray(n, jnp.int32),
-            jnp.asarray(dt, dtype),
-            jnp.asarray(last, dtype),
+            scalar(tau, dtype),
+            scalar(n, jnp.int32),
+            scalar(dt, dtype),
+            scalar(last, dtype),
             aux_j,
         )
         steps += n
-        outs.append(v)
+        # sharded: each output goes to the host at once (the devices hold one V at a time)
+        outs.append(v if shard is None else _sh.to_host(v, shard))
         tau = float(t)
         if bar is not None:
             bar.update(tau - bar.n)
     if bar is not None:
         bar.close()
+    held = _sh.device_bytes(v, *([ttr] if prog.track_ttr else []), *aux_j.values())
     values = np.stack([np.asarray(o) for o in outs])
     if not np.all(np.isfinite(values)):
         bad = times[np.flatnonzero(~np.all(np.isfinite(values.reshape(len(times), -1)), axis=1))[0]]
@@ -550,14 +718,11 @@ def _run_intervals(dynamics, grid, prog, settings, v0, aux, times, progress, thr
                 f"non-finite values appeared in the {kind} solve by tau = {bad} "
                 f"(grid {grid.shape}, dt {dt:.3g}); check the dynamics for NaN/inf"
             )
-    return (
-        values,
-        (np.asarray(ttr) if prog.track_ttr else None),
-        dt,
-        steps,
-        status,
-        _time.perf_counter() - t_start,
-    )
+    if prog.track_ttr:
+        ttr = np.asarray(ttr) if shard is None else _sh.to_host(ttr, shard)
+    else:
+        ttr = None
+    return values, ttr, dt, steps, status, _time.perf_counter() - t_start, held
 
 
 def solve(
@@ -573,6 +738,7 @@ def solve(
     progress: bool = False,
     throw: bool = True,
     with_time_to_reach: bool = False,
+    sharding: Sharding | None = None,
 ) -> Solution:
     """Solve ``dV/dtau = H`` (see the module docstring) and return ``V`` at each horizon in ``times``.
 
@@ -582,7 +748,9 @@ def solve(
     ``V <- max(V, -o)`` for any kind), ``cost`` (``"max_cost"`` only; default ``l``).
     ``progress`` shows a tqdm bar over the horizon. ``with_time_to_reach`` (``"brt"`` and
     ``"reach_avoid"``) also fills ``Solution.time_to_reach`` with `time_to_reach`'s ``T(x)`` up to
-    the last horizon, from the same steps (the one algorithm for T).
+    the last horizon, from the same steps (the one algorithm for T). ``sharding`` splits the
+    grid over several devices (`hjreach.solver.sharding.Sharding`; default: the `use_sharding`
+    default, else none); the answer is the unsharded one up to float rounding.
 
     **Returns** a `Solution` (``values[k]`` at ``times[k]``). **Raises** `ConfigError` on bad
     input and `SolverError` if non-finite values appear (``throw=False`` returns status "nan").
@@ -595,9 +763,10 @@ def solve(
     settings, prog, v0, aux = _prepare(
         dynamics, grid, l, kind, settings, obstacle, cost, track_ttr=with_time_to_reach
     )
+    shard = _plan(sharding, grid, settings)
     with _x64(settings):
-        values, ttr, dt, steps, status, wall = _run_intervals(
-            dynamics, grid, prog, settings, v0, aux, times, progress, throw, kind
+        values, ttr, dt, steps, status, wall, held = _run_intervals(
+            dynamics, grid, prog, settings, v0, aux, times, progress, throw, kind, shard
         )
     if with_time_to_reach:
         horizon = float(times[-1])
@@ -616,6 +785,8 @@ def solve(
         steps=steps,
         wall_time=wall,
         time_to_reach=ttr,
+        device_bytes=held,
+        sharding=shard,
     )
 
 
@@ -629,12 +800,14 @@ def time_to_reach(
     obstacle: Array | None = None,
     progress: bool = False,
     return_solution: bool = False,
+    sharding: Sharding | None = None,
 ):
     """``T(x) = inf {tau <= horizon : V_brt(x, tau) <= 0}`` (``np.inf`` where never reached).
 
     The BRT (reach-avoid if ``obstacle`` is given) is solved to ``horizon``; the first crossing
     of ``V`` through 0 is located by linear interpolation in tau within the step. ``T = 0``
     where ``l <= 0``. Returns the numpy array, or ``(T, Solution)`` with ``return_solution``.
+    ``sharding`` as in `solve`.
     """
     horizon = float(horizon)
     if not (np.isfinite(horizon) and horizon > 0):
@@ -643,10 +816,11 @@ def time_to_reach(
     settings, prog, v0, aux = _prepare(
         dynamics, grid, l, kind, settings, obstacle, None, track_ttr=True
     )
+    shard = _plan(sharding, grid, settings)
     times = np.array([horizon])
     with _x64(settings):
-        values, ttr, dt, steps, status, wall = _run_intervals(
-            dynamics, grid, prog, settings, v0, aux, times, progress, True, kind
+        values, ttr, dt, steps, status, wall, held = _run_intervals(
+            dynamics, grid, prog, settings, v0, aux, times, progress, True, kind, shard
         )
     ttr = np.asarray(ttr, dtype=np.float64)
     ttr = np.where(ttr <= horizon * (1 + 1e-6), np.minimum(ttr, horizon), np.inf)
@@ -663,6 +837,8 @@ def time_to_reach(
         steps=steps,
         wall_time=wall,
         time_to_reach=ttr,
+        device_bytes=held,
+        sharding=shard,
     )
 
 
@@ -682,6 +858,7 @@ def solve_to_convergence(
     cost: Array | None = None,
     progress: bool = False,
     throw: bool = True,
+    sharding: Sharding | None = None,
 ) -> Solution:
     """Run ``kind`` until the interior rate ``max |dV/dtau|`` has stopped, or ``tau = max_time``.
 
@@ -693,7 +870,8 @@ def solve_to_convergence(
     or below the dtype's round-off (``16 eps max|V| / D``: a value that is already steady).
     Returns a `Solution` with ``times = [0, tau_end]``, ``values = [V(0), V(tau_end)]``,
     ``converged`` (True iff the test passed before ``max_time``), ``residual`` (the last rate) and
-    status ``"ok"``, ``"not_converged"`` or ``"nan"``.
+    status ``"ok"``, ``"not_converged"`` or ``"nan"``. ``sharding`` as in `solve` (the test's
+    maxima are reduced over all blocks, so every device stops at the same check).
     """
     tol, rtol, max_time = float(tol), float(rtol), float(max_time)
     if not (tol > 0 and np.isfinite(tol)):
@@ -710,10 +888,11 @@ def solve_to_convergence(
         )
     if check_every < 1:
         raise ConfigError("check_every", f"must be >= 1, got {check_every}")
+    shard = _plan(sharding, grid, settings)
     t_start = _time.perf_counter()
     with _x64(settings):
         dtype = jnp.dtype(prog.dtype)
-        dt_max = _cfl_dt(dynamics, grid, prog, settings.cfl, zero_step=max_time)
+        dt_max = _cfl_dt(dynamics, grid, prog, settings.cfl, zero_step=max_time, plan=shard)
         if not np.isfinite(dt_max):
             values = _nan_solution(grid, [0.0, 0.0], kind, dynamics, dt_max, throw)
             return Solution(
@@ -732,26 +911,33 @@ def solve_to_convergence(
         n_total = math.ceil(max_time / dt_max * (1 - 1e-6))
         _check_steps(n_total + check_every, "max_time", dt_max)
         dt = max_time / n_total
-        aux_j = {k: jnp.asarray(a, dtype) for k, a in aux.items()}
-        v = jnp.asarray(v0, dtype)
+        if shard is None:
+            aux_j = {k: jnp.asarray(a, dtype) for k, a in aux.items()}
+            v = jnp.asarray(v0, dtype)
+            scalar, converge = jnp.asarray, _converge
+        else:
+            aux_j = {k: _sh.place(a, shard, dtype) for k, a in aux.items()}
+            v = _sh.place(v0, shard, dtype)
+            scalar, converge = np.asarray, functools.partial(_converge_sharded, shard)
         step, rate, peak = 0, float("inf"), 0.0
-        bar = _progress_bar(progress, max_time, f"{kind} to convergence {grid.shape}")
+        on = f" on {shard.devices} devices" if shard is not None else ""
+        bar = _progress_bar(progress, max_time, f"{kind} to convergence {grid.shape}{on}")
         block = max(1, n_total // (check_every * 100)) if progress else n_total
         while True:
-            v, step_j, rate_j, peak_j, done_j = _converge(
+            v, step_j, rate_j, peak_j, done_j = converge(
                 dynamics,
                 grid,
                 prog,
                 v,
-                jnp.asarray(step, jnp.int32),
-                jnp.asarray(dt, dtype),
-                jnp.asarray(n_total, jnp.int32),
-                jnp.asarray(check_every, jnp.int32),
-                jnp.asarray(tol, dtype),
-                jnp.asarray(rtol, dtype),
-                jnp.asarray(peak, dtype),
+                scalar(step, jnp.int32),
+                scalar(dt, dtype),
+                scalar(n_total, jnp.int32),
+                scalar(check_every, jnp.int32),
+                scalar(tol, dtype),
+                scalar(rtol, dtype),
+                scalar(peak, dtype),
                 margin,
-                jnp.asarray(block, jnp.int32),
+                scalar(block, jnp.int32),
                 aux_j,
             )
             step, rate, peak, done = int(step_j), float(rate_j), float(peak_j), bool(done_j)
@@ -767,7 +953,8 @@ def solve_to_convergence(
                 )
             else:
                 bar.close()
-        final = np.asarray(v)
+        held = _sh.device_bytes(v, *aux_j.values())
+        final = np.asarray(v) if shard is None else _sh.to_host(v, shard)
     converged = done
     status = "ok" if converged else "not_converged"
     if not np.all(np.isfinite(final)):
@@ -789,4 +976,6 @@ def solve_to_convergence(
         wall_time=_time.perf_counter() - t_start,
         converged=converged,
         residual=rate,
+        device_bytes=held,
+        sharding=shard,
     )
