@@ -43,7 +43,8 @@ MODELS = (
     "mountaincar",
 )  # = synth.pipeline.PIPELINES (a test holds them equal)
 DEMOS = ("mountaincar", "quad10d")
-CAMPAIGNS = ("mountaincar", "quad10d", "battery", "patrol")  # = studies.campaign.SCENARIOS
+# = studies.campaign.SCENARIOS
+CAMPAIGNS = ("mountaincar", "quad10d", "battery", "patrol", "planner")
 
 EXIT_OK, EXIT_CHECK, EXIT_USAGE, EXIT_INTERNAL = 0, 1, 2, 3
 EXIT_INTERRUPT, EXIT_PIPE = 130, 141

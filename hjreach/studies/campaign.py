@@ -48,6 +48,7 @@ SCENARIOS: dict[str, str] = {
     "quad10d": "hjreach.studies.quad10d.campaign:make_scenario",
     "battery": "hjreach.studies.patrol.campaign:make_battery_scenario",
     "patrol": "hjreach.studies.patrol.campaign:make_patrol_scenario",
+    "planner": "hjreach.studies.patrol.planning:make_planner_scenario",
 }
 
 

@@ -4,5 +4,7 @@ planner (a waypoint planner behind a contract) → battery module (AC forwards t
 landing plan, DM on the battery artifact) → motion-primitive module (the quad10d study's SE3 AC on
 the plan, its tracking SC, DM on the quad10d artifact). Modules: `battery` (power model, plant,
 nodes, rules), `motion` (the plan-following AC and its landing profile), `planner`, `stack` (the
-study: build, run, the two comparison tables and figures), `campaign` (the two campaign scenarios).
+study: build, run, the two comparison tables and figures), `campaign` (the two campaign scenarios),
+`sampling` (OMPL's RRT* as a buggy third-party planner behind the segment topic's contract, §5.3)
+and `planning` (its campaign scenario, table and figure).
 """

@@ -204,7 +204,9 @@ class PatrolScenario:
         fall = r.collisions > 0 or r.empty
         outcome = "fall" if fall else ("goal" if r.landed else "timeout")
         extra = {
-            k: qc._plain(v) for k, v in asdict(r).items() if k not in ("battery", "motion", "rule")
+            k: qc._plain(v)
+            for k, v in asdict(r).items()
+            if k not in ("battery", "motion", "rule", "wall_s")
         }
         patrol = r.duration if r.landing_start is None else min(r.duration, r.landing_start)
         extra["patrol_steps"] = round(patrol / dt)

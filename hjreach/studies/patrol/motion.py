@@ -7,6 +7,7 @@ from the plan topic instead of a route of its own:
 - a patrol point (``kind`` = PATROL): a min-snap segment from the measured position and velocity to
   the point, ending at rest there, replanned when the plan changes, when the drone is more than
   `ACConfig.replan_error` from the segment (after an SC episode) or when the segment has run out;
+  its mean speed is ``ACConfig.v_avg``, or the sampling planner's segment speed (``speed_of``);
 - a landing spot (``kind`` = LANDING, the battery SC's plan): a trapezoidal vertical profile
   (`Descent`: from rest, accelerate to the descent speed, decelerate to rest at the spot's
   altitude) while a min-snap segment brings the drone over the spot horizontally at
@@ -24,7 +25,7 @@ SC episodes that interrupt a landing.
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 
 import numpy as np
@@ -123,6 +124,7 @@ class PlanAC:
         plan_topic: str,
         cmd_topic: str,
         landing_speed: float = 0.3,
+        speed_of: Callable[[Mapping[str, np.ndarray]], float] | None = None,
     ):
         from rotorpy.controllers.quadrotor_control import SE3Control
 
@@ -132,6 +134,8 @@ class PlanAC:
         self.odom_topic, self.plan_topic, self.cmd_topic = odom_topic, plan_topic, cmd_topic
         self.wps = np.asarray(cfg.waypoints, float)  # what FaultyAC reads (no route of its own)
         self.landing_speed = float(landing_speed)
+        # the patrol speed: the config's, or read from the inputs (the sampling planner's segment)
+        self.speed_of = speed_of
 
     def init(self) -> dict:
         return {"t": 0.0, "plan": None, "seg": None, "t_plan": 0.0, "start": None}
@@ -179,7 +183,8 @@ class PlanAC:
             late = plan[3] != LANDING and seg is not None and t - st["t_plan"] > seg.t_keyframes[-1]
             replan = late or np.linalg.norm(p - ref) > self.cfg.replan_error
         if replan:
-            goal, speed = plan[:3].copy(), self.cfg.v_avg
+            goal = plan[:3].copy()
+            speed = self.cfg.v_avg if self.speed_of is None else float(self.speed_of(inputs))
             if plan[3] == LANDING:  # slowly over the spot, the descent from here
                 goal[2], speed = p[2], self.landing_speed
                 v = np.r_[v[:2], 0.0]
