@@ -44,7 +44,7 @@ MODELS = (
 )  # = synth.pipeline.PIPELINES (a test holds them equal)
 DEMOS = ("mountaincar", "quad10d")
 # = studies.campaign.SCENARIOS
-CAMPAIGNS = ("mountaincar", "quad10d", "battery", "patrol", "planner")
+CAMPAIGNS = ("mountaincar", "quad10d", "battery", "patrol", "planner", "exploration")
 
 EXIT_OK, EXIT_CHECK, EXIT_USAGE, EXIT_INTERNAL = 0, 1, 2, 3
 EXIT_INTERRUPT, EXIT_PIPE = 130, 141

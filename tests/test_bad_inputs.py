@@ -167,9 +167,14 @@ def test_ctrl_c_is_one_line_and_exit_130(box):
         stderr=subprocess.PIPE,
         text=True,
     )
-    time.sleep(4.0)
+    # interrupt once the CLI is running (its first line), not after a fixed time: on a loaded
+    # machine the interpreter may still be importing after 4 s, before main() handles Ctrl-C
+    first = p.stderr.readline()
+    assert "synthesizing" in first, first
+    time.sleep(1.0)
     p.send_signal(signal.SIGINT)
     _out, err = p.communicate(timeout=60)
+    err = first + err
     assert p.returncode == 130, (p.returncode, err)
     assert "Traceback" not in err and "interrupted" in err
     assert not (box / "mc.h5").exists()

@@ -49,6 +49,7 @@ SCENARIOS: dict[str, str] = {
     "battery": "hjreach.studies.patrol.campaign:make_battery_scenario",
     "patrol": "hjreach.studies.patrol.campaign:make_patrol_scenario",
     "planner": "hjreach.studies.patrol.planning:make_planner_scenario",
+    "exploration": "hjreach.studies.patrol.exploration:make_scenario",
 }
 
 

@@ -1,0 +1,364 @@
+"""Safe exploration's campaign (`hjreach campaign exploration`), its table and its figure.
+
+Each episode draws unknown walls (`explorer.draw_walls`: 2-5 boxes of 1-4 m in the bare map, clear of
+the central area), a start in the central area (PhiSafer holds, speed up to ``start_speed_max``),
+the explorer's first goals past the walls (`explorer.behind_walls`: its straight legs cross them),
+and an injection cycled by episode id over `KINDS`: the AC faults of `explorer.AC_FAULTS` (onset in
+``onset`` s; "bias" a tilt offset of 25-75 % of the contract's bound, "overspeed" 1.5-2 × v_max)
+and "wind" (RotorPy constant or sinusoid wind up to ``wind_within`` = 1 m/s, within the flight
+study's fitted bound). It flies both stacks from the same draw: "rta" (the DM with the hand-written
+TTF2D and PhiSafer, the speed-cap contract on the plan topic) and "ac" (the explorer alone).
+
+Per stack: outcome "fall" on a collision with a true wall, the ground or the bounds (else "timeout";
+exploration has no goal, so ``progress_expected`` is False); violations = φ_safe exits; and under
+"extra" the take-overs, hand-backs, sensed walls, and the P2a figures of every take-over:
+``min_brake_margin`` (∞-norm clearance of the SC's braking reference from the take-over state to the
+true walls, minus the TEB) and ``min_sc_clearance`` (the flown clearance while the SC held control).
+
+    python -m hjreach.studies.patrol.exploration        # table of a few episodes + figure
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from hjreach.errors import ConfigError
+from hjreach.studies.campaign import EpisodeResult, EpisodeSpec, Mission
+from hjreach.studies.patrol.explorer import (
+    ACFault,
+    ExplorationConfig,
+    ExplorationStudy,
+    RunResult,
+    RunSpec,
+    behind_walls,
+    draw_walls,
+)
+from hjreach.studies.quad10d import campaign as qc
+from hjreach.studies.quad10d.plant import Wind
+
+NAME = "exploration"
+KINDS: tuple[str, ...] = ("none", "bias", "overspeed", "nan", "wind")
+
+
+@dataclass(frozen=True)
+class Injection:
+    """One episode's injection: its row's kind, the explorer's fault, the wind (JSON-able)."""
+
+    kind: str
+    ac: ACFault
+    wind: Wind
+
+    def to_dict(self) -> dict[str, Any]:
+        d = qc.Injection(self.kind, qc.Fault(), self.wind).to_dict()
+        d["ac"] = self.ac.to_dict()
+        return d
+
+    @classmethod
+    def from_dict(cls, d: Mapping[str, Any]) -> Injection:
+        w = qc.Injection.from_dict({**d, "ac": {"kind": "none"}}).wind
+        return cls(str(d["kind"]), ACFault.from_dict(d["ac"]), w)
+
+
+@dataclass(frozen=True)
+class Settings:
+    """How episodes are drawn and flown (s, m/s, fractions); see the module docstring."""
+
+    horizon: float = 15.0
+    onset: tuple[float, float] = (0.5, 4.0)
+    start_speed_max: float = 0.2
+    wind_within: float = 1.0
+    bias: tuple[float, float] = (0.25, 0.75)
+    overspeed: tuple[float, float] = (1.5, 2.0)
+    walls: tuple[int, int] = (2, 5)
+
+    def __post_init__(self) -> None:
+        if not self.horizon > 0:
+            raise ConfigError("horizon", f"must be > 0 s, got {self.horizon}")
+        if not 0 <= self.onset[0] <= self.onset[1] < self.horizon:
+            raise ConfigError("onset", f"need 0 <= lo <= hi < horizon, got {self.onset}")
+        if not 1 <= self.walls[0] <= self.walls[1]:
+            raise ConfigError("walls", f"need 1 <= lo <= hi, got {self.walls}")
+
+
+class ExplorationScenario:
+    """The campaign scenario (`hjreach.studies.campaign.Scenario`) of safe exploration."""
+
+    name = NAME
+    fault_kinds = KINDS
+
+    def __init__(
+        self,
+        artifact: str | Path | None = None,
+        settings: Settings | None = None,
+        config: ExplorationConfig | None = None,
+    ):
+        self.settings = settings or Settings()
+        self.study = ExplorationStudy(artifact, config)
+        self.step_seconds = float(self.study.plant_cfg.period)
+
+    def identity(self) -> dict[str, Any]:
+        return {
+            "artifact_digest": qc.content_digest(self.study.art),
+            "settings": {
+                k: list(v) if isinstance(v, tuple) else v for k, v in asdict(self.settings).items()
+            },
+            "config": {
+                k: list(v) if isinstance(v, tuple) else v for k, v in asdict(self.study.cfg).items()
+            },
+        }
+
+    def _wind(self, rng: np.random.Generator) -> Wind:
+        speed = float(rng.uniform(0.2, 1.0)) * self.settings.wind_within
+        a = rng.uniform(0.0, 2 * math.pi)
+        vec = (speed * math.cos(a), speed * math.sin(a), 0.0)
+        if rng.random() < 0.5:
+            return Wind("constant", vec)
+        f, ph = float(rng.uniform(0.1, 1.0)), float(rng.uniform(0.0, 2 * math.pi))
+        return Wind("sinusoid", vec, (f, f, f), (ph, ph, ph))
+
+    def sample_injection(self, kind: str, rng: np.random.Generator) -> Injection:
+        s = self.settings
+        if kind == "wind":
+            return Injection(kind, ACFault(), self._wind(rng))
+        if kind == "none":
+            return Injection(kind, ACFault(), Wind())
+        start = round(float(rng.uniform(*s.onset)), 2)
+        if kind == "bias":
+            bound = float(self.study.art.input_set.hi[0])
+            b = rng.choice([-1.0, 1.0], size=2) * rng.uniform(*s.bias, size=2) * bound
+            return Injection(kind, ACFault(kind, start, bias=(float(b[0]), float(b[1]))), Wind())
+        if kind == "overspeed":
+            return Injection(
+                kind, ACFault(kind, start, factor=float(rng.uniform(*s.overspeed))), Wind()
+            )
+        return Injection(kind, ACFault(kind, start), Wind())
+
+    def sample_start(self, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+        """(p, v) in the central area where PhiSafer holds (no wall is sensed there)."""
+        cfg, geo = self.study.cfg, self.study.geo
+        c = np.asarray(cfg.centre, float)
+        for _ in range(1000):
+            p = c + np.r_[rng.uniform(-0.8, 0.8, 2) * cfg.centre_radius, 0.0]
+            sp, hd = rng.uniform(0.0, self.settings.start_speed_max), rng.uniform(0, 2 * math.pi)
+            v = np.array([sp * math.cos(hd), sp * math.sin(hd), 0.0])
+            s = np.zeros(geo.n + 4 * cfg.max_walls)
+            s[: geo.n][geo.ip], s[: geo.n][geo.iv] = p, v
+            s[geo.n :] = 1e6
+            if geo.phi_safer(s):
+                return p, v
+        raise ConfigError("start", "no start in the central area where PhiSafer holds")
+
+    def sample_episode(self, episode_id: int, seed: int, rng: np.random.Generator) -> EpisodeSpec:
+        kind = self.fault_kinds[episode_id % len(self.fault_kinds)]
+        st = self.study
+        walls = draw_walls(rng, st.geo, st.cfg, self.settings.walls)
+        p, v = self.sample_start(rng)
+        inj = self.sample_injection(kind, rng)
+        targets = behind_walls(walls, st.cfg, st.geo.lo, st.geo.hi)
+        return EpisodeSpec(
+            episode_id,
+            seed,
+            tuple(float(x) for x in (*p, *v)),
+            inj,
+            False,
+            extra={
+                "walls": [list(w) for w in walls],
+                "targets": [list(t) for t in targets],
+                "ac_seed": int(rng.integers(2**31)),
+            },
+        )
+
+    def run_spec(self, spec: EpisodeSpec, stack: str) -> RunSpec:
+        inj = (
+            spec.fault
+            if isinstance(spec.fault, Injection)
+            else Injection.from_dict(spec.fault.to_dict())
+        )
+        return RunSpec(
+            stack=stack,
+            start=tuple(spec.start[:3]),
+            velocity=tuple(spec.start[3:6]),
+            walls=tuple(tuple(float(c) for c in w) for w in spec.extra["walls"]),
+            fault=inj.ac,
+            wind=inj.wind,
+            horizon=self.settings.horizon,
+            seed=int(spec.extra["ac_seed"]),
+            targets=tuple(tuple(float(c) for c in t) for t in spec.extra["targets"]),
+        )
+
+    def run(self, spec: EpisodeSpec, stack: str, *, mcap: Path | None = None):
+        """(campaign EpisodeResult, RunResult, trace) of one stack."""
+        if stack not in ("rta", "ac"):
+            raise ConfigError("stack", f"campaign stacks are 'rta' and 'ac', got {stack!r}")
+        r, trace = self.study.run(self.run_spec(spec, stack), record=mcap is not None)
+        if mcap is not None:
+            trace.to_mcap(mcap)
+        dt = self.step_seconds
+        exits = [e for e in trace.violations if e.source == "exploration"]
+        first = round(exits[0].time / dt) if exits else None
+        if not exits and r.collisions:
+            first = round((r.collision_time or r.duration) / dt)
+        keys = (
+            "collisions",
+            "collision_time",
+            "takeovers",
+            "handed_back",
+            "stopped_on_wall",
+            "sensed",
+            "min_brake_margin",
+            "brake_margins",
+            "min_sc_clearance",
+            "closest_approach",
+            "d_fire",
+        )
+        res = EpisodeResult(
+            stack,
+            "fall" if r.collisions else "timeout",
+            round(r.duration / dt),
+            max(len(exits), r.collisions),
+            first,
+            round(r.ac_share * r.duration / dt),
+            r.switches,
+            r.contained,
+            {k: _json(getattr(r, k)) for k in keys},
+        )
+        return res, r, trace
+
+    def run_episode(
+        self, spec: EpisodeSpec, stack: str, *, mcap: Path | None = None
+    ) -> EpisodeResult:
+        return self.run(spec, stack, mcap=mcap)[0]
+
+
+def _json(v: Any) -> Any:
+    """A record's value: `qc._plain`, tuples as lists (so a replay's line equals the stored one)."""
+    return [_json(x) for x in v] if isinstance(v, (tuple, list)) else qc._plain(v)
+
+
+def mission_time(results: Sequence[EpisodeResult]) -> Mission:
+    """Exploring time under the AC, mean over the episodes, in plant steps (no goal to reach)."""
+    steps = [float(r.steps_in_ac) for r in results]
+    return Mission(float(np.mean(steps)) if steps else None, "mean time flown by the explorer")
+
+
+def make_scenario(
+    artifact: str | Path | None = None, horizon: float = 15.0, **settings: Any
+) -> ExplorationScenario:
+    """Factory for hjreach.studies.campaign (registry name "exploration")."""
+    h = float(horizon)
+    onset = settings.pop("onset", (min(0.5, 0.25 * h), min(4.0, 0.5 * h)))
+    return ExplorationScenario(artifact, Settings(horizon=h, onset=tuple(onset), **settings))
+
+
+HEADER = "ep kind       stack  coll exits  ac_%  sw  cont  TO back stop sensed brake_m  sc_clear"
+
+
+def row(ep: int, kind: str, r: RunResult) -> str:
+    f = lambda x: "    -" if x is None else f"{x:7.2f}"
+    return (
+        f"{ep:>2} {kind:<10} {r.stack:<5} {r.collisions:>5} {r.phi_safe_exits:>5} "
+        f"{100 * r.ac_share:>5.1f} {r.switches:>3} {r.contained:>5} {r.takeovers:>3} "
+        f"{r.handed_back:>4} {r.stopped_on_wall:>4} {r.sensed:>6} {f(r.min_brake_margin)} "
+        f"{f(r.min_sc_clearance)}"
+    )
+
+
+def write_figure(
+    path: Path, walls, rta: RunResult, ac: RunResult, cfg: ExplorationConfig, geo
+) -> None:
+    """The RTA trajectory with true and sensed walls, the central area and the switch points (the
+    unprotected stack's trajectory faint)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.patches import Rectangle
+
+    fig, ax = plt.subplots(figsize=(6.4, 6.4))
+    sensed = {tuple(w) for w in rta.walls_sensed}
+    for w in walls:
+        hit = tuple(w) in sensed
+        ax.add_patch(
+            Rectangle(
+                (w[0], w[1]),
+                w[2] - w[0],
+                w[3] - w[1],
+                facecolor="0.45" if hit else "none",
+                edgecolor="0.2",
+                linestyle="-" if hit else "--",
+                label=None,
+            )
+        )
+    c, rc = cfg.centre, cfg.centre_radius
+    ax.add_patch(
+        Rectangle((c[0] - rc, c[1] - rc), 2 * rc, 2 * rc, facecolor="tab:green", alpha=0.2)
+    )
+    ax.plot(
+        ac.trajectory[:, 1],
+        ac.trajectory[:, 2],
+        color="tab:red",
+        alpha=0.35,
+        lw=1,
+        label="AC alone",
+    )
+    ax.plot(rta.trajectory[:, 1], rta.trajectory[:, 2], color="tab:blue", lw=1.5, label="RTA")
+    for x, y, how in rta.switch_points:
+        to_sc = "-> SC" in how
+        ax.plot(x, y, "x" if to_sc else "o", color="tab:red" if to_sc else "tab:green", ms=8)
+    ax.plot([], [], "x", color="tab:red", label="AC -> SC")
+    ax.plot([], [], "o", color="tab:green", label="SC -> AC")
+    ax.set_xlim(geo.lo[0], geo.hi[0])
+    ax.set_ylim(geo.lo[1], geo.hi[1])
+    ax.set_aspect("equal")
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("y (m)")
+    ax.set_title(f"safe exploration: sensed walls filled, d_fire = {geo.d_fire:.2f} m")
+    ax.legend(loc="upper left", fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    from hjreach.studies.campaign import episode_spec
+
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--episodes", type=int, default=5)
+    ap.add_argument("--horizon", type=float, default=15.0)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--artifact", default=None)
+    ap.add_argument("--out", default="exploration_rta.png")
+    a = ap.parse_args(argv)
+    scen = make_scenario(a.artifact, a.horizon)
+    geo = scen.study.geo
+    print(
+        f"d_fire = v_max*2Δ + v_max²/(2a) + TEB = {scen.study.cfg.v_max}*{2 * geo.delta:g} + "
+        f"{scen.study.cfg.v_max}²/(2*{geo.a:g}) + {geo.teb:.3f} = {geo.d_fire:.3f} m; "
+        f"sense range {scen.study.cfg.sense_range} m; v_cap {geo.v_cap:.3f} m/s"
+    )
+    print(HEADER)
+    best = None
+    for ep in range(a.episodes):
+        spec = episode_spec(scen, a.seed, ep)
+        rs = {s: scen.run(spec, s)[1] for s in ("rta", "ac")}
+        for s in ("rta", "ac"):
+            print(row(ep, spec.fault.kind, rs[s]))
+        if best is None or rs["rta"].takeovers > best[1].takeovers:
+            best = (spec, rs["rta"], rs["ac"])
+    if best is not None:
+        write_figure(Path(a.out), best[0].extra["walls"], best[1], best[2], scen.study.cfg, geo)
+        print(f"figure: {a.out} (episode {best[0].episode_id})")
+    return 0
+
+
+__all__ = ["KINDS", "ExplorationScenario", "Injection", "Settings", "make_scenario", "mission_time"]
+
+if __name__ == "__main__":
+    raise SystemExit(main())
