@@ -173,7 +173,9 @@ def test_ctrl_c_is_one_line_and_exit_130(box):
     assert "synthesizing" in first, first
     time.sleep(1.0)
     p.send_signal(signal.SIGINT)
-    _out, err = p.communicate(timeout=60)
+    # the interrupt lands when the main thread is back in Python: on a loaded machine one compiled
+    # DP sweep of the fine grid can hold it for a minute (measured under a CI run beside campaigns)
+    _out, err = p.communicate(timeout=300)
     err = first + err
     assert p.returncode == 130, (p.returncode, err)
     assert "Traceback" not in err and "interrupted" in err

@@ -316,7 +316,8 @@ def test_cli_run_serial_writes_table_json_and_plot(dask_result, cache, tmp_path,
 
 
 def test_model_without_campaign_gets_synthesis_columns_only(tmp_path):
-    """battery has no campaign scenario: the table has no AC share and nothing is recommended."""
+    """battery's campaign also needs the motion artifact at the same Δ, so tune-delta runs no
+    campaign for it: the table has no AC share and nothing is recommended."""
     res = T.tune(T.TuneConfig("battery", (0.2,), episodes=EPISODES))
     (row,) = res.rows
     assert res.campaign is None and row.well_formed and row.ac_share is None and row.episodes == 0

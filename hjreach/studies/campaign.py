@@ -53,6 +53,12 @@ SCENARIOS: dict[str, str] = {
 }
 
 
+#: Scenarios whose only artifact is their model's own, so `hjreach tune-delta MODEL` can run them on
+#: each Δ's artifact. The battery scenario also flies the motion primitives' artifact, whose Δ must
+#: equal the battery's (`PatrolStudy` refuses a mismatch), so its Δ is not swept alone.
+TUNABLE: frozenset[str] = frozenset({"mountaincar", "quad10d"})
+
+
 @runtime_checkable
 class Injected(Protocol):
     """What an episode injects (a fault in the AC or in its environment): a kind, a JSON form."""

@@ -11,8 +11,9 @@ Per Δ (in the model's time unit, `PipelineSpec.time_unit`, which the artifact s
    (`hjreach.cli.assess`: every check passes, φ_safe and PhiSafer above the model's minimum shares).
    Well-formedness alone decides whether a Δ may be recommended.
 3. **Campaign.** A short fault-injection campaign with that artifact (`hjreach.studies.campaign`,
-   the model's scenario in `SCENARIOS`, episodes drawn from (seed, id) exactly as `hjreach campaign`
-   draws them). Models without a campaign scenario (battery, for now) get the synthesis columns only.
+   the model's scenario when it is in `hjreach.studies.campaign.TUNABLE`, episodes drawn from
+   (seed, id) exactly as `hjreach campaign` draws them). Other models get the synthesis columns
+   only (battery: its campaign also flies the motion artifact, whose Δ must be the same).
 
 The table: Δ, P3 margin, PhiSafer share of φ_safe, AC share of mission time, mission time under RTA
 (the scenario's `mission_time`: the mean time to the goal, or for the quadrotor a loop's time from
@@ -541,9 +542,9 @@ def _read_cached(path: Path, model: str, delta: float) -> bytes | None:
 
 
 def _campaign_scenario(model: str) -> str | None:
-    from hjreach.studies.campaign import SCENARIOS
+    from hjreach.studies.campaign import TUNABLE
 
-    return model if model in SCENARIOS else None
+    return model if model in TUNABLE else None
 
 
 def _p3_margin(ev: Mapping[str, Any]) -> tuple[float | None, str]:

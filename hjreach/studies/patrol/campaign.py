@@ -238,24 +238,34 @@ def mission_time(results: Sequence[EpisodeResult]) -> Mission:
     )
 
 
-def _factory(scenario: str):
-    def make(
-        artifact: str | Path | None = None,
-        battery_artifact: str | Path | None = None,
-        horizon: float = 20.0,
-        **settings: Any,
-    ) -> PatrolScenario:
-        return PatrolScenario(
-            artifact,
-            battery_artifact,
-            Settings(scenario=scenario, horizon=float(horizon), **settings),
-        )
+def make_battery_scenario(
+    artifact: str | Path | None = None,
+    motion_artifact: str | Path | None = None,
+    horizon: float = 20.0,
+    **settings: Any,
+) -> PatrolScenario:
+    """Registry "battery": ``artifact`` is the battery artifact (``hjreach campaign battery
+    --artifact F``), ``motion_artifact`` the quad10d one (default: the shipped ones)."""
+    return PatrolScenario(
+        motion_artifact,
+        artifact,
+        Settings(scenario="battery", horizon=float(horizon), **settings),
+    )
 
-    return make
 
+def make_patrol_scenario(
+    artifact: str | Path | None = None,
+    battery_artifact: str | Path | None = None,
+    horizon: float = 20.0,
+    **settings: Any,
+) -> PatrolScenario:
+    """Registry "patrol": ``artifact`` is the motion-primitive (quad10d) artifact."""
+    return PatrolScenario(
+        artifact,
+        battery_artifact,
+        Settings(scenario="patrol", horizon=float(horizon), **settings),
+    )
 
-make_battery_scenario = _factory("battery")
-make_patrol_scenario = _factory("patrol")
 
 __all__ = [
     "BATTERY_KINDS",
