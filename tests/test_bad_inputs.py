@@ -9,7 +9,6 @@ import shutil
 import signal
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import pytest
@@ -167,11 +166,15 @@ def test_ctrl_c_is_one_line_and_exit_130(box):
         stderr=subprocess.PIPE,
         text=True,
     )
-    # interrupt once the CLI is running (its first line), not after a fixed time: on a loaded
-    # machine the interpreter may still be importing after 4 s, before main() handles Ctrl-C
-    first = p.stderr.readline()
-    assert "synthesizing" in first, first
-    time.sleep(1.0)
+    # interrupt once the solve is under way (the first progress line after "synthesizing"), not
+    # after a fixed time: on a loaded machine the interpreter may still be importing after 4 s,
+    # before main() handles Ctrl-C
+    seen: list[str] = []
+    while not any("synthesizing" in ln for ln in seen[:-1]):
+        line = p.stderr.readline()
+        assert line, f"the CLI ended before its progress started: {seen}"
+        seen.append(line)
+    first = "".join(seen)
     p.send_signal(signal.SIGINT)
     # the interrupt lands when the main thread is back in Python: on a loaded machine one compiled
     # DP sweep of the fine grid can hold it for a minute (measured under a CI run beside campaigns)
