@@ -146,11 +146,18 @@ def test_a_closed_pipe_is_not_a_traceback(box):
 
 def test_ctrl_c_is_one_line_and_exit_130(box):
     env = {**os.environ, "JAX_PLATFORMS": "cpu"}
+    # Python's Ctrl-C handler installed in the child as a terminal's SIGINT would find it: a parent
+    # that ignores SIGINT (a runner started in the background) passes the ignore on, and the CLI
+    # then rightly ignores Ctrl-C (measured: the synth ran to the end with exit 0)
+    launch = (
+        "import runpy, signal, sys; signal.signal(signal.SIGINT, signal.default_int_handler); "
+        "sys.argv[0] = 'hjreach'; runpy.run_module('hjreach.cli', run_name='__main__')"
+    )
     p = subprocess.Popen(
         [
             sys.executable,
-            "-m",
-            "hjreach.cli",
+            "-c",
+            launch,
             "synth",
             "mountaincar",
             "--delta",
