@@ -142,10 +142,24 @@ def test_episodes_are_drawn_in_phi_safe_and_phi_safer_and_deterministic(scen):
     assert episode_spec(scen, SEED, 0).start != episode_spec(scen, SEED + 1, 0).start
 
 
+def test_faults_are_transient_or_permanent_in_the_stated_share():
+    scen = make_scenario(horizon=10.0, kinds=["nan", "bias"], permanent=0.25)
+    durs = [episode_spec(scen, 0, i).fault.ac.duration for i in range(400)]
+    perm = sum(d == float("inf") for d in durs) / len(durs)
+    assert 0.18 < perm < 0.32  # binomial(400, 0.25): 0.25 +- 3.2 sigma
+    assert all(1.0 <= d <= 3.0 for d in durs if d != float("inf"))
+    none = make_scenario(horizon=10.0, kinds=["nan"], permanent=1.0)
+    assert all(episode_spec(none, 0, i).fault.ac.duration == float("inf") for i in range(20))
+
+
 def test_fault_and_injection_records_round_trip():
     for k in FAULT_KINDS:
         f = Fault(k, 1.5, bias=(0.1, -0.05), lag=7 if k == "delay" else 0, waypoint=2)
         assert Fault.from_dict(json.loads(json.dumps(f.to_dict()))) == f
+        g = Fault(k, 1.5, lag=7 if k == "delay" else 0, duration=2.25)
+        assert Fault.from_dict(json.loads(json.dumps(g.to_dict()))) == g
+    with pytest.raises(Exception, match="fault.duration"):
+        Fault("nan", 1.0, duration=0.0)
     assert set(FAULT_KINDS) < set(KINDS) and {"wind", "wind_beyond"} < set(KINDS)
     with pytest.raises(Exception, match="fault.kind"):
         Fault("gremlin")

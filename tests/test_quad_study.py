@@ -4,6 +4,7 @@ episodes of the three stacks with and without an injected AC fault."""
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -133,6 +134,20 @@ def test_rta_with_max_tilt_fault_does_not_collide_and_hands_back(study):
     assert r.handed_back >= r.sc_episodes - 1 >= 1
     sw = trace.switches("quad10d")
     assert sw[0].data["to"] == "AC" and [e.data["to"] for e in sw[1:3]] == ["SC", "AC"]
+
+
+def test_a_transient_nan_fault_ends_and_the_ac_gets_control_back(study):
+    # NaN over [1.0, 2.0) s: the contract drops it, the SC takes over at once; once the AC proposes
+    # valid commands again the DM hands back (the guard), and a permanent NaN never gets it back
+    spec = EpisodeSpec(stack="rta", start=(10.5, 10.0, 2.0), horizon=6.0, stop_when_visited=False)
+    glitch, _ = study.run(replace(spec, fault=Fault("nan", 1.0, duration=1.0)))
+    broken, trace = study.run(replace(spec, fault=Fault("nan", 1.0)))
+    for r in (glitch, broken):
+        assert r.collisions == 0 and r.phi_safe_exits == 0 and r.sc_episodes >= 1
+    assert glitch.handed_back == glitch.sc_episodes  # P2b after the glitch
+    assert glitch.ac_share > broken.ac_share + 0.3
+    sw = trace.switches("quad10d")
+    assert [e.data["to"] for e in sw] == ["AC", "SC"] and 1.0 <= sw[1].time <= 1.0 + 0.11
 
 
 def test_rta_nominal_flight_hands_back_every_episode(study):

@@ -13,7 +13,8 @@ min-snap segment from the measured position and velocity through the next two wa
 comes within `reach_radius` of its current target (the target then advances), (b) the measured
 position is more than `replan_error` from its plan (after an SC episode), or (c) the plan has run out.
 
-`FaultyAC` wraps it with an injected `Fault` from ``start`` seconds on (the tests, the study and the
+`FaultyAC` wraps it with an injected `Fault` from ``start`` seconds on, for ``duration`` seconds
+(permanent by default; the campaign draws transient and permanent ones) (the tests, the study and the
 campaign). "The bound" below is the AC's output contract: the box its commands are saturated to
 (``SE3WaypointAC.box``); "toward the nearest building" is per tilt axis the sign of the horizontal
 direction to the nearest true box (`nearest_box_direction`); faulty tilts come with hover thrust.
@@ -192,8 +193,11 @@ class InjectedFault(RuntimeError):
 
 @dataclass(frozen=True)
 class Fault:
-    """An injected AC fault: ``kind`` from ``start`` seconds on (see the module docstring).
+    """An injected AC fault: ``kind`` over [start, start + duration) seconds (see the module docstring).
 
+    duration: how long the fault lasts (s; ``inf``, the default, for a permanent fault). After it
+    the AC is its unfaulted self again: a transient glitch, from which the DM may hand control back
+    once the AC proposes valid commands again (the hand-back guard, `hjreach.rta.module`).
     bias: tilt offset (rad, per axis) for 'bias'; lag: AC periods for 'delay'; waypoint: the route
     index for 'waypoint_in_building' (-1: the one the AC is heading for at the onset).
     """
@@ -203,6 +207,11 @@ class Fault:
     bias: tuple[float, float] = (0.0, 0.0)
     lag: int = 0
     waypoint: int = -1
+    duration: float = math.inf
+
+    def active(self, t: float) -> bool:
+        """Whether the fault acts at time t (s)."""
+        return self.kind != "none" and self.start - 1e-12 <= t < self.start + self.duration - 1e-12
 
     def __post_init__(self) -> None:
         if self.kind not in FAULT_KINDS:
@@ -211,6 +220,11 @@ class Fault:
             )
         if not (math.isfinite(self.start) and self.start >= 0):
             raise ConfigError("fault.start", f"must be a time >= 0 s, got {self.start!r}")
+        if not (self.duration > 0):  # rejects NaN too; inf is a permanent fault
+            raise ConfigError(
+                "fault.duration", f"must be > 0 s (inf: permanent), got {self.duration!r}"
+            )
+        object.__setattr__(self, "duration", float(self.duration))
         object.__setattr__(self, "bias", tuple(float(b) for b in self.bias))
         if len(self.bias) != 2 or not all(math.isfinite(b) for b in self.bias):
             raise ConfigError("fault.bias", f"must be 2 finite tilts (rad), got {self.bias!r}")
@@ -233,6 +247,7 @@ class Fault:
             "bias": list(self.bias),
             "lag": self.lag,
             "waypoint": self.waypoint,
+            "duration": None if math.isinf(self.duration) else self.duration,
         }
 
     @classmethod
@@ -243,6 +258,7 @@ class Fault:
             tuple(d.get("bias", (0.0, 0.0))),
             int(d.get("lag", 0)),
             int(d.get("waypoint", -1)),
+            math.inf if d.get("duration") is None else float(d["duration"]),
         )
 
 
@@ -371,8 +387,12 @@ class FaultyAC:
 
     def step(self, st: dict, inputs: Mapping[str, np.ndarray]) -> tuple[dict, dict]:
         kind, t = self.fault.kind, st["t"]
-        on = kind != "none" and t >= self.fault.start - 1e-12
+        on = self.fault.active(t)
         fst = dict(st.get("fault", {}))
+        if not on and fst.get("route_index") is not None and t >= self.fault.start:
+            # a transient route corruption has ended: the true route is back, replan toward it
+            fst = {**fst, "route_index": None}
+            st = {**st, "plan": None}
         if kind == "waypoint_in_building":
             route = self.route.copy()
             if on and "route_index" not in fst:  # the onset: corrupt the target, replan toward it
@@ -383,7 +403,7 @@ class FaultyAC:
                 fst["route_index"] = r
                 fst["centre"] = nearest_box_centre(route[r], self.map).tolist()
                 st = {**st, "plan": None}
-            if "route_index" in fst:
+            if fst.get("route_index") is not None:
                 route[fst["route_index"]] = fst["centre"]
             self.inner.wps = route
         if kind == "exception" and on:
@@ -398,6 +418,8 @@ class FaultyAC:
         elif on and kind == "frozen":
             fst.setdefault("held", cmd.tolist())
             cmd = np.asarray(fst["held"], float)
+        elif kind == "frozen":
+            fst.pop("held", None)  # the transient freeze is over: the AC's own output again
         elif on and kind == "bias":
             cmd = saturate(cmd + np.r_[self.fault.bias, 0.0], self.inner.box)
         elif on and kind == "nan":

@@ -13,7 +13,9 @@ waypoint order and the same injected fault. The episode is drawn from its own ge
   any other axis, i.e. level and at rest);
 - **waypoint order**: a random permutation of the study's waypoints;
 - **fault**: the kind cycles with the episode id over `fault_kinds` (balanced rows): the AC faults of
-  `hjreach.studies.quad10d.ac.FAULT_KINDS` from an onset drawn in ``onset`` (s), and two environment
+  `hjreach.studies.quad10d.ac.FAULT_KINDS` from an onset drawn in ``onset`` (s), lasting to the end
+  of the episode in a share ``permanent`` of them and for a duration drawn in ``fault_duration`` (s)
+  in the rest (a transient glitch, after which the AC may be handed control back), and two environment
   rows with an unfaulted AC: "wind" (RotorPy constant or sinusoid wind of speed at most
   ``wind_within`` m/s, below the winds the model fit was sized on: constant 2 m/s and a 1.5 m/s
   sinusoid, `fit.WINDS`) and "wind_beyond" (speed drawn in ``wind_beyond``, 4-6 m/s: outside the
@@ -108,6 +110,8 @@ class Settings:
     wind_beyond: tuple[float, float] = (4.0, 6.0)
     lag: tuple[int, int] = (5, 40)  # 'delay': AC periods
     bias: tuple[float, float] = (0.25, 0.75)  # 'bias': fraction of the bound per axis
+    fault_duration: tuple[float, float] = (1.0, 3.0)  # a transient AC fault lasts this long (s)
+    permanent: float = 0.25  # the share of AC-fault episodes whose fault never ends
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "kinds", tuple(self.kinds))
@@ -122,6 +126,10 @@ class Settings:
             raise ConfigError("wind", "need 0 <= wind_within < wind_beyond lo <= hi")
         if not 1 <= self.lag[0] <= self.lag[1]:
             raise ConfigError("lag", f"need 1 <= lo <= hi periods, got {self.lag}")
+        if not 0 < self.fault_duration[0] <= self.fault_duration[1]:
+            raise ConfigError("fault_duration", f"need 0 < lo <= hi s, got {self.fault_duration}")
+        if not 0.0 <= self.permanent <= 1.0:
+            raise ConfigError("permanent", f"must be a share in [0, 1], got {self.permanent}")
 
 
 def content_digest(art: Any) -> str:
@@ -192,6 +200,8 @@ class QuadScenario:
             "wind_beyond": list(s.wind_beyond),
             "lag": list(s.lag),
             "bias": list(s.bias),
+            "fault_duration": list(s.fault_duration),
+            "permanent": s.permanent,
             "waypoints": [list(w) for w in self.waypoints],
         }
 
@@ -256,6 +266,8 @@ class QuadScenario:
             extra["bias"] = tuple(float(b) for b in sign * rng.uniform(*s.bias, size=2) * bound)
         elif kind == "delay":
             extra["lag"] = int(rng.integers(s.lag[0], s.lag[1] + 1))
+        if rng.random() >= s.permanent:
+            extra["duration"] = round(float(rng.uniform(*s.fault_duration)), 2)
         return Injection(kind, Fault(kind, start, **extra), Wind())
 
     def sample_episode(self, episode_id: int, seed: int, rng: np.random.Generator) -> EpisodeSpec:
