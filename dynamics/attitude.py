@@ -100,18 +100,31 @@ def support(n0: float, d0: float, d1: float, u_bar: float, directions: np.ndarra
 
 
 def reachable_attitudes(
-    n0: float, d0: float, d1: float, u_bar: float, directions: int = 180
+    n0: float,
+    d0: float,
+    d1: float,
+    u_bar: float,
+    directions: int = 180,
+    error: tuple[float, float] = (0.0, 0.0),
 ) -> AttitudeSet:
-    """The outer polygon of R in `directions` evenly spread unit directions (see the module text)."""
+    """The outer polygon of R in `directions` evenly spread unit directions (see the module text).
+
+    ``error`` = (e_theta, e_omega) grows R by the box |d theta| <= e_theta, |d omega| <= e_omega
+    (a Minkowski sum: each support value gains e_theta |l_theta| + e_omega |l_omega|): the plant's
+    attitude may differ from the model's by that much (an output error, sized on the plant).
+    """
     if not (u_bar > 0 and math.isfinite(u_bar)):
         raise ConfigError("u_bar", f"must be a finite angle > 0 (rad), got {u_bar!r}")
+    e = np.asarray(error, float)
+    if e.shape != (2,) or not (np.all(np.isfinite(e)) and np.all(e >= 0)):
+        raise ConfigError("error", f"must be two finite bounds >= 0 (rad, rad/s), got {error!r}")
     ang = np.linspace(0.0, 2 * np.pi, directions, endpoint=False)
     # scale the omega axis so the directions are spread evenly in the polygon's own aspect ratio
     ts, g = _impulse_response(n0, d0, d1)
     scale = float(np.trapezoid(np.abs(g[:, 1]), ts) / max(np.trapezoid(np.abs(g[:, 0]), ts), 1e-12))
     raw = np.stack([np.cos(ang), np.sin(ang) / scale], axis=1)
     normals = raw / np.linalg.norm(raw, axis=1, keepdims=True)
-    offsets = _support_of(ts, g, normals, u_bar)
+    offsets = _support_of(ts, g, normals, u_bar) + np.abs(normals) @ e
     # consecutive half-plane intersections are the vertices (the normals are sorted by angle)
     order = np.argsort(np.arctan2(normals[:, 1], normals[:, 0]))
     normals, offsets = normals[order], offsets[order]

@@ -149,3 +149,18 @@ def test_handover_level_is_the_interpolants_max_over_the_polygon():
         assert aset.contains(np.array([th, om]), tol=1e-9)
         at = float(g.interpolate(values, np.array([[0.0, 0.0, th, om]]))[0])
         assert at == pytest.approx(c, abs=1e-9)
+
+
+def test_model_error_box_grows_the_polygon_by_exactly_that_box():
+    n0, d0, d1 = PARAMS["rotorpy fit"]
+    e = (math.radians(1.5), d1 * math.radians(1.5))
+    bare, grown = reachable_attitudes(n0, d0, d1, U), reachable_attitudes(n0, d0, d1, U, error=e)
+    assert grown.theta_max == pytest.approx(bare.theta_max + e[0], rel=1e-6)
+    corners = np.array([[s0 * e[0], s1 * e[1]] for s0 in (-1, 1) for s1 in (-1, 1)])
+    shifted = (bare.vertices[:, None, :] + corners[None]).reshape(-1, 2)
+    assert grown.contains(shifted, tol=1e-9).all()  # the Minkowski sum is inside
+    # and nothing more: each grown face is touched by a shifted vertex (the support is exact)
+    gap = grown.offsets - np.max(shifted @ grown.normals.T, axis=0)
+    assert np.max(gap) <= 1e-3 * np.max(grown.offsets)
+    with pytest.raises(Exception, match="error"):
+        reachable_attitudes(n0, d0, d1, U, error=(-0.1, 0.0))

@@ -140,14 +140,19 @@ def test_a_transient_nan_fault_ends_and_the_ac_gets_control_back(study):
     # NaN over [1.0, 2.0) s: the contract drops it, the SC takes over at once; once the AC proposes
     # valid commands again the DM hands back (the guard), and a permanent NaN never gets it back
     spec = EpisodeSpec(stack="rta", start=(10.5, 10.0, 2.0), horizon=6.0, stop_when_visited=False)
-    glitch, _ = study.run(replace(spec, fault=Fault("nan", 1.0, duration=1.0)))
+    glitch, gtrace = study.run(replace(spec, fault=Fault("nan", 1.0, duration=1.0)))
     broken, trace = study.run(replace(spec, fault=Fault("nan", 1.0)))
     for r in (glitch, broken):
         assert r.collisions == 0 and r.phi_safe_exits == 0 and r.sc_episodes >= 1
-    assert glitch.handed_back == glitch.sc_episodes  # P2b after the glitch
+    # P2b after the glitch: its SC episode hands back once the NaN is over (later take-overs by the
+    # now healthy AC's own route may still be open at the horizon)
+    gsw = gtrace.switches("quad10d")
+    assert [e.data["to"] for e in gsw[:3]] == ["AC", "SC", "AC"]
+    assert 1.0 <= gsw[1].time <= 1.11 and gsw[2].time >= 2.0
+    assert glitch.handed_back >= glitch.sc_episodes - 1 >= 0
     assert glitch.ac_share > broken.ac_share + 0.3
     sw = trace.switches("quad10d")
-    assert [e.data["to"] for e in sw] == ["AC", "SC"] and 1.0 <= sw[1].time <= 1.0 + 0.11
+    assert [e.data["to"] for e in sw] == ["AC", "SC"] and 1.0 <= sw[1].time <= 1.11
 
 
 def test_rta_nominal_flight_hands_back_every_episode(study):
@@ -183,3 +188,33 @@ def test_the_monitor_judges_phi_safe_on_its_closed_form(study):
     toward[:2], toward[3], toward[4] = (7.5, 4.0), -2.0, 0.0  # at the speed limit toward house_sw
     assert not study.phi_safe(toward)
     assert not study.phi_safe(np.full(len(art.axes), np.nan))
+
+
+def test_rotorpy_worst_attitude_commands_stay_in_the_artifacts_hand_over_set(study):
+    # RotorPy flown open loop with the fitted loop's worst +-10 deg bang-bang sequence per direction
+    # (dynamics.attitude.worst_command, on both tilt axes at once): every (theta, omega) it reaches lies in the
+    # shipped rotorpy artifact's hand-over set; the set taken without the fit's residual
+    # (attitude_error_deg = 0) is left, which is the gap the parameter closes
+    from dynamics.attitude import worst_command
+    from hjreach.studies.quad10d.fit import _OPEN, _run
+    from synth.quad10d.config import handover_set
+
+    p = dict(study.art.params)
+    assert p["attitude_error_deg"] > 0  # the study flies the artifact made for RotorPy
+    aset, bare = handover_set(p), handover_set({**p, "attitude_error_deg": 0.0})
+    n0, d0, d1 = p["n0"], p["d0"], p["d1"]
+    u, dt = math.radians(p["ac_theta_max_deg"]), 0.01
+    plant = RotorPyPlant(PlantConfig(kT=p["kT"], d1=d1), _OPEN, study.art.axes)
+    worst_in, worst_bare = -np.inf, -np.inf
+    for ang in np.linspace(0, 2 * np.pi, 8, endpoint=False):
+        ell = np.array([math.cos(ang), math.sin(ang) * bare.theta_max / bare.omega_max])
+        ell /= np.linalg.norm(ell)
+        us = worst_command(n0, d0, d1, u, ell, dt, horizon=1.5)
+        cmds = np.stack([us, us, np.full_like(us, 9.81 / p["kT"])], axis=1)
+        xs = _run(plant, cmds, dt)
+        att = np.array([model_attitude(x[IDX["q"]], x[IDX["w"]], d1) for x in xs])
+        z = np.concatenate([att[:, [0, 2]], att[:, [1, 3]]])
+        worst_in = max(worst_in, float(np.max(aset.excess(z))))
+        worst_bare = max(worst_bare, float(np.max(bare.excess(z))))
+    assert worst_in <= 0.0, worst_in
+    assert worst_bare > 0.0, worst_bare

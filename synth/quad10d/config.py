@@ -50,6 +50,7 @@ DEFAULT_PARAMS: dict[str, float | int] = {
     "teb_hold_factor": 1.0,  # weight of the one-hold allowance in TEB = sqrt(c + f * hold)
     "smooth_teb_xy": 0.0,  # horizontal TEB the SC's smooth tilt law may use (0: level c; FORMAT.md)
     "smooth_teb_z": 0.25,  # vertical TEB the SC's smooth thrust law may use (FORMAT.md)
+    "attitude_error_deg": 0.0,  # the plant's tilt error against the attitude model (0: exact)
 }
 
 #: Unit and meaning of every parameter (``hjreach synth quad10d --help`` prints them).
@@ -92,6 +93,10 @@ PARAM_UNITS: dict[str, tuple[str, str]] = {
     "smooth_teb_z": (
         "m",
         "vertical TEB the SC's smooth thrust law may use (it runs where V_z <= level, FORMAT.md)",
+    ),
+    "attitude_error_deg": (
+        "deg",
+        "largest tilt error of the attitude model on the plant (grows the hand-over set)",
     ),
 }
 
@@ -161,6 +166,8 @@ ROTORPY_PRESET = ParamPreset(
         "ac_az_max": 1.5,
         "a_ref_max_z": 1.0,
         "u_T_min": 4.0,
+        "attitude_error_deg": 1.5,
+        "smooth_teb_xy": 0.95,
     },
     source="fitted to RotorPy's crazyflie (cmd_ctatt) by `python -m hjreach.studies.quad10d.fit`: "
     "n0, d0, d1 by output-error least squares on tilt steps of 2.5-10 deg (theta residual rms "
@@ -176,7 +183,13 @@ ROTORPY_PRESET = ParamPreset(
     "winnable with d_v = 0.9 (kT u_T_max - g = 3.57 m/s^2) and a held command within one vertical "
     "cell; u_T_min 4.0 m/s^2 (kT u_T_min = 0.37 g): RotorPy's attitude controller has no authority "
     "at zero collective thrust, and the bang-bang thrust table swinging to 0 let the vertical "
-    "tracking error exceed its TEB on the plant",
+    "tracking error exceed its TEB on the plant; attitude_error_deg 1.5: the fit's largest tilt "
+    "residual 1.48 deg; the hand-over set grows by |d theta| <= 1.5 deg, |d omega| <= d1 1.5 deg "
+    "(RotorPy under the fitted loop's worst 10 deg sequences reached 10.26 deg and left the bare "
+    "set, so the take-over tracking value exceeded c; tests/test_quad_study.py); smooth_teb_xy 0.95 m: the SC's smooth law runs where "
+    "V <= 0.95^2 - 2 hold instead of V <= c = 0.08 m^2, which RotorPy's attitude (omega = theta' + "
+    "d1 theta with d1 = 43) never settled into, so the SC chattered bang-bang and rarely handed "
+    "back (SC episodes handed back in 12 campaign episodes each: 2 of 10 at c, 22 of 27 at 0.95 m)",
 )
 
 SPEC = PipelineSpec(
@@ -264,11 +277,17 @@ def make_config(
                 name, f"{v:g} s exceeds delta {delta:g} s (P1a: controller periods <= delta)"
             )
     merged = merge_params(MODEL, DEFAULT_PARAMS, params)
-    non_negative = ("u_T_min", "teb_hold_factor", "smooth_teb_xy", "smooth_teb_z")
+    non_negative = (
+        "u_T_min",
+        "teb_hold_factor",
+        "smooth_teb_xy",
+        "smooth_teb_z",
+        "attitude_error_deg",
+    )
     positive = [k for k in merged if k not in non_negative]
     for key in non_negative[2:]:
         if not merged[key] >= 0:
-            raise ConfigError(key, f"must be >= 0 m, got {merged[key]!r}")
+            raise ConfigError(key, f"must be >= 0 ({PARAM_UNITS[key][0]}), got {merged[key]!r}")
     for key in positive:
         if not merged[key] > 0:
             raise ConfigError(key, f"must be > 0, got {merged[key]!r}")
@@ -313,17 +332,19 @@ def make_config(
 def handover_set(p: dict):
     """The attitudes (theta, omega) per horizontal axis the AC's contract can produce from rest (an
     outer polygon, `dynamics.attitude`): the hand-over set of the tracking game and the hand-back gate
-    of PhiSafer."""
-    return _handover_set(
-        float(p["n0"]), float(p["d0"]), float(p["d1"]), math.radians(p["ac_theta_max_deg"])
-    )
+    of PhiSafer. The plant's deviation from the attitude model (``attitude_error_deg``: its tilt may
+    differ from the model's by that much, so omega = theta' + d1 theta by d1 times it) grows the
+    polygon by that box (FORMAT.md)."""
+    e = math.radians(p.get("attitude_error_deg", 0.0))
+    u_bar = math.radians(p["ac_theta_max_deg"])
+    return _handover_set(float(p["n0"]), float(p["d0"]), float(p["d1"]), u_bar, e)
 
 
 @functools.lru_cache(maxsize=16)
-def _handover_set(n0: float, d0: float, d1: float, u_bar: float):
+def _handover_set(n0: float, d0: float, d1: float, u_bar: float, e_theta: float = 0.0):
     from dynamics.attitude import reachable_attitudes
 
-    return reachable_attitudes(n0, d0, d1, u_bar)
+    return reachable_attitudes(n0, d0, d1, u_bar, error=(e_theta, d1 * e_theta))
 
 
 def smooth_level(c: float, target_teb: float, hold: float, f: float) -> float:

@@ -44,10 +44,11 @@ from hjreach.studies.quad10d.plant import (
 )
 from hjreach.studies.quad10d.sc import SCConfig, TrackingSC, finished_episodes
 
-#: the shipped artifact (the paper's model, coarse). The artifact made for this plant is
-#: `hjreach synth quad10d --delta 0.1 --preset rotorpy` (pass it with --artifact): its fitted
-#: attitude loop matches RotorPy's, but its SC's smooth-law zone is too small to hand back (issue 12)
-DEFAULT_ARTIFACT = "quad10d_default.h5"
+#: the artifact made for this plant: the attitude loop fitted to RotorPy's, the hand-over set widened
+#: by the fit's residual (`hjreach synth quad10d --delta 0.1 --preset rotorpy --resolution coarse`).
+#: The paper-model artifact (quad10d_default.h5, the main job's defaults) flies too (--artifact), but
+#: RotorPy's take-over attitudes leave its hand-over set: its TEB does not describe this plant
+DEFAULT_ARTIFACT = "quad10d_rotorpy.h5"
 STACKS = ("ac", "rta", "sc")
 MODULE = "quad10d"
 
