@@ -136,12 +136,13 @@ def test_rta_with_max_tilt_fault_does_not_collide_and_hands_back(study):
     assert sw[0].data["to"] == "AC" and [e.data["to"] for e in sw[1:3]] == ["SC", "AC"]
 
 
-def test_a_transient_nan_fault_ends_and_the_ac_gets_control_back(study):
-    # NaN over [1.0, 2.0) s: the contract drops it, the SC takes over at once; once the AC proposes
-    # valid commands again the DM hands back (the guard), and a permanent NaN never gets it back
+@pytest.mark.parametrize("kind", ["nan", "exception"])
+def test_a_transient_fault_ends_and_the_ac_gets_control_back(study, kind):
+    # NaN (or a raising AC) over [1.0, 2.0) s: the module contains it, the SC takes over at once; once
+    # the AC proposes valid commands again the DM hands back (the guard); a permanent one never does
     spec = EpisodeSpec(stack="rta", start=(10.5, 10.0, 2.0), horizon=6.0, stop_when_visited=False)
-    glitch, gtrace = study.run(replace(spec, fault=Fault("nan", 1.0, duration=1.0)))
-    broken, trace = study.run(replace(spec, fault=Fault("nan", 1.0)))
+    glitch, gtrace = study.run(replace(spec, fault=Fault(kind, 1.0, duration=1.0)))
+    broken, trace = study.run(replace(spec, fault=Fault(kind, 1.0)))
     for r in (glitch, broken):
         assert r.collisions == 0 and r.phi_safe_exits == 0 and r.sc_episodes >= 1
     # P2b after the glitch: its SC episode hands back once the NaN is over (later take-overs by the

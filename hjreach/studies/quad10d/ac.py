@@ -306,7 +306,8 @@ class FaultyAC:
     ``art`` (the loaded artifact, `hjreach.rta.load_artifact`) is needed by 'value_gradient' only;
     ``d1`` maps the odometry to the model's ω for tables with attitude axes (the artifact's d1).
     The fault's memory (held output, delay line, replaced route point) lives in the node's local
-    state under "fault", so a run is a function of the node's state and inputs.
+    state under "fault", so a run is a function of the node's state and inputs; the one exception is
+    the clock of an 'exception' fault, a count of calls kept here (a raising step keeps its state).
     """
 
     def __init__(
@@ -346,6 +347,7 @@ class FaultyAC:
             )
 
     def init(self) -> dict:
+        self._calls = 0
         return {**self.inner.init(), "fault": {}}
 
     # ---- faulty outputs
@@ -387,6 +389,11 @@ class FaultyAC:
 
     def step(self, st: dict, inputs: Mapping[str, np.ndarray]) -> tuple[dict, dict]:
         kind, t = self.fault.kind, st["t"]
+        self._calls = getattr(self, "_calls", 0) + 1
+        if kind == "exception":
+            # a step that raises cannot advance the node's state (the executor keeps the old one),
+            # so the clock of this fault is the wrapper's count of calls, one per AC period
+            t = (self._calls - 1) * self.inner.cfg.period
         on = self.fault.active(t)
         fst = dict(st.get("fault", {}))
         if not on and fst.get("route_index") is not None and t >= self.fault.start:
