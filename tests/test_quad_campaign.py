@@ -73,6 +73,9 @@ def test_rta_is_safe_within_the_assumptions(campaign):
     for r in _inside(recs):
         assert r["rta"]["outcome"] != "fall", r["id"]
         assert r["rta"]["violations"] == 0, (r["id"], r["fault"]["kind"])
+        x = r["rta"]["extra"]  # every take-over inside the set the TEB's level c was taken over
+        assert x["max_handover_value"] <= x["handover_level"], (r["id"], r["fault"]["kind"])
+        assert x["max_err_xy"] <= x["teb_xy"] and x["max_err_z"] <= x["teb_z"]
     assert summary.rta_safe
 
 
@@ -100,6 +103,19 @@ def test_every_sc_episode_hands_back(campaign):
         assert x["sc_episodes"] >= 1  # every fault here makes the DM take over
         assert x["open_at_end"] <= 1 and x["handed_back"] >= x["sc_episodes"] - 1, r["id"]
         assert r["rta"]["steps_in_ac"] > 0
+
+
+def test_the_study_report_accounts_for_every_sc_episode(campaign, scen):
+    _, _, recs = campaign
+    inside = [r["rta"]["extra"] for r in _inside(recs)]
+    n, back = sum(x["sc_episodes"] for x in inside), sum(x["handed_back"] for x in inside)
+    text = scen.report(recs)
+    assert f"P2b (RTA): {n} SC episodes, {back} handed back" in text
+    for x in inside:  # an open episode in PhiSafer is one whose hand-back the guard withheld
+        assert x["open_in_phi_safer"] <= x["open_at_end"]
+        assert x["open_in_phi_safer"] == 0 or x["withheld"] > 0
+    worst = max(x["max_handover_value"] for x in inside)
+    assert f"{worst:.4f} m^2 against" in text
 
 
 def test_wind_beyond_is_its_own_row_outside_the_verdict(campaign):

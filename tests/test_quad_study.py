@@ -154,6 +154,8 @@ def test_a_transient_fault_ends_and_the_ac_gets_control_back(study, kind):
     assert glitch.ac_share > broken.ac_share + 0.3
     sw = trace.switches("quad10d")
     assert [e.data["to"] for e in sw] == ["AC", "SC"] and 1.0 <= sw[1].time <= 1.11
+    # P2b's first half still holds for the broken AC: the SC reaches PhiSafer, the guard withholds
+    assert broken.open_in_phi_safer == 1 and trace.withheld_handbacks["quad10d"] > 0
 
 
 def test_rta_nominal_flight_hands_back_every_episode(study):
@@ -191,31 +193,47 @@ def test_the_monitor_judges_phi_safe_on_its_closed_form(study):
     assert not study.phi_safe(np.full(len(art.axes), np.nan))
 
 
-def test_rotorpy_worst_attitude_commands_stay_in_the_artifacts_hand_over_set(study):
+def test_rotorpy_worst_attitude_commands_stay_in_the_artifacts_take_over_set(study):
     # RotorPy flown open loop with the fitted loop's worst +-10 deg bang-bang sequence per direction
-    # (dynamics.attitude.worst_command, on both tilt axes at once): every (theta, omega) it reaches lies in the
-    # shipped rotorpy artifact's hand-over set; the set taken without the fit's residual
-    # (attitude_error_deg = 0) is left, which is the gap the parameter closes
+    # (dynamics.attitude.worst_command, both tilt axes at once), from rest and from hand-back states
+    # (an SC swing of +-20 deg, handed back at the first DM tick where the attitude is in the gate):
+    # every (theta, omega) it reaches lies in the shipped rotorpy artifact's take-over set, and it
+    # leaves the gate set (the model's own reachable set), which is the gap attitude_error_deg closes
     from dynamics.attitude import worst_command
-    from hjreach.studies.quad10d.fit import _OPEN, _run
-    from synth.quad10d.config import handover_set
+    from hjreach.studies.quad10d.fit import _OPEN
+    from hjreach.studies.quad10d.plant import CMD_TOPIC_DEFAULT
+    from synth.quad10d.config import gate_set, handover_set
 
     p = dict(study.art.params)
     assert p["attitude_error_deg"] > 0  # the study flies the artifact made for RotorPy
-    aset, bare = handover_set(p), handover_set({**p, "attitude_error_deg": 0.0})
+    take, gate = handover_set(p), gate_set(p)
     n0, d0, d1 = p["n0"], p["d0"], p["d1"]
-    u, dt = math.radians(p["ac_theta_max_deg"]), 0.01
+    u, dt, hover = math.radians(p["ac_theta_max_deg"]), 0.01, 9.81 / p["kT"]
     plant = RotorPyPlant(PlantConfig(kT=p["kT"], d1=d1), _OPEN, study.art.axes)
-    worst_in, worst_bare = -np.inf, -np.inf
-    for ang in np.linspace(0, 2 * np.pi, 8, endpoint=False):
-        ell = np.array([math.cos(ang), math.sin(ang) * bare.theta_max / bare.omega_max])
-        ell /= np.linalg.norm(ell)
-        us = worst_command(n0, d0, d1, u, ell, dt, horizon=1.5)
-        cmds = np.stack([us, us, np.full_like(us, 9.81 / p["kT"])], axis=1)
-        xs = _run(plant, cmds, dt)
-        att = np.array([model_attitude(x[IDX["q"]], x[IDX["w"]], d1) for x in xs])
-        z = np.concatenate([att[:, [0, 2]], att[:, [1, 3]]])
-        worst_in = max(worst_in, float(np.max(aset.excess(z))))
-        worst_bare = max(worst_bare, float(np.max(bare.excess(z))))
-    assert worst_in <= 0.0, worst_in
-    assert worst_bare > 0.0, worst_bare
+
+    def step(x, c):
+        x = plant.advance(x, {CMD_TOPIC_DEFAULT: np.array([c, c, hover])}, dt)
+        a = model_attitude(x[IDX["q"]], x[IDX["w"]], d1)
+        return x, np.stack([a[[0, 2]], a[[1, 3]]])
+
+    starts = [plant.initial_state([0.0, 0.0, 100.0])]
+    for tau, sign in ((0.03, 1.0), (0.08, -1.0)):
+        x = plant.initial_state([0.0, 0.0, 100.0])
+        for k in range(1, 400):
+            x, z = step(x, sign * math.radians(p["u_max_deg"]) if k * dt <= tau else 0.0)
+            if k * dt > tau and k % 10 == 0 and gate.contains(z).all():
+                break
+        assert gate.contains(z).all()
+        starts.append(x)
+    worst_take, worst_gate = -np.inf, -np.inf
+    for x0 in starts:
+        for ang in np.linspace(0, 2 * np.pi, 8, endpoint=False):
+            ell = np.array([math.cos(ang), math.sin(ang) * gate.theta_max / gate.omega_max])
+            ell /= np.linalg.norm(ell)
+            x = x0.copy()
+            for c in worst_command(n0, d0, d1, u, ell / np.linalg.norm(ell), dt, horizon=1.0):
+                x, z = step(x, c)
+                worst_take = max(worst_take, float(np.max(take.excess(z))))
+                worst_gate = max(worst_gate, float(np.max(gate.excess(z))))
+    assert worst_take <= 0.0, worst_take
+    assert worst_gate > 0.0, worst_gate

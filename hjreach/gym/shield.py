@@ -375,6 +375,7 @@ class RTAShield(gymnasium.Wrapper):
             if d.withheld:
                 w = self.trace.withheld_handbacks
                 w[self.name] = w.get(self.name, 0) + 1
+                self.trace.last_withheld_ns[self.name] = t
             if d.reason is not None:
                 self._set_mode(d.mode, d.reason, d.state)
                 switch = d.reason

@@ -438,6 +438,7 @@ class _Run:
             if d.withheld:
                 w = self.trace.withheld_handbacks
                 w[m.name] = w.get(m.name, 0) + 1
+                self.trace.last_withheld_ns[m.name] = self.ct
             if d.reason is not None:
                 self._set_mode(m, d.mode, d.reason, d.state)
             if d.fault is not None:

@@ -116,6 +116,9 @@ class Trace:
     end_ns: int = 0
     ignored_publishes: dict[str, int] = field(default_factory=dict)
     withheld_handbacks: dict[str, int] = field(default_factory=dict)
+    #: per module, the time (ns) of the last withheld hand-back: PhiSafer held then (P2b's "φ_safer
+    #: reached again") though the AC had not proposed a valid command since its fault
+    last_withheld_ns: dict[str, int] = field(default_factory=dict)
     steps: dict[str, int] = field(default_factory=dict)
     final_topics: dict[str, np.ndarray] = field(default_factory=dict)
     final_states: dict[str, Any] = field(default_factory=dict)

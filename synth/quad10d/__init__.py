@@ -67,6 +67,7 @@ from synth.quad10d.config import DEFAULT_PARAMS as DEFAULT_PARAMS
 from synth.quad10d.config import MODEL as MODEL
 from synth.quad10d.config import PRESETS as PRESETS
 from synth.quad10d.config import SPEC as SPEC
+from synth.quad10d.config import gate_set as gate_set
 from synth.quad10d.config import handover_set as handover_set
 
 
@@ -82,6 +83,7 @@ __all__ = [
     "SPEC",
     "check",
     "estimate_memory",
+    "gate_set",
     "handover_set",
     "make_artifact",
     "summary",

@@ -18,6 +18,7 @@ from synth.quad10d.config import (
     Config,
     _say,
     ac_acceleration,
+    gate_set,
     handover_set,
     make_config,
     parameter_source,
@@ -246,7 +247,8 @@ GATE_NODES = 81
 
 
 def attitude_gate_tables(p: dict) -> dict:
-    """PhiSafer's hand-back gate per horizontal axis: {(theta, omega) in the hand-over set}.
+    """PhiSafer's hand-back gate per horizontal axis: {(theta, omega) in the gate set `gate_set`, the
+    model's AC-reachable set, inside the take-over set where c was taken}.
 
     The value is the polygon's gauge max_i (n_i z - o_i) (<= 0 inside), a convex function, so the
     bilinear interpolant of its node values is never below it (Jensen on the cell's corner weights):
@@ -254,7 +256,7 @@ def attitude_gate_tables(p: dict) -> dict:
     """
     from hjreach.artifact import Grid, SetSpec, Table
 
-    hs = handover_set(p)
+    hs = gate_set(p)
     out = {}
     for ax in ("x", "y"):
         lo = (-1.25 * hs.theta_max, -1.25 * hs.omega_max)
@@ -275,7 +277,8 @@ def attitude_gate_tables(p: dict) -> dict:
                     0.0,
                     "le",
                     f"PhiSafer (attitude, {ax}): (theta_{ax}, omega_{ax}) inside the attitudes the "
-                    "AC contract can produce, where the hand-over level c was taken",
+                    "AC contract can produce on the model, inside the take-over set where the "
+                    "hand-over level c was taken",
                 )
             },
             0.0,
@@ -460,7 +463,12 @@ def to_artifact(
         "handover_set": {
             **hs.to_dict(),
             "what": "outer polygon {z: normals z <= offsets}, z = (theta, omega) per horizontal "
-            "axis, of the attitudes the AC contract can produce from rest (dynamics/attitude.py)",
+            "axis, of the attitudes the AC contract can produce from rest (dynamics/attitude.py), "
+            "grown by the plant's error attitude_error_deg: the take-over set c is taken over",
+        },
+        "gate_set": {
+            **gate_set(p).to_dict(),
+            "what": "the same polygon without the growth: PhiSafer's hand-back gate",
         },
         "sc_command_set": {
             "type": "box",

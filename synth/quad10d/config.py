@@ -96,7 +96,7 @@ PARAM_UNITS: dict[str, tuple[str, str]] = {
     ),
     "attitude_error_deg": (
         "deg",
-        "largest tilt error of the attitude model on the plant (grows the hand-over set)",
+        "largest tilt error of the attitude model on the plant (grows the take-over set)",
     ),
 }
 
@@ -166,7 +166,7 @@ ROTORPY_PRESET = ParamPreset(
         "ac_az_max": 1.5,
         "a_ref_max_z": 1.0,
         "u_T_min": 4.0,
-        "attitude_error_deg": 1.5,
+        "attitude_error_deg": 3.5,
         "smooth_teb_xy": 0.95,
     },
     source="fitted to RotorPy's crazyflie (cmd_ctatt) by `python -m hjreach.studies.quad10d.fit`: "
@@ -183,10 +183,13 @@ ROTORPY_PRESET = ParamPreset(
     "winnable with d_v = 0.9 (kT u_T_max - g = 3.57 m/s^2) and a held command within one vertical "
     "cell; u_T_min 4.0 m/s^2 (kT u_T_min = 0.37 g): RotorPy's attitude controller has no authority "
     "at zero collective thrust, and the bang-bang thrust table swinging to 0 let the vertical "
-    "tracking error exceed its TEB on the plant; attitude_error_deg 1.5: the fit's largest tilt "
-    "residual 1.48 deg; the hand-over set grows by |d theta| <= 1.5 deg, |d omega| <= d1 1.5 deg "
-    "(RotorPy under the fitted loop's worst 10 deg sequences reached 10.26 deg and left the bare "
-    "set, so the take-over tracking value exceeded c; tests/test_quad_study.py); smooth_teb_xy 0.95 m: the SC's smooth law runs where "
+    "tracking error exceed its TEB on the plant; attitude_error_deg 3.5: the take-over set is the "
+    "fitted loop's AC-reachable set R grown by |d theta| <= 3.5 deg, |d omega| <= d1 3.5 deg, and "
+    "PhiSafer hands back only inside R. RotorPy flown from such hand-back states (an SC swing of "
+    "+-20 deg for 0.03-0.3 s, handed back at the first DM tick inside R) with the fitted loop's "
+    "worst 10 deg sequences in 16 directions stayed inside for a growth of 3.0 deg and above (1.5 "
+    "deg, the fit's largest residual, covered flights from rest only); 3.5 leaves a 0.5 deg step "
+    "(tests/test_quad_study.py); smooth_teb_xy 0.95 m: the SC's smooth law runs where "
     "V <= 0.95^2 - 2 hold instead of V <= c = 0.08 m^2, which RotorPy's attitude (omega = theta' + "
     "d1 theta with d1 = 43) never settled into, so the SC chattered bang-bang and rarely handed "
     "back (SC episodes handed back in 12 campaign episodes each: 2 of 10 at c, 22 of 27 at 0.95 m)",
@@ -330,14 +333,22 @@ def make_config(
 
 
 def handover_set(p: dict):
-    """The attitudes (theta, omega) per horizontal axis the AC's contract can produce from rest (an
-    outer polygon, `dynamics.attitude`): the hand-over set of the tracking game and the hand-back gate
-    of PhiSafer. The plant's deviation from the attitude model (``attitude_error_deg``: its tilt may
-    differ from the model's by that much, so omega = theta' + d1 theta by d1 times it) grows the
-    polygon by that box (FORMAT.md)."""
+    """The take-over set: the attitudes (theta, omega) per horizontal axis the plant can have when the
+    DM takes over, an outer polygon (`dynamics.attitude`) over which the tracking level c is taken
+    and whose largest tilt sets the reach tables' AC acceleration. It is the model's AC-reachable set
+    R (`gate_set`) grown by the plant's error against the model (``attitude_error_deg``: the tilt may
+    differ by that much, so omega = theta' + d1 theta by d1 times it; FORMAT.md)."""
     e = math.radians(p.get("attitude_error_deg", 0.0))
     u_bar = math.radians(p["ac_theta_max_deg"])
     return _handover_set(float(p["n0"]), float(p["d0"]), float(p["d1"]), u_bar, e)
+
+
+def gate_set(p: dict):
+    """PhiSafer's hand-back gate: the model's own AC-reachable set R (from rest, forward invariant
+    under the AC's contract), without the plant's error. Handing back only inside R is what the
+    take-over set `handover_set` = R grown by the error was sized from."""
+    u_bar = math.radians(p["ac_theta_max_deg"])
+    return _handover_set(float(p["n0"]), float(p["d0"]), float(p["d1"]), u_bar, 0.0)
 
 
 @functools.lru_cache(maxsize=16)

@@ -324,6 +324,8 @@ class QuadScenario:
             "sc_episodes": r.sc_episodes,
             "handed_back": r.handed_back,
             "open_at_end": r.open_at_end,
+            "open_in_phi_safer": r.open_in_phi_safer,
+            "withheld": trace.withheld_handbacks.get(study_mod.MODULE, 0),
             "max_err_xy": r.max_err_xy,
             "teb_xy": r.teb_xy,
             "max_err_z": r.max_err_z,
@@ -345,10 +347,70 @@ class QuadScenario:
         )
         return res, r, trace
 
+    def report(self, records: Sequence[Mapping[str, Any]]) -> str:
+        """The study's lines under the campaign table (`report`)."""
+        return report(records)
+
     def run_episode(
         self, spec: EpisodeSpec, stack: str, *, mcap: Path | None = None
     ) -> EpisodeResult:
         return self.run(spec, stack, mcap=mcap)[0]
+
+
+def report(records: Sequence[Mapping[str, Any]]) -> str:
+    """The study's own lines under the campaign table, over the episodes within the assumptions:
+    P2b (SC episodes handed back, or still open at the horizon in PhiSafer with the hand-back withheld
+    from a faulted AC, or still on the way), the RTA's AC share by fault duration, the largest
+    tracking error against the TEB and take-over tracking value against c, the closest approach."""
+    inside = [r for r in records if r.get("assumptions", True) and "rta" in r]
+    if not inside:
+        return "no episode within the assumptions yet"
+    rx = [r["rta"]["extra"] for r in inside]
+    n_sc = sum(x["sc_episodes"] for x in rx)
+    back = sum(x["handed_back"] for x in rx)
+    opened = sum(x["open_at_end"] for x in rx)
+    safer = sum(x.get("open_in_phi_safer", 0) for x in rx)
+
+    def share(rs):
+        steps = sum(r["rta"]["steps"] for r in rs)
+        return (
+            f"{100 * sum(r['rta']['steps_in_ac'] for r in rs) / steps:.1f} % ({len(rs)} ep)"
+            if steps
+            else "-"
+        )
+
+    def permanent(r):
+        f = r["fault"]["ac"]
+        return f["kind"] != "none" and f.get("duration") is None
+
+    perm = [r for r in inside if permanent(r)]
+    rest = [r for r in inside if not permanent(r)]
+    ex = max(inside, key=lambda r: r["rta"]["extra"]["max_err_xy"])["rta"]["extra"]
+    ez = max(rx, key=lambda x: x["max_err_z"])
+    hv = max(rx, key=lambda x: x["max_handover_value"])
+    clear_ac = min(r["ac"]["extra"]["closest_approach"] for r in inside)
+    p2b = (
+        f"P2b (RTA): {n_sc} SC episodes, {back} handed back; open at the horizon {opened}: "
+        f"{safer} in PhiSafer with the hand-back withheld (the AC still faulted), "
+        f"{opened - safer} on the way"
+    )
+    ac = (
+        f"AC share (RTA): all {share(inside)}; no fault, wind or a transient fault "
+        f"{share(rest)}; a permanent fault {share(perm)}"
+    )
+    err = (
+        f"largest tracking error (RTA): x/y {ex['max_err_xy']:.3f} m against TEB "
+        f"{ex['teb_xy']:.3f} m, z {ez['max_err_z']:.3f} m against {ez['teb_z']:.3f} m"
+    )
+    take = (
+        f"largest take-over tracking value: {hv['max_handover_value']:.4f} m^2 against the "
+        f"hand-over level c = {hv['handover_level']:.4f} m^2"
+    )
+    clear = (
+        f"closest approach to a true box: RTA "
+        f"{min(x['closest_approach'] for x in rx):.2f} m, AC alone {clear_ac:.2f} m"
+    )
+    return f"{p2b}\n{ac}\n{err}\n{take}\n{clear}"
 
 
 def mission_time(results: Sequence[EpisodeResult]) -> Mission:

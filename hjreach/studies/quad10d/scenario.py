@@ -100,6 +100,9 @@ class EpisodeResult:
     max_handover_value: float
     handover_level: float
     wall_s: float
+    #: 1 if the SC episode still open at the end has reached PhiSafer again (P2b's first half), its
+    #: hand-back withheld because the faulted AC has not proposed a valid command since
+    open_in_phi_safer: int = 0
 
     def row(self) -> str:
         vt = "-" if self.visit_time is None else f"{self.visit_time:.1f}"
@@ -297,6 +300,11 @@ class Study:
             eps = []
         back = sum(e["handed_back"] for e in eps)
         att = np.array([e["attitude"] for e in eps], float).reshape(-1, 4)
+        to_sc = [e.time_ns for e in sw if e.data.get("to") == "SC"]
+        withheld_ns = trace.last_withheld_ns.get(MODULE)
+        open_safer = int(
+            len(eps) > back and bool(to_sc) and withheld_ns is not None and withheld_ns > to_sc[-1]
+        )
         return EpisodeResult(
             stack=spec.stack,
             duration=dur,
@@ -321,6 +329,7 @@ class Study:
             max_handover_value=self._handover_value(att),
             handover_level=float(self.art.scalars["handover_level_xy"]),
             wall_s=wall,
+            open_in_phi_safer=open_safer,
         )
 
     def _handover_value(self, att: np.ndarray) -> float:
