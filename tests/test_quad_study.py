@@ -105,10 +105,10 @@ def test_model_step_response_dc_gain():
 
 
 def test_sc_only_is_collision_free_and_tracks_within_the_teb(study):
-    r, _ = study.run(EpisodeSpec(stack="sc", start=(10.5, 10.0, 2.0), horizon=12.0))
+    r, _ = study.run(EpisodeSpec(stack="sc", start=(10.5, 10.0, 2.0), horizon=20.0))
     assert r.collisions == 0 and r.phi_safe_exits == 0  # phi_safe: the closed form (the monitor)
     assert r.ac_share == 0.0
-    assert r.visited >= 1  # the slow mission makes progress (g1 is 5 m away)
+    assert r.visited >= 1  # the slow mission (0.3 m/s) makes progress (g1 is 5 m away)
     assert r.max_err_xy < r.teb_xy and r.max_err_z < r.teb_z
 
 

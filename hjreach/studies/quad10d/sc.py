@@ -11,7 +11,7 @@ velocity, so the tracking state per axis starts at (x_r, v_r, θ, ω) = (0, 0, �
    the artifact's PhiSafer holds at rest and whose straight segment from the reference lies in φ_safe at
    the slow speed. In the SC-only mission (`mission=True`) the point is instead the next waypoint,
    routed through the crossroads' centre (straight segments between the arms would cut the houses),
-   at `v_mission`.
+   at the same slow speed (one SC, one speed in both stacks; `v_mission` overrides it).
 3. **track**: every SC period, per horizontal axis, where the tracking value
    V = tracking_value_xy(x_r, v_r, θ, ω) is at most ``smooth_level_xy`` (= c, the hand-over level) a
    smooth PD law θ_cmd = atan((−k_p x_r − k_d v_r)/g), clipped to the AC's tilt bound; elsewhere (and
@@ -55,11 +55,12 @@ from hjreach.sets import Box
 
 @dataclass(frozen=True)
 class SCConfig:
-    """SC tuning: slow speed (m/s) of the move to the hand-back point, lattice (m), period (s), and
-    the PD gains (1/s^2, 1/s) of the smooth law used deep inside the TEB's level set."""
+    """SC tuning: slow speed (m/s) of the move to the hand-back point (and of the SC-only mission,
+    unless ``v_mission`` is given), lattice (m), period (s), and the PD gains (1/s^2, 1/s) of the
+    smooth law used deep inside the TEB's level set."""
 
     v_slow: float = 0.3
-    v_mission: float = 0.6
+    v_mission: float | None = None
     lattice: float = 0.25
     period: float = 0.01
     mission: bool = False
@@ -71,6 +72,8 @@ class SCConfig:
     def __post_init__(self) -> None:
         if not self.v_slow > 0:
             raise ConfigError("v_slow", f"must be > 0 m/s, got {self.v_slow}")
+        if self.v_mission is not None and not self.v_mission > 0:
+            raise ConfigError("v_mission", f"must be > 0 m/s, got {self.v_mission}")
         if self.mission and len(self.waypoints) < 2:
             raise ConfigError("waypoints", "the SC-only mission needs at least 2 waypoints")
 
@@ -305,7 +308,9 @@ class TrackingSC:
         a = min(self.a_xy, self.a_z)
         if n < 1e-9:
             return goal.copy(), np.zeros(3)
-        vmax = self.cfg.v_mission if self.cfg.mission else self.cfg.v_slow
+        vmax = self.cfg.v_slow
+        if self.cfg.mission and self.cfg.v_mission is not None:
+            vmax = self.cfg.v_mission
         speed = min(vmax, math.sqrt(2 * a * n))
         v_want = d / n * speed
         dv = np.clip(v_want - vr, -a * dt, a * dt)

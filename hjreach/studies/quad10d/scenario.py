@@ -384,7 +384,7 @@ def cp_name() -> str:
 def compare(
     study: Study,
     *,
-    horizon: float = 60.0,
+    horizon: float = 120.0,
     start=(10.0, 10.0, 2.0),
     wind: Wind | None = None,
     fault: Fault | None = None,
@@ -419,7 +419,7 @@ def compare(
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description="quad10d on RotorPy: AC only, RTA, SC only")
     ap.add_argument("--artifact", default=None)
-    ap.add_argument("--horizon", type=float, default=60.0)
+    ap.add_argument("--horizon", type=float, default=120.0)
     ap.add_argument("--wind", default="none", choices=("none", "constant", "sinusoid"))
     ap.add_argument("--wind-speed", type=float, default=1.0)
     ap.add_argument("--fault", default="none", choices=FAULT_KINDS)
