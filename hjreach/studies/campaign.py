@@ -675,7 +675,7 @@ def main(args: argparse.Namespace) -> int:
         raise ConfigError("--mcap", "only with --replay EPISODE")
     summary = run_campaign(config)
     print(summary.table())
-    scen = make_scenario(config.model, config.scenario_kwargs)
+    scen = make_scenario(config.scenario, config.scenario_kwargs)
     if hasattr(scen, "report"):  # a scenario's own figures (e.g. the quadrotor's P2b, AC share)
         print(scen.report(list(read_results(config.out).values())))
     side = config.out.with_name(config.out.name + ".summary.json")
