@@ -44,8 +44,8 @@ from hjreach.studies.quad10d.plant import (
 )
 from hjreach.studies.quad10d.sc import SCConfig, TrackingSC, finished_episodes
 
-#: the artifact made for this plant: the attitude loop fitted to RotorPy's, the hand-over set widened
-#: by the fit's residual (`hjreach synth quad10d --delta 0.1 --preset rotorpy --resolution coarse`).
+#: the artifact made for this plant: the attitude loop fitted to RotorPy's, the take-over set grown by
+#: the plant's measured error (`hjreach synth quad10d --delta 0.1 --preset rotorpy --resolution coarse`).
 #: The paper-model artifact (quad10d_default.h5, the main job's defaults) flies too (--artifact), but
 #: RotorPy's take-over attitudes leave its hand-over set: its TEB does not describe this plant
 DEFAULT_ARTIFACT = "quad10d_rotorpy.h5"
