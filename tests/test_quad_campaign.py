@@ -97,11 +97,16 @@ def test_out_of_contract_commands_are_dropped_and_crashes_contained(campaign):
 
 
 def test_every_sc_episode_hands_back(campaign):
+    """P2b in full: an SC episode open at the horizon is flown on (the overtime) until it hands back,
+    or until PhiSafer holds with the hand-back withheld from a still-faulted AC."""
     _, _, recs = campaign
     for r in _inside(recs):
         x = r["rta"]["extra"]
         assert x["sc_episodes"] >= 1  # every fault here makes the DM take over
-        assert x["open_at_end"] <= 1 and x["handed_back"] >= x["sc_episodes"] - 1, r["id"]
+        assert x["handed_back"] + x["open_in_phi_safer"] == x["sc_episodes"], r["id"]
+        assert x["open_in_phi_safer"] == 0 or x["withheld"] > 0
+        assert x["handed_back_late"] <= x["handed_back"] and 0 <= x["overtime"] <= 60.0
+        assert r["rta"]["steps"] == round(SETTINGS["horizon"] / 0.01)  # figures over the horizon
         assert r["rta"]["steps_in_ac"] > 0
 
 

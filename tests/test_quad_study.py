@@ -123,17 +123,32 @@ def test_ac_only_with_max_tilt_fault_collides(study):
 
 
 def test_rta_with_max_tilt_fault_does_not_collide_and_hands_back(study):
-    r, trace = study.run(
-        EpisodeSpec(
-            stack="rta", start=(10.5, 10.0, 2.0), horizon=12.0, fault=FAULT, stop_when_visited=False
-        )
+    spec = EpisodeSpec(
+        stack="rta",
+        start=(10.5, 10.0, 2.0),
+        horizon=12.0,
+        fault=FAULT,
+        stop_when_visited=False,
+        overtime=40.0,
     )
-    assert r.collisions == 0 and r.closest_approach > 1.0
+    r, trace = study.run(spec)
+    assert r.collisions == 0 and r.closest_approach > 1.0 and r.phi_safe_exits == 0
     assert r.switches >= 3 and r.sc_episodes >= 2
-    # P2b: every SC episode hands back, except one still open at the end of the horizon
-    assert r.handed_back >= r.sc_episodes - 1 >= 1
+    # P2b: every SC episode hands back; one open at the horizon is flown on to its hand-back
+    assert r.handed_back == r.sc_episodes
     sw = trace.switches("quad10d")
     assert sw[0].data["to"] == "AC" and [e.data["to"] for e in sw[1:3]] == ["SC", "AC"]
+    # cut inside the first SC episode: the run is flown on past the horizon to its hand-back, the
+    # same flight up to there; the mission's figures (AC share, switches) are the horizon's
+    t_sc, t_back = sw[1].time, sw[2].time
+    h = (t_sc + t_back) / 2
+    cut, ctrace = study.run(replace(spec, horizon=h))
+    csw = ctrace.switches("quad10d")
+    assert [(e.time_ns, e.data["to"]) for e in csw] == [(e.time_ns, e.data["to"]) for e in sw[:3]]
+    assert ctrace.end_ns == sw[2].time_ns and cut.overtime == pytest.approx(t_back - h)
+    assert cut.handed_back == cut.sc_episodes == cut.handed_back_late == 1
+    assert cut.switches == 2 and cut.duration == pytest.approx(h)
+    assert cut.ac_share == pytest.approx(t_sc / h)
 
 
 @pytest.mark.parametrize("kind", ["nan", "exception"])

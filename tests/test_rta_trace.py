@@ -8,7 +8,7 @@ import time
 
 import pytest
 import test_rta_di as di
-from test_rta_semantics import di_module, di_plant
+from test_rta_semantics import Accel, State, di_module, di_plant
 
 from hjreach.rta import AC, SC, RTASystem, Topic, gym_node, node, rta, simulate
 from hjreach.rta.node import to_ns
@@ -158,3 +158,61 @@ def test_wall_clock_reports_an_ac_deadline_miss_without_forcing_sc():
     assert not tr.of("deadline_miss", "M.DM")
     assert [e.data["reason"] for e in tr.switches()] == ["phi_safer"]
     assert tr.summary()["deadline_misses"] == len(tr.of("deadline_miss"))
+
+
+# ------------------------------------------------------------------- overtime (P2b past the horizon)
+def _sc_intervals(tr):
+    return [(a, b) for a, b, mode in tr.mode_intervals("M") if mode == SC and a > 0]
+
+
+def test_overtime_finishes_the_sc_episode_open_at_the_horizon(run):
+    """A run cut inside an SC episode goes on to that episode's hand-back and no further; before the
+    cut it is the same run, and the horizon's figures can be taken from it."""
+    a, b = _sc_intervals(run)[0]  # an SC episode of the 12 s reference run, handed back at b
+    until = (a + b) / 2e9
+    tr = simulate(
+        RTASystem([di_module()]), until, plant=di_plant([0.0, 0.0], substep=5e-3), overtime=5.0
+    )
+    assert tr.horizon_ns == to_ns(until) and tr.end_ns == b
+    assert [(e.time_ns, e.data["to"]) for e in tr.switches("M")] == [
+        (e.time_ns, e.data["to"]) for e in run.switches("M") if e.time_ns <= b
+    ]
+    assert tr.time_in_ac("M", to_ns(until)) == pytest.approx(run.time_in_ac("M", to_ns(until)))
+    # without overtime it stops at the horizon, still in SC
+    cut = simulate(RTASystem([di_module()]), until, plant=di_plant([0.0, 0.0], substep=5e-3))
+    assert cut.end_ns == to_ns(until) and list(cut.mode_intervals("M"))[-1][2] == SC
+
+
+def test_overtime_is_unused_when_the_ac_is_in_control_and_bounded_when_none_hands_back(run):
+    (_a, b), *_ = _sc_intervals(run)
+    t_ac = (b + 0.2e9) / 1e9  # just after a hand-back: the AC flies
+    tr = simulate(
+        RTASystem([di_module()]), t_ac, plant=di_plant([0.0, 0.0], substep=5e-3), overtime=5.0
+    )
+    assert tr.end_ns == to_ns(t_ac)
+    # PhiSafer never holds after the take-over: the SC keeps control, the run ends at until + overtime
+    m = rta("M", di_module().ac, di_module().sc, 0.1, lambda s: s[0] < 0.5, di.make_ttf2d(0.1))
+    tr = simulate(RTASystem([m]), 6.0, plant=di_plant([0.0, 0.0], substep=5e-3), overtime=2.0)
+    assert [e.data["to"] for e in tr.switches("M")][-1] == SC and tr.end_ns == to_ns(8.0)
+    with pytest.raises(Exception, match="overtime"):
+        simulate(RTASystem([di_module()]), 1.0, plant=di_plant([0.0, 0.0]), overtime=-1.0)
+
+
+def test_overtime_ends_at_a_withheld_hand_back():
+    """An AC that raises from 1 s on: the SC takes over, reaches PhiSafer, and the guard withholds
+    every hand-back; that is the episode's end for the overtime (φ_safer reached, the AC refused)."""
+
+    @node(period=0.01, subscribes=[State], publishes=[Accel], init=0, name="AC")
+    def ac(t, inputs):
+        if t >= 100:
+            raise RuntimeError("broken")
+        return t + 1, {"Accel": [di.A]}
+
+    m = di_module()
+    m = rta("M", ac, m.sc, 0.1, m.phi_safer, m.ttf2d, phi_safe=di.phi_safe)
+    tr = simulate(RTASystem([m]), 1.05, plant=di_plant([0.0, 0.0], substep=5e-3), overtime=30.0)
+    to_sc = [e.time_ns for e in tr.switches("M") if e.data["to"] == SC]
+    assert to_sc and to_sc[-1] == to_ns(1.0)
+    w = tr.last_withheld_ns["M"]
+    assert tr.end_ns == w > to_ns(1.05) and tr.withheld_handbacks["M"] == 1
+    assert m.phi_safer(tr.final_topics["State"])

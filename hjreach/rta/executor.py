@@ -157,6 +157,7 @@ class Executor:
         stop_when: Callable[[Mapping[str, np.ndarray]], bool] | None = None,
         stop_on_violation: bool = False,
         initial_modes: Mapping[str, str] | None = None,
+        overtime: float = 0.0,
     ) -> Trace:
         """Run from t = 0 to `until` seconds (events at t < until) and return the trace.
 
@@ -172,7 +173,17 @@ class Executor:
                 module in AC; the start check then also requires TTF2D to be false on the first
                 observation: with the state in φ_safe and not in TTF2D, Theorem 4.1's AC-mode
                 invariant holds at t = 0 (else `UnsafeStartError`).
+            overtime: seconds the run may go on past `until` to finish the SC episodes open there
+                (P2b: after every SC episode φ_safer is reached again and the AC gets control
+                back). While some module's SC is in control and its DM has not withheld a
+                hand-back since that take-over, the run continues, up to `until + overtime`; it
+                ends at the first instant where no module is in that state. A withheld hand-back
+                counts as the episode's end: φ_safer held, and only the faulted AC's missing valid
+                proposal kept the SC in control. ``Trace.horizon_ns`` keeps `until`, so figures can
+                be taken over the horizon alone. Default 0: end at `until`.
         """
+        if not overtime >= 0:
+            raise ConfigError("overtime", f"must be >= 0 s, got {overtime}")
         return _Run(
             self,
             to_ns(until, "until"),
@@ -182,6 +193,7 @@ class Executor:
             stop_when,
             stop_on_violation,
             initial_modes or {},
+            to_ns(overtime, "overtime"),
         ).execute()
 
 
@@ -213,9 +225,11 @@ class _Run:
         stop_when: Any,
         stop_on_violation: bool,
         initial_modes: Mapping[str, str] = {},
+        overtime_ns: int = 0,
     ):
         sysm = ex.system
         self.ex, self.sys, self.until_ns = ex, sysm, until_ns
+        self.horizon_ns, self.overtime_ns = until_ns, overtime_ns
         self.wall, self.stop_when, self.stop_on_violation = wall_clock, stop_when, stop_on_violation
         self.trace = Trace(modules=tuple(m.name for m in sysm.modules))
         self.topics: dict[str, np.ndarray] = {n: t.default for n, t in sysm.topics.items()}
@@ -271,6 +285,9 @@ class _Run:
             self.OE[m.ac.name] = self.mode[m.name] == AC
             self.OE[m.sc.name] = self.mode[m.name] == SC
         self.trace.initial_modes = dict(self.mode)
+        self.trace.horizon_ns = until_ns
+        # module -> time of its latest take-over by the SC (t = 0 for a module starting in SC)
+        self.sc_since: dict[str, int] = {n: 0 for n, md in self.mode.items() if md == SC}
         # module -> True from an AC fault until the AC's next valid proposal (the hand-back guard)
         self.ac_suspect: dict[str, bool] = {m.name: False for m in sysm.modules}
         self.next_ns = [0 for _ in ex._entries]
@@ -319,6 +336,8 @@ class _Run:
         if new == old:
             return
         self.mode[m.name] = new
+        if new == SC:
+            self.sc_since[m.name] = self.ct
         self.L[m.dm_name] = new
         self.OE[m.ac.name] = new == AC
         self.OE[m.sc.name] = new == SC
@@ -675,6 +694,9 @@ class _Run:
             if self.inputs:
                 t_next = min(t_next, self.inputs[0][0])
             if t_next >= self.until_ns:
+                if self.until_ns == self.horizon_ns and self.overtime_ns and self._sc_open():
+                    self.until_ns = self.horizon_ns + self.overtime_ns
+                    continue
                 break
             self._advance_plant(t_next)  # time-progress step
             if self.stopped:
@@ -704,11 +726,20 @@ class _Run:
             self._check_safe("event", self._true_view(), self.x, self.ct)
             if self.stop_when is not None and self.stop_when(self.topics):
                 self.stopped = True
+            if self.ct >= self.horizon_ns and not self._sc_open():
+                self.stopped = True  # in overtime: every SC episode open at `until` has ended
         if not self.stopped:
             self._advance_plant(self.until_ns)
             if not self.stopped:
                 self.ct = max(self.ct, self.until_ns)
         return self._finish()
+
+    def _sc_open(self) -> bool:
+        """Whether some module's SC is in control with no hand-back withheld since it took over."""
+        last = self.trace.last_withheld_ns
+        return any(
+            md == SC and last.get(n, -1) < self.sc_since.get(n, 0) for n, md in self.mode.items()
+        )
 
     def _finish(self) -> Trace:
         self.trace.end_ns = self.ct

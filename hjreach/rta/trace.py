@@ -127,6 +127,8 @@ class Trace:
     initial_modes: dict[str, str] = field(
         default_factory=dict
     )  # module -> mode at t = 0 (SC if absent)
+    #: the run's requested end (`Executor.run`'s `until`); past it only overtime (None: not known)
+    horizon_ns: int | None = None
 
     def add(
         self, time_ns: int, kind: str, source: str, detail: str, state: Any = None, **data: Any
@@ -164,9 +166,13 @@ class Trace:
         if self.end_ns > t:
             yield t, self.end_ns, mode
 
-    def time_in_ac(self, module: str) -> float:
-        """Seconds module `module` spent with the AC in control."""
-        return sum(b - a for a, b, m in self.mode_intervals(module) if m == "AC") / 1e9
+    def time_in_ac(self, module: str, until_ns: int | None = None) -> float:
+        """Seconds module `module` spent with the AC in control (before `until_ns` if given)."""
+        end = self.end_ns if until_ns is None else min(self.end_ns, until_ns)
+        return (
+            sum(min(b, end) - a for a, b, m in self.mode_intervals(module) if m == "AC" and a < end)
+            / 1e9
+        )
 
     def summary(self) -> dict:
         """Metrics: duration, per module (time in AC, its fraction, switches each way), counts."""

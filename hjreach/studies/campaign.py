@@ -30,7 +30,7 @@ import sys
 import time
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any, Protocol, runtime_checkable
 
@@ -403,6 +403,7 @@ class Summary:
     wall_s: float = 0.0
     outside: tuple[str, ...] = ()  # kinds whose episodes were all run outside the assumptions
     outside_episodes: int = 0  # episodes outside the assumptions (not in "all", not in the verdict)
+    report: str = ""  # the scenario's own lines on these records (its `report`, if it has one)
 
     @property
     def rta_safe(self) -> bool:
@@ -480,6 +481,7 @@ class Summary:
             "wall_s": self.wall_s,
             "outside": list(self.outside),
             "outside_episodes": self.outside_episodes,
+            "report": self.report,
             "rows": {k: {s: asdict(v) for s, v in per.items()} for k, per in self.rows.items()},
         }
 
@@ -604,13 +606,16 @@ def run_campaign(config: CampaignConfig) -> Summary:
         finally:
             bar.close()
     sel = [done[i] for i in range(config.episodes) if i in done]
-    return summarize(
+    summary = summarize(
         sel,
         scenario=scenario.name,
         seed=config.seed,
         kinds=scenario.fault_kinds,
         wall_s=time.perf_counter() - t0,
     )
+    if hasattr(scenario, "report"):  # a scenario's own figures (e.g. the quadrotor's P2b, AC share)
+        summary = replace(summary, report=scenario.report(sel))
+    return summary
 
 
 def replay(
@@ -675,9 +680,8 @@ def main(args: argparse.Namespace) -> int:
         raise ConfigError("--mcap", "only with --replay EPISODE")
     summary = run_campaign(config)
     print(summary.table())
-    scen = make_scenario(config.scenario, config.scenario_kwargs)
-    if hasattr(scen, "report"):  # a scenario's own figures (e.g. the quadrotor's P2b, AC share)
-        print(scen.report(list(read_results(config.out).values())))
+    if summary.report:
+        print(summary.report)
     side = config.out.with_name(config.out.name + ".summary.json")
     side.write_text(json.dumps(summary.to_dict(), indent=1) + "\n")
     print(

@@ -320,6 +320,7 @@ class FaultyAC:
         value_table: str = VALUE_TABLE,
     ):
         self.inner, self.fault, self.map, self.art = inner, fault, cmap, art
+        self._calls = 0  # the 'exception' fault's clock; reset by init() at each run's start
         self.route = inner.wps.copy()
         self.value_table = value_table
         if fault.kind == "value_gradient":
@@ -389,18 +390,18 @@ class FaultyAC:
 
     def step(self, st: dict, inputs: Mapping[str, np.ndarray]) -> tuple[dict, dict]:
         kind, t = self.fault.kind, st["t"]
-        self._calls = getattr(self, "_calls", 0) + 1
+        self._calls += 1
         if kind == "exception":
             # a step that raises cannot advance the node's state (the executor keeps the old one),
             # so the clock of this fault is the wrapper's count of calls, one per AC period
             t = (self._calls - 1) * self.inner.cfg.period
         on = self.fault.active(t)
         fst = dict(st.get("fault", {}))
-        if not on and fst.get("route_index") is not None and t >= self.fault.start:
-            # a transient route corruption has ended: the true route is back, replan toward it
-            fst = {**fst, "route_index": None}
-            st = {**st, "plan": None}
         if kind == "waypoint_in_building":
+            if not on and fst.get("route_index") is not None:
+                # a transient route corruption has ended: the true route is back, replan toward it
+                fst = {**fst, "route_index": None}
+                st = {**st, "plan": None}
             route = self.route.copy()
             if on and "route_index" not in fst:  # the onset: corrupt the target, replan toward it
                 n = len(route)

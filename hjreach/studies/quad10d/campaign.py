@@ -112,6 +112,9 @@ class Settings:
     bias: tuple[float, float] = (0.25, 0.75)  # 'bias': fraction of the bound per axis
     fault_duration: tuple[float, float] = (1.0, 3.0)  # a transient AC fault lasts this long (s)
     permanent: float = 0.25  # the share of AC-fault episodes whose fault never ends
+    #: an RTA run whose SC is in control at the horizon goes on up to this long to see that episode
+    #: end (P2b); the mission figures stay those of the horizon (`scenario.EpisodeSpec.overtime`)
+    overtime: float = 60.0
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "kinds", tuple(self.kinds))
@@ -130,6 +133,8 @@ class Settings:
             raise ConfigError("fault_duration", f"need 0 < lo <= hi s, got {self.fault_duration}")
         if not 0.0 <= self.permanent <= 1.0:
             raise ConfigError("permanent", f"must be a share in [0, 1], got {self.permanent}")
+        if not self.overtime >= 0:
+            raise ConfigError("overtime", f"must be >= 0 s, got {self.overtime}")
 
 
 def content_digest(art: Any) -> str:
@@ -202,6 +207,7 @@ class QuadScenario:
             "bias": list(s.bias),
             "fault_duration": list(s.fault_duration),
             "permanent": s.permanent,
+            "overtime": s.overtime,
             "waypoints": [list(w) for w in self.waypoints],
         }
 
@@ -302,6 +308,7 @@ class QuadScenario:
             fault=inj.ac,
             waypoints=wps,
             stop_when_visited=False,
+            overtime=self.settings.overtime,
         )
 
     def run(self, spec: EpisodeSpec, stack: str, *, mcap: Path | None = None):
@@ -326,6 +333,8 @@ class QuadScenario:
             "open_at_end": r.open_at_end,
             "open_in_phi_safer": r.open_in_phi_safer,
             "withheld": trace.withheld_handbacks.get(study_mod.MODULE, 0),
+            "handed_back_late": r.handed_back_late,
+            "overtime": r.overtime,
             "max_err_xy": r.max_err_xy,
             "teb_xy": r.teb_xy,
             "max_err_z": r.max_err_z,
@@ -359,8 +368,8 @@ class QuadScenario:
 
 def report(records: Sequence[Mapping[str, Any]]) -> str:
     """The study's own lines under the campaign table, over the episodes within the assumptions:
-    P2b (SC episodes handed back, or still open at the horizon in PhiSafer with the hand-back withheld
-    from a faulted AC, or still on the way), the RTA's AC share by fault duration, the largest
+    P2b (SC episodes handed back, within the horizon or in the overtime, or in PhiSafer at the end with
+    the hand-back withheld from a faulted AC, or still on the way), the RTA's AC share by fault duration, the largest
     tracking error against the TEB and take-over tracking value against c, the closest approach."""
     inside = [r for r in records if r.get("assumptions", True) and "rta" in r]
     if not inside:
@@ -370,6 +379,8 @@ def report(records: Sequence[Mapping[str, Any]]) -> str:
     back = sum(x["handed_back"] for x in rx)
     opened = sum(x["open_at_end"] for x in rx)
     safer = sum(x.get("open_in_phi_safer", 0) for x in rx)
+    late = sum(x.get("handed_back_late", 0) for x in rx)
+    over = max((x.get("overtime", 0.0) for x in rx if x.get("handed_back_late")), default=0.0)
 
     def share(rs):
         steps = sum(r["rta"]["steps"] for r in rs)
@@ -385,14 +396,14 @@ def report(records: Sequence[Mapping[str, Any]]) -> str:
 
     perm = [r for r in inside if permanent(r)]
     rest = [r for r in inside if not permanent(r)]
-    ex = max(inside, key=lambda r: r["rta"]["extra"]["max_err_xy"])["rta"]["extra"]
+    ex = max(rx, key=lambda x: x["max_err_xy"])
     ez = max(rx, key=lambda x: x["max_err_z"])
     hv = max(rx, key=lambda x: x["max_handover_value"])
     clear_ac = min(r["ac"]["extra"]["closest_approach"] for r in inside)
     p2b = (
-        f"P2b (RTA): {n_sc} SC episodes, {back} handed back; open at the horizon {opened}: "
-        f"{safer} in PhiSafer with the hand-back withheld (the AC still faulted), "
-        f"{opened - safer} on the way"
+        f"P2b (RTA): {n_sc} SC episodes, {back} handed back ({late} of them after the horizon, "
+        f"the latest {over:.1f} s after it); not handed back {opened}: {safer} in PhiSafer with the "
+        f"hand-back withheld (the AC still faulted), {opened - safer} still on the way"
     )
     ac = (
         f"AC share (RTA): all {share(inside)}; no fault, wind or a transient fault "

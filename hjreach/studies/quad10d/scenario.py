@@ -13,6 +13,10 @@ reads ``quad10d/state`` (p, v in the artifact's `state_axes` order). φ_safe exi
 violations, judged on φ_safe's closed form (`exact_phi_safe`; the DM reads the tables); collisions are
 the plant's (true boxes, segment test between steps). A run ends at the
 horizon, at the first collision, or when every waypoint has been visited in order (within 1 m).
+With ``EpisodeSpec.overtime`` an RTA run whose SC is in control at the horizon goes on until it hands
+back (or withholds a hand-back from a faulted AC inside PhiSafer), up to that many seconds more: P2b is
+then shown for every SC episode, not cut off. The mission figures (visits, AC share, switches) are
+taken over the horizon alone; collisions, φ_safe exits and the SC episodes over the whole run.
 
 Run ``python -m hjreach.studies.quad10d.scenario`` for the comparison table.
 """
@@ -65,12 +69,16 @@ class EpisodeSpec:
     fault: Fault = field(default_factory=Fault)
     waypoints: tuple[tuple[float, float, float], ...] | None = None
     stop_when_visited: bool = True
+    #: seconds an RTA run may go on past the horizon to see the SC episode open there end (P2b)
+    overtime: float = 0.0
 
     def __post_init__(self) -> None:
         if self.stack not in STACKS:
             raise ConfigError("stack", f"must be one of {STACKS}, got {self.stack!r}")
         if not self.horizon > 0:
             raise ConfigError("horizon", f"must be > 0 s, got {self.horizon}")
+        if not self.overtime >= 0:
+            raise ConfigError("overtime", f"must be >= 0 s, got {self.overtime}")
 
 
 @dataclass(frozen=True)
@@ -103,6 +111,10 @@ class EpisodeResult:
     #: 1 if the SC episode still open at the end has reached PhiSafer again (P2b's first half), its
     #: hand-back withheld because the faulted AC has not proposed a valid command since
     open_in_phi_safer: int = 0
+    #: seconds flown past the horizon to finish the SC episode open there (`EpisodeSpec.overtime`)
+    overtime: float = 0.0
+    #: SC episodes handed back after the horizon (in the overtime)
+    handed_back_late: int = 0
 
     def row(self) -> str:
         vt = "-" if self.visit_time is None else f"{self.visit_time:.1f}"
@@ -262,7 +274,8 @@ class Study:
 
         def stop(topics) -> bool:
             state["t"] += self.plant_cfg.period
-            visits.update(np.asarray(topics[STATE_TOPIC], float), state["t"])
+            if state["t"] <= spec.horizon:  # the mission is judged over the horizon
+                visits.update(np.asarray(topics[STATE_TOPIC], float), state["t"])
             return (visits.k == len(visits.wps) and spec.stop_when_visited) or collided[
                 "t"
             ] is not None
@@ -280,7 +293,7 @@ class Study:
         cp = _r(cp, advance=advance)
         t0 = time.perf_counter()
         trace = Executor(system, plant=cp, record_topics=mcap is not None).run(
-            spec.horizon, stop_when=stop
+            spec.horizon, stop_when=stop, overtime=spec.overtime if spec.stack == "rta" else 0.0
         )
         wall = time.perf_counter() - t0
         if mcap is not None:
@@ -288,19 +301,27 @@ class Study:
         return self._figures(spec, trace, plant, visits, collided["t"], wall), trace
 
     def _figures(self, spec, trace, plant, visits, t_coll, wall) -> EpisodeResult:
-        dur = (trace.end_ns - trace.start_ns) / 1e9
+        end = (trace.end_ns - trace.start_ns) / 1e9
+        h_ns = round(spec.horizon * 1e9)
+        dur = min(end, spec.horizon)  # the mission's figures: over the horizon
         viol = trace.violations
         coll = [e for e in viol if e.source == cp_name()]
         exits = [e for e in viol if e.source == MODULE]
         sw = trace.switches(MODULE)
         x = trace.final_states[cp_name()]
         sc_st = trace.final_states["quad10d.SC"]
-        eps = finished_episodes(sc_st, dur)
+        eps = finished_episodes(sc_st, end)
         if spec.stack == "ac":
             eps = []
+        to_ac = [e.time_ns for e in sw if e.data.get("to") == "AC"]
+        if eps and not eps[-1]["handed_back"] and to_ac and to_ac[-1] >= eps[-1]["t_start"] * 1e9:
+            # the DM handed back at the run's last instant(s), before the SC could see it
+            eps[-1] = {**eps[-1], "handed_back": True, "t_end": to_ac[-1] / 1e9}
         back = sum(e["handed_back"] for e in eps)
+        late = sum(e["handed_back"] and e["t_end"] > spec.horizon for e in eps)
         att = np.array([e["attitude"] for e in eps], float).reshape(-1, 4)
         to_sc = [e.time_ns for e in sw if e.data.get("to") == "SC"]
+        sw_h = [e for e in sw if e.time_ns < h_ns]
         withheld_ns = trace.last_withheld_ns.get(MODULE)
         open_safer = int(
             len(eps) > back and bool(to_sc) and withheld_ns is not None and withheld_ns > to_sc[-1]
@@ -313,9 +334,9 @@ class Study:
             collisions=len(coll),
             collision_time=t_coll,
             phi_safe_exits=len(exits),
-            ac_share=trace.time_in_ac(MODULE) / dur if dur > 0 else 0.0,
-            switches=len(sw),
-            switches_per_min=len(sw) / dur * 60 if dur > 0 else 0.0,
+            ac_share=trace.time_in_ac(MODULE, h_ns) / dur if dur > 0 else 0.0,
+            switches=len(sw_h),
+            switches_per_min=len(sw_h) / dur * 60 if dur > 0 else 0.0,
             closest_approach=float(x[IDX["clear_min"]][0]),
             sc_episodes=len(eps),
             handed_back=back,
@@ -330,6 +351,8 @@ class Study:
             handover_level=float(self.art.scalars["handover_level_xy"]),
             wall_s=wall,
             open_in_phi_safer=open_safer,
+            overtime=max(0.0, end - spec.horizon),
+            handed_back_late=late,
         )
 
     def _handover_value(self, att: np.ndarray) -> float:
