@@ -2,7 +2,7 @@
 
     hjreach synth MODEL --delta D [--out PATH] [--force] [--resolution R] [--preset NAME] [--set NAME=VALUE ...] [--devices N]
     hjreach info FILE [--json]
-    hjreach check FILE [--ac-period P --sc-period P] [--json]
+    hjreach check FILE [--ac-period P --sc-period P] [--json] [--full]
     hjreach plot FILE [--table NAME] [--axes A B] [--at NAME=VALUE ...] [--trace TRACE] -o out.png
     hjreach demo STUDY [--out fig.png]
     hjreach campaign STUDY --episodes N [--workers K] [--seed S] [--out results.jsonl]
@@ -509,14 +509,27 @@ def cmd_check(args: argparse.Namespace) -> int:
             )
         )
     pipeline = _pipeline(art.model)
-    results += pipeline.check(art, ac_period=periods["AC"], sc_period=periods["SC"])
+    kw: dict = {}
+    note = None
+    if getattr(args, "full", False):
+        import inspect
+
+        if "full" in inspect.signature(pipeline.check).parameters:
+            kw["full"] = True
+        else:
+            note = f"--full: the {art.model} checks have no fuller search; it changes nothing"
+    results += pipeline.check(art, ac_period=periods["AC"], sc_period=periods["SC"], **kw)
     failed = [r for r in results if not r.passed]
+    if note is not None and not args.json:
+        print(f"note: {note}")
     if args.json:
         print(
             json.dumps(
                 {
                     "file": str(path),
                     "passed": not failed,
+                    "full": bool(kw.get("full")),
+                    "note": note,
                     "ac_period": periods["AC"],
                     "sc_period": periods["SC"],
                     "checks": [
@@ -702,6 +715,12 @@ def build_parser(with_epilog: bool = True) -> argparse.ArgumentParser:
     )
     c.add_argument(
         "--json", action="store_true", help="one JSON document instead of text (default: text)"
+    )
+    c.add_argument(
+        "--full",
+        action="store_true",
+        help="the fuller counterexample search where the model has one (quad10d: 4x the states, "
+        "two-switch adversaries at every hold boundary, 8x the worst states; several minutes)",
     )
     c.set_defaults(func=cmd_check)
 

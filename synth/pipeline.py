@@ -9,7 +9,8 @@ imported inside the functions that solve), exposing:
 - ``make_artifact(*, delta, resolution, params, ac_period, sc_period, map_file, progress, command)
   -> hjreach.artifact.Artifact`` (solve and assemble; no file I/O);
 - ``check(artifact, *, ac_period, sc_period) -> list[CheckResult]`` (well-formedness, independent
-  of the tables' own set logic);
+  of the tables' own set logic); a pipeline whose check has a fuller (slower) counterexample search
+  takes ``full: bool = False`` too (`hjreach check --full`);
 - ``summary(artifact) -> str`` (a few lines for `hjreach info` and the end of `synth`).
 
 `synthesize(name, ...)` validates the run (`validate_run`), makes the artifact and writes it.

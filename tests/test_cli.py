@@ -354,3 +354,27 @@ def test_each_check_line_fails_on_a_file_built_to_violate_it(model, violations, 
         bad = rewrite(src, tmp_path / f"bad{i}.h5", tables=dict(tabs), **fields)
         rc, stdout, _ = run(["check", bad, *_EXTRA_ARGV.get(name, [])])
         assert rc == 1 and verdict(stdout, name) is False, f"{name}:\n{stdout}"
+
+
+def test_check_full_reaches_the_fuller_search_or_says_there_is_none(monkeypatch):
+    rc, out, _ = run(["check", SHIPPED["mountaincar"], "--full"])
+    assert rc == 0 and "note: --full: the mountaincar checks have no fuller search" in out
+    rc, out, _ = run(["check", SHIPPED["mountaincar"], "--full", "--json"])
+    doc = json.loads(out)
+    assert rc == 0 and doc["full"] is False and "no fuller search" in doc["note"]
+
+    import synth.quad10d
+    from synth.checks import CheckResult
+
+    seen = []
+
+    def spy(art, *, ac_period=None, sc_period=None, full=False):
+        seen.append(full)
+        return [CheckResult("spy", True, f"full={full}")]
+
+    monkeypatch.setattr(synth.quad10d, "check", spy)
+    quad = ROOT / "artifacts" / "quad10d_default.h5"
+    for argv, want in (([], False), (["--full"], True)):
+        rc, out, _ = run(["check", quad, *argv])
+        assert rc == 0 and f"full={want}" in out and "note:" not in out
+    assert seen == [False, True]
