@@ -28,6 +28,12 @@ and the zero-slope ``constant``; hj_reachability gets it as an ``"edge"`` pad), 
 double-integrator avoid tube (failure |p| >= 1, T = 3 s) at 101^2, 201^2, 401^2 and on Air3D,
 normalized by ``steps * 2^-24 * max|V|`` (constant under refinement: round-off not amplified).
 
+Timing: ``--runs N`` (default 3) timed runs per library and problem, interleaved (hjreach, peer,
+hjreach, peer, ...), and the ratio of the medians. Each problem also gets a floor line: the
+scheme's work per grid point per stage (`FLOP_PER_AXIS`, derived below) at this machine's attainable
+float32 flop rate and copy bandwidth, both measured by small kernels at the start of the same run,
+and each library's time as a multiple of it.
+
 ``--quick`` uses 51^3 and 21^4. Each (library, problem) runs in its own subprocess so that its peak
 memory (ru_maxrss, which includes the ~0.3 GB of a process that imported jax) is its own. For each
 library the compile time is measured apart from the run (hj_reachability: ``jit.lower().compile()``;
@@ -49,6 +55,7 @@ import json
 import math
 import os
 import resource
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -85,6 +92,83 @@ QUAD = {
     "b_max": 0.5,
     "d_max": 0.1,
 }
+
+
+# ---------------------------------------------------------------------------------------- the floor
+#: Work of one WENO5 + TVD-RK3 + global-LF stage per grid point, counted once from the scheme as
+#: `hjreach.solver.upwind` writes it (an add, a multiply or a divide each count 1 flop):
+#:
+#: - one-sided differences d_k = (v_{k+1} - v_k) / dx: 2 per axis;
+#: - one WENO5 side: the three candidate stencils p1..p3 (3 multiplies + 2 adds each: 15), the three
+#:   smoothness indicators (12 + 9 + 12 = 33), + eps (3), the weights c_k / r_k^2 (2 each: 6), the
+#:   normalised combination (5 + 2 + 1 divide: 8): 65; both sides: 130 per axis;
+#: - Lax-Friedrichs: the average gradient (2) and alpha_i (p+ - p-) / 2 accumulated (3): 5 per axis;
+#: - the Hamiltonian at the average gradient with its drift, control and disturbance terms
+#:   precomputed per node: p . f (2 d - 1), |p . g_u| u_max and |p . g_d| d_max (about 2 d + 3):
+#:   FLOP_HAM = 15 for both problems here (d = 3, 4);
+#: - the RK3 stage combination (v + dt L, then the convex combination) and the tube's min or the
+#:   cost's max: 5.
+#:
+#: So FLOP_PER_POINT(d) = 137 d + 20: Air3D (d = 3) 431, the quad x-subsystem (d = 4) 568.
+#: Bytes: a stage that makes one pass over the grid reads the stage value and the step's start value
+#: and writes the new value, 12 B per point in float32 (the drift and bound coefficients recomputed
+#: from the node's coordinates rather than read). The floor of a solve is
+#: steps x 3 stages x points x max(FLOP_PER_POINT / F, BYTES_PER_POINT / B), with F and B this
+#: machine's attainable float32 flop rate and copy bandwidth, measured in the same run (`_machine`).
+FLOP_PER_AXIS, FLOP_FIXED, BYTES_PER_POINT = 137, 20, 12
+
+
+def flop_per_point(ndim: int) -> int:
+    return FLOP_PER_AXIS * ndim + FLOP_FIXED
+
+
+def _machine() -> dict:
+    """Attainable float32 flop rate (eight independent fused degree-32 Horner chains summed: 522
+    flop per element over 1 M elements, the size of the full grids, so arithmetic and not memory
+    bounds it) and copy
+    bandwidth (y = x + 1 in place over 64 M elements, 256 MB: 8 B per element), best of 7, with
+    every core XLA uses. Runs in its own process, as the solves do."""
+    import jax
+    import jax.numpy as jnp
+    import numpy as np
+
+    def best(f, x, reps=7):
+        x = f(x)
+        ts = []
+        for _ in range(reps):
+            t0 = time.perf_counter()
+            x = jax.block_until_ready(f(x))
+            ts.append(time.perf_counter() - t0)
+        return min(ts)
+
+    # 8 independent chains per element (degree 32 each), so the FMA latency is hidden as in a
+    # stencil's independent terms
+    coefs = np.linspace(-0.99, 0.99, 8 * 33).reshape(8, 33)
+
+    @jax.jit
+    def horner(x):
+        acc = jnp.zeros_like(x)
+        ys = [jnp.full_like(x, float(c[0])) for c in coefs]
+        for k in range(1, coefs.shape[1]):
+            ys = [y * x + float(c[k]) for y, c in zip(ys, coefs)]
+        for y in ys:
+            acc = acc + y
+        return acc * 1e-3 + x  # stays in [-0.5, 0.5]: the next call sees the same kind of input
+
+    x = jnp.asarray(np.random.default_rng(0).uniform(-0.5, 0.5, 1 << 20), jnp.float32)
+    flops = (2 * 32 * 8 + 8 + 2) * x.size / best(horner, x)
+    big = jnp.zeros(1 << 26, jnp.float32)
+    bw = 8 * big.size / best(jax.jit(lambda a: a + 1.0, donate_argnums=0), big)
+    return {"gflops": flops / 1e9, "gbs": bw / 1e9, "devices": jax.device_count()}
+
+
+def floor_s(problem: str, shape, steps: int, machine: dict) -> tuple[float, float]:
+    """(arithmetic, memory) floor in seconds of one solve (see FLOP_PER_AXIS)."""
+    pts = math.prod(shape) * 3 * steps
+    return (
+        pts * flop_per_point(len(shape)) / (machine["gflops"] * 1e9),
+        pts * BYTES_PER_POINT / (machine["gbs"] * 1e9),
+    )
 
 
 def _peak_mb() -> float:
@@ -355,6 +439,9 @@ def run_peer(
 
 # ---------------------------------------------------------------------------------------------
 def _child(args) -> None:
+    if args.child == "machine":
+        print("RESULT " + json.dumps(_machine()), flush=True)
+        return
     dtype = "float64" if args.child.endswith("64") else "float32"
     if args.child.startswith("hjreach"):
         res = run_hjreach(
@@ -442,6 +529,13 @@ def main() -> None:
     ap.add_argument(
         "--boundary", choices=BOUNDARIES, default="extrapolate_away", help=argparse.SUPPRESS
     )
+    ap.add_argument(
+        "--runs",
+        type=int,
+        default=3,
+        help="timed runs per library and problem, interleaved (hjreach, peer, hjreach, ...); the "
+        "ratio is that of the medians (default 3)",
+    )
     ap.add_argument("--no-convergence", action="store_true", help="skip the convergence run")
     ap.add_argument(
         "--no-reference",
@@ -458,7 +552,9 @@ def main() -> None:
         "--no-float64", action="store_true", help="skip the float64 agreement with --quick"
     )
     ap.add_argument(
-        "--child", choices=["hjreach", "hjreach64", "peer", "peer64"], help=argparse.SUPPRESS
+        "--child",
+        choices=["hjreach", "hjreach64", "peer", "peer64", "machine"],
+        help=argparse.SUPPRESS,
     )
     ap.add_argument("--horizon", type=float, default=None, help=argparse.SUPPRESS)
     ap.add_argument("--every", type=float, default=None, help=argparse.SUPPRESS)
@@ -495,7 +591,15 @@ def main() -> None:
         f"{os.cpu_count()} CPU cores"
     )
     ratios = []
+    runs = max(1, int(args.runs))
     with tempfile.TemporaryDirectory() as tmp:
+        machine = _spawn("machine", "none", [1], str(Path(tmp) / "machine.npy"))
+        print(
+            f"machine: attainable {machine['gflops']:.1f} Gflop/s float32 (fused Horner polynomial), "
+            f"copy bandwidth {machine['gbs']:.1f} GB/s (y = x + 1, 256 MB), {machine['devices']} "
+            f"XLA device(s); floor counts {FLOP_PER_AXIS} d + {FLOP_FIXED} flop and "
+            f"{BYTES_PER_POINT} B per point per stage (the derivation is in this script)"
+        )
         for problem in args.problems:
             shape = SIZES[size][problem]
             a_out, b_out = (
@@ -503,8 +607,14 @@ def main() -> None:
                 str(Path(tmp) / f"{problem}_peer.npy"),
             )
             r_out = str(Path(tmp) / f"{problem}_ref64.npy")
-            a = _spawn("hjreach", problem, shape, a_out)
-            b = _spawn("peer", problem, shape, b_out)
+            a_runs, b_runs = [], []
+            for k in range(runs):  # interleaved, so that a change in the machine's load hits both
+                a_runs.append(_spawn("hjreach", problem, shape, a_out))
+                b_runs.append(_spawn("peer", problem, shape, b_out))
+            a = {**a_runs[0], "run_s": statistics.median(r["run_s"] for r in a_runs)}
+            b = {**b_runs[0], "run_s": statistics.median(r["run_s"] for r in b_runs)}
+            a["peak_mb"] = max(r["peak_mb"] for r in a_runs)
+            b["peak_mb"] = max(r["peak_mb"] for r in b_runs)
             va, vb = np.load(a_out), np.load(b_out)
             diff = float(np.max(np.abs(va - vb)))
             vrange = float(vb.max() - vb.min())
@@ -525,7 +635,24 @@ def main() -> None:
                 f"  hj_reachability  run {b['run_s']:8.2f} s   compile {b['compile_s']:6.2f} s   "
                 f"peak RSS {b['peak_mb']:7.0f} MB"
             )
+            if runs > 1:
+                print(
+                    "  runs (s, in order): hjreach "
+                    + ", ".join(f"{r['run_s']:.2f}" for r in a_runs)
+                    + "; hj_reachability "
+                    + ", ".join(f"{r['run_s']:.2f}" for r in b_runs)
+                    + f"; the run times above are the medians of {runs}"
+                )
             print(f"  ratio (hj_reachability / hjreach run time): {ratio:.2f}x")
+            ar, mem = floor_s(problem, shape, int(a["steps"]), machine)
+            fl = max(ar, mem)
+            print(
+                f"  floor: arithmetic {ar:.2f} s ({flop_per_point(len(shape))} flop x "
+                f"{math.prod(shape)} points x 3 stages x {a['steps']} steps at "
+                f"{machine['gflops']:.1f} Gflop/s), memory {mem:.2f} s ({BYTES_PER_POINT} B per "
+                f"point per stage at {machine['gbs']:.1f} GB/s); hjreach {a['run_s'] / fl:.2f}x the "
+                f"floor, hj_reachability {b['run_s'] / fl:.2f}x"
+            )
             print(
                 f"  max |V_hjreach - V_hj_reachability| = {diff:.3e}  "
                 f"(value range {vrange:.3g}; relative {diff / vrange:.2e}); "
