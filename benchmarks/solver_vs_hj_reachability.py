@@ -176,18 +176,15 @@ def _peak_mb() -> float:
 
 
 # ---------------------------------------------------------------------------------------------
-def run_hjreach(
+def hjreach_problem(
     problem: str,
     shape,
-    out: str,
-    convergence: bool = False,
     dtype: str = "float32",
     cap: float | None = None,
-    horizon: float | None = None,
-    round_l: str | None = None,
-    every: float | None = None,
     boundary: str = "extrapolate_away",
-) -> dict:
+):
+    """(dynamics, grid, l, solve kwargs, settings) of one benchmark problem for hjreach (the
+    scheme of the module docstring). Also used by `stage_profile.py`."""
     from dataclasses import dataclass
 
     import jax.numpy as jnp
@@ -195,7 +192,7 @@ def run_hjreach(
 
     from hjreach.grid import Grid
     from hjreach.sets import Box
-    from hjreach.solver import SolverSettings, solve, solve_to_convergence
+    from hjreach.solver import SolverSettings
     from hjreach.solver.system import AffineDynamics
 
     lo, hi, per = DOMAIN[problem]
@@ -273,6 +270,27 @@ def run_hjreach(
         if cap is not None:  # cost capped at cap^2: level sets below it are unchanged
             l = np.minimum(l, cap**2)
         kw = {"kind": "max_cost", "cost": l}
+    return dyn, grid, l, kw, settings
+
+
+def run_hjreach(
+    problem: str,
+    shape,
+    out: str,
+    convergence: bool = False,
+    dtype: str = "float32",
+    cap: float | None = None,
+    horizon: float | None = None,
+    round_l: str | None = None,
+    every: float | None = None,
+    boundary: str = "extrapolate_away",
+) -> dict:
+    import numpy as np
+
+    from hjreach.solver import solve, solve_to_convergence
+
+    dyn, grid, l, kw, settings = hjreach_problem(problem, shape, dtype, cap, boundary)
+    per = DOMAIN[problem][2]
     if round_l is not None:  # sensitivity check: round l to float32 in a band of cells only
         band = np.zeros(grid.shape, bool)
         for i, (p, n) in enumerate(zip(per, shape)):
