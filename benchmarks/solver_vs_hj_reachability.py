@@ -122,6 +122,22 @@ def flop_per_point(ndim: int) -> int:
     return FLOP_PER_AXIS * ndim + FLOP_FIXED
 
 
+def best_time(f, x, reps: int, *, chain: bool = False) -> float:
+    """Best of `reps` timed calls of a jitted `f` on `x` (seconds), after one untimed call that
+    compiles it. `chain`: feed each output back as the next input (needed when `f` donates its
+    argument, and keeps an in-place kernel in place)."""
+    import jax
+
+    y = jax.block_until_ready(f(x))
+    ts = []
+    for _ in range(reps):
+        arg = y if chain else x
+        t0 = time.perf_counter()
+        y = jax.block_until_ready(f(arg))
+        ts.append(time.perf_counter() - t0)
+    return min(ts)
+
+
 def _machine() -> dict:
     """Attainable float32 flop rate (eight independent fused degree-32 Horner chains summed: 522
     flop per element over 1 M elements, the size of the full grids, so arithmetic and not memory
@@ -131,15 +147,6 @@ def _machine() -> dict:
     import jax
     import jax.numpy as jnp
     import numpy as np
-
-    def best(f, x, reps=7):
-        x = f(x)
-        ts = []
-        for _ in range(reps):
-            t0 = time.perf_counter()
-            x = jax.block_until_ready(f(x))
-            ts.append(time.perf_counter() - t0)
-        return min(ts)
 
     # 8 independent chains per element (degree 32 each), so the FMA latency is hidden as in a
     # stencil's independent terms
@@ -156,9 +163,9 @@ def _machine() -> dict:
         return acc * 1e-3 + x  # stays in [-0.5, 0.5]: the next call sees the same kind of input
 
     x = jnp.asarray(np.random.default_rng(0).uniform(-0.5, 0.5, 1 << 20), jnp.float32)
-    flops = (2 * 32 * 8 + 8 + 2) * x.size / best(horner, x)
+    flops = (2 * 32 * 8 + 8 + 2) * x.size / best_time(horner, x, 7, chain=True)
     big = jnp.zeros(1 << 26, jnp.float32)
-    bw = 8 * big.size / best(jax.jit(lambda a: a + 1.0, donate_argnums=0), big)
+    bw = 8 * big.size / best_time(jax.jit(lambda a: a + 1.0, donate_argnums=0), big, 7, chain=True)
     return {"gflops": flops / 1e9, "gbs": bw / 1e9, "devices": jax.device_count()}
 
 

@@ -31,7 +31,7 @@ from pathlib import Path
 os.environ.setdefault("JAX_PLATFORMS", "cpu")
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from solver_vs_hj_reachability import SIZES, flop_per_point, hjreach_problem
+from solver_vs_hj_reachability import SIZES, best_time, flop_per_point, hjreach_problem
 
 FUSION = re.compile(r"^\s*(?:ROOT )?%(\S+) = (\S+?)\[([\d,]*)\]\S* fusion\(")
 
@@ -101,15 +101,6 @@ def main() -> None:
         "the fewest the scheme allows)"
     )
 
-    def best(f, *a):
-        jax.block_until_ready(f(*a))
-        ts = []
-        for _ in range(args.reps):
-            t0 = time.perf_counter()
-            jax.block_until_ready(f(*a))
-            ts.append(time.perf_counter() - t0)
-        return min(ts)
-
     v = jnp.asarray(v0)
     width = U.SCHEMES["weno5"][1]
     print(f"pieces (best of {args.reps}):")
@@ -117,21 +108,20 @@ def main() -> None:
         bc = bc_mod.periodic if grid.periodic[i] else bc_mod.BOUNDARIES[settings.boundary]
         pad = jax.jit(lambda v, i=i, bc=bc: bc(v, i, width))
         pair = jax.jit(lambda v, i=i, bc=bc: U.weno5(bc(v, i, width), i, grid.spacing[i]))
-        tp, tw = best(pad, v), best(pair, v)
+        tp, tw = best_time(pad, v, args.reps), best_time(pair, v, args.reps)
         print(
             f"  axis {i}: ghost cells {tp * 1e3:7.2f} ms, pad + WENO5 pair {tw * 1e3:7.2f} ms "
             f"({tw / pts * 1e9:.2f} ns per point)"
         )
     alpha = S._alpha_grid(dyn, grid, jnp.dtype(settings.dtype))
     rhs = jax.jit(S._make_rhs(dyn, grid, prog, alpha))
-    t_rhs = best(rhs, v)
+    t_rhs = best_time(rhs, v, args.reps)
     flop = flop_per_point(grid.ndim)
     print(
         f"  one right-hand side (a stage, alone): {t_rhs * 1e3:.2f} ms = {t_rhs / pts * 1e9:.2f} ns "
         f"per point, {flop * pts / t_rhs / 1e9:.1f} Gflop/s at the floor's {flop} flop per point"
     )
-    solve(dyn, grid, l, [1e-6], settings=settings, **kw)  # compile
-    step = float(solve(dyn, grid, l, [1e-6], settings=settings, **kw).dt)  # the CFL step
+    step = float(solve(dyn, grid, l, [1e-6], settings=settings, **kw).dt)  # compiles; the CFL step
     t0 = time.perf_counter()
     sol = solve(dyn, grid, l, [step * args.steps], settings=settings, **kw)
     t_solve = time.perf_counter() - t0

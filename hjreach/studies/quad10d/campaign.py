@@ -368,9 +368,10 @@ class QuadScenario:
 
 def report(records: Sequence[Mapping[str, Any]]) -> str:
     """The study's own lines under the campaign table, over the episodes within the assumptions:
-    P2b (SC episodes handed back, within the horizon or in the overtime, or in PhiSafer at the end with
-    the hand-back withheld from a faulted AC, or still on the way), the RTA's AC share by fault duration, the largest
-    tracking error against the TEB and take-over tracking value against c, the closest approach."""
+    P2b (SC episodes handed back, within the horizon or in the overtime, or in PhiSafer at the end
+    with the hand-back withheld from a faulted AC, or still on the way), the RTA's AC share by fault
+    duration, the largest tracking error against the TEB and take-over tracking value against c,
+    the closest approach."""
     inside = [r for r in records if r.get("assumptions", True) and "rta" in r]
     if not inside:
         return "no episode within the assumptions yet"
