@@ -278,6 +278,30 @@ def test_proxy_freshness_gate_and_fault_reporting_with_a_fake_clock():
     assert (st.received, st.undecodable, st.inadmissible, st.silent_episodes) == (3, 1, 1, 2)
 
 
+def test_a_bad_proposal_is_not_hidden_by_a_good_one_before_the_next_instant():
+    """Only the latest proposal is kept, but the first bad one since the last instant is offered."""
+    now = [100.0]
+    m = cart_system(reckless).module("cart")
+    px = RemoteAC(m, {"Accel": Accel, "State": State}, tolerance=TOL, key="k", clock=lambda: now[0])
+    px.on_bytes(b"garbage")
+    px.on_bytes(encode_proposal(2, {"Accel": [0.5]}))
+    assert px.usable()  # the hand-back gate reads the latest
+    with pytest.raises(ProposalError, match="#1 on 'k' dropped: not a JSON"):
+        px.step(None, {})
+    assert px.step(None, {})[1] == {"Accel": [0.5]}  # then the latest again
+    px.on_bytes(encode_proposal(3, {"Accel": [9.0]}))  # out of contract, then two good ones
+    px.on_bytes(encode_proposal(4, {"Accel": [0.1]}))
+    px.on_bytes(encode_proposal(5, {"Accel": [0.2]}))
+    assert px.step(None, {})[1] == {"Accel": [9.0]}  # offered: the executor's contract drops it
+    assert px.step(None, {})[1] == {"Accel": [0.2]}
+    px.on_bytes(b"garbage")  # however long ago it came, while the AC is otherwise heard
+    now[0] += AC_PERIOD + TOL + 1e-3
+    px.on_bytes(encode_proposal(7, {"Accel": [0.3]}))
+    with pytest.raises(ProposalError, match="#6 on 'k' dropped"):
+        px.step(None, {})
+    assert px.step(None, {})[1] == {"Accel": [0.3]}
+
+
 # --------------------------------------------------------------------------- two processes
 @pytest.fixture
 def port():

@@ -26,6 +26,9 @@ hand-back predicate is gated: SC -> AC only while the AC's latest proposal is fr
 admitted by the contracts, so control is not handed to a dead or misbehaving AC. A proposal that
 is not a decodable proposal message (garbage bytes, wrong schema) raises `ProposalError` in the
 proxy once per message received: traced as "contained_fault" whether or not the AC is in control.
+A bad message (undecodable or outside the contracts) is not hidden by a good one that arrives
+before the AC's next instant: the first bad message since the last instant is the one offered then,
+so a misbehaving AC is contained even when it follows each bad proposal quickly with a good one.
 
 Safety never rests on the AC's liveness: the DM runs in the RTA process every Δ whatever the AC
 does, and a held stale command is one of the commands its Reach(s, *, 2Δ) ranged over. Detecting
@@ -336,6 +339,7 @@ class RemoteAC:
             self.stats = TransportStats()
             self._inputs_seq = 0
             self._raised_for = -1  # receipt number of the last undecodable message raised
+            self._bad: Proposal | None = None  # first unusable message since the last AC instant
             self._silent = False  # inside a silent episode already reported
 
     def reset_stats(self) -> None:
@@ -365,6 +369,8 @@ class RemoteAC:
             st.undecodable += error is not None
             st.inadmissible += error is None and not usable
             self.latest = Proposal(st.received, now, seq, outputs, error, usable)
+            if not usable and self._bad is None:
+                self._bad = self.latest
             return self.latest
 
     def fresh(self, now: float | None = None) -> bool:
@@ -391,7 +397,8 @@ class RemoteAC:
         if self.send is not None:
             self._inputs_seq += 1
             self.send(encode_inputs(self._inputs_seq, inputs))
-        now, p = self.clock(), self.latest
+        with self._lock:
+            now, p, bad, self._bad = self.clock(), self.latest, self._bad, None
         if p is None or now - p.received > self.limit_s:
             if self._silent:
                 return state, {}
@@ -406,6 +413,8 @@ class RemoteAC:
                 f"{self.tolerance} s)"
             )
         self._silent = False
+        if bad is not None:
+            p = bad  # a bad message since the last instant is this instant's proposal
         if p.error is not None:
             if p.number == self._raised_for:
                 return state, {}
