@@ -216,3 +216,41 @@ def test_overtime_ends_at_a_withheld_hand_back():
     w = tr.last_withheld_ns["M"]
     assert tr.end_ns == w > to_ns(1.05) and tr.withheld_handbacks["M"] == 1
     assert m.phi_safer(tr.final_topics["State"])
+
+
+def test_summary_and_mcap_carry_the_horizon_and_the_initial_modes(run, tmp_path):
+    """A run that went past its horizon says so: the summary gives the horizon's own AC figures and
+    the overtime, and the MCAP file carries them with the initial modes, so a reader need not guess."""
+    from mcap.reader import make_reader
+
+    a, b = _sc_intervals(run)[0]
+    until = (a + b) / 2e9
+    tr = simulate(
+        RTASystem([di_module()]),
+        until,
+        plant=di_plant([0.0, 0.0], substep=5e-3),
+        overtime=5.0,
+        initial_modes={"M": AC},
+    )
+    s = tr.summary()
+    assert s["horizon_s"] == pytest.approx(until) and s["overtime_s"] == pytest.approx(
+        b / 1e9 - until
+    )
+    m = s["modules"]["M"]
+    assert m["time_in_ac_horizon_s"] == pytest.approx(tr.time_in_ac("M", to_ns(until)))
+    assert m["fraction_ac_horizon"] == pytest.approx(m["time_in_ac_horizon_s"] / until)
+    # the overtime is the SC's, up to its hand-back: no AC time past the horizon
+    assert s["overtime_s"] > 0 and m["time_in_ac_horizon_s"] == pytest.approx(m["time_in_ac_s"])
+    assert run.summary()["horizon_s"] == pytest.approx(12.0)
+    path = tr.to_mcap(tmp_path / "ot.mcap")
+    with open(path, "rb") as fh:
+        reader = make_reader(fh)
+        meta = {r.name: r.metadata for r in reader.iter_metadata()}
+        modes = [
+            json.loads(msg.data)["mode"]
+            for _, ch, msg in reader.iter_messages(topics=["/rta/mode/M"], log_time_order=True)
+        ]
+    run_meta = meta["hjreach.run"]
+    assert int(run_meta["horizon_ns"]) == to_ns(until) and int(run_meta["end_ns"]) == b
+    assert json.loads(run_meta["initial_modes"]) == {"M": AC} and modes[0] == AC
+    assert json.loads(run_meta["summary"])["overtime_s"] == pytest.approx(s["overtime_s"])

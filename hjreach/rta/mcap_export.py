@@ -7,6 +7,10 @@ Channels:
 - `/topics/<name>` for every recorded topic value: {value: [...]} (present when the executor ran with
   record_topics=True).
 
+A metadata record "hjreach.run" holds the run's start, end and horizon (ns, as decimal strings; the
+horizon is "" when unknown), the modules with their initial modes, and `Trace.summary()` as JSON, so
+a reader can tell the mission's horizon from the overtime that finished an SC episode past it.
+
 log_time and publish_time are the run's integer nanoseconds. `mcap` is imported here only, so the
 runtime does not need it unless you export.
 """
@@ -73,13 +77,26 @@ def export_mcap(trace: Trace, path: str | Path) -> Path:
                 )
             return chans[topic]
 
+        w.add_metadata(
+            "hjreach.run",
+            {
+                "start_ns": str(trace.start_ns),
+                "end_ns": str(trace.end_ns),
+                "horizon_ns": "" if trace.horizon_ns is None else str(trace.horizon_ns),
+                "initial_modes": json.dumps(
+                    {m: trace.initial_modes.get(m, "SC") for m in trace.modules}
+                ),
+                "summary": json.dumps(trace.summary()),
+            },
+        )
         msgs: list[tuple[int, int, bytes]] = []
         for m in trace.modules:
+            mode = trace.initial_modes.get(m, "SC")
             msgs.append(
                 (
                     trace.start_ns,
                     chan(f"/rta/mode/{m}", "mode"),
-                    json.dumps({"mode": "SC", "ac_in_control": 0}).encode(),
+                    json.dumps({"mode": mode, "ac_in_control": int(mode == "AC")}).encode(),
                 )
             )
         for e in trace.events:

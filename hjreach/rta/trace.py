@@ -175,8 +175,13 @@ class Trace:
         )
 
     def summary(self) -> dict:
-        """Metrics: duration, per module (time in AC, its fraction, switches each way), counts."""
+        """Metrics: duration, per module (time in AC, its fraction, switches each way), counts.
+
+        With a known horizon (`horizon_ns`), also the horizon, the overtime run past it, and per
+        module the AC's time and fraction within the horizon (the mission's figures when the run
+        went on past it only to finish an SC episode)."""
         dur = (self.end_ns - self.start_ns) / 1e9
+        hor = None if self.horizon_ns is None else (self.horizon_ns - self.start_ns) / 1e9
         per = {}
         for m in self.modules:
             sw = self.switches(m)
@@ -188,8 +193,14 @@ class Trace:
                 "to_ac": sum(e.data["to"] == "AC" for e in sw),
                 "to_sc": sum(e.data["to"] == "SC" for e in sw),
             }
+            if hor is not None:
+                tac_h = self.time_in_ac(m, self.horizon_ns)
+                per[m]["time_in_ac_horizon_s"] = tac_h
+                per[m]["fraction_ac_horizon"] = tac_h / hor if hor > 0 else 0.0
         return {
             "duration_s": dur,
+            "horizon_s": hor,
+            "overtime_s": None if hor is None else max(0.0, dur - hor),
             "modules": per,
             "violations": len(self.of(VIOLATION)) if self.checked else None,
             "phi_safe_checked": list(self.checked),
