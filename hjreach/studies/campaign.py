@@ -25,6 +25,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import json
+import math
 import multiprocessing
 import sys
 import time
@@ -167,6 +168,71 @@ class EpisodeResult:
             int(d.get("contained", 0)),
             dict(d.get("extra", {})),
         )
+
+
+def record_value(v: Any) -> Any:
+    """A value as a campaign record keeps it: NaN/inf as None, floats to 9 significant digits,
+    numpy scalars as Python ones, tuples and lists as lists (so a replay's line equals the stored
+    one read back from JSON)."""
+    if isinstance(v, (tuple, list)):
+        return [record_value(x) for x in v]
+    if isinstance(v, (float, np.floating)):
+        f = float(v)
+        return None if not math.isfinite(f) else float(f"{f:.9g}")
+    if isinstance(v, (int, np.integer, bool, np.bool_)):
+        return v.item() if hasattr(v, "item") else v
+    return v
+
+
+def check_stack(stack: str) -> None:
+    """Refuse a stack the campaigns do not run (`STACKS`)."""
+    if stack not in STACKS:
+        raise ConfigError(
+            "stack", f"campaign stacks are {' and '.join(map(repr, STACKS))}, got {stack!r}"
+        )
+
+
+def result_from_trace(
+    stack: str,
+    outcome: str,
+    trace: Any,
+    *,
+    sources: Iterable[str],
+    step_s: float,
+    duration_s: float,
+    ac_share: float,
+    switches: int,
+    contained: int | None = None,
+    extra: Mapping[str, Any] | None = None,
+    collisions: int = 0,
+    collision_time: float | None = None,
+) -> EpisodeResult:
+    """One stack's campaign record from its run's trace (`hjreach.rta.trace.Trace`).
+
+    violations: the trace's φ_safe exits of the modules in `sources`, or `collisions` if more (a
+    collision the plant saw that no module's φ_safe check did); first_violation: the first exit's
+    plant step, else the collision's. steps and steps_in_ac from the run's duration and the AC's
+    share of it, in plant steps of `step_s`. contained: the trace's contained faults unless given.
+    extra: the scenario's figures, made JSON-able by `record_value`.
+    """
+    from hjreach.rta.trace import CONTAINED_FAULT
+
+    src = set(sources)
+    exits = [e for e in trace.violations if e.source in src]
+    first = round(exits[0].time / step_s) if exits else None
+    if first is None and collisions:
+        first = round((duration_s if collision_time is None else collision_time) / step_s)
+    return EpisodeResult(
+        stack,
+        outcome,
+        round(duration_s / step_s),
+        max(len(exits), collisions),
+        first,
+        round(ac_share * duration_s / step_s),
+        switches,
+        len(trace.of(CONTAINED_FAULT)) if contained is None else contained,
+        {k: record_value(v) for k, v in (extra or {}).items()},
+    )
 
 
 @runtime_checkable

@@ -40,7 +40,7 @@ import numpy as np
 from hjreach.errors import ConfigError
 from hjreach.resources import data_file
 from hjreach.sets import Box
-from hjreach.studies.campaign import EpisodeResult, EpisodeSpec
+from hjreach.studies.campaign import EpisodeResult, EpisodeSpec, check_stack
 from hjreach.studies.faults import (
     FAULT_KINDS,
     FaultContext,
@@ -669,8 +669,7 @@ class MountainCarScenario:
     def run_episode(
         self, spec: EpisodeSpec, stack: str, *, mcap: Path | None = None
     ) -> EpisodeResult:
-        if stack not in ("rta", "ac"):
-            raise ConfigError("stack", f"campaign stacks are 'rta' and 'ac', got {stack!r}")
+        check_stack(stack)
         r = rollout(
             self.setup,
             self.policy,

@@ -36,7 +36,13 @@ from typing import Any
 import numpy as np
 
 from hjreach.errors import ConfigError
-from hjreach.studies.campaign import EpisodeResult, EpisodeSpec, Mission
+from hjreach.studies.campaign import (
+    EpisodeResult,
+    EpisodeSpec,
+    Mission,
+    check_stack,
+    result_from_trace,
+)
 from hjreach.studies.patrol.battery import NOMINAL_DRAIN, RULES, Drain
 from hjreach.studies.patrol.stack import PatrolSpec, PatrolStudy
 from hjreach.studies.quad10d import campaign as qc
@@ -192,34 +198,28 @@ class PatrolScenario:
 
     def run(self, spec: EpisodeSpec, stack: str, *, mcap: Path | None = None):
         """(campaign EpisodeResult, PatrolResult, trace) of one stack."""
-        from hjreach.rta.trace import CONTAINED_FAULT
-
-        if stack not in ("rta", "ac"):
-            raise ConfigError("stack", f"campaign stacks are 'rta' and 'ac', got {stack!r}")
+        check_stack(stack)
         r, trace = self.study.run(self.patrol_spec(spec, stack), record=mcap is not None)
         if mcap is not None:
             trace.to_mcap(mcap)
         dt = self.step_seconds
-        exits = [e for e in trace.violations if e.source in ("battery", "motion")]
         fall = r.collisions > 0 or r.empty
         outcome = "fall" if fall else ("goal" if r.landed else "timeout")
         extra = {
-            k: qc._plain(v)
-            for k, v in asdict(r).items()
-            if k not in ("battery", "motion", "rule", "wall_s")
+            k: v for k, v in asdict(r).items() if k not in ("battery", "motion", "rule", "wall_s")
         }
         patrol = r.duration if r.landing_start is None else min(r.duration, r.landing_start)
         extra["patrol_steps"] = round(patrol / dt)
-        res = EpisodeResult(
+        res = result_from_trace(
             stack,
             outcome,
-            round(r.duration / dt),
-            len(exits),
-            round(exits[0].time / dt) if exits else None,
-            round(r.ac_share_motion * r.duration / dt),
-            r.switches_battery + r.switches_motion,
-            len(trace.of(CONTAINED_FAULT)),
-            extra,
+            trace,
+            sources=("battery", "motion"),
+            step_s=dt,
+            duration_s=r.duration,
+            ac_share=r.ac_share_motion,
+            switches=r.switches_battery + r.switches_motion,
+            extra=extra,
         )
         return res, r, trace
 

@@ -30,7 +30,13 @@ from typing import Any
 import numpy as np
 
 from hjreach.errors import ConfigError
-from hjreach.studies.campaign import EpisodeResult, EpisodeSpec, Mission
+from hjreach.studies.campaign import (
+    EpisodeResult,
+    EpisodeSpec,
+    Mission,
+    check_stack,
+    result_from_trace,
+)
 from hjreach.studies.patrol.explorer import (
     ACFault,
     ExplorationConfig,
@@ -195,16 +201,10 @@ class ExplorationScenario:
 
     def run(self, spec: EpisodeSpec, stack: str, *, mcap: Path | None = None):
         """(campaign EpisodeResult, RunResult, trace) of one stack."""
-        if stack not in ("rta", "ac"):
-            raise ConfigError("stack", f"campaign stacks are 'rta' and 'ac', got {stack!r}")
+        check_stack(stack)
         r, trace = self.study.run(self.run_spec(spec, stack), record=mcap is not None)
         if mcap is not None:
             trace.to_mcap(mcap)
-        dt = self.step_seconds
-        exits = [e for e in trace.violations if e.source == "exploration"]
-        first = round(exits[0].time / dt) if exits else None
-        if not exits and r.collisions:
-            first = round((r.collision_time or r.duration) / dt)
         keys = (
             "collisions",
             "collision_time",
@@ -218,16 +218,19 @@ class ExplorationScenario:
             "closest_approach",
             "d_fire",
         )
-        res = EpisodeResult(
+        res = result_from_trace(
             stack,
             "fall" if r.collisions else "timeout",
-            round(r.duration / dt),
-            max(len(exits), r.collisions),
-            first,
-            round(r.ac_share * r.duration / dt),
-            r.switches,
-            r.contained,
-            {k: _json(getattr(r, k)) for k in keys},
+            trace,
+            sources=("exploration",),
+            step_s=self.step_seconds,
+            duration_s=r.duration,
+            ac_share=r.ac_share,
+            switches=r.switches,
+            contained=r.contained,
+            extra={k: getattr(r, k) for k in keys},
+            collisions=r.collisions,
+            collision_time=r.collision_time,
         )
         return res, r, trace
 
@@ -235,11 +238,6 @@ class ExplorationScenario:
         self, spec: EpisodeSpec, stack: str, *, mcap: Path | None = None
     ) -> EpisodeResult:
         return self.run(spec, stack, mcap=mcap)[0]
-
-
-def _json(v: Any) -> Any:
-    """A record's value: `qc._plain`, tuples as lists (so a replay's line equals the stored one)."""
-    return [_json(x) for x in v] if isinstance(v, (tuple, list)) else qc._plain(v)
 
 
 def mission_time(results: Sequence[EpisodeResult]) -> Mission:

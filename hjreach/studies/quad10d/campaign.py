@@ -48,7 +48,13 @@ from typing import Any
 import numpy as np
 
 from hjreach.errors import ConfigError
-from hjreach.studies.campaign import EpisodeResult, EpisodeSpec, Mission
+from hjreach.studies.campaign import (
+    EpisodeResult,
+    EpisodeSpec,
+    Mission,
+    check_stack,
+    result_from_trace,
+)
 from hjreach.studies.quad10d import ac as ac_mod
 from hjreach.studies.quad10d import scenario as study_mod
 from hjreach.studies.quad10d.ac import FAULT_KINDS, Fault
@@ -164,16 +170,6 @@ def dm_state(axes: Sequence[str], p: Sequence[float], v: Sequence[float]) -> np.
     """The artifact's state vector by axis name: p_x.. and v_x.. placed, 0 on every other axis."""
     src = dict(zip(("p_x", "p_y", "p_z", "v_x", "v_y", "v_z"), [*p, *v], strict=True))
     return np.array([float(src.get(a, 0.0)) for a in axes], float)
-
-
-def _plain(v: Any) -> Any:
-    """JSON-able, with NaN/inf as None and floats rounded to 9 significant digits."""
-    if isinstance(v, (float, np.floating)):
-        f = float(v)
-        return None if not math.isfinite(f) else float(f"{f:.9g}")
-    if isinstance(v, (int, np.integer, bool, np.bool_)):
-        return v.item() if hasattr(v, "item") else v
-    return v
 
 
 class QuadScenario:
@@ -313,14 +309,11 @@ class QuadScenario:
 
     def run(self, spec: EpisodeSpec, stack: str, *, mcap: Path | None = None):
         """(campaign EpisodeResult, the study's EpisodeResult, trace) of one stack."""
-        from hjreach.rta.trace import CONTAINED_FAULT, DROPPED_PUBLISH
+        from hjreach.rta.trace import DROPPED_PUBLISH
 
-        if stack not in ("rta", "ac"):
-            raise ConfigError("stack", f"campaign stacks are 'rta' and 'ac', got {stack!r}")
+        check_stack(stack)
         qs = self.study_spec(spec, stack)
         r, trace = self.study.run(qs, mcap=mcap)
-        dt = self.study.plant_cfg.period
-        exits = [e for e in trace.violations if e.source == study_mod.MODULE]
         outcome = (
             "fall" if r.collisions else ("goal" if r.visited == len(qs.waypoints) else "timeout")
         )
@@ -343,16 +336,16 @@ class QuadScenario:
             "handover_level": r.handover_level,
             "dropped": len(trace.of(DROPPED_PUBLISH)),
         }
-        res = EpisodeResult(
+        res = result_from_trace(
             stack,
             outcome,
-            round(r.duration / dt),
-            len(exits),
-            round(exits[0].time / dt) if exits else None,
-            round(r.ac_share * r.duration / dt),
-            r.switches,
-            len(trace.of(CONTAINED_FAULT)),
-            {k: _plain(v) for k, v in extra.items()},
+            trace,
+            sources=(study_mod.MODULE,),
+            step_s=self.study.plant_cfg.period,
+            duration_s=r.duration,
+            ac_share=r.ac_share,
+            switches=r.switches,
+            extra=extra,
         )
         return res, r, trace
 
