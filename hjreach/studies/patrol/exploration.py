@@ -62,14 +62,11 @@ class Injection:
     wind: Wind
 
     def to_dict(self) -> dict[str, Any]:
-        d = qc.Injection(self.kind, qc.Fault(), self.wind).to_dict()
-        d["ac"] = self.ac.to_dict()
-        return d
+        return {"kind": self.kind, "ac": self.ac.to_dict(), "wind": self.wind.to_dict()}
 
     @classmethod
     def from_dict(cls, d: Mapping[str, Any]) -> Injection:
-        w = qc.Injection.from_dict({**d, "ac": {"kind": "none"}}).wind
-        return cls(str(d["kind"]), ACFault.from_dict(d["ac"]), w)
+        return cls(str(d["kind"]), ACFault.from_dict(d["ac"]), Wind.from_dict(d.get("wind")))
 
 
 @dataclass(frozen=True)

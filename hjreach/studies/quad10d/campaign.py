@@ -75,31 +75,11 @@ class Injection:
     wind: Wind
 
     def to_dict(self) -> dict[str, Any]:
-        w = self.wind
-        return {
-            "kind": self.kind,
-            "ac": self.ac.to_dict(),
-            "wind": {
-                "kind": w.kind,
-                "vector": list(w.vector),
-                "frequency": list(w.frequency),
-                "phase": list(w.phase),
-            },
-        }
+        return {"kind": self.kind, "ac": self.ac.to_dict(), "wind": self.wind.to_dict()}
 
     @classmethod
     def from_dict(cls, d: Mapping[str, Any]) -> Injection:
-        w = d.get("wind", {"kind": "none"})
-        return cls(
-            str(d["kind"]),
-            Fault.from_dict(d["ac"]),
-            Wind(
-                str(w["kind"]),
-                tuple(float(x) for x in w.get("vector", (0.0, 0.0, 0.0))),
-                tuple(float(x) for x in w.get("frequency", (0.5, 0.5, 0.5))),
-                tuple(float(x) for x in w.get("phase", (0.0, 0.0, 0.0))),
-            ),
-        )
+        return cls(str(d["kind"]), Fault.from_dict(d["ac"]), Wind.from_dict(d.get("wind")))
 
 
 @dataclass(frozen=True)

@@ -278,6 +278,26 @@ class Wind:
             phase=np.array(self.phase),
         )
 
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-able (a campaign record's "wind")."""
+        return {
+            "kind": self.kind,
+            "vector": list(self.vector),
+            "frequency": list(self.frequency),
+            "phase": list(self.phase),
+        }
+
+    @classmethod
+    def from_dict(cls, d: Mapping[str, Any] | None) -> Wind:
+        """Inverse of `to_dict`; a missing record or field is the default (no wind)."""
+        d = d or {"kind": "none"}
+        return cls(
+            str(d["kind"]),
+            tuple(float(x) for x in d.get("vector", (0.0, 0.0, 0.0))),
+            tuple(float(x) for x in d.get("frequency", (0.5, 0.5, 0.5))),
+            tuple(float(x) for x in d.get("phase", (0.0, 0.0, 0.0))),
+        )
+
     @property
     def max_speed(self) -> float:
         """Largest wind speed this model produces (m/s)."""
