@@ -291,20 +291,21 @@ def test_tracking_solve_cut_off_by_the_safeguard_is_refused():
 @pytest.mark.slow
 def test_uncapped_fastrack_max_cost_converges_with_the_monotone_boundary():
     # quad x-subsystem relative to the double-integrator reference, cost x_r^2 uncapped, 21^4,
-    # through the synthesis' own solve (synth.quad10d.tracking._max_cost: zero-slope ghost cells,
-    # tol + rtol test, max_time a 30 s safeguard): with extrapolate_away the ghost cells keep
-    # raising V at the x edges and the creep never stops (not converged by tau = 60 s); with
-    # the zero-slope closure V <= max cost on the grid and it converges under the interior test
-    # (measured tau = 6.8 s, sqrt(c) = 0.650 m; the capped-cost solve gave 0.652 m).
+    # through the synthesis' own solve (synth.quad10d.tracking._max_cost(capped=False): zero-slope
+    # ghost cells, tol + rtol test, max_time a 30 s safeguard): with extrapolate_away the ghost
+    # cells keep raising V at the x edges and the creep never stops (not converged by tau = 60 s);
+    # with the zero-slope closure V <= max cost on the grid and it converges under the interior
+    # test (measured: tau = 4.67 s, sqrt(c) = 0.835 m over the take-over set, 29 s under load).
     import math
 
     from synth.quad10d.tracking import _max_cost, handover_level
 
     model, g, p = _quad_x((21, 21, 21, 21))
-    sol = _max_cost(model, g, dict(p, track_max_time=30.0), "eno2", False)
+    sol = _max_cost(model, g, dict(p, track_max_time=30.0), "eno2", False, capped=False)
     assert sol.converged is True and sol.times[-1] < 15.0
     assert sol.settings.boundary == "constant"
-    assert sol.final.max() <= p["track_x_range"] ** 2 * (1 + 1e-5)  # bounded by the max cost
+    # bounded by the max cost, and reaching it: the cost is not capped
+    assert p["track_x_range"] ** 2 * 0.99 < sol.final.max() <= p["track_x_range"] ** 2 * (1 + 1e-5)
     from synth.quad10d.config import handover_set
 
     c, _ = handover_level(g, sol.final.astype(float), handover_set(p))

@@ -52,15 +52,17 @@ def _track_grid(shape, halfwidths):
     return Grid(tuple(-v for v in h), h, tuple(shape))
 
 
-def _max_cost(model, grid, p: dict, scheme: str, progress: bool):
-    """Converged FaSTrack value V = opt sup_t x_r^2 with the cost capped at (0.8 x_range)^2.
+def _max_cost(model, grid, p: dict, scheme: str, progress: bool, *, capped: bool = True):
+    """Converged FaSTrack value V = opt sup_t x_r^2 with the cost capped at (0.8 x_range)^2
+    (``capped=False``: the plain x_r^2).
 
     Capping the cost leaves every level set below the cap unchanged (a trajectory whose sup cost is
-    below the cap never sees it) and stops values creeping at the grid edge. The uncapped cost
-    converges on the coarse tracking grid only after more than the default
-    ``track_max_time`` and moves the TEB and with it the planar grid, where the observed-order rule
-    then refuses the coarse reach tables: it stays for the next wave, with the grid-refinement study
-    in benchmarks/quad_teb_refinement.py.
+    below the cap never sees it); the levels the synthesis reads (c, the hold region up to a few
+    c) lie far below it (5.76 m^2 on the default grid). What it changes is the table above the
+    cap, and with it the slopes between a node of the hold region and a neighbour far above it,
+    which `hold_allowance` takes as the region's Lipschitz bound on coarse grids. The uncapped cost
+    converges too (zero-slope ghosts; tests/test_numerics.py at 21^4, the benchmark at 31^4), with
+    a larger hold allowance on coarse grids.
 
     float32 (the tables ship in float32). Zero-slope ghost cells (`hjreach.solver.boundary.constant`,
     the monotone closure, which also keeps float32 round-off from being amplified): the state
@@ -75,8 +77,9 @@ def _max_cost(model, grid, p: dict, scheme: str, progress: bool):
 
     from hjreach.solver import solve_to_convergence
 
-    cap = (0.8 * grid.hi[0]) ** 2
-    l = np.minimum(grid.states[..., 0] ** 2, cap)
+    l = grid.states[..., 0] ** 2
+    if capped:
+        l = np.minimum(l, (0.8 * grid.hi[0]) ** 2)
     settings = dataclasses.replace(_settings(scheme), boundary="constant", dtype="float32")
     return solve_to_convergence(
         model,
