@@ -130,9 +130,9 @@ PRESETS: dict[str, dict[str, Any]] = {
         "reach_scheme": "eno2",
         "note": "planar dx <= TEB/3 (design rule), 13 velocity nodes; target <= 5 min on 2 cores",
     },
-    # track_xy (33, 33, 17, 23): hand-over sqrt(c) 0.5745 m, 5 % above the 0.546 m Richardson
-    # extrapolation of 25/33/41 (the default's 25 x 25 x 13 x 17: 0.634 m, 16 % above);
-    # benchmarks/README.md, "quad_teb_refinement.py"
+    # track_xy (33, 33, 17, 23): over the take-over set, sqrt(c) 0.7915 m (ENO2), 16 % above
+    # WENO5's 0.682 m extrapolation; the shipped TEB is set by the hold allowance, which grows
+    # under refinement (benchmarks/README.md, "quad_teb_refinement.py", 2026-12-18)
     "fine": {
         "track_xy": (33, 33, 17, 23),
         "track_z": (81, 81),
@@ -142,8 +142,8 @@ PRESETS: dict[str, dict[str, Any]] = {
         "vertical": (121, 101),
         "track_scheme": "eno2",
         "reach_scheme": "eno2",
-        "note": "planar dx <= TEB/4, tracking grid 33x33x17x23 (TEB within about 6 % of the "
-        "grid-converged figure); the x/y tracking solve alone takes about 85 s on 2 cores",
+        "note": "planar dx <= TEB/4, tracking grid 33x33x17x23; the x/y tracking solve alone "
+        "takes about 40 s on 2 cores",
     },
 }
 
