@@ -448,6 +448,52 @@ def node_error_bound(
     return NodeBound(sum(parts.values()), parts)
 
 
+def sound_time_to_failure(
+    grid: Grid,
+    values: np.ndarray,
+    coarse: np.ndarray,
+    times: Sequence[float],
+    *,
+    f_bound: Sequence[float] | None = None,
+    period: float | None = None,
+    order: OrderEstimate | float = 1.0,
+) -> tuple[np.ndarray, float]:
+    """Time to failure on the safe side, from the avoid tube's values at its output times.
+
+    ``values[j]`` is V(x, tau_j) of the tube (``times[0] = 0``, failure where V <= 0) and
+    ``coarse[j]`` the same solve at half resolution. Each V_j - e_j(x) with e_j from
+    `node_error_bound` (interpolation, command hold, discretization by the estimated `order`) is
+    taken as a lower bound of the true value, as for the shipped V tables: where it is > 0 the
+    node is certified to stay out of the failure set for tau_j. The table is
+    T(x) = max {tau_j : V_j' - e_j' > 0 for every j' <= j} (0 where tau_1 is not certified; +inf
+    where the last time is, i.e. never within the horizon). So T is never later than the true time
+    to failure at a node, where the raw first crossing of V (`hjreach.solver.time_to_reach`) can be.
+    The price is the output-time step: T is one of the ``times``. Between nodes the sound reading is
+    the minimum over the cell's corners (every corner certified for tau_j gives the interpolant of
+    V_j - e_j > 0 on the whole cell), not the nearest node. Returns (T, largest e_j on the grid).
+    """
+    v = np.asarray(values, dtype=np.float64)
+    times = np.asarray(times, dtype=np.float64)
+    if v.shape != (times.size, *grid.shape):
+        raise ConfigError(
+            "values", f"shape {v.shape} is not (len(times), *grid) = ({times.size}, *{grid.shape})"
+        )
+    if times.size < 2 or times[0] != 0.0 or np.any(np.diff(times) <= 0):
+        raise ConfigError("times", "must start at 0 and increase")
+    T = np.zeros(grid.shape)
+    alive = np.ones(grid.shape, bool)
+    e_max = 0.0
+    for j in range(1, times.size):
+        b = node_error_bound(
+            grid, v[j], coarse=coarse[j], f_bound=f_bound, period=period, order=order
+        )
+        e_max = max(e_max, float(b.total.max()))
+        alive &= v[j] - b.total > 0
+        T[alive] = times[j]
+    T[alive] = np.inf
+    return T, e_max
+
+
 def _shared_slices(coarse: Grid, fine: Grid) -> tuple[slice, ...]:
     if coarse.ndim != fine.ndim or coarse.axes != fine.axes:
         raise ConfigError("grids", f"axes differ: coarse {coarse.axes}, fine {fine.axes}")

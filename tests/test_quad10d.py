@@ -511,3 +511,21 @@ def test_resynthesis_matches_the_shipped_artifact(art):
         assert np.allclose(s.values[finite], t.values[finite], atol=1e-4), name
     for k, v in art.scalars.items():
         assert ship.scalars[k] == pytest.approx(v, rel=1e-5, abs=1e-7), k
+
+
+def test_time_to_failure_tables_are_on_the_safe_side_of_the_dm_tables(art):
+    """T (not a DM table) never claims more than the shipped V tables grant: T = +inf only where
+    V_kDelta > 0 and T >= 2 Delta only where V_2Delta > 0; its values are output times."""
+    d = art.delta
+    for part in ("planar", "vertical"):
+        t = art.tables[f"ttf_{part}"]
+        T, v2, vk = (
+            t.values,
+            art.tables[f"v_2delta_{part}"].values,
+            art.tables[f"v_kdelta_{part}"].values,
+        )
+        times = np.asarray(t.attrs["output_times_s"], np.float32)
+        assert "safe side" in t.margin_source
+        assert np.all(np.isin(T[np.isfinite(T)], times))
+        assert np.all(vk[np.isinf(T)] > 0) and np.all(v2[T >= np.float32(2 * d)] > 0)
+        assert np.isinf(T).any() or part == "planar"  # the vertical part certifies its horizon

@@ -234,7 +234,20 @@ def certify_reach(cfg: Config, wmap: WorkspaceMap, spec, res: ReachResult, part:
             f"{H:g} s by the reach-box bound (any input), {int(mask.sum())} nodes whose cells "
             f"are all certified hold max(V - e, V, {CERT_FLOOR:g}) (table {{name}}_certified)",
         )
-    return dataclasses.replace(res, v2=shipped["v2"], vk=shipped["vk"], margins=margins), masks
+    # the T table takes the certificates too: a node whose cells are proven safe over H has T >= H
+    cert_T = np.where(masks["vk"], np.inf, np.where(masks["v2"], 2 * cfg.delta, 0.0))
+    T = np.maximum(res.T, cert_T)
+    m, src = margins["T"]
+    margins["T"] = (
+        m,
+        src
+        + f"; raised to 2 Delta on the {int(masks['v2'].sum())} nodes certified over 2 Delta and "
+        f"to +inf on the {int(masks['vk'].sum())} certified over k Delta (the reach-box proof)",
+    )
+    return (
+        dataclasses.replace(res, v2=shipped["v2"], vk=shipped["vk"], T=T, margins=margins),
+        masks,
+    )
 
 
 def _certified_only(res: ReachResult, key: str) -> dict:
@@ -415,8 +428,7 @@ def to_artifact(
             res.T,
             "time_to_failure",
             {},
-            0.0,
-            "for plots only (not a DM table)",
+            *res.margins["T"],
             {"horizon_s": k * d, "output_times_s": [float(t) for t in res.times]},
         )
     tables.update(_tracking_tables(cfg, track))

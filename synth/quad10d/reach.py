@@ -215,19 +215,49 @@ def _solve_part(
     b = node_error_bound(spec, l)
     s, m, src = shipped_table(l, b, what="the closed-form phi_safe margin (exact at the nodes)")
     shipped["l"], margins["l"] = s, (m, src)
+    T, margins["T"] = _sound_ttf(spec, vals, vals_h, times, f_bound, period, orders)
     return ReachResult(
         grid,
         shipped["l"],
         shipped["v2"],
         shipped["vk"],
-        ttf,
+        T,
         times,
         margins,
         bounds,
-        {"l": l, "v2": vals[i2], "vk": vals[-1]},
+        {"l": l, "v2": vals[i2], "vk": vals[-1], "T": ttf},
         time.perf_counter() - t0,
         uncertain,
     )
+
+
+def _sound_ttf(spec, vals, vals_h, times, f_bound, period, orders):
+    """The T table on the safe side (`synth.margins.sound_time_to_failure`) and its margin source,
+    with the lower of the orders observed on V_2Delta and V_kDelta at every output time (so a node
+    T certifies at 2 Delta or k Delta is one those tables grant too); all zero (before the
+    certificates, `artifact.certify_reach`) when either order could not be observed."""
+    from synth.margins import sound_time_to_failure
+
+    if orders["v2"] is None or orders["vk"] is None:
+        why = (
+            "T = 0 everywhere: a convergence order of the V tables was not observed, so no node's "
+            "time to failure is bounded by the HJ values (the V tables ship certified-only)"
+        )
+        return np.zeros(vals.shape[1:]), (0.0, why)
+    order = min(orders["v2"], orders["vk"], key=lambda o: o.used)
+    T, e_max = sound_time_to_failure(
+        spec, vals, vals_h, times, f_bound=f_bound, period=period, order=order
+    )
+    why = (
+        "safe side: T(x) = the largest output time tau_j at which V_j' - e_j'(x) > 0 for every "
+        "j' <= j (e_j the per-node bound of synth.margins.node_error_bound at each output time, "
+        f"largest {e_max:.4g}; the discretization part by the lower order estimated on V_2Delta "
+        f"and V_kDelta, {order.used:.3g}), +inf "
+        "where the horizon is certified; never later than the true time at a node (the raw first "
+        "crossing of V can be); read it between nodes with the minimum over the cell's corners "
+        "(synth.margins.sound_time_to_failure)"
+    )
+    return T, (0.0, why)
 
 
 def solve_planar(
