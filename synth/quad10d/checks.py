@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import itertools
 import math
+from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 
@@ -26,6 +28,24 @@ def _load(artifact):
     from hjreach.artifact import Artifact, read_artifact
 
     return artifact if isinstance(artifact, Artifact) else read_artifact(artifact)
+
+
+_DONE: list[tuple[Any, tuple, list]] = []  # (artifact object, arguments, results) of one artifact
+
+
+def _once(art, key: tuple, run: Callable[[], list]) -> list:
+    """`run()`'s results for this artifact object and `key`, computed once: `hjreach synth` refuses
+    a refuted artifact (`refuse_refuted`) and then reports `check`, and both read the same slow
+    searches. Keyed by identity, which is sound because an `Artifact` is frozen and its arrays are
+    read-only; only the latest artifact's results are kept."""
+    for a, k, r in _DONE:
+        if a is art and k == key:
+            return list(r)
+    r = run()
+    if _DONE and _DONE[0][0] is not art:
+        _DONE.clear()
+    _DONE.append((art, key, list(r)))
+    return r
 
 
 def spec_from_artifact(art) -> tuple[WorkspaceMap, SafeSetSpec]:
@@ -577,6 +597,21 @@ def audit(
     seed: int = 0,
     tables: tuple[str, ...] | None = None,
 ) -> list:
+    """`_audit` run once per artifact object and arguments (see `_once`)."""
+    art = _load(artifact)
+    ac = ac_period if ac_period is not None else art.ac_period
+    key = ("audit", ac, full, seed, None if tables is None else tuple(tables))
+    return _once(art, key, lambda: _audit(art, ac_period=ac, full=full, seed=seed, tables=tables))
+
+
+def _audit(
+    artifact,
+    *,
+    ac_period: float | None = None,
+    full: bool = False,
+    seed: int = 0,
+    tables: tuple[str, ...] | None = None,
+) -> list:
     """Counterexample search on every DM table (`synth.audit`), in the direction the file states,
     at the artifact's command hold. Returns `TableAudit`s (planar/vertical TTF2D, PhiSafer, phi_safe).
 
@@ -746,6 +781,13 @@ def tracker_errors(
 
 
 def teb_checks(art, *, sc_period: float | None = None, full: bool = False) -> list[CheckResult]:
+    """`_teb_checks` run once per artifact object and arguments (see `_once`)."""
+    art = _load(art)
+    sc = sc_period if sc_period is not None else art.sc_period
+    return _once(art, ("teb", sc, full), lambda: _teb_checks(art, sc_period=sc, full=full))
+
+
+def _teb_checks(art, *, sc_period: float | None = None, full: bool = False) -> list[CheckResult]:
     """Every stated TEB is at least the largest tracking error the audit reaches with the shipped
     tables, and no control node commands its box centre without a stated reason."""
     p, s = art.params, art.scalars

@@ -14,6 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from hjreach.grid import Grid
+from hjreach.interp import Interpolator
 from synth.workspace import (
     SafeSetSpec,
     WorkspaceMap,
@@ -67,7 +68,7 @@ def tracker_rollouts_x(
 
     Returns max |x_r| per rollout, whether any left the grid, and the final states.
     """
-    grad = grid.gradient(values)
+    grad = Interpolator(grid, grid.gradient(values))  # built once: the loops below only read it
     x = np.array(x0, dtype=float)
     n = x.shape[0]
     hold = max(1, round(sc_period / dt))
@@ -76,7 +77,7 @@ def tracker_rollouts_x(
     left = np.zeros(n, bool)
     u = np.zeros(n)
     for k in range(steps):
-        gk = grid.interpolate(grad, np.clip(x, grid.lo, grid.hi))
+        gk = grad(np.clip(x, grid.lo, grid.hi))
         if k % hold == 0:
             u = np.where(gk[:, 3] > 0, -p.u_max, p.u_max)
         if disturbance == "worst":
@@ -123,14 +124,14 @@ def tracker_rollouts_z(
     dt: float = 1e-3,
 ) -> dict:
     """z tracker (thrust bang-bang on dV/dv_zr, held for sc_period) against the worst case."""
-    grad = grid.gradient(values)
+    grad = Interpolator(grid, grid.gradient(values))  # built once: the loops below only read it
     x = np.array(x0, dtype=float)
     hold = max(1, round(sc_period / dt))
     max_err = np.abs(x[:, 0]).copy()
     left = np.zeros(x.shape[0], bool)
     u = np.zeros(x.shape[0])
     for k in range(math.ceil(horizon / dt)):
-        gk = grid.interpolate(grad, np.clip(x, grid.lo, grid.hi))
+        gk = grad(np.clip(x, grid.lo, grid.hi))
         if k % hold == 0:
             u = np.where(gk[:, 1] > 0, p.u_T_min, p.u_T_max)
         a_ref = np.where(-gk[:, 1] > 0, p.a_ref_max, -p.a_ref_max)
@@ -456,13 +457,13 @@ def planar_gradient_adversary(
     """Min phi_safe margin under the value-gradient adversary: at each command hold the AC input
     a_i = -a_max sign(dV/dv_i) (held for `ac_period`), the disturbance d_v aligned with it and
     d_p_i = -d_p sign(dV/dp_i) (the inputs that decrease the table's V fastest)."""
-    grad = grid.gradient(values)
+    grad = Interpolator(grid, grid.gradient(values))  # built once: the loops below only read it
     x = np.asarray(x0, float).copy()
     periods = max(1, round(horizon / ac_period))
     seg = horizon / periods
     worst = planar_margin(x, wmap, spec)
     for _ in range(periods):
-        gk = grid.interpolate(grad, np.clip(x, grid.lo, grid.hi))
+        gk = grad(np.clip(x, grid.lo, grid.hi))
         sa = np.where(gk[:, 2:] > 0, -1.0, 1.0)
         sp = np.where(gk[:, :2] > 0, -1.0, 1.0)
         path = _planar_path(
@@ -659,7 +660,7 @@ def tracked_error_z(
     x = np.repeat(np.asarray(x0, float), S, axis=0)  # (N*S, 2)
     n = x.shape[0]
     strat = np.tile(np.arange(S), np.asarray(x0).shape[0])
-    grad = grid_v.gradient(values)
+    grad = Interpolator(grid_v, grid_v.gradient(values))  # built once, read every step
     hold = max(1, round(sc_period / dt))
     u = np.zeros(n)
     err = np.abs(x[:, 0]).copy()
@@ -680,7 +681,7 @@ def tracked_error_z(
         sz[fb] = sig[fb]
         gr = strat == S - 1
         if gr.any():
-            gk = grid_v.interpolate(grad, np.clip(x[gr], grid_v.lo, grid_v.hi))
+            gk = grad(np.clip(x[gr], grid_v.lo, grid_v.hi))
             sig[gr] = np.where(gk[:, 1] > 0, 1.0, -1.0)
             sz[gr] = np.where(gk[:, 0] > 0, 1.0, -1.0)
         acc = p.kT * u - p.g + sig * (p.a_ref_max + p.d_v_max)
@@ -718,7 +719,7 @@ def tracked_error_x(
     x = np.repeat(x0, S, axis=0)
     n = x.shape[0]
     strat = np.tile(np.arange(S), x0.shape[0])
-    grad = grid_v.gradient(values)
+    grad = Interpolator(grid_v, grid_v.gradient(values))  # built once, read every step
     hold = max(1, round(sc_period / dt))
     ctl = np.asarray(control, float).reshape(grid_c.shape)
     u = np.zeros(n)
@@ -736,7 +737,7 @@ def tracked_error_x(
             sig[fb] = np.where(x[fb, col] >= 0, 1.0, -1.0)
             sx[fb] = sig[fb]
         gr = strat == S - 1
-        gk = grid_v.interpolate(grad, np.clip(x[gr], grid_v.lo, grid_v.hi))
+        gk = grad(np.clip(x[gr], grid_v.lo, grid_v.hi))
         sig[gr] = np.where(gk[:, 1] > 0, 1.0, -1.0)
         sx[gr] = np.where(gk[:, 0] > 0, 1.0, -1.0)
         dist = np.stack([-sig * p.a_ref_max, sx * p.d_x_max, sig * p.d_v_max], axis=-1)

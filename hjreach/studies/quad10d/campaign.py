@@ -125,7 +125,9 @@ class Settings:
 
 def content_digest(art: Any) -> str:
     """SHA-256 over what a run depends on (axes, Δ, periods, input set, params, scalars, table
-    checksums, map), not over the file: a re-synthesis with the same content stays resumable."""
+    checksums, map), not over the file: a re-synthesis with the same content stays resumable.
+    Time-to-failure tables are left out: no run reads them (TTF2D is decided by the reach tables'
+    sets), so a change to how T is bounded does not orphan a campaign whose DM is unchanged."""
     return content_digest_plain(art, map=art.artifact.meta.get("map"))
 
 
@@ -140,7 +142,9 @@ def content_digest_plain(art: Any, **more: Any) -> str:
         "input_topic": art.input_topic,
         "params": art.params,
         "scalars": art.scalars,
-        "tables": {n: t.checksum for n, t in sorted(art.tables.items())},
+        "tables": {
+            n: t.checksum for n, t in sorted(art.tables.items()) if t.kind != "time_to_failure"
+        },
         **more,
     }
     return hashlib.sha256(json.dumps(doc, sort_keys=True, default=str).encode()).hexdigest()
