@@ -736,9 +736,9 @@ class _Run:
 
     def _sc_open(self) -> bool:
         """Whether some module's SC is in control with no hand-back withheld since it took over."""
-        last = self.trace.last_withheld_ns
         return any(
-            md == SC and last.get(n, -1) < self.sc_since.get(n, 0) for n, md in self.mode.items()
+            md == SC and not self.trace.withheld_since(n, self.sc_since.get(n, 0))
+            for n, md in self.mode.items()
         )
 
     def _finish(self) -> Trace:

@@ -166,6 +166,13 @@ class Trace:
         if self.end_ns > t:
             yield t, self.end_ns, mode
 
+    def withheld_since(self, module: str, since_ns: int) -> bool:
+        """Whether `module`'s DM withheld a hand-back at or after `since_ns` (PhiSafer held but the AC
+        had no valid proposal). From a take-over time, False means that SC episode is still "on
+        the way" to φ_safer (P2b); a DM decision that withholds does not switch, so no withheld
+        hand-back shares its instant with the take-over."""
+        return self.last_withheld_ns.get(module, -1) >= since_ns
+
     def time_in_ac(self, module: str, until_ns: int | None = None) -> float:
         """Seconds module `module` spent with the AC in control (before `until_ns` if given)."""
         end = self.end_ns if until_ns is None else min(self.end_ns, until_ns)

@@ -322,9 +322,8 @@ class Study:
         att = np.array([e["attitude"] for e in eps], float).reshape(-1, 4)
         to_sc = [e.time_ns for e in sw if e.data.get("to") == "SC"]
         sw_h = [e for e in sw if e.time_ns < h_ns]
-        withheld_ns = trace.last_withheld_ns.get(MODULE)
         open_safer = int(
-            len(eps) > back and bool(to_sc) and withheld_ns is not None and withheld_ns > to_sc[-1]
+            len(eps) > back and bool(to_sc) and trace.withheld_since(MODULE, to_sc[-1])
         )
         return EpisodeResult(
             stack=spec.stack,
