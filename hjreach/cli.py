@@ -794,6 +794,34 @@ def _silence_stdout() -> None:
         pass
 
 
+_OWN_PACKAGES = frozenset({"hjreach", "synth", "dynamics"})
+
+
+def _missing_module(name: str) -> str:
+    """What to install for a third-party module that is not importable: the project's requirement
+    that provides it (and its extra) when the installed metadata names one."""
+    import re
+    from importlib.metadata import PackageNotFoundError, requires
+
+    top = name.split(".")[0]
+    hint = "install the project with its extras (pip install -e '.[all]')"
+    try:
+        reqs = requires("hjreach") or []
+    except PackageNotFoundError:
+        reqs = []
+    for req in reqs:
+        dist, _, marker = req.partition(";")
+        base = re.match(r"[A-Za-z0-9_.\-]+", dist.strip())
+        if base is None or base.group(0).replace("-", "_").lower() != top.lower():
+            continue
+        extra = re.search(r"extra\s*==\s*['\"]([^'\"]+)", marker)
+        hint = f"pip install '{dist.strip()}'" + (
+            f" (or the project's extra: pip install -e '.[{extra.group(1)}]')" if extra else ""
+        )
+        break
+    return f"the module '{top}' is not installed in this Python ({sys.executable}); {hint}"
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     # the synth epilog reads every pipeline's spec (numpy imports): only `synth --help` needs it
@@ -812,14 +840,26 @@ def main(argv: Sequence[str] | None = None) -> int:
     except BrokenPipeError:
         _silence_stdout()
         return EXIT_PIPE
-    except Exception:  # noqa: BLE001 - a bug: say so, with the traceback, and a distinct code
-        traceback.print_exc()
+    except ModuleNotFoundError as exc:
+        if exc.name is None or exc.name.split(".")[0] in _OWN_PACKAGES:
+            return _internal_error(args.verb)  # our own module missing: a packaging bug
         print(
-            f"hjreach {args.verb}: internal error (a bug in hjreach, not in your input); "
-            "please report it with the traceback above",
+            _wrap(f"hjreach {args.verb}: error: {_missing_module(exc.name)}", "  ", ""),
             file=sys.stderr,
         )
-        return EXIT_INTERNAL
+        return EXIT_USAGE
+    except Exception:  # noqa: BLE001 - a bug: say so, with the traceback, and a distinct code
+        return _internal_error(args.verb)
+
+
+def _internal_error(verb: str) -> int:
+    traceback.print_exc()
+    print(
+        f"hjreach {verb}: internal error (a bug in hjreach, not in your input); "
+        "please report it with the traceback above",
+        file=sys.stderr,
+    )
+    return EXIT_INTERNAL
 
 
 if __name__ == "__main__":

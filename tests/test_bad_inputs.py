@@ -293,3 +293,31 @@ def test_every_option_of_every_verb_has_help_with_its_default():
                 )
             assert "shared/" not in a.help and "issue" not in a.help.lower()
     assert shutil.which("hjreach") or True
+
+
+def test_a_missing_dependency_is_named_with_what_to_install(monkeypatch, capsys):
+    """A third-party module that is not importable is the environment's problem: exit 2 with the
+    module, the Python it is missing from and the requirement to install; a missing module of our
+    own stays an internal error (exit 3, traceback)."""
+    from hjreach import cli
+
+    def missing(name):
+        def run(args):
+            raise ModuleNotFoundError(f"No module named '{name}'", name=name)
+
+        return run
+
+    monkeypatch.setattr(cli, "cmd_check", missing("h5py"))
+    assert cli.main(["check", "x.h5"]) == cli.EXIT_USAGE
+    err = capsys.readouterr().err
+    assert "'h5py' is not installed" in err and sys.executable in err.replace("\n    ", "")
+    assert "pip install 'h5py" in err and "Traceback" not in err
+
+    monkeypatch.setattr(cli, "cmd_check", missing("rotorpy.vehicles"))
+    assert cli.main(["check", "x.h5"]) == cli.EXIT_USAGE
+    assert "[studies]" in capsys.readouterr().err  # the extra that provides it
+
+    monkeypatch.setattr(cli, "cmd_check", missing("hjreach.nowhere"))
+    assert cli.main(["check", "x.h5"]) == cli.EXIT_INTERNAL
+    err = capsys.readouterr().err
+    assert "Traceback" in err and "internal error" in err
