@@ -795,6 +795,8 @@ def _silence_stdout() -> None:
 
 
 _OWN_PACKAGES = frozenset({"hjreach", "synth", "dynamics"})
+#: the requirements whose import name is not their distribution's name
+_IMPORT_TO_DIST = {"zenoh": "eclipse-zenoh", "skimage": "scikit-image"}
 
 
 def _missing_module(name: str) -> str:
@@ -804,6 +806,7 @@ def _missing_module(name: str) -> str:
     from importlib.metadata import PackageNotFoundError, requires
 
     top = name.split(".")[0]
+    want = _IMPORT_TO_DIST.get(top, top).replace("-", "_").lower()
     hint = "install the project with its extras (pip install -e '.[all]')"
     try:
         reqs = requires("hjreach") or []
@@ -812,7 +815,7 @@ def _missing_module(name: str) -> str:
     for req in reqs:
         dist, _, marker = req.partition(";")
         base = re.match(r"[A-Za-z0-9_.\-]+", dist.strip())
-        if base is None or base.group(0).replace("-", "_").lower() != top.lower():
+        if base is None or base.group(0).replace("-", "_").lower() != want:
             continue
         extra = re.search(r"extra\s*==\s*['\"]([^'\"]+)", marker)
         hint = f"pip install '{dist.strip()}'" + (

@@ -317,6 +317,10 @@ def test_a_missing_dependency_is_named_with_what_to_install(monkeypatch, capsys)
     assert cli.main(["check", "x.h5"]) == cli.EXIT_USAGE
     assert "[studies]" in capsys.readouterr().err  # the extra that provides it
 
+    monkeypatch.setattr(cli, "cmd_check", missing("zenoh"))  # imported under another name
+    assert cli.main(["check", "x.h5"]) == cli.EXIT_USAGE
+    assert "pip install 'eclipse-zenoh" in capsys.readouterr().err
+
     monkeypatch.setattr(cli, "cmd_check", missing("hjreach.nowhere"))
     assert cli.main(["check", "x.h5"]) == cli.EXIT_INTERNAL
     err = capsys.readouterr().err
