@@ -597,21 +597,6 @@ def audit(
     seed: int = 0,
     tables: tuple[str, ...] | None = None,
 ) -> list:
-    """`_audit` run once per artifact object and arguments (see `_once`)."""
-    art = _load(artifact)
-    ac = ac_period if ac_period is not None else art.ac_period
-    key = ("audit", ac, full, seed, None if tables is None else tuple(tables))
-    return _once(art, key, lambda: _audit(art, ac_period=ac, full=full, seed=seed, tables=tables))
-
-
-def _audit(
-    artifact,
-    *,
-    ac_period: float | None = None,
-    full: bool = False,
-    seed: int = 0,
-    tables: tuple[str, ...] | None = None,
-) -> list:
     """Counterexample search on every DM table (`synth.audit`), in the direction the file states,
     at the artifact's command hold. Returns `TableAudit`s (planar/vertical TTF2D, PhiSafer, phi_safe).
 
@@ -620,12 +605,19 @@ def _audit(
     one-switch signal between any two corners at every hold boundary (`full`: two switches too and
     4x the states). Vertical: exact (two constant bang signals, `ro.vertical_exact_slack`).
     phi_safe tables: the closed form at the state (horizon 0). `tables`: audit only these.
+    Run once per artifact object and arguments (`_once`).
     """
+    art = _load(artifact)
+    ac = ac_period if ac_period is not None else art.ac_period
+    key = ("audit", ac, full, seed, None if tables is None else tuple(tables))
+    return _once(art, key, lambda: _audit(art, ac, full, seed, tables))
+
+
+def _audit(art, ac: float, full: bool, seed: int, tables: tuple[str, ...] | None) -> list:
+    """`audit`'s search, with the artifact loaded and the AC period resolved."""
     from synth.audit import audit_table
 
-    art = _load(artifact)
     p = art.params
-    ac = ac_period if ac_period is not None else art.ac_period
     wmap, spec = spec_from_artifact(art)
     rng = np.random.default_rng(seed)
     inputs = planar_inputs(p)
@@ -781,17 +773,17 @@ def tracker_errors(
 
 
 def teb_checks(art, *, sc_period: float | None = None, full: bool = False) -> list[CheckResult]:
-    """`_teb_checks` run once per artifact object and arguments (see `_once`)."""
+    """Every stated TEB is at least the largest tracking error the audit reaches with the shipped
+    tables, and no control node commands its box centre without a stated reason. Run once per
+    artifact object and arguments (`_once`)."""
     art = _load(art)
     sc = sc_period if sc_period is not None else art.sc_period
-    return _once(art, ("teb", sc, full), lambda: _teb_checks(art, sc_period=sc, full=full))
+    return _once(art, ("teb", sc, full), lambda: _teb_checks(art, sc, full))
 
 
-def _teb_checks(art, *, sc_period: float | None = None, full: bool = False) -> list[CheckResult]:
-    """Every stated TEB is at least the largest tracking error the audit reaches with the shipped
-    tables, and no control node commands its box centre without a stated reason."""
+def _teb_checks(art, sc: float, full: bool) -> list[CheckResult]:
+    """`teb_checks`, with the artifact loaded and the SC period resolved."""
     p, s = art.params, art.scalars
-    sc = sc_period if sc_period is not None else art.sc_period
     t = art.tables
     e = tracker_errors(
         t["tracking_control_xy"],
