@@ -96,13 +96,31 @@ def safe_side(table, set_name: str) -> tuple[bool, float]:
     return spec.sure_test(table.margin)
 
 
+def lookup(table, states: np.ndarray) -> np.ndarray:
+    """The table's value at the states as the runtime reads it (its interpolation, float64)."""
+    nearest = table.interpolation == "nearest"
+    return table.grid.interpolate(np.asarray(table.values, float), states, nearest=nearest)
+
+
 def called_safe(table, set_name: str, states: np.ndarray) -> np.ndarray:
     """Which states the table calls safe, as the runtime's lookup would (interpolated, float64)."""
     le, thr = safe_side(table, set_name)
-    g = table.grid
-    v = g.interpolate(np.asarray(table.values, float), states)
+    v = lookup(table, states)
     ok = (v <= thr) if le else (v > thr)
-    return ok & g.inside(states)
+    return ok & table.grid.inside(states)
+
+
+def _boundary_boxes(s: np.ndarray, band: float) -> np.ndarray:
+    """Nearest tables: nodes on the safe side (s > 0) within `band` of the level or next to a node
+    that is not (their boxes, half a spacing around the node, are where the level runs)."""
+    safe = s > 0
+    out = ~safe
+    for j in range(s.ndim):
+        n = s.shape[j]
+        up = np.concatenate([out.take(range(1, n), axis=j), out.take([n - 1], axis=j)], axis=j)
+        dn = np.concatenate([out.take([0], axis=j), out.take(range(n - 1), axis=j)], axis=j)
+        out = out | up | dn
+    return safe & (out | (s <= band))
 
 
 def candidate_states(
@@ -119,26 +137,34 @@ def candidate_states(
 
     Cells whose corner values straddle [thr, thr + band] (safe side) are refined into a lattice of
     `refine` + 1 points per axis (at most `max_lattice` cells, the nearest to the threshold first)
-    and get `n_random` uniform samples in total. Returns (states, lattice spacing per axis).
+    and get `n_random` uniform samples in total. A nearest-lookup table is constant on the box
+    around each node: the boxes of the safe nodes within `band` of the level or beside a node that
+    is not are refined instead (every state in them is called safe). Returns (states, lattice
+    spacing per axis).
     """
     le, thr = safe_side(table, set_name)
     g = table.grid
     v = np.asarray(table.values, float)
     s = (thr - v) if le else (v - thr)  # > 0 on the claimed-safe side
-    cmin, cmax = s, s
-    for j in range(v.ndim):
-        n = cmin.shape[j]
-        a, b = cmin.take(range(n - 1), axis=j), cmin.take(range(1, n), axis=j)
-        cmin = np.minimum(a, b)
-        a, b = cmax.take(range(n - 1), axis=j), cmax.take(range(1, n), axis=j)
-        cmax = np.maximum(a, b)
-    near = (cmax > 0) & (cmin <= band)
+    dx = np.asarray(g.spacing)
+    nearest = table.interpolation == "nearest"
+    if nearest:
+        cmin = s
+        near = _boundary_boxes(s, band)
+    else:
+        cmin, cmax = s, s
+        for j in range(v.ndim):
+            n = cmin.shape[j]
+            a, b = cmin.take(range(n - 1), axis=j), cmin.take(range(1, n), axis=j)
+            cmin = np.minimum(a, b)
+            a, b = cmax.take(range(n - 1), axis=j), cmax.take(range(1, n), axis=j)
+            cmax = np.maximum(a, b)
+        near = (cmax > 0) & (cmin <= band)
     idx = np.argwhere(near)
     if idx.shape[0] > max_lattice:
         order = np.argsort(np.maximum(cmin[near], 0.0), kind="stable")
         idx = idx[order[:max_lattice]]
-    dx = np.asarray(g.spacing)
-    lo = np.asarray(g.lo) + idx * dx
+    lo = np.asarray(g.lo) + idx * dx - (dx / 2 if nearest else 0.0)
     h = dx / refine
     offs = np.array(list(itertools.product(range(refine + 1), repeat=v.ndim)), float) * h
     pts = (lo[:, None, :] + offs[None]).reshape(-1, v.ndim)
@@ -148,9 +174,9 @@ def candidate_states(
         pts = np.concatenate([pts, lo[pick] + rng.uniform(0, 1, (n_random, v.ndim)) * dx])
     pts = np.unique(np.round(pts, 12), axis=0)
     pts = pts[g.inside(pts)]
-    iv = g.interpolate(v, pts)
+    iv = lookup(table, pts)
     si = (thr - iv) if le else (iv - thr)
-    keep = (si > 0) & (si <= band)
+    keep = (si > 0) & ((si <= band) | nearest)
     return pts[keep], h
 
 
@@ -174,8 +200,11 @@ def audit_table(
     max_lattice: int = 20000,
     max_states: int | None = None,
     rng: np.random.Generator | None = None,
+    slopes: object | None = None,
 ) -> TableAudit:
-    """Sample states `table` calls safe near its level and run `slack` on them (see module doc)."""
+    """Sample states `table` calls safe near its level and run `slack` on them (see module doc).
+    `slopes`: the table whose slopes state the resolution (a cell table's node table: the cell
+    values jump at the level and say nothing of how fast V changes)."""
     rng = rng or np.random.default_rng(0)
     xs, h = candidate_states(
         table,
@@ -200,7 +229,7 @@ def audit_table(
         int(np.sum(m < 0)),
         float(m[i]),
         tuple(float(x) for x in xs[i]),
-        lattice_resolution(table, h),
+        lattice_resolution(table if slopes is None else slopes, h),
         adversaries,
     )
 

@@ -94,9 +94,10 @@ def test_check_holds_a_certified_only_table_to_its_certificate():
 
     art = read_artifact(data_file("quad10d_default.h5"))
     wmap, spec = spec_from_artifact(art)
-    name = "v_kdelta_planar"
+    # the node table: the DM's cell table derives from it (`<name>_nodes`, FORMAT.md "Cell tables")
+    name = "v_kdelta_planar_nodes" if "v_kdelta_planar_nodes" in art.tables else "v_kdelta_planar"
     t = art.tables[name]
-    mask = np.asarray(art.tables[f"{name}_certified"].values) > 0.5
+    mask = np.asarray(art.tables["v_kdelta_planar_certified"].values) > 0.5
 
     def with_table(values):
         tt = dataclasses.replace(

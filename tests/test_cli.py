@@ -113,6 +113,7 @@ def test_quad_check_lines_fail_on_a_file_built_to_violate_them(quad, tmp_path):
     src = quad[0]
     art = read_artifact(src)
     e = art.tables["v_2delta_planar_error_bound"]
+    node = "v_2delta_planar_nodes" if "v_2delta_planar_nodes" in art.tables else "v_2delta_planar"
     half = np.asarray(e.values, float) / 2
     grown = art.tables["v_kdelta_vertical"].values + 2.0
     bad = rewrite(
@@ -123,8 +124,9 @@ def test_quad_check_lines_fail_on_a_file_built_to_violate_them(quad, tmp_path):
             # PhiSafer (vertical) claims 2 m more than the solve: P3 vertical
             # (with the float32 margin of the new values, so that only P3 can object)
             "v_kdelta_vertical": {"values": grown, "margin": float32_term(grown).value},
-            # the same raw V_2Delta shipped with half its error bound: margins planar
-            "v_2delta_planar": {"values": art.tables["v_2delta_planar"].values + half},
+            # the same raw V_2Delta shipped with half its error bound: margins planar (on the
+            # node table the DM's cell table derives from)
+            node: {"values": art.tables[node].values + half},
             "v_2delta_planar_error_bound": {"values": half},
         },
     )

@@ -131,15 +131,21 @@ def test_quad10d_node_slice_matches_tables_and_pixels(loaded):
         ax=_bare_axes(),
     )
     t = la.tables
-    ip = [int(np.argmin(np.abs(t["phi_safe_planar"].grid.coordinates[k]))) for k in (2, 3)]
-    iv = [
-        int(np.argmin(np.abs(t["phi_safe_vertical"].grid.coordinates[0] - 3.0))),
-        int(np.argmin(np.abs(t["phi_safe_vertical"].grid.coordinates[1]))),
-    ]
+    X, Y = np.meshgrid(sl.x, sl.y, indexing="ij")
 
     def part(name, planar: bool):
+        """The table at the raster points, its other axes where the slice evaluated it, read as
+        the DM reads it (the planar sets are cell tables on a finer grid than the raster's)."""
+        from synth.audit import lookup
+
         tab = t[name]
-        return tab.values[:, :, ip[0], ip[1]] if planar else tab.values[iv[0], iv[1]], tab.margin
+        used = sl.at_used[name]
+        cols = [
+            X if a == "p_x" else Y if a == "p_y" else np.full(X.shape, used[a])
+            for a in tab.grid.axes
+        ]
+        v = lookup(tab, np.stack(cols, -1).reshape(-1, tab.grid.ndim)).reshape(X.shape)
+        return (v if planar else v[0, 0]), tab.margin
 
     def inside(name, planar, holds_gt=True):
         v, eps = part(name, planar)
@@ -321,7 +327,8 @@ def test_isosurface_volume_matches_the_set_size(loaded, set_name, table):
     ax, iso = isosurface(la, set_name, ("p_x", "p_y", "v_x"), {"v_y": 0.0})
     t = la.tables[table]
     spec = t.sets[set_name]
-    j = int(np.argmin(np.abs(t.grid.coordinates[3])))
+    # the v_y node the surface was cut at (a cell table has no node at 0: the tie rounds up)
+    j = int(np.argmin(np.abs(t.grid.coordinates[3] - iso.at_used["v_y"])))
 
     def volume(values, coords):
         inside = (
@@ -339,7 +346,7 @@ def test_isosurface_volume_matches_the_set_size(loaded, set_name, table):
     assert iso.node_volume == pytest.approx(volume(t.values[:, :, :, j], t.grid.coordinates[:3]))
     fine = [np.linspace(c[0], c[-1], 4 * (len(c) - 1) + 1) for c in t.grid.coordinates[:3]]
     mesh = list(np.meshgrid(*fine, indexing="ij"))
-    vals = la.value(table, np.stack(mesh + [np.zeros_like(mesh[0])], axis=-1))
+    vals = la.value(table, np.stack(mesh + [np.full_like(mesh[0], iso.at_used["v_y"])], axis=-1))
     assert iso.volume == pytest.approx(volume(vals, fine), rel=0.10)
     assert ax.collections, "the surface is drawn"
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 from pathlib import Path
@@ -131,13 +132,11 @@ def test_check_fails_when_the_teb_is_understated(art):
 def test_check_fails_when_phi_safer_is_too_large(art):
     """A PhiSafer table shifted up by its largest error bound plus 1 m claims states that can leave
     phi_safe within 2 Delta (a rollout leaves it)."""
-    from hjreach.artifact import Artifact, Table
+    from hjreach.artifact import Artifact
 
     t = art.tables["v_kdelta_planar"]
     shift = float(np.max(art.tables["v_kdelta_planar_error_bound"].values)) + 1.0
-    grown = Table(
-        t.name, t.grid, t.values + shift, t.kind, t.sets, t.margin, t.margin_source, t.attrs
-    )
+    grown = dataclasses.replace(t, values=t.values + shift)
     tables = dict(art.tables, v_kdelta_planar=grown)
     bad = Artifact(
         art.model,
@@ -190,7 +189,9 @@ def _simulate_ac_then_sc(art, lo_art, x0, rng):
     drone clearance during the SC phase)."""
     p = art.params
     wmap, spec = qcheck.spec_from_artifact(art)
-    t2 = art.tables["v_2delta_planar"]
+    t2 = art.tables.get(
+        "v_2delta_planar_nodes", art.tables["v_2delta_planar"]
+    )  # smooth, to steer by
     g2 = t2.grid
     grad = g2.gradient(np.asarray(t2.values, float))
     A = p["g"] * math.tan(math.radians(p["ac_theta_max_deg"]))
@@ -283,11 +284,13 @@ def test_ac_descending_v2delta_from_the_ttf2d_boundary_never_leaves_phi_safe(art
     from hjreach.rta.lookup import load_artifact
 
     lo_art = load_artifact(artifact_path)
+    from synth.audit import lookup
+
     t2 = art.tables["v_2delta_planar"]
     g2 = t2.grid
     rng = np.random.default_rng(5)
     X = rng.uniform(g2.lo, g2.hi, (200000, 4))
-    v = g2.interpolate(np.asarray(t2.values, float), X)
+    v = lookup(t2, X)  # as the DM reads it (a cell table: nearest on the cell centres)
     x0 = X[(v > t2.margin) & (v < t2.margin + 0.05)][
         :60
     ]  # just outside TTF2D: the DM lets the AC go
@@ -519,10 +522,11 @@ def test_time_to_failure_tables_are_on_the_safe_side_of_the_dm_tables(art):
     d = art.delta
     for part in ("planar", "vertical"):
         t = art.tables[f"ttf_{part}"]
+        # on T's grid: the node tables (a cell table's `_nodes`)
         T, v2, vk = (
             t.values,
-            art.tables[f"v_2delta_{part}"].values,
-            art.tables[f"v_kdelta_{part}"].values,
+            art.tables.get(f"v_2delta_{part}_nodes", art.tables[f"v_2delta_{part}"]).values,
+            art.tables.get(f"v_kdelta_{part}_nodes", art.tables[f"v_kdelta_{part}"]).values,
         )
         times = np.asarray(t.attrs["output_times_s"], np.float32)
         assert "safe side" in t.margin_source

@@ -995,6 +995,10 @@ def isosurface(
     F = (vals - thr) if le else (thr - vals)
     F = np.nan_to_num(F, nan=1.0, posinf=1e30, neginf=-1e30)
     inside = F <= 0 if le else F < 0
+    if t.interpolation == "nearest":
+        # a cell table is constant on each node's box: mesh the indicator, whose level runs
+        # halfway between nodes (the box faces), not the jump's interpolated zero
+        F = np.where(inside, -0.5, 0.5)
     w = np.ones(F.shape)
     for d in range(3):
         sh = [1, 1, 1]

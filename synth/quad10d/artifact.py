@@ -2,10 +2,12 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import resource
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -77,7 +79,6 @@ RESTORING_REASON_Z = (
 
 def restore_z_table(cfg: Config, track: Tracking) -> tuple[Tracking, int]:
     """Replace the z table's box-centre commands (zero gradient) by `ro.restoring_thrust`."""
-    import dataclasses
 
     from synth.quad10d.checks import tracker_z_params
     from synth.quad10d.rollouts import restoring_thrust
@@ -185,11 +186,68 @@ def _cell_bound_fn_cfg(p: dict, part: str, wmap, spec, H: float):
     from synth.quad10d import rollouts as ro
     from synth.quad10d.checks import planar_inputs
 
+    w = 1 if H == 0 else 20  # horizon 0: the box itself
     if part == "planar":
-        return lambda lo, hi: ro.planar_cell_bound(lo, hi, wmap, spec, planar_inputs(p), horizon=H)
+        return lambda lo, hi: ro.planar_cell_bound(
+            lo, hi, wmap, spec, planar_inputs(p), horizon=H, windows=w
+        )
     return lambda lo, hi: ro.vertical_cell_bound(
-        lo, hi, wmap, spec, (-p["ac_az_max"], p["ac_az_max"]), p["d_x_max"], p["d_v_max"], horizon=H
+        lo,
+        hi,
+        wmap,
+        spec,
+        (-p["ac_az_max"], p["ac_az_max"]),
+        p["d_x_max"],
+        p["d_v_max"],
+        horizon=H,
+        windows=w,
     )
+
+
+#: cell tables store V rounded down to multiples of 1/CELL_QUANTUM m (exact in float32; the
+#: continuous corner minima do not compress, and the DM reads only the side of the level)
+CELL_QUANTUM = 256
+
+
+@dataclass(frozen=True)
+class CellTable:
+    """A set table with one value per cell of the reach grid refined by `factors` (looked up nearest
+    on the cell centres): max(min over the cell of the node table's interpolant - its margin,
+    CERT_FLOOR where the reach-box bound proves the cell), a lower bound of V on the whole cell."""
+
+    factors: tuple[int, ...]
+    values: np.ndarray
+    certified: int  # cells the reach-box bound proves safe
+    positive: int  # cells the table calls safe (certified or by the HJ bound)
+
+    def within(self, other: CellTable) -> CellTable:
+        """The cells of both (the min of the two lower bounds)."""
+        vals = np.minimum(self.values, other.values)
+        return dataclasses.replace(self, values=vals, positive=int((vals > 0).sum()))
+
+
+def cell_table(grid, node_values, node_margin: float, fine_ok: np.ndarray, factors) -> CellTable:
+    """`CellTable` from a node table (values, margin) and the certified fine cells `fine_ok`."""
+    from synth.quad10d import rollouts as ro
+
+    hj = ro.cell_min(ro.refine_multilinear(node_values, factors)) - node_margin
+    hj = np.floor(hj * CELL_QUANTUM) / CELL_QUANTUM  # down: still a lower bound, and compressible
+    vals = np.where(fine_ok, np.maximum(hj, CERT_FLOOR), hj).astype(np.float32)
+    return CellTable(
+        tuple(int(f) for f in factors), vals, int(fine_ok.sum()), int((vals > 0).sum())
+    )
+
+
+def cell_grid(grid, factors):
+    """The grid of the cell centres of `grid` refined by `factors` (a nearest lookup on it finds the
+    cell that holds the state; the outer half cells fall off it and read as unsafe)."""
+    from hjreach.artifact import Grid
+
+    dx = np.asarray(grid.spacing) / np.asarray(factors)
+    shape = tuple(int((n - 1) * f) for n, f in zip(grid.shape, factors))
+    lo = tuple(float(v) for v in np.asarray(grid.lo) + dx / 2)
+    hi = tuple(float(v) for v in np.asarray(grid.hi) - dx / 2)
+    return Grid.named(grid.axes, grid.units, lo, hi, shape, (False,) * grid.ndim)
 
 
 def certify_reach(cfg: Config, wmap: WorkspaceMap, spec, res: ReachResult, part: str):
@@ -202,15 +260,17 @@ def certify_reach(cfg: Config, wmap: WorkspaceMap, spec, res: ReachResult, part:
     interpolant says; a cell that is not certified has no certified corner, so there the table is
     V - e and the HJ bound argues as before. Returns the updated result and the node masks.
     """
-    import dataclasses
 
     from synth.quad10d import rollouts as ro
 
     p = cfg.p
-    masks, shipped, margins = {}, {}, dict(res.margins)
+    factors = cfg.preset.get(f"{part}_cells")
+    masks, shipped, margins, tables = {}, {}, dict(res.margins), {}
     for key, H in (("v2", 2 * cfg.delta), ("vk", cfg.k * cfg.delta)):
         bound = _cell_bound_fn_cfg(p, part, wmap, spec, H)
-        cells = ro.certify_cells(res.grid, bound)
+        # with cell tables, the node grid's cells are certified once, grown as the cell tables' are
+        grown = bound if factors is None else ro.inflated(bound, ro.CELL_INFLATION)
+        cells = ro.certify_cells(res.grid, grown)
         mask = ro.certified_nodes(res.grid, cells)
         t = getattr(res, key)
         raw = res.raw[key]
@@ -234,6 +294,17 @@ def certify_reach(cfg: Config, wmap: WorkspaceMap, spec, res: ReachResult, part:
             f"{H:g} s by the reach-box bound (any input), {int(mask.sum())} nodes whose cells "
             f"are all certified hold max(V - e, V, {CERT_FLOOR:g}) (table {{name}}_certified)",
         )
+        if factors is not None:
+            fine = ro.certify_fine(res.grid, bound, tuple(factors), coarse=cells)
+            tables[key] = cell_table(res.grid, shipped[key], m, fine, factors)
+    if factors is not None:
+        # phi_safe as a cell table too (its box test is the reach-box bound over horizon 0), and the
+        # TTF2D / PhiSafer cells inside it: phi_safer within phi_safe as the DM reads both (a
+        # certified reach box over [0, H] holds the cell itself, so no certified cell is lost)
+        fine = ro.certify_fine(res.grid, _cell_bound_fn_cfg(p, part, wmap, spec, 0.0), factors)
+        tables["l"] = cell_table(res.grid, res.l, margins["l"][0], fine, factors)
+        for key in ("v2", "vk"):
+            tables[key] = tables[key].within(tables["l"])
     # the T table takes the certificates too: a node whose cells are proven safe over H has T >= H
     cert_T = np.where(masks["vk"], np.inf, np.where(masks["v2"], 2 * cfg.delta, 0.0))
     T = np.maximum(res.T, cert_T)
@@ -245,7 +316,9 @@ def certify_reach(cfg: Config, wmap: WorkspaceMap, spec, res: ReachResult, part:
         f"to +inf on the {int(masks['vk'].sum())} certified over k Delta (the reach-box proof)",
     )
     return (
-        dataclasses.replace(res, v2=shipped["v2"], vk=shipped["vk"], T=T, margins=margins),
+        dataclasses.replace(
+            res, v2=shipped["v2"], vk=shipped["vk"], T=T, margins=margins, cells=tables
+        ),
         masks,
     )
 
@@ -299,6 +372,38 @@ def attitude_gate_tables(p: dict) -> dict:
             {"value_units": "gauge of the hand-over polygon (mixed rad, rad/s; <= 0 inside)"},
         )
     return out
+
+
+def _cell_set_table(name: str, node_grid, ct: CellTable, node, node_name: str):
+    """The DM's set table `name` as a cell table (`CellTable`) derived from the node table `node`."""
+    from hjreach.artifact import Table
+    from synth.margins import float32_term
+
+    f32 = float32_term(ct.values)
+    n = int(ct.values.size)
+    return Table(
+        name,
+        cell_grid(node_grid, ct.factors),
+        ct.values,
+        "value",
+        node.sets,
+        f32.value,
+        f"one value per cell of {node_name}'s grid split {'x'.join(map(str, ct.factors))} "
+        f"(nearest lookup on the cell centres finds the state's cell): the min over the cell of "
+        f"{node_name}'s interpolant minus its margin {node.margin:.3g} (the min of a multilinear "
+        f"interpolant over a box is at a corner), rounded down to 1/{CELL_QUANTUM} m, raised to {CERT_FLOOR:g} on the {ct.certified} "
+        f"of {n} cells the reach-box bound proves safe over {node.attrs['horizon_s']:g} s (any "
+        f"input; boxes grown by 1e-9 of a cell); {ct.positive} cells positive; margin: "
+        f"{f32.name} {f32.value:.3g} ({f32.how})",
+        {
+            **{k: v for k, v in node.attrs.items() if k != "cell_table"},
+            "node_table": node_name,
+            "cell_factors": list(ct.factors),
+            "certified_cells": ct.certified,
+            "positive_cells": ct.positive,
+        },
+        interpolation="nearest",
+    )
 
 
 def to_artifact(
@@ -367,16 +472,20 @@ def to_artifact(
         )
         for key, name in (("v2", f"v_2delta_{part}"), ("vk", f"v_kdelta_{part}")):
             t_ = tables[name]
+            node = f"{name}_nodes" if key in res.cells else name
             tables[name] = Table(
-                t_.name,
+                node,
                 t_.grid,
                 t_.values,
                 t_.kind,
-                t_.sets,
+                {} if key in res.cells else t_.sets,
                 t_.margin,
-                t_.margin_source.replace("{name}", name),
-                t_.attrs,
+                t_.margin_source.replace("{name}", node),
+                t_.attrs if key not in res.cells else {**t_.attrs, "cell_table": name},
             )
+            if key in res.cells:
+                tables[node] = tables.pop(name)
+                tables[name] = _cell_set_table(name, gs, res.cells[key], t_, node)
             if certified and part in certified:
                 tables[f"{name}_certified"] = Table(
                     f"{name}_certified",
@@ -385,7 +494,7 @@ def to_artifact(
                     "certificate",
                     {},
                     0.0,
-                    f"1 at the nodes of {name} all of whose cells the reach-box bound proves safe (not a DM table)",
+                    f"1 at the nodes of {node} all of whose cells the reach-box bound proves safe (not a DM table)",
                     {"horizon_s": 2 * d if key == "v2" else k * d},
                 )
             b = res.bounds[key]
@@ -396,32 +505,42 @@ def to_artifact(
                 "error_bound",
                 {},
                 0.0,
-                f"the per-node bound e(x) subtracted from {name} (not a DM table)",
+                f"the per-node bound e(x) subtracted from {node} (not a DM table)",
                 {
                     "value_units": "m",
-                    "shipped_as": f"{name} = V - e",
+                    "shipped_as": f"{node} = V - e",
                     "parts_max": {k_: float(a.max()) for k_, a in b.parts.items()},
                     "f_bound": reach_f_bounds(p, part),
                     "period_s": max(cfg.ac_period, cfg.sc_period),
                 },
             )
-        tables[f"phi_safe_{part}"] = Table(
-            f"phi_safe_{part}",
+        name = f"phi_safe_{part}"
+        node = f"{name}_nodes" if "l" in res.cells else name
+        phi_safe = SetSpec(
+            0.0,
+            "gt",
+            f"phi_safe ({part}): the straight braking path at a_ref_max, "
+            "inflated by the TEB, misses every obstacle and stays in the map",
+        )
+        tables[node] = Table(
+            node,
             gs,
             res.l,
             "value",
-            {
-                "phi_safe": SetSpec(
-                    0.0,
-                    "gt",
-                    f"phi_safe ({part}): the straight braking path at a_ref_max, "
-                    "inflated by the TEB, misses every obstacle and stays in the map",
-                )
-            },
+            {} if "l" in res.cells else {"phi_safe": phi_safe},
             ml,
             sl,
-            {"value_units": "m (closed-form margin minus its per-node interpolation bound)"},
+            {"value_units": "m (closed-form margin minus its per-node interpolation bound)"}
+            | ({"horizon_s": 0.0, "cell_table": name} if "l" in res.cells else {}),
         )
+        if "l" in res.cells:
+            tables[name] = _cell_set_table(
+                name,
+                gs,
+                res.cells["l"],
+                dataclasses.replace(tables[node], sets={"phi_safe": phi_safe}),
+                node,
+            )
         tables[f"ttf_{part}"] = Table(
             f"ttf_{part}",
             gs,

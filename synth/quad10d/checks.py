@@ -57,6 +57,8 @@ def sample_phi_safer(
     art, n: int, rng: np.random.Generator, part: str = "planar", band: float | None = None
 ):
     """Sample states where the table says PhiSafer (V_kDelta > eps), optionally within `band` of it."""
+    from synth.audit import lookup
+
     t = art.tables[f"v_kdelta_{part}"]
     npg = t.grid
     lo, hi = np.asarray(npg.lo), np.asarray(npg.hi)
@@ -64,7 +66,7 @@ def sample_phi_safer(
     total = 0
     for _ in range(200):
         xs = rng.uniform(lo, hi, size=(20000, len(lo)))
-        v = npg.interpolate(np.asarray(t.values, float), xs)
+        v = lookup(t, xs)
         ok = v > t.margin
         if band is not None:
             ok &= v <= t.margin + band
@@ -257,7 +259,11 @@ def _margin_checks(
         detail = []
         ok = True
         for name in (f"v_2delta_{part}", f"v_kdelta_{part}"):
-            t, eb = art.tables[name], art.tables.get(f"{name}_error_bound")
+            if f"{name}_nodes" in art.tables:  # the DM reads a cell table: `_cell_table_check`
+                detail.append(_cell_table_check(art, name, wmap, spec))
+                ok &= detail[-1].startswith("ok")
+            t = art.tables.get(f"{name}_nodes", art.tables[name])
+            eb = art.tables.get(f"{name}_error_bound")
             if eb is None:
                 ok = False
                 detail.append(f"{name}: no table {name}_error_bound to check its shift against")
@@ -311,18 +317,19 @@ def _margin_checks(
             f32 = float32_term(t.values).value
             ok &= t.margin >= f32 * (1 - 1e-6)
             detail.append(
-                f"{name}: min(e - recomputed) {slack:.3g} m, margin {t.margin:.3g} >= float32 {f32:.3g}"
+                f"{t.name}: min(e - recomputed) {slack:.3g} m, margin {t.margin:.3g} >= float32 {f32:.3g}"
             )
-        t = art.tables[f"phi_safe_{part}"]
+        if f"phi_safe_{part}_nodes" in art.tables:
+            detail.append(_cell_table_check(art, f"phi_safe_{part}", wmap, spec))
+            ok &= detail[-1].startswith("ok")
+        t = art.tables.get(f"phi_safe_{part}_nodes", art.tables[f"phi_safe_{part}"])
         X = t.grid.states
         l = planar_margin(X, wmap, spec) if part == "planar" else vertical_margin(X, wmap, spec)
         need = l - node_error_bound(t.grid, l).total
         tol = 2.0**-20 * np.abs(l).max()
         slack = float(np.min(need - np.asarray(t.values, float)))
         ok &= slack >= -tol and t.margin >= float32_term(t.values).value * (1 - 1e-6)
-        detail.append(
-            f"phi_safe_{part}: min(closed form - interpolation bound - table) {slack:.3g} m"
-        )
+        detail.append(f"{t.name}: min(closed form - interpolation bound - table) {slack:.3g} m")
         out.append(
             CheckResult(
                 f"margins {part}",
@@ -332,6 +339,61 @@ def _margin_checks(
             )
         )
     return out
+
+
+def _cell_table_check(art, name: str, wmap: WorkspaceMap, spec: SafeSetSpec) -> str:
+    """A cell table re-derived from what the file holds: every cell it calls safe is either proven
+    by the reach-box bound over the set's horizon (its node-grid cell first: the bound is monotone
+    in the box) or has value <= the min over the cell of the node table's interpolant minus that
+    table's margin. Returns "ok: ..." or "FAILED: ..." for the margins line."""
+    from synth.quad10d.artifact import cell_grid
+
+    t, node = art.tables[name], art.tables[f"{name}_nodes"]
+    f = tuple(int(x) for x in t.attrs.get("cell_factors", ()))
+    if len(f) != node.grid.ndim or cell_grid(node.grid, f) != t.grid:
+        return f"FAILED: {name}: its grid is not the cells of {node.name}'s grid split {f}"
+    H = float(node.attrs.get("horizon_s", 0.0))  # checked against Delta by the set checks
+    if name.startswith("v_"):
+        H = 2 * art.delta if name.startswith("v_2delta") else int(art.params["k"]) * art.delta
+    part = "planar" if name.endswith("planar") else "vertical"
+    bound = ro.inflated(_cell_bound_fn(art, part, wmap, spec, H), ro.CELL_INFLATION)
+    v = np.asarray(t.values, float)
+    hj = ro.cell_min(ro.refine_multilinear(node.values, f)) - node.margin
+    pos = v > t.margin
+    by_nodes = pos & (v <= hj + 2.0**-20 * max(1.0, float(np.abs(hj).max())))
+    todo = np.argwhere(pos & ~by_nodes)
+    fa = np.asarray(f)
+    parent_ok = ro.certify_cells(node.grid, bound)[tuple((todo // fa).T)]
+    rest = todo[~parent_ok]
+    dx = np.asarray(node.grid.spacing) / fa
+    proven, bad = _proven_boxes(bound, np.asarray(node.grid.lo) + rest * dx, dx)
+    # the DM's phi_safer (and the safe side of TTF2D) inside its phi_safe, cell by cell
+    ps = art.tables.get(f"phi_safe_{part}")
+    outside = 0
+    if name.startswith("v_") and ps is not None and ps.grid == t.grid:
+        outside = int(np.sum(pos & ~(np.asarray(ps.values, float) > ps.margin)))
+    word = "ok" if bad == 0 and outside == 0 else "FAILED"
+    return (
+        f"{word}: {name}: {int(pos.sum())} of {v.size} cells called safe, {int(by_nodes.sum())} by "
+        f"{node.name}'s bound, {int(todo.shape[0] - rest.shape[0])} in proven {node.name} cells, "
+        f"{proven} proven alone, {bad} not proven"
+        + (f", {outside} outside phi_safe_{part}" if name.startswith("v_") else "")
+    )
+
+
+def _proven_boxes(
+    bound, lo: np.ndarray, dx: np.ndarray, chunk: int = 1 << 15
+) -> tuple[int, str | int]:
+    """(boxes proven, boxes not proven) of the boxes [lo, lo + dx], in chunks; stops after the
+    first chunk with a failure, so that a forged table is reported fast ("at least N")."""
+    done = 0
+    for i in range(0, lo.shape[0], chunk):
+        ok = bound(lo[i : i + chunk], lo[i : i + chunk] + dx)
+        done += int(ok.sum())
+        if not ok.all():
+            n_bad = int((~ok).sum())
+            return done, (n_bad if i + chunk >= lo.shape[0] else f"at least {n_bad}")
+    return done, 0
 
 
 def _dilate_mask(mask: np.ndarray, r: int) -> np.ndarray:
@@ -346,21 +408,9 @@ def _dilate_mask(mask: np.ndarray, r: int) -> np.ndarray:
 
 
 def _cell_bound_fn(art, part: str, wmap: WorkspaceMap, spec: SafeSetSpec, horizon: float):
-    p = art.params
-    if part == "planar":
-        return lambda lo, hi: ro.planar_cell_bound(
-            lo, hi, wmap, spec, planar_inputs(p), horizon=horizon
-        )
-    return lambda lo, hi: ro.vertical_cell_bound(
-        lo,
-        hi,
-        wmap,
-        spec,
-        (-p["ac_az_max"], p["ac_az_max"]),
-        p["d_x_max"],
-        p["d_v_max"],
-        horizon=horizon,
-    )
+    from synth.quad10d.artifact import _cell_bound_fn_cfg
+
+    return _cell_bound_fn_cfg(art.params, part, wmap, spec, horizon)
 
 
 def _cell_check(
@@ -376,16 +426,28 @@ def _cell_check(
     npg = t.grid
     v = np.asarray(t.values, float)
     d = v.ndim
+    dx = np.asarray(npg.spacing)
+    p = art.params
+    if t.interpolation == "nearest":  # a cell table: the box around each node it calls safe
+        idx = np.argwhere(v > t.margin)
+        lo = np.asarray(npg.lo) + idx * dx - dx / 2
+        b = ro.inflated(_cell_bound_fn(art, part, wmap, spec, horizon), ro.CELL_INFLATION)
+        proven, bad = _proven_boxes(b, lo, dx)
+        return CheckResult(
+            f"P3 {part} per-cell bound",
+            bad == 0,
+            f"{idx.shape[0]} cells of the cell table contain PhiSafer points; {proven} certified, "
+            f"{bad} not (worst-case reach box over {horizon:g} s in 20 windows vs the closed-form "
+            "phi_safe)",
+        )
     cmax = v
     for j in range(d):
         cmax = np.maximum(
             cmax.take(range(cmax.shape[j] - 1), axis=j), cmax.take(range(1, cmax.shape[j]), axis=j)
         )
     idx = np.argwhere(cmax > t.margin)
-    dx = np.asarray(npg.spacing)
     lo = np.asarray(npg.lo) + idx * dx
     hi = lo + dx
-    p = art.params
 
     def bound(clo, chi):
         if part == "planar":
@@ -650,7 +712,9 @@ def _audit(art, ac: float, full: bool, seed: int, tables: tuple[str, ...] | None
                 )
                 adv = "exact (constant full thrust up or down, disturbance aligned)"
             else:
-                fn = lambda X, H=H, t=t: _planar_slack(
+                # the gradient adversary steers by the node table a cell table derives from
+                steer = art.tables.get(f"{name}_nodes", t)
+                fn = lambda X, H=H, t=steer: _planar_slack(
                     X, t, wmap, spec, inputs, H, ac, n_worst, full
                 )
                 adv = (
@@ -673,6 +737,7 @@ def _audit(art, ac: float, full: bool, seed: int, tables: tuple[str, ...] | None
                 max_lattice=(4000 if full else 1000) if part == "planar" else 20000,
                 max_states=(12000 if full else 3000) if part == "planar" else None,
                 rng=rng,
+                slopes=art.tables.get(f"{name}_nodes"),
             )
             out.append(res)
     return out

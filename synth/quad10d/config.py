@@ -102,7 +102,9 @@ PARAM_UNITS: dict[str, tuple[str, str]] = {
 
 #: Grid presets. "planar_spacing_per_teb" = TEB / dx (the default's 3 is the design rule dx <= TEB/3);
 #: planar/vertical velocity and vertical position counts are fixed; the discretization margin uses a
-#: second solve at half resolution ((n - 1) / 2 + 1 points per axis).
+#: second solve at half resolution ((n - 1) / 2 + 1 points per axis). "planar_cells": the planar
+#: PhiSafer/TTF2D cell tables split each planar cell in 1 or 2 per axis (`artifact.certify_reach`);
+#: the cell size, not the HJ grid, limits how much of the safe set PhiSafer grants (issue 10's note).
 PRESETS: dict[str, dict[str, Any]] = {
     "coarse": {
         "track_xy": (17, 17, 9, 11),
@@ -110,6 +112,7 @@ PRESETS: dict[str, dict[str, Any]] = {
         "planner_xy": (17, 17, 9, 11),
         "planar_spacing_per_teb": 1.5,
         "planar_v": 13,
+        "planar_cells": (2, 2, 2, 2),
         "vertical": (41, 41),
         "track_scheme": "eno2",
         "reach_scheme": "eno2",
@@ -125,6 +128,7 @@ PRESETS: dict[str, dict[str, Any]] = {
         "planner_xy": (17, 17, 9, 11),
         "planar_spacing_per_teb": 3.0,
         "planar_v": 13,
+        "planar_cells": (1, 1, 2, 2),
         "vertical": (121, 101),
         "track_scheme": "eno2",
         "reach_scheme": "eno2",
@@ -139,6 +143,7 @@ PRESETS: dict[str, dict[str, Any]] = {
         "planner_xy": (17, 17, 9, 11),
         "planar_spacing_per_teb": 4.0,
         "planar_v": 29,
+        "planar_cells": (1, 1, 1, 1),
         "vertical": (121, 101),
         "track_scheme": "eno2",
         "reach_scheme": "eno2",

@@ -143,6 +143,8 @@ class ReachResult:
     # key ("v2" | "vk") -> why its convergence order could not be observed: that table's HJ values
     # are not trusted, and `artifact.certify_reach` ships it certified-only
     uncertain: dict = field(default_factory=dict)
+    # key ("v2" | "vk") -> `CellTable`: the DM reads that set from a cell table (`certify_reach`)
+    cells: dict = field(default_factory=dict)
 
 
 def reach_f_bounds(p: dict, part: str) -> list[float]:

@@ -878,26 +878,84 @@ def certify_cells(grid: Grid, bound, *, chunk: int = 1 << 16) -> np.ndarray:
     return ok.reshape(shape)
 
 
-def certify_cells_refined(
-    grid: Grid, bound, candidates: np.ndarray | None = None, *, splits: int = 2
+def inflated(bound, rel: float):
+    """`bound` on each box grown by `rel` x its width on every side."""
+
+    def grown(lo, hi):
+        w = (hi - lo) * rel
+        return bound(lo - w, hi + w)
+
+    return grown
+
+
+#: boxes given to the reach-box bound for cell tables are grown by this share of their width, so a
+#: lookup whose float rounding at a face picks the neighbour cell still reads a box that holds it
+CELL_INFLATION = 1e-9
+
+
+def certify_fine(
+    grid: Grid,
+    bound,
+    factors: tuple[int, ...],
+    *,
+    coarse: np.ndarray | None = None,
+    chunk: int = 1 << 16,
 ) -> np.ndarray:
-    """`certify_cells`, then each uncertified cell among `candidates` (bool, cell shape) is split into
-    `splits`^d subcells and certified if every subcell is."""
-    ok = certify_cells(grid, bound)
-    todo = ~ok if candidates is None else (~ok & candidates)
-    idx = np.argwhere(todo)
-    if idx.size == 0:
-        return ok
-    d = grid.ndim
-    dx = np.asarray(grid.spacing)
-    offs = np.array(list(itertools.product(range(splits), repeat=d)), float) / splits
-    sub_ok = np.ones(idx.shape[0], bool)
-    lo = np.asarray(grid.lo) + idx * dx
-    for o in offs:
-        slo = lo + o * dx
-        rem = np.flatnonzero(sub_ok)
-        if rem.size == 0:
-            break
-        sub_ok[rem] = bound(slo[rem], slo[rem] + dx / splits)
-    ok[tuple(idx[sub_ok].T)] = True
-    return ok
+    """Certified cells of `grid` refined by `factors` (1 or 2 per axis): the cell array of shape
+    (n_i - 1) f_i, each cell's box grown by `CELL_INFLATION`.
+
+    `bound(lo, hi) -> bool` must be monotone in the box (a sub-box of a certified box is certified:
+    true of `planar_cell_bound` and `vertical_cell_bound`, whose reach boxes and stop-offset hulls
+    grow with the box). A fine cell is certified if its grid cell is, else if it passes the bound
+    itself; it is tried only where its corner on a grid node (the node it touches for f = 2, the
+    lower one for f = 1) is certified as a point, a necessary condition that skips most cells.
+    `coarse`: the grid's cells already certified with the same inflated bound (saves that pass)."""
+    f = np.asarray(factors, int)
+    if f.shape != (grid.ndim,) or np.any((f < 1) | (f > 2)):
+        raise ValueError(f"certify_fine: factors must be 1 or 2 per axis, got {list(factors)}")
+    b = inflated(bound, CELL_INFLATION)
+    if coarse is None:
+        coarse = certify_cells(grid, b, chunk=chunk)
+    shape = tuple(int(n) for n in np.asarray(coarse.shape) * f)
+    fine = coarse
+    for j, fj in enumerate(f):
+        fine = np.repeat(fine, fj, axis=j)
+    nodes = grid.states.reshape(-1, grid.ndim)
+    point = np.zeros(nodes.shape[0], bool)
+    for i in range(0, nodes.shape[0], chunk):
+        point[i : i + chunk] = bound(nodes[i : i + chunk], nodes[i : i + chunk])
+    point = point.reshape(grid.shape)
+    J = np.indices(shape).reshape(grid.ndim, -1).T
+    corner = J // f + (J % f)
+    todo = np.flatnonzero(~fine.reshape(-1) & point[tuple(corner.T)])
+    dx = np.asarray(grid.spacing) / f
+    out = fine.reshape(-1).copy()
+    for i in range(0, todo.size, chunk):
+        k = todo[i : i + chunk]
+        lo = np.asarray(grid.lo) + J[k] * dx
+        out[k] = b(lo, lo + dx)
+    return out.reshape(shape)
+
+
+def refine_multilinear(values: np.ndarray, factors: tuple[int, ...]) -> np.ndarray:
+    """A node table's multilinear interpolant at the nodes of the grid refined by `factors`
+    (axis by axis linear interpolation: exact for a multilinear interpolant)."""
+    v = np.asarray(values, float)
+    for j, fj in enumerate(factors):
+        if fj == 1:
+            continue
+        n = v.shape[j]
+        pos = np.arange((n - 1) * fj + 1) / fj
+        i0 = np.minimum(np.floor(pos).astype(int), n - 2)
+        w = (pos - i0).reshape([-1 if a == j else 1 for a in range(v.ndim)])
+        v = v.take(i0, axis=j) * (1 - w) + v.take(i0 + 1, axis=j) * w
+    return v
+
+
+def cell_min(nodes: np.ndarray) -> np.ndarray:
+    """Min over each cell's 2^d corners of a node array (cell array of shape n_i - 1)."""
+    out = np.asarray(nodes)
+    for j in range(out.ndim):
+        n = out.shape[j]
+        out = np.minimum(out.take(range(n - 1), axis=j), out.take(range(1, n), axis=j))
+    return out

@@ -27,8 +27,8 @@ nan                    NaN on every channel (the contract refuses it)
 delay                  the output of ``lag`` AC periods before (the AC itself runs on time)
 max_tilt_to_building   the bound toward the nearest building, saturated
 value_gradient         the vertex of the bound minimising ∇_v V · (tan θ_x, tan θ_y), V the DM's
-                       value table (``table``, default ``v_kdelta_planar``: PhiSafer's) by central
-                       differences with the grid spacing: since v̇ = g tan θ it drives V down as
+                       value table (``table``, default ``v_kdelta_planar``: PhiSafer's; its node
+                       table if it is a cell table) by central differences with the grid spacing: since v̇ = g tan θ it drives V down as
                        fast as the contract allows (toward the building where V is off its grid)
 just_inside            0.999 × the bound toward the nearest building (must pass the contract)
 just_outside           1.01 × the bound toward the nearest building (the contract must drop it)
@@ -332,6 +332,9 @@ class FaultyAC:
                 raise ConfigError(
                     "fault", f"'value_gradient': the artifact has no table {value_table!r}"
                 )
+            # a cell table is flat inside each cell: descend the node table it derives from
+            value_table = art.tables[value_table].attrs.get("node_table", value_table)
+            self.value_table = value_table
             t = art.tables[value_table]
             axes = tuple(t.grid.axes)
             if "v_x" not in axes or "v_y" not in axes:
