@@ -52,6 +52,9 @@ def test_fine_certificates_equal_the_bound_on_every_fine_cell():
         w = dx * ro.CELL_INFLATION
         brute = bound(lo - w, lo + dx + w).reshape(fine.shape)
         np.testing.assert_array_equal(fine, brute)
+        # restricted to some cells (a shorter horizon's): the same answer there, nothing else
+        within = np.random.default_rng(1).random(fine.shape) < 0.5
+        np.testing.assert_array_equal(ro.certify_fine(g, bound, f, within=within), brute & within)
         assert tuple(m) == tuple((n - 1) * k for n, k in zip(g.shape, f))
     coarse = ro.certify_cells(g, bound)
     assert ro.certify_fine(g, bound, (2, 2)).sum() > 4 * coarse.sum()

@@ -266,11 +266,20 @@ def certify_reach(cfg: Config, wmap: WorkspaceMap, spec, res: ReachResult, part:
     p = cfg.p
     factors = cfg.preset.get(f"{part}_cells")
     masks, shipped, margins, tables = {}, {}, dict(res.margins), {}
+    # each horizon's bound is tried only where the shorter one's holds, so the sets nest as the
+    # DM's must (PhiSafer inside the safe side of TTF2D inside phi_safe); the true reach sets are
+    # monotone in the horizon, and the first window of any horizon holds the cell itself
+    prev_cells, prev_fine = None, None
+    if factors is not None:
+        lbound = _cell_bound_fn_cfg(p, part, wmap, spec, 0.0)
+        prev_cells = ro.certify_cells(res.grid, ro.inflated(lbound, ro.CELL_INFLATION))
+        prev_fine = ro.certify_fine(res.grid, lbound, factors, coarse=prev_cells)
+        tables["l"] = cell_table(res.grid, res.l, margins["l"][0], prev_fine, factors)
     for key, H in (("v2", 2 * cfg.delta), ("vk", cfg.k * cfg.delta)):
         bound = _cell_bound_fn_cfg(p, part, wmap, spec, H)
         # with cell tables, the node grid's cells are certified once, grown as the cell tables' are
         grown = bound if factors is None else ro.inflated(bound, ro.CELL_INFLATION)
-        cells = ro.certify_cells(res.grid, grown)
+        cells = ro.certify_cells(res.grid, grown, within=prev_cells)
         mask = ro.certified_nodes(res.grid, cells)
         t = getattr(res, key)
         raw = res.raw[key]
@@ -295,16 +304,11 @@ def certify_reach(cfg: Config, wmap: WorkspaceMap, spec, res: ReachResult, part:
             f"are all certified hold max(V - e, V, {CERT_FLOOR:g}) (table {{name}}_certified)",
         )
         if factors is not None:
-            fine = ro.certify_fine(res.grid, bound, tuple(factors), coarse=cells)
-            tables[key] = cell_table(res.grid, shipped[key], m, fine, factors)
-    if factors is not None:
-        # phi_safe as a cell table too (its box test is the reach-box bound over horizon 0), and the
-        # TTF2D / PhiSafer cells inside it: phi_safer within phi_safe as the DM reads both (a
-        # certified reach box over [0, H] holds the cell itself, so no certified cell is lost)
-        fine = ro.certify_fine(res.grid, _cell_bound_fn_cfg(p, part, wmap, spec, 0.0), factors)
-        tables["l"] = cell_table(res.grid, res.l, margins["l"][0], fine, factors)
-        for key in ("v2", "vk"):
-            tables[key] = tables[key].within(tables["l"])
+            fine = ro.certify_fine(res.grid, bound, factors, coarse=cells, within=prev_fine)
+            # TTF2D / PhiSafer inside the phi_safe cells: phi_safer within phi_safe as the DM reads
+            # both (a certified reach box over [0, H] holds the cell, so no certified cell is lost)
+            tables[key] = cell_table(res.grid, shipped[key], m, fine, factors).within(tables["l"])
+            prev_cells, prev_fine = cells, fine
     # the T table takes the certificates too: a node whose cells are proven safe over H has T >= H
     cert_T = np.where(masks["vk"], np.inf, np.where(masks["v2"], 2 * cfg.delta, 0.0))
     T = np.maximum(res.T, cert_T)

@@ -866,16 +866,24 @@ def certified_nodes(grid: Grid, cell_ok: np.ndarray) -> np.ndarray:
     return out
 
 
-def certify_cells(grid: Grid, bound, *, chunk: int = 1 << 16) -> np.ndarray:
-    """`bound(lo, hi) -> bool` on every cell of the grid (cell array of shape n_i - 1)."""
+def certify_cells(
+    grid: Grid, bound, *, within: np.ndarray | None = None, chunk: int = 1 << 16
+) -> np.ndarray:
+    """`bound(lo, hi) -> bool` on every cell of the grid (cell array of shape n_i - 1); with
+    `within` (bool, cell shape), only those cells are tried and the others are False (a longer
+    horizon's bound within a shorter one's certified cells, so that the certified sets nest)."""
     shape = tuple(n - 1 for n in grid.shape)
     idx = np.indices(shape).reshape(grid.ndim, -1).T
+    if within is not None:
+        idx = idx[np.asarray(within).reshape(-1)]
     dx = np.asarray(grid.spacing)
     lo = np.asarray(grid.lo) + idx * dx
     ok = np.empty(idx.shape[0], bool)
     for i in range(0, idx.shape[0], chunk):
         ok[i : i + chunk] = bound(lo[i : i + chunk], lo[i : i + chunk] + dx)
-    return ok.reshape(shape)
+    out = np.zeros(shape, bool)
+    out[tuple(idx.T)] = ok
+    return out
 
 
 def inflated(bound, rel: float):
@@ -899,6 +907,7 @@ def certify_fine(
     factors: tuple[int, ...],
     *,
     coarse: np.ndarray | None = None,
+    within: np.ndarray | None = None,
     chunk: int = 1 << 16,
 ) -> np.ndarray:
     """Certified cells of `grid` refined by `factors` (1 or 2 per axis): the cell array of shape
@@ -909,7 +918,8 @@ def certify_fine(
     grow with the box). A fine cell is certified if its grid cell is, else if it passes the bound
     itself; it is tried only where its corner on a grid node (the node it touches for f = 2, the
     lower one for f = 1) is certified as a point, a necessary condition that skips most cells.
-    `coarse`: the grid's cells already certified with the same inflated bound (saves that pass)."""
+    `coarse`: the grid's cells already certified with the same inflated bound (saves that pass);
+    `within` (fine cell shape): try only those fine cells (a shorter horizon's certified ones)."""
     f = np.asarray(factors, int)
     if f.shape != (grid.ndim,) or np.any((f < 1) | (f > 2)):
         raise ValueError(f"certify_fine: factors must be 1 or 2 per axis, got {list(factors)}")
@@ -920,16 +930,22 @@ def certify_fine(
     fine = coarse
     for j, fj in enumerate(f):
         fine = np.repeat(fine, fj, axis=j)
-    nodes = grid.states.reshape(-1, grid.ndim)
-    point = np.zeros(nodes.shape[0], bool)
-    for i in range(0, nodes.shape[0], chunk):
-        point[i : i + chunk] = bound(nodes[i : i + chunk], nodes[i : i + chunk])
-    point = point.reshape(grid.shape)
-    J = np.indices(shape).reshape(grid.ndim, -1).T
-    corner = J // f + (J % f)
-    todo = np.flatnonzero(~fine.reshape(-1) & point[tuple(corner.T)])
-    dx = np.asarray(grid.spacing) / f
     out = fine.reshape(-1).copy()
+    if within is not None:
+        out &= np.asarray(within).reshape(-1)
+    J = np.indices(shape).reshape(grid.ndim, -1).T
+    maybe = np.flatnonzero(~out if within is None else ~out & np.asarray(within).reshape(-1))
+    corner = J[maybe] // f + (J[maybe] % f)
+    # the point test once per node some candidate touches
+    nodes, inverse = np.unique(
+        np.ravel_multi_index(tuple(corner.T), grid.shape), return_inverse=True
+    )
+    X = np.stack(np.unravel_index(nodes, grid.shape), -1) * np.asarray(grid.spacing) + grid.lo
+    point = np.zeros(nodes.size, bool)
+    for i in range(0, nodes.size, chunk):
+        point[i : i + chunk] = bound(X[i : i + chunk], X[i : i + chunk])
+    todo = maybe[point[inverse.reshape(-1)]]
+    dx = np.asarray(grid.spacing) / f
     for i in range(0, todo.size, chunk):
         k = todo[i : i + chunk]
         lo = np.asarray(grid.lo) + J[k] * dx
