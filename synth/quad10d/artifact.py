@@ -258,7 +258,9 @@ def certify_reach(cfg: Config, wmap: WorkspaceMap, spec, res: ReachResult, part:
     the closed-form phi_safe is certified. A node all of whose cells are certified gets
     max(V - e, V, CERT_FLOOR): inside a certified cell every state is proven safe, whatever the
     interpolant says; a cell that is not certified has no certified corner, so there the table is
-    V - e and the HJ bound argues as before. Returns the updated result and the node masks.
+    V - e and the HJ bound argues as before. With the preset's `<part>_cells` factors the DM's sets
+    are also built as cell tables (`CellTable`, FORMAT.md "Cell tables") in `cells` of the result.
+    Returns the updated result and the node masks.
     """
 
     from synth.quad10d import rollouts as ro
