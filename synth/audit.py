@@ -114,13 +114,20 @@ def _boundary_boxes(s: np.ndarray, band: float) -> np.ndarray:
     """Nearest tables: nodes on the safe side (s > 0) within `band` of the level or next to a node
     that is not (their boxes, half a spacing around the node, are where the level runs)."""
     safe = s > 0
-    out = ~safe
-    for j in range(s.ndim):
-        n = s.shape[j]
-        up = np.concatenate([out.take(range(1, n), axis=j), out.take([n - 1], axis=j)], axis=j)
-        dn = np.concatenate([out.take([0], axis=j), out.take(range(n - 1), axis=j)], axis=j)
-        out = out | up | dn
-    return safe & (out | (s <= band))
+    return safe & (dilate(~safe, 1) | (s <= band))
+
+
+def dilate(mask: np.ndarray, r: int) -> np.ndarray:
+    """`mask` grown by `r` nodes (edges replicated; the passes along each axis compound, so the
+    diagonal neighbours are in too: the 3^d block around each node per step)."""
+    out = mask.copy()
+    for _ in range(r):
+        for j in range(out.ndim):
+            n = out.shape[j]
+            up = np.concatenate([out.take(range(1, n), axis=j), out.take([n - 1], axis=j)], axis=j)
+            dn = np.concatenate([out.take([0], axis=j), out.take(range(n - 1), axis=j)], axis=j)
+            out = out | up | dn
+    return out
 
 
 def candidate_states(

@@ -9,6 +9,7 @@ from typing import Any
 
 import numpy as np
 
+from synth.audit import dilate
 from synth.checks import CheckResult
 from synth.quad10d import rollouts as ro
 from synth.quad10d.config import (
@@ -298,7 +299,7 @@ def _margin_checks(
                 )
                 # the recomputed bound reads slopes from table + e, which is V only off the certified
                 # nodes: compare where no certified node is within 2 nodes (the audit covers the rest)
-                away = ~_dilate_mask(mask, 2)
+                away = ~dilate(mask, 2)
             if "certified_only" in t.attrs:
                 # the HJ values are not evidence here: only certified nodes may be positive
                 n_pos = int(np.sum((np.asarray(t.values) > 0) & ~mask)) if cert is not None else -1
@@ -352,9 +353,8 @@ def _cell_table_check(art, name: str, wmap: WorkspaceMap, spec: SafeSetSpec) -> 
     f = tuple(int(x) for x in t.attrs.get("cell_factors", ()))
     if len(f) != node.grid.ndim or cell_grid(node.grid, f) != t.grid:
         return f"FAILED: {name}: its grid is not the cells of {node.name}'s grid split {f}"
-    H = float(node.attrs.get("horizon_s", 0.0))  # checked against Delta by the set checks
-    if name.startswith("v_"):
-        H = 2 * art.delta if name.startswith("v_2delta") else int(art.params["k"]) * art.delta
+    # horizons from the DM's semantics (phi_safe 0, TTF2D 2 Delta, PhiSafer k Delta), not attrs
+    H = {"phi": 0.0, "v_2": 2 * art.delta, "v_k": int(art.params["k"]) * art.delta}[name[:3]]
     part = "planar" if name.endswith("planar") else "vertical"
     bound = ro.inflated(_cell_bound_fn(art, part, wmap, spec, H), ro.CELL_INFLATION)
     v = np.asarray(t.values, float)
@@ -394,17 +394,6 @@ def _proven_boxes(
             n_bad = int((~ok).sum())
             return done, (n_bad if i + chunk >= lo.shape[0] else f"at least {n_bad}")
     return done, 0
-
-
-def _dilate_mask(mask: np.ndarray, r: int) -> np.ndarray:
-    out = mask.copy()
-    for _ in range(r):
-        for j in range(out.ndim):
-            n = out.shape[j]
-            up = np.concatenate([out.take(range(1, n), axis=j), out.take([n - 1], axis=j)], axis=j)
-            dn = np.concatenate([out.take([0], axis=j), out.take(range(n - 1), axis=j)], axis=j)
-            out = out | up | dn
-    return out
 
 
 def _cell_bound_fn(art, part: str, wmap: WorkspaceMap, spec: SafeSetSpec, horizon: float):
