@@ -51,6 +51,7 @@ def rewrite(src: Path, dst: Path, *, tables: dict | None = None, **fields) -> Pa
 # ------------------------------------------------------------------------------- synth, info, check
 
 
+@pytest.mark.slow  # fast subset under 5 min (measured 418 s with it, 2026-12-22)
 def test_synth_info_check_mountaincar(tmp_path):
     out = tmp_path / "mc.h5"
     rc, stdout, err = run(

@@ -42,6 +42,7 @@ def policy():
     return MountainCarPolicy.load()
 
 
+@pytest.mark.slow  # fast subset under 5 min (measured 418 s with it, 2026-12-22)
 def test_training_reproduces_shipped_weights():
     from hjreach.studies.mountaincar import train as train_ac
 
@@ -165,6 +166,7 @@ def test_campaign_cli_entry_point(artifact, tmp_path, capsys):
     assert main(args) == 0 and (tmp_path / "e8.mcap").stat().st_size > 0
 
 
+@pytest.mark.slow  # fast subset under 5 min (measured 418 s with it, 2026-12-22)
 def test_value_gradient_adversary_against_the_ac_alone_and_the_rta(setup, policy):
     """The adversary (down the gradient of V_2Δ) makes the AC alone fall from starts where the
     nominal AC reaches the goal; with the RTA it never leaves φ_safe, and wherever it made the AC

@@ -12,6 +12,7 @@ nbclient = pytest.importorskip("nbclient")
 NOTEBOOK = Path(__file__).resolve().parents[1] / "notebooks" / "mountaincar_regions.ipynb"
 
 
+@pytest.mark.slow  # fast subset under 5 min (measured 418 s with it, 2026-12-22)
 def test_mountaincar_notebook_runs(tmp_path, monkeypatch):
     from synth.mountaincar import synthesize
 

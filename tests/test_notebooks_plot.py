@@ -47,6 +47,7 @@ def _run(name: str, monkeypatch) -> tuple[object, float]:
 
 
 @pytest.mark.parametrize("name", sorted(CASES))
+@pytest.mark.slow  # fast subset under 5 min (measured 418 s with it, 2026-12-22)
 def test_notebook_runs_within_budget(name, monkeypatch):
     nb, wall = _run(name, monkeypatch)
     text = "".join(o.get("text", "") for c in nb.cells if c.cell_type == "code" for o in c.outputs)

@@ -240,6 +240,7 @@ def _normalized_gap(n: int, boundary: str) -> tuple[float, np.ndarray]:
     return gap / (s32.steps * 2.0**-24 * np.abs(v64).max()), v64
 
 
+@pytest.mark.slow  # fast subset under 5 min (measured 418 s with it, 2026-12-22)
 def test_float32_gap_does_not_grow_under_refinement_with_the_monotone_boundary():
     # the gap over what a stable scheme accumulates (steps * 2^-24 * max|V|) stays below 2 and
     # does not grow on three refinements with zero-slope ghost cells (measured 1.30, 0.73, 0.57;

@@ -72,6 +72,7 @@ def _law(behaviour, rng):
     v0=st.floats(-3.0, 3.0),
     g0=st.floats(0.0, 8.0),
 )
+@pytest.mark.slow  # fast subset under 5 min (measured 418 s with it, 2026-12-22)
 def test_well_formed_module_never_leaves_phi_safe(
     delta_ms, ac_frac, sc_frac, k, behaviour, seed, random_order, v0, g0
 ):

@@ -285,6 +285,7 @@ def _assert_equal(row):
     assert row["crossing"] is None or row["crossing"] > 0.01 * row["scale"], row
 
 
+@pytest.mark.slow  # fast subset under 5 min (measured 418 s with it, 2026-12-22)
 def test_sharded_weno5_brt_equals_unsharded_on_4_devices(quick):
     assert len(quick) == 3
     for row in quick.values():

@@ -561,6 +561,7 @@ def test_time_to_reach_matches_the_tube_at_intermediate_horizons(dtype):
         assert (v <= 0).sum() > 20
 
 
+@pytest.mark.slow  # fast subset under 5 min (measured 418 s with it, 2026-12-22)
 def test_persistent_compilation_cache_is_reused_across_processes(tmp_path):
     # What the CLI does (hjreach.cli calls enable_compilation_cache): the first process writes the
     # compiled time loop to the cache, a second process with the same problem shape reuses that
