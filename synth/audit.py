@@ -23,6 +23,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.ndimage import binary_dilation
 
 from hjreach.errors import ConfigError
 from synth.checks import CheckResult
@@ -114,20 +115,8 @@ def _boundary_boxes(s: np.ndarray, band: float) -> np.ndarray:
     """Nearest tables: nodes on the safe side (s > 0) within `band` of the level or next to a node
     that is not (their boxes, half a spacing around the node, are where the level runs)."""
     safe = s > 0
-    return safe & (dilate(~safe, 1) | (s <= band))
-
-
-def dilate(mask: np.ndarray, r: int) -> np.ndarray:
-    """`mask` grown by `r` nodes (edges replicated; the passes along each axis compound, so the
-    diagonal neighbours are in too: the 3^d block around each node per step)."""
-    out = mask.copy()
-    for _ in range(r):
-        for j in range(out.ndim):
-            n = out.shape[j]
-            up = np.concatenate([out.take(range(1, n), axis=j), out.take([n - 1], axis=j)], axis=j)
-            dn = np.concatenate([out.take([0], axis=j), out.take(range(n - 1), axis=j)], axis=j)
-            out = out | up | dn
-    return out
+    grown = binary_dilation(~safe, np.ones((3,) * s.ndim, bool))  # the 3^d block around each node
+    return safe & (grown | (s <= band))
 
 
 def candidate_states(

@@ -8,8 +8,8 @@ from collections.abc import Callable
 from typing import Any
 
 import numpy as np
+from scipy.ndimage import binary_dilation
 
-from synth.audit import dilate
 from synth.checks import CheckResult
 from synth.quad10d import rollouts as ro
 from synth.quad10d.config import (
@@ -299,7 +299,7 @@ def _margin_checks(
                 )
                 # the recomputed bound reads slopes from table + e, which is V only off the certified
                 # nodes: compare where no certified node is within 2 nodes (the audit covers the rest)
-                away = ~dilate(mask, 2)
+                away = ~binary_dilation(mask, np.ones((3,) * mask.ndim, bool), iterations=2)
             if "certified_only" in t.attrs:
                 # the HJ values are not evidence here: only certified nodes may be positive
                 n_pos = int(np.sum((np.asarray(t.values) > 0) & ~mask)) if cert is not None else -1
