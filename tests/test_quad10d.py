@@ -97,6 +97,8 @@ def test_check_passes(art):
         "TEB x/y level",
         "TEB z level",
         "TEB z holds with the shipped tracker",
+        "TEB xy covers its hold allowance's level set",
+        "TEB z covers its hold allowance's level set",
         "input set from the parameters",
         "set directions",
         "PhiSafer share of the safe set",
@@ -126,7 +128,29 @@ def test_check_fails_when_the_teb_is_understated(art):
     res = {r.name: r for r in q.check(bad, samples=50, audit_tables=False)}
     assert not res["TEB x/y level"].passed
     assert not res["TEB xy holds with the shipped tracker"].passed
+    assert not res["TEB xy covers its hold allowance's level set"].passed
     assert not res["TEB levels from the tracking tables"].passed
+
+
+def test_check_refuses_a_hold_that_does_not_cover_its_level_set(art):
+    """A stored hold allowance and TEB that agree with each other (the TEB formula holds) but whose
+    slopes were taken over too small a set: the re-derived least hold over the TEB's own level set
+    refuses the TEB; the shipped values pass."""
+    from synth.quad10d.config import teb_from_level
+
+    good = {r.name: r for r in qcheck.hold_cover_checks(art, art.sc_period)}
+    assert all(r.passed for r in good.values()), [r.line() for r in good.values()]
+    s = dict(art.scalars)
+    f = art.params["teb_hold_factor"]
+    s["hold_allowance_z"] = 0.5 * s["hold_allowance_z"]
+    s["teb_z"] = teb_from_level(s["smooth_level_z"], s["hold_allowance_z"], f)
+    bad = dataclasses.replace(art, scalars=s)
+    res = {r.name: r for r in qcheck.hold_cover_checks(bad, art.sc_period)}
+    assert not res["TEB z covers its hold allowance's level set"].passed
+    assert res["TEB xy covers its hold allowance's level set"].passed
+    # a longer SC hold than the artifact states needs more: refused at 4x the period
+    longer = {r.name: r for r in qcheck.hold_cover_checks(art, 4 * art.sc_period)}
+    assert not all(r.passed for r in longer.values())
 
 
 def test_check_fails_when_phi_safer_is_too_large(art):
@@ -529,7 +553,9 @@ def test_time_to_failure_tables_are_on_the_safe_side_of_the_dm_tables(art):
             art.tables.get(f"v_kdelta_{part}_nodes", art.tables[f"v_kdelta_{part}"]).values,
         )
         times = np.asarray(t.attrs["output_times_s"], np.float32)
-        assert "safe side" in t.margin_source
+        # either branch of reach.ttf_table: the safe side of the margins, or (no convergence order
+        # observed) T bounded by the reach-box certification alone
+        assert t.margin_source.startswith(("safe side", "T = 0 everywhere"))
         assert np.all(np.isin(T[np.isfinite(T)], times))
         assert np.all(vk[np.isinf(T)] > 0) and np.all(v2[T >= np.float32(2 * d)] > 0)
         assert np.isinf(T).any() or part == "planar"  # the vertical part certifies its horizon

@@ -15,6 +15,7 @@ from synth.quad10d import rollouts as ro
 from synth.quad10d.config import (
     ac_acceleration,
     handover_set,
+    models,
     smooth_level,
     teb_from_level,
 )
@@ -865,6 +866,7 @@ def _teb_checks(art, sc: float, full: bool) -> list[CheckResult]:
                 worst_slack=float(s[key] - e[axis]),
             )
         )
+    out += hold_cover_checks(art, sc)
     bad = []
     for name in ("tracking_control_xy", "tracking_control_z"):
         tab = t[name]
@@ -884,6 +886,48 @@ def _teb_checks(art, sc: float, full: bool) -> list[CheckResult]:
             "; ".join(bad) if bad else "every centre command has its reason in the table's attrs",
         )
     )
+    return out
+
+
+def hold_cover_checks(art, sc: float) -> list[CheckResult]:
+    """Per axis group: the stated TEB is at least sqrt(l + (f + 1) h) with h the least hold
+    allowance that covers its own level set (`tracking.least_hold`, re-derived from the tracking
+    table at the stated smooth level l and the SC period `sc`). A TEB above it is sound (the
+    tracker is held to the smaller set); one below it is not, whatever the stored hold says."""
+    from hjreach.errors import SolverError
+    from synth.quad10d.tracking import least_hold
+
+    p, s, t = art.params, art.scalars, art.tables
+    f = p["teb_hold_factor"]
+    ref_x, ref_z = models(p)[:2]
+    out = []
+    for axis, model, table, level_key, c_key in (
+        ("xy", ref_x, "tracking_value_xy", "smooth_level_xy", "handover_level_xy"),
+        ("z", ref_z, "tracking_value_z", "smooth_level_z", "handover_level_z"),
+    ):
+        tab = t[table]
+        level = float(s.get(level_key, s[c_key]))
+        try:
+            _, h = least_hold(
+                model, tab.grid, np.asarray(tab.values, float), lambda _h, lv=level: lv, f, sc
+            )
+        except SolverError as exc:  # the level set reaches the table's top: no bound at all
+            out.append(
+                CheckResult(f"TEB {axis} covers its hold allowance's level set", False, str(exc))
+            )
+            continue
+        need = teb_from_level(level, h, f)
+        stated = float(s[f"teb_{axis}"])
+        out.append(
+            CheckResult(
+                f"TEB {axis} covers its hold allowance's level set",
+                need <= stated * (1 + 1e-6),
+                f"least hold allowance over its own level set {h:.4f} m^2 at the smooth level "
+                f"{level:.4f} m^2 and a {sc:g} s hold: sqrt(l + ({f:g} + 1) h) = {need:.4f} m "
+                f"<= teb_{axis} {stated:.4f} m (stored hold {s[f'hold_allowance_{axis}']:.4f} m^2)",
+                worst_slack=stated - need,
+            )
+        )
     return out
 
 

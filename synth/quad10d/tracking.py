@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
@@ -207,9 +208,9 @@ def handover_level(grid, values, aset):
 
 
 def hold_allowance(model, grid, values: np.ndarray, level: float, period: float) -> float:
-    """Rise of V during one held tracker command, at most T (max H*^+ + max |grad V . B| diam U)
-    (m^2); the TEB is sqrt(level + (f + 1) allowance): the continuous-time game does not see the
-    SC's command hold.
+    """Rise of V during one held tracker command from a state of {V <= level}, at most
+    T (max H*^+ + max |grad V . B| diam U) (m^2): the continuous-time game does not see the SC's
+    command hold.
 
     Why: for a control-affine model x' = f + B u + D d and any command u_h held in the box U,
     dV/dt = grad V . (f + B u_h + D d) <= H*(x) + grad V . B (u_h - u*(x)) <= H*(x) +
@@ -217,18 +218,19 @@ def hold_allowance(model, grid, values: np.ndarray, level: float, period: float)
     box's widths. For the value H* <= 0 (V does not rise under optimal play); for the solved table
     its positive part (round-off and the converged rate) is measured at the nodes with central
     differences and added. |(grad V . B)_j| <= sum_i L_i |B_ij|, L_i the largest slope of V along
-    axis i between nodes of the region the tracker holds: {V <= 2 level} (at least the 3^d nodes
-    around the origin), grown by one node so that every cell touching it counts. Only the
-    mismatch between the held and the optimal command costs anything: the drift and the
-    disturbance are already in H*. (The earlier bound sum_i L_i |f_i|max T charged every axis at
-    its full speed: 0.763 m^2 against 0.238 m^2 on the default x/y grid.)
+    axis i over the cells the tracker can be in: the nodes of {V <= level} (at least the 3^d nodes
+    around the origin) grown by one node hold every corner of every cell that meets that set, and
+    L_i is the largest difference along an axis-i edge with both ends in the grown set (the
+    multilinear interpolant's slope in a cell is a mean of its edges'). Only the mismatch between
+    the held and the optimal command costs anything: the drift and the disturbance are in H*.
+    ``level`` must be the level the tracker is held to (`least_hold`), not a first estimate.
     """
     import jax
     import jax.numpy as jnp
     from scipy.ndimage import binary_dilation
 
     v = np.asarray(values, float)
-    region = v <= max(2.0 * level, 1e-9)
+    region = v <= max(level, 1e-9)
     centre = tuple(slice(n // 2 - 1, n // 2 + 2) for n in grid.shape)
     region[centre] = True
     region = binary_dilation(region, np.ones((3,) * v.ndim, bool))
@@ -242,20 +244,53 @@ def hold_allowance(model, grid, values: np.ndarray, level: float, period: float)
     for i, dx in enumerate(grid.spacing):
         d = np.abs(np.diff(v, axis=i)) / dx
         n = region.shape[i]
-        pair = region.take(range(n - 1), axis=i) | region.take(range(1, n), axis=i)
+        pair = region.take(range(n - 1), axis=i) & region.take(range(1, n), axis=i)
         L[i] = float(d[pair].max()) if pair.any() else 0.0
     mismatch = float(np.sum((L @ B) * widths))
     return period * (max(float(h_star.max()), 0.0) + mismatch)
 
 
+def least_hold(
+    model,
+    grid,
+    values: np.ndarray,
+    smooth: Callable[[float], float],
+    f: float,
+    period: float,
+) -> tuple[float, float]:
+    """(l, h): the least hold allowance h >= 0 that covers its own level set,
+    `hold_allowance`(l + (f + 1) h) <= h with l = smooth(h) the SC's smooth level, and that l.
+
+    The tracker is held to {V <= l + (f + 1) h} (the TEB's level, `teb_from_level`), so the slopes
+    behind h must be taken over that set; a smaller set (a first estimate of h) can leave the TEB
+    short. smooth(h) + (f + 1) h must not fall as h grows (`smooth_level` is such a function). The
+    iteration from h = 0 rises monotonically and stops when the set stops growing: the allowance is
+    a function of the set of nodes, and there are finitely many.
+    """
+    from hjreach.errors import SolverError
+
+    v = np.asarray(values, float)
+    top = float(v.max())
+    h = 0.0
+    for _ in range(v.size + 1):
+        level = smooth(h) + (f + 1.0) * h
+        if level >= top:
+            raise SolverError(
+                f"the tracking level l + (f + 1) hold = {level:.4g} m^2 reaches the top of the "
+                f"tracking table ({top:.4g} m^2, the capped cost): the tracker is not held inside "
+                "the grid; widen the tracking ranges (track_*_range) or shorten the SC period"
+            )
+        new = hold_allowance(model, grid, v, level, period)
+        if new <= h:
+            return smooth(h), h
+        h = new
+    raise SolverError("the hold allowance did not settle")  # unreachable: the sets are finite
+
+
 def _smooth_and_hold(model, grid, values, c: float, target_teb: float, f: float, period: float):
-    """(smooth level l, hold allowance) of one axis group. The SC may use any command where V <= l
-    (`smooth_level`), so the table starts from V <= l + hold and the slopes must cover the region up
-    to l + 2 hold: the allowance is taken there, after a first estimate at the level c."""
-    hold = hold_allowance(model, grid, values, c, period)
-    level = smooth_level(c, target_teb, hold, f)
-    hold = hold_allowance(model, grid, values, level + hold, period)
-    return smooth_level(c, target_teb, hold, f), hold
+    """(smooth level l, hold allowance) of one axis group: the least fixed point (`least_hold`) with
+    the smooth level of `smooth_level`, max(c, target^2 - (f + 1) hold)."""
+    return least_hold(model, grid, values, lambda h: smooth_level(c, target_teb, h, f), f, period)
 
 
 def solve_tracking(cfg: Config, progress: bool = False) -> Tracking:

@@ -1,0 +1,76 @@
+"""The command-hold allowance of the TEB covers the level set the tracker is held to.
+
+TEB^2 = l + (f + 1) h, and h bounds V's rise over one held command from any state of
+{V <= l + (f + 1) h}: the slopes behind h must be taken over that set (`tracking.least_hold`),
+not over a set sized from a first estimate of h. Checked on the coarse preset's vertical table,
+where the first-estimate rule left the TEB 0.585 m against the 0.94 m its own level set needs.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from hjreach.errors import SolverError
+from synth.quad10d import tracking as qt
+from synth.quad10d.config import make_config, models, smooth_level, teb_from_level
+
+
+@pytest.fixture(scope="module")
+def vertical():
+    """(model, grid, V, c_z, config) of the coarse preset's vertical tracking game."""
+    cfg = make_config(delta=0.1, resolution="coarse", params=None, ac_period=0.01, sc_period=0.01)
+    p = cfg.p
+    ref_z = models(p)[1]
+    g = qt._track_grid(cfg.preset["track_z"], (p["track_z_range"], p["track_vz_range"]))
+    sol = qt._max_cost(ref_z, g, p, cfg.preset["track_scheme"], False)
+    assert sol.converged
+    v = np.asarray(sol.final, float)
+    c_z = max(float(g.interpolate(v, np.zeros((1, 2)))[0]), 0.0)
+    return ref_z, g, v, c_z, cfg
+
+
+def _level(cfg, c, h):
+    f = cfg.p["teb_hold_factor"]
+    return smooth_level(c, cfg.p["smooth_teb_z"], h, f) + (f + 1) * h
+
+
+def test_shipped_hold_covers_its_own_level_set(vertical):
+    """The allowance the synthesis ships bounds the rise over the whole set its TEB claims."""
+    model, g, v, c, cfg = vertical
+    f = cfg.p["teb_hold_factor"]
+    l, h = qt._smooth_and_hold(model, g, v, c, cfg.p["smooth_teb_z"], f, cfg.sc_period)
+    assert qt.hold_allowance(model, g, v, l + (f + 1) * h, cfg.sc_period) <= h
+    # the set it covers is larger than a first estimate's: the first estimate alone is too small
+    first = qt.hold_allowance(model, g, v, _level(cfg, c, 0.0), cfg.sc_period)
+    assert first < h
+    assert teb_from_level(l, h, f) > teb_from_level(smooth_level(c, 0.0, first, f), first, f)
+
+
+def test_no_smaller_allowance_covers_its_level_set(vertical):
+    """least_hold is the least post-fixed point: every smaller h is exceeded over its own set."""
+    model, g, v, c, cfg = vertical
+    f = cfg.p["teb_hold_factor"]
+    _, h = qt._smooth_and_hold(model, g, v, c, cfg.p["smooth_teb_z"], f, cfg.sc_period)
+    for frac in (0.0, 0.25, 0.5, 0.9, 0.999):
+        hs = frac * h
+        assert qt.hold_allowance(model, g, v, _level(cfg, c, hs), cfg.sc_period) > hs, frac
+
+
+def test_allowance_grows_with_the_set_and_the_hold(vertical):
+    model, g, v, _c, cfg = vertical
+    levels = np.linspace(0.01, 1.0, 8)
+    a = [qt.hold_allowance(model, g, v, lv, cfg.sc_period) for lv in levels]
+    assert np.all(np.diff(a) >= 0) and a[-1] > a[0]
+    assert qt.hold_allowance(model, g, v, 0.3, 2 * cfg.sc_period) == pytest.approx(
+        2 * qt.hold_allowance(model, g, v, 0.3, cfg.sc_period)
+    )
+
+
+def test_a_hold_whose_level_set_reaches_the_table_top_is_refused(vertical):
+    """A hold so long that the tracker's level set reaches the capped cost has no bound: an error
+    naming the tracking ranges, not a TEB computed from the cap."""
+    model, g, v, c, cfg = vertical
+    f = cfg.p["teb_hold_factor"]
+    with pytest.raises(SolverError, match="track_"):
+        qt.least_hold(model, g, v, lambda h: c, f, 2.0)
