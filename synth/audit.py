@@ -23,7 +23,6 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.ndimage import binary_dilation
 
 from hjreach.errors import ConfigError
 from synth.checks import CheckResult
@@ -114,6 +113,8 @@ def called_safe(table, set_name: str, states: np.ndarray) -> np.ndarray:
 def _boundary_boxes(s: np.ndarray, band: float) -> np.ndarray:
     """Nearest tables: nodes on the safe side (s > 0) within `band` of the level or next to a node
     that is not (their boxes, half a spacing around the node, are where the level runs)."""
+    from scipy.ndimage import binary_dilation  # scipy stays out of the CLI's import path
+
     safe = s > 0
     grown = binary_dilation(~safe, np.ones((3,) * s.ndim, bool))  # the 3^d block around each node
     return safe & (grown | (s <= band))

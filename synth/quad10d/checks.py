@@ -8,7 +8,6 @@ from collections.abc import Callable
 from typing import Any
 
 import numpy as np
-from scipy.ndimage import binary_dilation
 
 from synth.checks import CheckResult
 from synth.quad10d import rollouts as ro
@@ -300,6 +299,8 @@ def _margin_checks(
                 )
                 # the recomputed bound reads slopes from table + e, which is V only off the certified
                 # nodes: compare where no certified node is within 2 nodes (the audit covers the rest)
+                from scipy.ndimage import binary_dilation
+
                 away = ~binary_dilation(mask, np.ones((3,) * mask.ndim, bool), iterations=2)
             if "certified_only" in t.attrs:
                 # the HJ values are not evidence here: only certified nodes may be positive
