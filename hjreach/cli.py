@@ -7,7 +7,7 @@
     hjreach demo STUDY [--out fig.png]
     hjreach campaign STUDY --episodes N [--workers K] [--seed S] [--out results.jsonl]
     hjreach train-shield --seeds N [--intervention-cost C] [--json out.json]
-    hjreach tune-delta MODEL --deltas 1,2,4 [--resolution R] [--episodes N] [--scheduler ADDR]
+    hjreach tune-delta MODEL --deltas 1,2,4 [--resolution R] [--preset NAME] [--episodes N] [--scheduler ADDR]
 
 Exit codes: 0 ok; 1 a check failed (or synthesis made a useless artifact); 2 usage or input
 error (the message names the option or file); 3 internal error (a bug: the traceback is printed);
@@ -114,19 +114,6 @@ def _parse_sets(model: str, items: Sequence[str], defaults: dict) -> dict:
         given[name.strip()] = text.strip()
     merged = merge_params(model, defaults, given)
     return {name: merged[name] for name in given}
-
-
-def _preset_params(spec, name: str | None) -> dict:
-    """The values of the pipeline's parameter preset `name` (``--preset``); {} for none."""
-    if not name:
-        return {}
-    presets = getattr(spec, "param_presets", {}) or {}
-    if name not in presets:
-        known = ", ".join(sorted(presets)) or "none"
-        raise ConfigError(
-            "--preset", f"{spec.name} has no parameter preset {name!r} (its presets: {known})"
-        )
-    return dict(presets[name].values)
 
 
 def _available_memory_bytes() -> int | None:
@@ -284,7 +271,7 @@ def cmd_synth(args: argparse.Namespace) -> int:
         map_file=args.map,
     )
     params = {
-        **_preset_params(spec, getattr(args, "preset", None)),
+        **spec.preset_values(getattr(args, "preset", None)),
         **_parse_sets(args.model, args.set or [], spec.defaults),
     }
     resolve = getattr(pipeline, "resolve_params", None)

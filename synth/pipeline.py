@@ -90,6 +90,20 @@ class PipelineSpec:
     def defaults(self) -> dict[str, Any]:
         return {k: p.default for k, p in self.params.items()}
 
+    def preset_values(self, name: str | None) -> dict[str, Any]:
+        """The values of parameter preset `name` (``--preset``); {} for None. An unknown name is a
+        ConfigError naming ``--preset`` and the presets there are."""
+        if not name:
+            return {}
+        if name not in self.param_presets:
+            from hjreach.errors import ConfigError
+
+            known = ", ".join(sorted(self.param_presets)) or "none"
+            raise ConfigError(
+                "--preset", f"{self.name} has no parameter preset {name!r} (its presets: {known})"
+            )
+        return dict(self.param_presets[name].values)
+
 
 class Pipeline(Protocol):
     SPEC: PipelineSpec

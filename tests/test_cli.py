@@ -193,7 +193,7 @@ def test_parameter_preset_values_and_their_recorded_source():
     from synth.quad10d.config import DEFAULT_PARAMS, SPEC, parameter_source
 
     pre = SPEC.param_presets["rotorpy"]
-    merged = {**DEFAULT_PARAMS, **cli._preset_params(SPEC, "rotorpy")}
+    merged = {**DEFAULT_PARAMS, **SPEC.preset_values("rotorpy")}
     assert merged["d1"] == pre.values["d1"] != DEFAULT_PARAMS["d1"]
     assert parameter_source(merged).startswith("preset rotorpy: fitted to RotorPy")
     # --set on top of a preset is recorded as an override of it

@@ -281,6 +281,20 @@ def test_config_and_delta_parsing():
         T.tune(T.TuneConfig("nosuchmodel", (1,)))
 
 
+def test_preset_gives_every_delta_the_presets_parameters_and_set_overrides_it():
+    """`--preset rotorpy` solves every delta with the model the RotorPy campaign flies, as
+    `hjreach synth --preset` does; `--set` wins over it; an unknown preset names the flag."""
+    from synth.quad10d.config import ROTORPY_PRESET
+
+    ap = T.add_arguments(argparse.ArgumentParser())
+    args = ap.parse_args(["quad10d", "--deltas", "0.1", "--preset", "rotorpy", "--set", "kT=0.95"])
+    params = T._sets(args.model, args.set, args.preset)
+    assert params == {**ROTORPY_PRESET.values, "kT": 0.95}
+    assert T._sets("quad10d", [], None) == {}
+    with pytest.raises(ConfigError, match="--preset.*rotorpy"):
+        T._sets("quad10d", [], "nosuchpreset")
+
+
 def test_cli_run_serial_writes_table_json_and_plot(dask_result, cache, tmp_path, capsys):
     ap = T.add_arguments(argparse.ArgumentParser())
     out_json, out_png = tmp_path / "t.json", tmp_path / "t.png"

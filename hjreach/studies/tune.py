@@ -891,6 +891,13 @@ def add_arguments(ap: argparse.ArgumentParser) -> argparse.ArgumentParser:
         "--resolution", default="coarse", help="grid preset for every delta (default: coarse)"
     )
     ap.add_argument(
+        "--preset",
+        default=None,
+        metavar="NAME",
+        help="a named parameter set of the model for every delta, as in `hjreach synth --preset` "
+        "(quad10d: rotorpy, the model the RotorPy campaign flies); --set overrides it",
+    )
+    ap.add_argument(
         "--set",
         action="append",
         metavar="NAME=VALUE",
@@ -946,17 +953,19 @@ def add_arguments(ap: argparse.ArgumentParser) -> argparse.ArgumentParser:
     return ap
 
 
-def _sets(model: str, items: Sequence[str]) -> dict[str, Any]:
+def _sets(model: str, items: Sequence[str], preset: str | None = None) -> dict[str, Any]:
+    """The parameters every delta is solved with: the preset's values, then the ``--set`` items."""
     from synth._params import merge_params
     from synth.pipeline import get
 
-    given = {}
+    spec = get(model).SPEC
+    given: dict[str, Any] = spec.preset_values(preset)
     for item in items:
         if "=" not in item:
             raise ConfigError("--set", f"expected name=value, got {item!r}")
         name, text = item.split("=", 1)
         given[name.strip()] = text.strip()
-    merged = merge_params(model, get(model).SPEC.defaults, given)
+    merged = merge_params(model, spec.defaults, given)
     return {k: merged[k] for k in given}
 
 
@@ -1000,7 +1009,7 @@ def run(args: argparse.Namespace) -> int:
         args.model,
         parse_deltas(args.deltas),
         resolution=args.resolution,
-        params=_sets(args.model, args.set or []),
+        params=_sets(args.model, args.set or [], getattr(args, "preset", None)),
         ac_period=args.ac_period,
         sc_period=args.sc_period,
         map_file=args.map,
