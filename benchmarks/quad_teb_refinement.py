@@ -40,11 +40,18 @@ def one(
 ) -> dict:
     import numpy as np
 
-    from synth.quad10d.config import handover_set, make_config, models, teb_from_level
+    from synth.quad10d.config import (
+        handover_set,
+        make_config,
+        models,
+        teb_from_level,
+        tracked_attitudes,
+    )
     from synth.quad10d.tracking import (
         _max_cost,
         _smooth_and_hold,
         _track_grid,
+        attitude_nodes,
         handover_level,
         hold_allowance,
     )
@@ -66,10 +73,13 @@ def one(
     wall = time.perf_counter() - t0
     v = np.asarray(sol.final, float)
     c, arg = handover_level(g, v, handover_set(p))
-    hold = hold_allowance(models(p)[0], g, v, c, cfg.sc_period)
+    tracked = attitude_nodes(g, tracked_attitudes(p))
+    hold = hold_allowance(models(p)[0], g, v, c, cfg.sc_period, tracked)
     # the shipped TEB, as synth.quad10d.tracking.solve_tracking derives it from this table
     f = p["teb_hold_factor"]
-    level, ship_hold = _smooth_and_hold(models(p)[0], g, v, c, p["smooth_teb_xy"], f, cfg.sc_period)
+    level, ship_hold = _smooth_and_hold(
+        models(p)[0], g, v, c, p["smooth_teb_xy"], f, cfg.sc_period, tracked
+    )
     return {
         "shape": list(shape),
         "tau": float(sol.times[-1]),

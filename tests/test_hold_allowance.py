@@ -74,3 +74,42 @@ def test_a_hold_whose_level_set_reaches_the_table_top_is_refused(vertical):
     f = cfg.p["teb_hold_factor"]
     with pytest.raises(SolverError, match="track_"):
         qt.least_hold(model, g, v, lambda h: c, f, 2.0)
+
+
+# ------------------------------------------------------------- x/y: the attitudes the plant can have
+
+
+def test_attitude_nodes_hold_every_cell_an_attitude_of_the_polygon_can_be_in():
+    """Every attitude inside the tracked polygon lies in a (theta, omega) cell whose four corners
+    are in the mask; the mask leaves out nodes whose cells all miss the polygon."""
+    from synth.quad10d.config import DEFAULT_PARAMS, tracked_attitudes
+
+    cfg = make_config(delta=0.1, resolution="coarse", params=None, ac_period=0.01, sc_period=0.01)
+    p = cfg.p
+    g = qt._track_grid(
+        cfg.preset["track_xy"],
+        (p["track_x_range"], p["track_v_range"], p["track_theta_range"], p["track_omega_range"]),
+    )
+    aset = tracked_attitudes(dict(DEFAULT_PARAMS))
+    mask = qt.attitude_nodes(g, aset)[0, 0]
+    th, om = g.coordinates[2], g.coordinates[3]
+    rng = np.random.default_rng(0)
+    z = rng.uniform([-aset.theta_max, -aset.omega_max], [aset.theta_max, aset.omega_max], (4000, 2))
+    z = z[aset.contains(z)]
+    assert len(z) > 400
+    i = np.clip(np.searchsorted(th, z[:, 0]) - 1, 0, len(th) - 2)
+    j = np.clip(np.searchsorted(om, z[:, 1]) - 1, 0, len(om) - 2)
+    for di in (0, 1):
+        for dj in (0, 1):
+            assert mask[i + di, j + dj].all()
+    assert not mask.all()  # the grid's attitude corners are beyond what the plant can have
+    assert not mask[0, 0] and not mask[-1, -1]
+
+
+def test_attitude_polygon_wider_than_the_tracking_grid_is_refused():
+    from hjreach.errors import ConfigError
+    from synth.quad10d.config import DEFAULT_PARAMS, tracked_attitudes
+
+    g = qt._track_grid((9, 9, 9, 11), (1.0, 1.0, 0.2, 3.5))  # |theta| <= 0.2 rad < 20 deg
+    with pytest.raises(ConfigError, match="track_theta_range"):
+        qt.attitude_nodes(g, tracked_attitudes(dict(DEFAULT_PARAMS)))

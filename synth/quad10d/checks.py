@@ -17,6 +17,7 @@ from synth.quad10d.config import (
     models,
     smooth_level,
     teb_from_level,
+    tracked_attitudes,
 )
 from synth.quad10d.reach import reach_f_bounds, safe_set_spec
 from synth.workspace import SafeSetSpec, WorkspaceMap, map_from_dict, planar_margin, vertical_margin
@@ -893,10 +894,11 @@ def _teb_checks(art, sc: float, full: bool) -> list[CheckResult]:
 def hold_cover_checks(art, sc: float) -> list[CheckResult]:
     """Per axis group: the stated TEB is at least sqrt(l + (f + 1) h) with h the least hold
     allowance that covers its own level set (`tracking.least_hold`, re-derived from the tracking
-    table at the stated smooth level l and the SC period `sc`). A TEB above it is sound (the
-    tracker is held to the smaller set); one below it is not, whatever the stored hold says."""
-    from hjreach.errors import SolverError
-    from synth.quad10d.tracking import least_hold
+    table at the stated smooth level l and the SC period `sc`, x/y over the attitudes the plant can
+    have, `config.tracked_attitudes`). A TEB above it is sound (the tracker is held to the smaller
+    set); one below it is not, whatever the stored hold says."""
+    from hjreach.errors import HjreachError
+    from synth.quad10d.tracking import attitude_nodes, least_hold
 
     p, s, t = art.params, art.scalars, art.tables
     f = p["teb_hold_factor"]
@@ -909,10 +911,17 @@ def hold_cover_checks(art, sc: float) -> list[CheckResult]:
         tab = t[table]
         level = float(s.get(level_key, s[c_key]))
         try:
+            within = attitude_nodes(tab.grid, tracked_attitudes(p)) if axis == "xy" else None
             _, h = least_hold(
-                model, tab.grid, np.asarray(tab.values, float), lambda _h, lv=level: lv, f, sc
+                model,
+                tab.grid,
+                np.asarray(tab.values, float),
+                lambda _h, lv=level: lv,
+                f,
+                sc,
+                within,
             )
-        except SolverError as exc:  # the level set reaches the table's top: no bound at all
+        except HjreachError as exc:  # the level set reaches the table's top, or the grid is short
             out.append(
                 CheckResult(f"TEB {axis} covers its hold allowance's level set", False, str(exc))
             )

@@ -122,8 +122,12 @@ PRESETS: dict[str, dict[str, Any]] = {
     # refused V_2Delta at the hand-over set's TEBs (orders -0.25 to 0.26 at dx = TEB/2 .. TEB/3;
     # solve_planar alone, 2026-12-17); with 13 it passes at dx = TEB/3 for the default (TEB 1.47 m)
     # and the rotorpy (0.88 m) parameters. Issue 10's note.
+    # track_xy (29, 29, 15, 21): its shipped x/y TEB (1.012 m, ENO2) is that of 33x33x17x23 at a
+    # third of the solve time, 2.0 % above the Richardson extrapolation of ENO2's 25/33/41 figures
+    # (0.992 m, order 4.0) and above every finer grid's (benchmarks/README.md,
+    # "quad_teb_refinement.py", 2026-12-22); 25x25x13x17 gave 1.055 m (+6.4 %)
     "default": {
-        "track_xy": (25, 25, 13, 17),
+        "track_xy": (29, 29, 15, 21),
         "track_z": (81, 81),
         "planner_xy": (17, 17, 9, 11),
         "planar_spacing_per_teb": 3.0,
@@ -354,6 +358,17 @@ def gate_set(p: dict):
     take-over set `handover_set` = R grown by the error was sized from."""
     u_bar = math.radians(p["ac_theta_max_deg"])
     return _handover_set(float(p["n0"]), float(p["d0"]), float(p["d1"]), u_bar, 0.0)
+
+
+def tracked_attitudes(p: dict):
+    """The attitudes (theta, omega) per horizontal axis the plant can have while tracking: the set
+    reachable from rest under tilt commands up to max(u_max, ac_theta_max) (the AC's contract before
+    a take-over, the tracker's bound after it; forward invariant, so any mix of the two stays in
+    it), grown by the plant's error as `handover_set` is. The x/y hold allowance takes V's slopes
+    only over tracking cells that meet it (`tracking.attitude_nodes`)."""
+    e = math.radians(p.get("attitude_error_deg", 0.0))
+    u_bar = math.radians(max(p["u_max_deg"], p["ac_theta_max_deg"]))
+    return _handover_set(float(p["n0"]), float(p["d0"]), float(p["d1"]), u_bar, e)
 
 
 @functools.lru_cache(maxsize=16)

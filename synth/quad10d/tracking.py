@@ -15,6 +15,7 @@ from synth.quad10d.config import (
     handover_set,
     models,
     smooth_level,
+    tracked_attitudes,
 )
 
 # ---------------------------------------------------------------------------------------------
@@ -207,7 +208,14 @@ def handover_level(grid, values, aset):
     return best, arg
 
 
-def hold_allowance(model, grid, values: np.ndarray, level: float, period: float) -> float:
+def hold_allowance(
+    model,
+    grid,
+    values: np.ndarray,
+    level: float,
+    period: float,
+    within: np.ndarray | None = None,
+) -> float:
     """Rise of V during one held tracker command from a state of {V <= level}, at most
     T (max H*^+ + max |grad V . B| diam U) (m^2): the continuous-time game does not see the SC's
     command hold.
@@ -224,6 +232,8 @@ def hold_allowance(model, grid, values: np.ndarray, level: float, period: float)
     multilinear interpolant's slope in a cell is a mean of its edges'). Only the mismatch between
     the held and the optimal command costs anything: the drift and the disturbance are in H*.
     ``level`` must be the level the tracker is held to (`least_hold`), not a first estimate.
+    ``within`` (a node mask, `attitude_nodes`): only these nodes count, the corners of the cells
+    the tracker can be in given the attitudes the plant can have.
     """
     import jax
     import jax.numpy as jnp
@@ -234,6 +244,8 @@ def hold_allowance(model, grid, values: np.ndarray, level: float, period: float)
     centre = tuple(slice(n // 2 - 1, n // 2 + 2) for n in grid.shape)
     region[centre] = True
     region = binary_dilation(region, np.ones((3,) * v.ndim, bool))
+    if within is not None:
+        region &= np.broadcast_to(within, region.shape)
     xs = jnp.asarray(grid.states[region], dtype=jnp.float32)
     grad = np.stack(np.gradient(v, *grid.spacing), axis=-1)[region]
     h_star = np.asarray(jax.vmap(model.hamiltonian)(xs, jnp.asarray(grad, jnp.float32)), float)
@@ -257,6 +269,7 @@ def least_hold(
     smooth: Callable[[float], float],
     f: float,
     period: float,
+    within: np.ndarray | None = None,
 ) -> tuple[float, float]:
     """(l, h): the least hold allowance h >= 0 that covers its own level set,
     `hold_allowance`(l + (f + 1) h) <= h with l = smooth(h) the SC's smooth level, and that l.
@@ -265,7 +278,7 @@ def least_hold(
     behind h must be taken over that set; a smaller set (a first estimate of h) can leave the TEB
     short. smooth(h) + (f + 1) h must not fall as h grows (`smooth_level` is such a function). The
     iteration from h = 0 rises monotonically and stops when the set stops growing: the allowance is
-    a function of the set of nodes, and there are finitely many.
+    a function of the set of nodes, and there are finitely many. ``within``: `hold_allowance`'s.
     """
     from hjreach.errors import SolverError
 
@@ -280,17 +293,54 @@ def least_hold(
                 f"tracking table ({top:.4g} m^2, the capped cost): the tracker is not held inside "
                 "the grid; widen the tracking ranges (track_*_range) or shorten the SC period"
             )
-        new = hold_allowance(model, grid, v, level, period)
+        new = hold_allowance(model, grid, v, level, period, within)
         if new <= h:
             return smooth(h), h
         h = new
     raise SolverError("the hold allowance did not settle")  # unreachable: the sets are finite
 
 
-def _smooth_and_hold(model, grid, values, c: float, target_teb: float, f: float, period: float):
+def _smooth_and_hold(
+    model,
+    grid,
+    values,
+    c: float,
+    target_teb: float,
+    f: float,
+    period: float,
+    within: np.ndarray | None = None,
+):
     """(smooth level l, hold allowance) of one axis group: the least fixed point (`least_hold`) with
     the smooth level of `smooth_level`, max(c, target^2 - (f + 1) hold)."""
-    return least_hold(model, grid, values, lambda h: smooth_level(c, target_teb, h, f), f, period)
+    return least_hold(
+        model, grid, values, lambda h: smooth_level(c, target_teb, h, f), f, period, within
+    )
+
+
+def attitude_nodes(grid, aset) -> np.ndarray:
+    """Mask (1, 1, n_theta, n_omega) of the x/y tracking grid's attitude nodes that are corners of
+    a (theta, omega) cell meeting the polygon `aset` (`config.tracked_attitudes`): the nodes the
+    interpolant reads for any attitude in it. Refused when the polygon reaches beyond the grid
+    (the grid would then clip attitudes the plant can have)."""
+    from hjreach.errors import ConfigError
+
+    th, om = grid.coordinates[2], grid.coordinates[3]
+    poly = np.asarray(aset.vertices, float)
+    lo, hi = poly.min(axis=0), poly.max(axis=0)
+    if lo[0] < th[0] or hi[0] > th[-1] or lo[1] < om[0] or hi[1] > om[-1]:
+        raise ConfigError(
+            "track_theta_range/track_omega_range",
+            f"the tracking grid (|theta| <= {th[-1]:.3g} rad, |omega| <= {om[-1]:.3g} rad/s) does "
+            f"not hold the attitudes the plant can have while tracking (|theta| <= "
+            f"{max(-lo[0], hi[0]):.3g}, |omega| <= {max(-lo[1], hi[1]):.3g}): widen it",
+        )
+    mask = np.zeros((len(th), len(om)), bool)
+    for i in range(len(th) - 1):
+        for j in range(len(om) - 1):
+            cell = _clip(poly, np.array([th[i], om[j]]), np.array([th[i + 1], om[j + 1]]))
+            if len(cell):
+                mask[i : i + 2, j : j + 2] = True
+    return mask[None, None]
 
 
 def solve_tracking(cfg: Config, progress: bool = False) -> Tracking:
@@ -321,7 +371,10 @@ def solve_tracking(cfg: Config, progress: bool = False) -> Tracking:
     npz = gz
     c_z = max(float(npz.interpolate(vz, np.zeros((1, 2)))[0]), 0.0)
     f = p["teb_hold_factor"]
-    smooth_xy, hold_xy = _smooth_and_hold(ref_x, gx, vx, c, p["smooth_teb_xy"], f, cfg.sc_period)
+    tracked = attitude_nodes(gx, tracked_attitudes(p))
+    smooth_xy, hold_xy = _smooth_and_hold(
+        ref_x, gx, vx, c, p["smooth_teb_xy"], f, cfg.sc_period, tracked
+    )
     smooth_z, hold_z = _smooth_and_hold(ref_z, gz, vz, c_z, p["smooth_teb_z"], f, cfg.sc_period)
     v0 = float(gx.interpolate(vx, np.zeros((1, 4)))[0])
     # bang-bang tracker: u*(x) from the central-difference gradient of V (float32, as solved)
