@@ -113,3 +113,24 @@ def test_attitude_polygon_wider_than_the_tracking_grid_is_refused():
     g = qt._track_grid((9, 9, 9, 11), (1.0, 1.0, 0.2, 3.5))  # |theta| <= 0.2 rad < 20 deg
     with pytest.raises(ConfigError, match="track_theta_range"):
         qt.attitude_nodes(g, tracked_attitudes(dict(DEFAULT_PARAMS)))
+
+
+def test_a_tracking_grid_narrower_than_the_tracked_attitudes_is_refused_before_solving():
+    from hjreach.errors import ConfigError
+
+    with pytest.raises(ConfigError, match="track_theta_range"):
+        make_config(
+            delta=0.1,
+            resolution="coarse",
+            params={"track_theta_range": 0.3},  # above the AC's 10 deg, below the tracker's 20
+            ac_period=0.01,
+            sc_period=0.01,
+        )
+    with pytest.raises(ConfigError, match="track_omega_range"):
+        make_config(
+            delta=0.1,
+            resolution="coarse",
+            params={"track_omega_range": 2.0},
+            ac_period=0.01,
+            sc_period=0.01,
+        )

@@ -326,17 +326,20 @@ def make_config(
             "must not exceed the tracker's bound u_max_deg: the topic admits the SC's commands, "
             "and the AC's contract is a subset of them",
         )
-    hs = handover_set(merged)
-    if hs.theta_max >= merged["track_theta_range"]:
+    # the tracking grid must hold every attitude the plant can have while tracking (which holds
+    # the take-over set too): the TEB's slopes are read there (tracking.attitude_nodes)
+    ts = tracked_attitudes(merged)
+    if ts.theta_max >= merged["track_theta_range"]:
         raise ConfigError(
             "track_theta_range",
-            f"must exceed the largest tilt the AC contract can produce, {hs.theta_max:.4f} rad",
+            f"must exceed the largest tilt the plant can have while tracking (commands up to "
+            f"max(u_max_deg, ac_theta_max_deg), plus the attitude error), {ts.theta_max:.4f} rad",
         )
-    if hs.omega_max >= merged["track_omega_range"]:
+    if ts.omega_max >= merged["track_omega_range"]:
         raise ConfigError(
             "track_omega_range",
-            f"must exceed the largest attitude rate the AC contract can produce, "
-            f"{hs.omega_max:.4f} rad/s",
+            f"must exceed the largest attitude rate the plant can have while tracking, "
+            f"{ts.omega_max:.4f} rad/s",
         )
     return Config(float(delta), resolution, merged, float(ac_period), float(sc_period))
 
