@@ -123,9 +123,9 @@ PRESETS: dict[str, dict[str, Any]] = {
     # solve_planar alone, 2026-12-17); with 13 it passes at dx = TEB/3 for the default (TEB 1.47 m)
     # and the rotorpy (0.88 m) parameters. Issue 10's note.
     # track_xy (29, 29, 15, 21): its shipped x/y TEB (1.012 m, ENO2) is that of 33x33x17x23 at a
-    # third of the solve time, 2.0 % above the Richardson extrapolation of ENO2's 25/33/41 figures
-    # (0.992 m, order 4.0) and above every finer grid's (benchmarks/README.md,
-    # "quad_teb_refinement.py", 2026-12-22); 25x25x13x17 gave 1.055 m (+6.4 %)
+    # third of the solve time and above the finer grids' (0.999 / 0.987 m at 41 / 49, ENO2); the
+    # converged figure is not yet established (benchmarks/README.md, "quad_teb_refinement.py",
+    # 2026-12-22); 25x25x13x17 gave 1.055 m
     "default": {
         "track_xy": (29, 29, 15, 21),
         "track_z": (81, 81),
