@@ -1,6 +1,7 @@
 """The battery rules side by side (SOTER §5.2): the paper's constant reserve against the reserve by altitude.
 
     python -m hjreach.studies.patrol.rules --episodes 20 --figure rules.png
+    python -m hjreach.studies.patrol.rules --episodes 24 --charge-seconds 1 45   # both thresholds
 
 Each episode (drawn as the battery campaign draws them, `hjreach.studies.patrol.campaign`, with a
 wider charge band: the start charge is the altitude rule's threshold plus ``charge_seconds`` of
@@ -143,6 +144,16 @@ def main(argv=None) -> int:
     ap.add_argument("--episodes", type=int, default=10)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--horizon", type=float, default=40.0)
+    ap.add_argument(
+        "--charge-seconds",
+        type=float,
+        nargs=2,
+        default=(1.0, 25.0),
+        metavar=("LO", "HI"),
+        help="start charge: the altitude rule's threshold plus LO..HI s of hover drain (default "
+        "1 25; the constant rule's threshold lies about 20 s of hover above it at street altitudes, "
+        "so a band reaching above that lets the constant rule fly in some episodes)",
+    )
     ap.add_argument("--artifact", default=None, help="motion-primitive (quad10d) artifact")
     ap.add_argument("--battery-artifact", default=None)
     ap.add_argument("--figure", default="battery_rules.png", help="charge against time (PNG)")
@@ -152,6 +163,7 @@ def main(argv=None) -> int:
         a.episodes,
         seed=a.seed,
         horizon=a.horizon,
+        charge_seconds=tuple(a.charge_seconds),
         artifact=a.artifact,
         battery_artifact=a.battery_artifact,
         figure=a.figure,
