@@ -235,31 +235,59 @@ def hold_allowance(
     ``within`` (a node mask, `attitude_nodes`): only these nodes count, the corners of the cells
     the tracker can be in given the attitudes the plant can have.
     """
-    import jax
-    import jax.numpy as jnp
-    from scipy.ndimage import binary_dilation
+    return _HoldTerms.of(model, grid, values).allowance(level, period, within)
 
-    v = np.asarray(values, float)
-    region = v <= max(level, 1e-9)
-    centre = tuple(slice(n // 2 - 1, n // 2 + 2) for n in grid.shape)
-    region[centre] = True
-    region = binary_dilation(region, np.ones((3,) * v.ndim, bool))
-    if within is not None:
-        region &= np.broadcast_to(within, region.shape)
-    xs = jnp.asarray(grid.states[region], dtype=jnp.float32)
-    grad = np.stack(np.gradient(v, *grid.spacing), axis=-1)[region]
-    h_star = np.asarray(jax.vmap(model.hamiltonian)(xs, jnp.asarray(grad, jnp.float32)), float)
-    B = np.abs(np.asarray(jax.vmap(model.control_matrix)(xs), float)).max(axis=0)  # (d, m)
-    U = model.control_set
-    widths = np.asarray(U.hi, float) - np.asarray(U.lo, float)
-    L = np.zeros(v.ndim)
-    for i, dx in enumerate(grid.spacing):
-        d = np.abs(np.diff(v, axis=i)) / dx
-        n = region.shape[i]
-        pair = region.take(range(n - 1), axis=i) & region.take(range(1, n), axis=i)
-        L[i] = float(d[pair].max()) if pair.any() else 0.0
-    mismatch = float(np.sum((L @ B) * widths))
-    return period * (max(float(h_star.max()), 0.0) + mismatch)
+
+@dataclass(frozen=True)
+class _HoldTerms:
+    """The per-node pieces of `hold_allowance` that do not depend on the level, computed once per
+    table (`least_hold` reads them at every level it tries): V, the Hamiltonian H* from central
+    differences, |B| per node, |dV|/dx along each axis and the control box's widths."""
+
+    v: np.ndarray
+    h_star: np.ndarray  # grid shape
+    b_abs: np.ndarray  # grid shape + (d, m)
+    slopes: tuple[np.ndarray, ...]  # per axis i: |diff(V, axis=i)| / dx_i
+    widths: np.ndarray  # (m,)
+
+    @classmethod
+    def of(cls, model, grid, values: np.ndarray) -> _HoldTerms:
+        import jax
+        import jax.numpy as jnp
+
+        v = np.asarray(values, float)
+        xs = jnp.asarray(grid.states.reshape(-1, v.ndim), dtype=jnp.float32)
+        grad = np.stack(np.gradient(v, *grid.spacing), axis=-1).reshape(-1, v.ndim)
+        h_star = np.asarray(jax.vmap(model.hamiltonian)(xs, jnp.asarray(grad, jnp.float32)), float)
+        b_abs = np.abs(np.asarray(jax.vmap(model.control_matrix)(xs), float))
+        U = model.control_set
+        return cls(
+            v,
+            h_star.reshape(v.shape),
+            b_abs.reshape(v.shape + b_abs.shape[1:]),
+            tuple(np.abs(np.diff(v, axis=i)) / dx for i, dx in enumerate(grid.spacing)),
+            np.asarray(U.hi, float) - np.asarray(U.lo, float),
+        )
+
+    def allowance(self, level: float, period: float, within: np.ndarray | None) -> float:
+        """`hold_allowance` at `level`: the maxima over the nodes of {V <= level} grown by one."""
+        from scipy.ndimage import binary_dilation
+
+        v = self.v
+        region = v <= max(level, 1e-9)
+        centre = tuple(slice(n // 2 - 1, n // 2 + 2) for n in v.shape)
+        region[centre] = True
+        region = binary_dilation(region, np.ones((3,) * v.ndim, bool))
+        if within is not None:
+            region &= np.broadcast_to(within, region.shape)
+        B = self.b_abs[region].max(axis=0)  # (d, m)
+        L = np.zeros(v.ndim)
+        for i, d in enumerate(self.slopes):
+            n = region.shape[i]
+            pair = region.take(range(n - 1), axis=i) & region.take(range(1, n), axis=i)
+            L[i] = float(d[pair].max()) if pair.any() else 0.0
+        mismatch = float(np.sum((L @ B) * self.widths))
+        return period * (max(float(self.h_star[region].max()), 0.0) + mismatch)
 
 
 def least_hold(
@@ -282,10 +310,10 @@ def least_hold(
     """
     from hjreach.errors import SolverError
 
-    v = np.asarray(values, float)
-    top = float(v.max())
+    terms = _HoldTerms.of(model, grid, values)
+    top = float(terms.v.max())
     h = 0.0
-    for _ in range(v.size + 1):
+    for _ in range(terms.v.size + 1):
         level = smooth(h) + (f + 1.0) * h
         if level >= top:
             raise SolverError(
@@ -293,7 +321,7 @@ def least_hold(
                 f"tracking table ({top:.4g} m^2, the capped cost): the tracker is not held inside "
                 "the grid; widen the tracking ranges (track_*_range) or shorten the SC period"
             )
-        new = hold_allowance(model, grid, v, level, period, within)
+        new = terms.allowance(level, period, within)
         if new <= h:
             return smooth(h), h
         h = new
