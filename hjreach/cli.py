@@ -101,6 +101,15 @@ def _count(name: str):
     return parse
 
 
+def _stacks(text: str) -> tuple[str, ...]:
+    """`--stacks rta,ac,sc`: a comma-separated list of campaign stacks (no jax import here)."""
+    names = tuple(t.strip() for t in text.split(",") if t.strip())
+    bad = [n for n in names if n not in ("rta", "ac", "sc")]
+    if not names or bad:
+        raise argparse.ArgumentTypeError(f"--stacks must list some of rta,ac,sc, got {text!r}")
+    return names
+
+
 def _parse_sets(model: str, items: Sequence[str], defaults: dict) -> dict:
     """`--set name=value` pairs -> the overrides, parsed and refused (unknown name, wrong type) by
     the pipelines' one rule (`synth._params.merge_params`)."""
@@ -741,6 +750,15 @@ def build_parser(with_epilog: bool = True) -> argparse.ArgumentParser:
         help="results file, JSON lines; resumed if it exists (default campaign.jsonl)",
     )
     k.add_argument("--artifact", help="artifact to use (default: the shipped one)")
+    k.add_argument(
+        "--stacks",
+        type=_stacks,
+        default=None,
+        metavar="LIST",
+        help="stacks to run per episode, comma-separated, of rta,ac,sc (default rta,ac; sc, the "
+        "SC alone, where the study has it: battery, patrol); on an existing --out, the stacks its "
+        "episodes lack are run and added to them",
+    )
     k.add_argument(
         "--replay", type=int, metavar="EPISODE", help="replay one episode instead (default: run)"
     )

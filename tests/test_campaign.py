@@ -9,6 +9,7 @@ mountain car campaign itself is tested in test_mountaincar_e2e.py.
 from __future__ import annotations
 
 import json
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -135,8 +136,8 @@ class ToyScenario:
     name = "toy"
     fault_kinds = ("none", "bang_bang", "nan")
 
-    def __init__(self, limit: int = 60, crash_on: int = -1):
-        self.limit, self.crash_on = limit, crash_on
+    def __init__(self, limit: int = 60, crash_on: int = -1, sc_push: float = 1.0):
+        self.limit, self.crash_on, self.sc_push = limit, crash_on, sc_push
         self.ctx = FaultContext(BOX, toward=(-1.0,))
 
     def identity(self):
@@ -163,11 +164,11 @@ class ToyScenario:
             u = (
                 float(u[0]) if np.isfinite(u).all() else last
             )  # contract: refused publish keeps old value
-            new_mode = "AC" if stack == "ac" or x >= 2 else "SC"
+            new_mode = "AC" if stack == "ac" or (stack == "rta" and x >= 2) else "SC"
             switches += stack == "rta" and new_mode != mode
             mode = new_mode
             if mode == "SC":
-                u = 1.0
+                u = self.sc_push
             else:
                 in_ac += 1
             last = u
@@ -188,7 +189,18 @@ def make_toy(limit: int = 60, crash_on: int = -1) -> ToyScenario:
     return ToyScenario(limit, crash_on)
 
 
+class ToyWithSC(ToyScenario):
+    """The toy that also runs its SC alone ("sc"), with an SC that pushes by `sc_push`."""
+
+    stacks = ("rta", "ac", "sc")
+
+
+def make_toy_sc(sc_push: float = 1.0) -> ToyWithSC:
+    return ToyWithSC(sc_push=sc_push)
+
+
 REF = f"{__name__}:make_toy"
+REF_SC = f"{__name__}:make_toy_sc"
 
 
 def _cfg(
@@ -257,6 +269,60 @@ def test_parallel_equals_serial_and_replay_matches(tmp_path):
     assert strip(tmp_path / "a.jsonl") == strip(tmp_path / "b.jsonl")
     line = replay(_cfg(tmp_path, 10, name="a.jsonl"), 4)
     assert line["matches_record"] is True
+
+
+def test_sc_stack_is_added_to_a_finished_file_which_is_compacted(tmp_path):
+    out = tmp_path / "r.jsonl"
+    pair = CampaignConfig(REF_SC, episodes=9, out=out, progress=False)
+    run_campaign(pair)
+    before = read_results(out)
+    assert all("sc" not in r for r in before.values())
+    s = run_campaign(replace(pair, stacks=("rta", "ac", "sc"), workers=2))
+    after = read_results(out)
+    assert _ids(out) == list(range(9))  # one line per episode: the merged lines superseded the old
+    for i, r in after.items():  # the stored stacks are kept as they were, the SC alone added
+        assert r["rta"] == before[i]["rta"] and r["ac"] == before[i]["ac"] and "sc" in r
+    sc = s.rows["all"]["sc"]
+    assert sc.episodes == 9 and sc.fall == 0 and sc.violation_episodes == 0 and sc.ac_share == 0
+    assert sc.goal == 9  # the toy's SC alone pushes on to the goal from every start
+    assert "SC alone: 0 falls" in s.table() and s.protected_safe
+    text = out.read_text()
+    run_campaign(replace(pair, stacks=("sc",)))  # nothing missing: the file is unchanged
+    assert out.read_text() == text
+
+
+def test_an_unsafe_sc_alone_fails_the_verdict(tmp_path):
+    cfg = CampaignConfig(
+        REF_SC,
+        episodes=6,
+        out=tmp_path / "r.jsonl",
+        progress=False,
+        stacks=("sc",),
+        scenario_kwargs={"sc_push": -1.0},
+    )
+    s = run_campaign(cfg)
+    assert s.rows["all"]["sc"].fall == 6 and not s.protected_safe and not s.passed
+    assert "FAIL" in s.table()
+
+
+def test_a_stack_the_scenario_does_not_run_is_refused(tmp_path):
+    with pytest.raises(ConfigError, match="runs the stacks 'rta', 'ac'"):
+        run_campaign(replace(_cfg(tmp_path, 2), stacks=("sc",)))
+    with pytest.raises(ConfigError, match="--stacks"):
+        replace(_cfg(tmp_path, 2), stacks=("rta", "ghost"))
+    assert not (tmp_path / "r.jsonl").exists() or not (tmp_path / "r.jsonl").read_text()
+
+
+def test_adding_a_stack_refuses_an_episode_whose_stored_draw_differs(tmp_path):
+    out = tmp_path / "r.jsonl"
+    pair = CampaignConfig(REF_SC, episodes=3, out=out, progress=False)
+    run_campaign(pair)
+    lines = out.read_text().splitlines()
+    rec = json.loads(lines[1])
+    rec["start"] = [rec["start"][0] + 0.5]
+    out.write_text("\n".join([lines[0], json.dumps(rec), lines[2]]) + "\n")
+    with pytest.raises(HjreachError, match="stored draw differs"):
+        run_campaign(replace(pair, stacks=("sc",)))
 
 
 def test_summarize_mean_steps_and_share():

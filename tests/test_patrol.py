@@ -65,7 +65,7 @@ def test_descent_profile_is_the_trapezoid_it_states():
     assert np.trapezoid(v, ts) == pytest.approx(z1 - z0, abs=1e-4)
 
 
-def _campaign(tmp_path: Path, scenario: str, episodes: int, **kw):
+def _campaign(tmp_path: Path, scenario: str, episodes: int, stacks=("rta", "ac"), **kw):
     cfg = CampaignConfig(
         scenario,
         episodes=episodes,
@@ -74,6 +74,7 @@ def _campaign(tmp_path: Path, scenario: str, episodes: int, **kw):
         out=tmp_path / f"{scenario}.jsonl",
         scenario_kwargs=kw,
         progress=False,
+        stacks=stacks,
     )
     summary = run_campaign(cfg)
     return summary, sorted(read_results(cfg.out).values(), key=lambda r: r["id"])
@@ -83,15 +84,23 @@ def test_battery_campaign_rta_lands_inside_the_reserve_unprotected_empties_it(tm
     """Three episodes (nominal, faster drain, wind) started just above the altitude rule's
     threshold: the RTA stack lands with charge left and never leaves either φ_safe; the
     unprotected stack patrols on and leaves the battery's φ_safe."""
-    summary, recs = _campaign(tmp_path, "battery", 3, horizon=20.0, charge_seconds=(0.5, 1.0))
+    summary, recs = _campaign(
+        tmp_path, "battery", 3, ("rta", "ac", "sc"), horizon=20.0, charge_seconds=(0.5, 1.0)
+    )
     assert [r["fault"]["kind"] for r in recs] == ["nominal", "drain_fast", "wind"]
     for r in recs:
         rta = r["rta"]
         assert rta["violations"] == 0 and rta["outcome"] == "goal", r["id"]
         assert rta["extra"]["touchdown_charge"] > 0
         assert rta["extra"]["min_reserve_margin"] >= 0
+        # the SC alone (the mission's safe baseline) lands at once: safe, no patrol
+        sc = r["sc"]
+        assert sc["violations"] == 0 and sc["outcome"] == "goal" and sc["steps_in_ac"] == 0
+        assert sc["extra"]["patrol_steps"] == 0 and sc["extra"]["touchdown_charge"] > 0
+        assert sc["extra"]["patrol_steps"] < rta["extra"]["patrol_steps"]
     assert sum(r["ac"]["extra"]["battery_exits"] for r in recs) >= 1
-    assert summary.rta_safe
+    assert summary.rta_safe and summary.protected_safe
+    assert "SC alone  3 ep: patrol before the landing 0.00 s" in summary.report
 
 
 def test_patrol_campaign_keeps_both_modules_safe_under_ac_faults(tmp_path):

@@ -6,7 +6,9 @@ episode is drawn by the scenario from its own generator,
 (the mountain car cycles the kinds by ``id mod len(fault_kinds)``, so they are balanced, and draws
 the parameters with :func:`hjreach.studies.faults.sample_fault`). The same episode is run twice,
 once with the RTA stack (AC + SC + DM) and once with the AC alone, so the two are compared on the
-same starts and the same faults. Per run the scenario reports the outcome (goal / fall / timeout),
+same starts and the same faults; a scenario that declares ``stacks`` with "sc" also runs its SC
+alone (``CampaignConfig.stacks``, ``--stacks``), the mission's safe baseline, and adding a stack to
+a finished file runs only that stack on its episodes. Per run the scenario reports the outcome (goal / fall / timeout),
 the number of plant steps outside φ_safe (checked at every plant step), the steps under the AC and
 the DM's switches.
 
@@ -42,6 +44,9 @@ from hjreach.studies.faults import FaultSpec
 
 OUTCOMES: tuple[str, ...] = ("goal", "fall", "timeout")
 STACKS: tuple[str, ...] = ("rta", "ac")
+#: Every stack a campaign can run: the pair above, and "sc" (the SC alone, PhiSafer ≡ False: the
+#: mission's safe baseline) where a scenario declares it in its ``stacks`` attribute.
+ALL_STACKS: tuple[str, ...] = ("rta", "ac", "sc")
 
 #: Scenario registry: name -> "module:factory"; factory(**scenario_kwargs) -> Scenario.
 SCENARIOS: dict[str, str] = {
@@ -184,12 +189,18 @@ def record_value(v: Any) -> Any:
     return v
 
 
-def check_stack(stack: str) -> None:
-    """Refuse a stack the campaigns do not run (`STACKS`)."""
-    if stack not in STACKS:
+def check_stack(stack: str, supported: Sequence[str] = STACKS) -> None:
+    """Refuse a stack the scenario does not run (`supported`: its ``stacks``, default `STACKS`)."""
+    if stack not in supported:
         raise ConfigError(
-            "stack", f"campaign stacks are {' and '.join(map(repr, STACKS))}, got {stack!r}"
+            "stack",
+            f"this scenario runs the stacks {', '.join(map(repr, supported))}, got {stack!r}",
         )
+
+
+def scenario_stacks(scenario: Any) -> tuple[str, ...]:
+    """The stacks a scenario runs: its ``stacks`` attribute, else `STACKS`."""
+    return tuple(getattr(scenario, "stacks", STACKS))
 
 
 def result_from_trace(
@@ -274,6 +285,7 @@ class CampaignConfig:
     out: Path = Path("campaign.jsonl")
     scenario_kwargs: Mapping[str, Any] = field(default_factory=dict)
     progress: bool = True
+    stacks: tuple[str, ...] = STACKS
 
     def __post_init__(self) -> None:
         if int(self.episodes) != self.episodes or self.episodes < 1:
@@ -282,6 +294,14 @@ class CampaignConfig:
             raise ConfigError("--workers", f"must be a positive integer, got {self.workers!r}")
         if int(self.seed) != self.seed or self.seed < 0:
             raise ConfigError("--seed", f"must be a non-negative integer, got {self.seed!r}")
+        stacks = tuple(dict.fromkeys(self.stacks))
+        bad = [st for st in stacks if st not in ALL_STACKS]
+        if not stacks or bad:
+            raise ConfigError(
+                "--stacks",
+                f"must name some of {', '.join(ALL_STACKS)}, got {','.join(self.stacks)!r}",
+            )
+        object.__setattr__(self, "stacks", stacks)
         object.__setattr__(self, "out", Path(self.out))
 
 
@@ -344,15 +364,28 @@ def episode_spec(scenario: Scenario, campaign_seed: int, episode_id: int) -> Epi
 
 
 def run_one(
-    scenario: Scenario, campaign_seed: int, episode_id: int, stacks: Iterable[str] = STACKS
+    scenario: Scenario,
+    campaign_seed: int,
+    episode_id: int,
+    stacks: Iterable[str] = STACKS,
+    base: Mapping[str, Any] | None = None,
 ) -> dict[str, Any]:
-    """Run one episode on every stack; returns its JSON line (as a dict)."""
+    """Run one episode on each of `stacks`; returns its JSON line (as a dict). With `base` (the
+    episode's stored line, without these stacks), the line is `base` with them added."""
     t0 = time.perf_counter()
     spec = episode_spec(scenario, campaign_seed, episode_id)
     line = spec.to_dict()
+    if base is not None:
+        mine = {k: base[k] for k in line}
+        if mine != json.loads(json.dumps(line)):
+            raise HjreachError(
+                f"episode {episode_id}: its stored draw differs from the one this code makes "
+                "(the scenario's sampling changed; use another --out)"
+            )
+        line = {k: v for k, v in base.items() if k not in ("campaign", "wall_s")}
     for stack in stacks:
         line[stack] = scenario.run_episode(spec, stack).to_dict()
-    line["wall_s"] = round(time.perf_counter() - t0, 4)
+    line["wall_s"] = round((base or {}).get("wall_s", 0.0) + time.perf_counter() - t0, 4)
     return line
 
 
@@ -366,8 +399,10 @@ def _init_worker(ref: str, kwargs: Mapping[str, Any], campaign_seed: int) -> Non
     _WORKER["seed"] = campaign_seed
 
 
-def _worker_run(episode_id: int) -> dict[str, Any]:
-    return run_one(_WORKER["scenario"], _WORKER["seed"], episode_id)
+def _worker_run(
+    episode_id: int, stacks: tuple[str, ...], base: Mapping[str, Any] | None
+) -> dict[str, Any]:
+    return run_one(_WORKER["scenario"], _WORKER["seed"], episode_id, stacks, base)
 
 
 # ---- results file -----------------------------------------------------------------------------
@@ -417,6 +452,20 @@ def _truncate_partial_line(path: Path) -> None:
         data = path.read_bytes()
         if data and not data.endswith(b"\n"):
             path.write_bytes(data[: data.rfind(b"\n") + 1])
+
+
+def _compact(path: Path, header: dict[str, Any]) -> None:
+    """Rewrite a results file with one line per episode (the last: a line that added stacks to an
+    episode supersedes the one before it), atomically; a file with no superseded line is kept."""
+    if not path.exists():
+        return
+    raw = [ln for ln in path.read_text().split("\n")[:-1] if ln.strip()]
+    done = read_results(path, header)
+    if len(raw) == len(done):
+        return
+    tmp = path.with_name(path.name + ".compact")
+    tmp.write_text("".join(json.dumps(done[i], separators=(",", ":")) + "\n" for i in sorted(done)))
+    tmp.replace(path)
 
 
 # ---- summary ----------------------------------------------------------------------------------
@@ -478,9 +527,20 @@ class Summary:
         return a is not None and a.fall == 0 and a.violation_episodes == 0
 
     @property
+    def protected_safe(self) -> bool:
+        """0 falls and 0 exits from φ_safe for each protected stack run (the RTA stack, the SC
+        alone), and at least one of them run."""
+        a = self.rows.get("all", {})
+        run = [a[st] for st in ("rta", "sc") if st in a]
+        return bool(run) and all(s.fall == 0 and s.violation_episodes == 0 for s in run)
+
+    @property
     def passed(self) -> bool:
-        """RTA safe, and the goal reached in every episode whose fault allows progress."""
-        return self.rta_safe and self.progress_goal == self.progress_episodes
+        """The protected stacks safe, and the RTA stack (where run) at the goal in every episode
+        whose fault allows progress."""
+        a = self.rows.get("all", {})
+        reached = "rta" not in a or self.progress_goal == self.progress_episodes
+        return self.protected_safe and reached
 
     def table(self) -> str:
         """A fixed-width table: one row per (fault kind, stack). exits: episodes with a plant state
@@ -527,6 +587,11 @@ class Summary:
                 f"({100 * a['ac'].fall / max(1, a['ac'].episodes):.1f}%), "
                 f"{a['ac'].violation_episodes} episodes leaving phi_safe"
             )
+        if "sc" in a:
+            lines.append(
+                f"SC alone: {a['sc'].fall} falls, {a['sc'].violation_episodes} episodes leaving "
+                f"phi_safe ({a['sc'].violation_steps} steps)"
+            )
         if self.outside_episodes:
             lines.append(
                 f"* outside the assumptions: {self.outside_episodes} episodes "
@@ -543,6 +608,7 @@ class Summary:
             "progress_episodes": self.progress_episodes,
             "progress_goal": self.progress_goal,
             "rta_safe": self.rta_safe,
+            "protected_safe": self.protected_safe,
             "passed": self.passed,
             "wall_s": self.wall_s,
             "outside": list(self.outside),
@@ -584,7 +650,7 @@ def summarize(
             continue
         rows[kind] = {
             st: StackStats.of([EpisodeResult.from_dict(st, r[st]) for r in sel if st in r])
-            for st in STACKS
+            for st in ALL_STACKS
             if any(st in r for r in sel)
         }
     prog = [r for r in inside if r.get("progress_expected")]
@@ -612,8 +678,16 @@ def run_campaign(config: CampaignConfig) -> Summary:
     scenario = make_scenario(config.scenario, config.scenario_kwargs)
     header = _header(scenario, config)
     out = config.out
+    supported = scenario_stacks(scenario)
+    for st in config.stacks:
+        check_stack(st, supported)
     done = read_results(out, header)
-    todo = [i for i in range(config.episodes) if i not in done]
+    # per id: the stacks its stored line lacks (all of them when it has none)
+    missing = {
+        i: tuple(st for st in config.stacks if st not in done.get(i, {}))
+        for i in range(config.episodes)
+    }
+    todo = [i for i in range(config.episodes) if missing[i]]
     out.parent.mkdir(parents=True, exist_ok=True)
     _truncate_partial_line(out)
     t0 = time.perf_counter()
@@ -622,7 +696,7 @@ def run_campaign(config: CampaignConfig) -> Summary:
     if done and config.progress:
         say(
             f"campaign {scenario.name}: resumed {len(done)} of {config.episodes} episodes from {out}; "
-            f"{len(todo)} to run"
+            f"{len(todo)} to run ({', '.join(config.stacks)})"
         )
     bar = Bar(len(todo), f"campaign {scenario.name}", unit="ep", enabled=config.progress)
     with open(out, "a") as fh:
@@ -645,7 +719,7 @@ def run_campaign(config: CampaignConfig) -> Summary:
             if config.workers == 1 or len(todo) <= 1:
                 for i in todo:
                     try:
-                        line = run_one(scenario, config.seed, i)
+                        line = run_one(scenario, config.seed, i, missing[i], done.get(i))
                     except Exception as exc:
                         raise failed(i, exc) from exc
                     emit(line)
@@ -658,7 +732,9 @@ def run_campaign(config: CampaignConfig) -> Summary:
                     initializer=_init_worker,
                     initargs=(config.scenario, dict(config.scenario_kwargs), config.seed),
                 ) as pool:
-                    futures = {pool.submit(_worker_run, i): i for i in todo}
+                    futures = {
+                        pool.submit(_worker_run, i, missing[i], done.get(i)): i for i in todo
+                    }
                     try:
                         for fut in as_completed(futures):
                             try:
@@ -671,6 +747,7 @@ def run_campaign(config: CampaignConfig) -> Summary:
                         raise
         finally:
             bar.close()
+    _compact(out, header)
     sel = [done[i] for i in range(config.episodes) if i in done]
     summary = summarize(
         sel,
@@ -735,13 +812,20 @@ def main(args: argparse.Namespace) -> int:
         out=Path(args.out),
         scenario_kwargs=kwargs,
         progress=not getattr(args, "quiet", False),
+        stacks=tuple(getattr(args, "stacks", None) or STACKS),
     )
     if getattr(args, "replay", None) is not None:
-        line = replay(config, int(args.replay), mcap=Path(args.mcap) if args.mcap else None)
+        line = replay(
+            config,
+            int(args.replay),
+            mcap=Path(args.mcap) if args.mcap else None,
+            stacks=config.stacks,
+        )
         print(json.dumps(line, indent=1))
         if args.mcap:
             print(f"wrote trace to {args.mcap}")
-        return 0 if line["rta"]["violations"] == 0 and line["rta"]["outcome"] != "fall" else 1
+        guarded = [line[st] for st in ("rta", "sc") if st in line]
+        return 0 if all(r["violations"] == 0 and r["outcome"] != "fall" for r in guarded) else 1
     if getattr(args, "mcap", None):
         raise ConfigError("--mcap", "only with --replay EPISODE")
     summary = run_campaign(config)

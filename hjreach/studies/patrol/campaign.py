@@ -105,7 +105,11 @@ class Settings:
 
 
 class PatrolScenario:
-    """The campaign scenario (`hjreach.studies.campaign.Scenario`) of the composed stack."""
+    """The campaign scenario (`hjreach.studies.campaign.Scenario`) of the composed stack. Besides
+    the RTA and unprotected stacks it runs the SC alone ("sc": every module's SC, PhiSafer ≡ False,
+    so the battery module lands at once), the mission's safe baseline (``--stacks sc``)."""
+
+    stacks: tuple[str, ...] = ("rta", "ac", "sc")
 
     def __init__(
         self,
@@ -198,7 +202,7 @@ class PatrolScenario:
 
     def run(self, spec: EpisodeSpec, stack: str, *, mcap: Path | None = None):
         """(campaign EpisodeResult, PatrolResult, trace) of one stack."""
-        check_stack(stack)
+        check_stack(stack, self.stacks)
         r, trace = self.study.run(self.patrol_spec(spec, stack), record=mcap is not None)
         if mcap is not None:
             trace.to_mcap(mcap)
@@ -227,6 +231,58 @@ class PatrolScenario:
         self, spec: EpisodeSpec, stack: str, *, mcap: Path | None = None
     ) -> EpisodeResult:
         return self.run(spec, stack, mcap=mcap)[0]
+
+    def report(self, records: Sequence[Mapping[str, Any]]) -> str:
+        """The study's lines under the campaign table (`report`)."""
+        return report(records, self.step_seconds)
+
+
+STACK_NAMES = {"rta": "RTA", "ac": "AC alone", "sc": "SC alone"}
+
+
+def report(records: Sequence[Mapping[str, Any]], step_s: float) -> str:
+    """The study's own lines under the campaign table, over the episodes within the assumptions:
+    per stack the mission (patrol time before the landing starts, waypoints visited), landings,
+    touchdown charge, φ_safe exits per module and AC shares; then P2b per module of the RTA stack
+    (the battery module's take-overs, each a landing flown to touchdown or still descending at the
+    horizon; the motion module's SC episodes and hand-backs)."""
+    inside = [r for r in records if r.get("assumptions", True)]
+    if not inside:
+        return "no episode within the assumptions yet"
+    out = [f"mission and modules, {len(inside)} episodes within the assumptions:"]
+    for st, name in STACK_NAMES.items():
+        xs = [r[st]["extra"] for r in inside if st in r]
+        if not xs:
+            out.append(f"  {name:<9} not run (add it with --stacks {st} on the same --out)")
+            continue
+        patrol = np.mean([x["patrol_steps"] for x in xs]) * step_s
+        touch = [x["touchdown_charge"] for x in xs if x["touchdown_charge"] is not None]
+        tc = f"min {min(touch):.4f}" if touch else "-"
+        out.append(
+            f"  {name:<9} {len(xs)} ep: patrol before the landing {patrol:.2f} s, waypoints "
+            f"visited {np.mean([x['visited'] for x in xs]):.2f}; landed {sum(x['landed'] for x in xs)}, "
+            f"touchdown charge {tc}; falls {sum(bool(x['collisions'] or x['empty']) for x in xs)}; "
+            f"phi_safe exits battery {sum(x['battery_exits'] > 0 for x in xs)} / motion "
+            f"{sum(x['motion_exits'] > 0 for x in xs)}; AC share (episode mean) battery "
+            f"{100 * np.mean([x['ac_share_battery'] for x in xs]):.1f} %, motion "
+            f"{100 * np.mean([x['ac_share_motion'] for x in xs]):.1f} %"
+        )
+    rx = [r["rta"]["extra"] for r in inside if "rta" in r]
+    if rx:
+        took = [x for x in rx if x["landing_start"] is not None]
+        down = sum(x["landed"] for x in took)
+        out.append(
+            f"P2b (RTA) battery module: {len(took)} take-overs, {down} flown to touchdown, "
+            f"{len(took) - down} still descending at the horizon (its phi_safer, 85 % charge, is "
+            "not reached in flight: a landing ends the episode)"
+        )
+        n_sc = sum(x["sc_episodes"] for x in rx)
+        back = sum(x["handed_back"] for x in rx)
+        out.append(
+            f"P2b (RTA) motion module: {n_sc} SC episodes, {back} handed back, "
+            f"{sum(x['open_at_end'] for x in rx)} open at the end (the landings it flies among them)"
+        )
+    return "\n".join(out)
 
 
 def mission_time(results: Sequence[EpisodeResult]) -> Mission:
