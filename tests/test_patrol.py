@@ -11,7 +11,13 @@ import pytest
 pytest.importorskip("rotorpy")
 
 from hjreach.errors import ConfigError, WellFormednessError
-from hjreach.studies.campaign import CampaignConfig, read_results, run_campaign
+from hjreach.studies.campaign import (
+    CampaignConfig,
+    make_scenario,
+    read_results,
+    run_campaign,
+    run_one,
+)
 from hjreach.studies.patrol.battery import BatteryPlant, Drain, power_model
 from hjreach.studies.patrol.motion import Descent
 from hjreach.studies.patrol.stack import PatrolSpec, PatrolStudy
@@ -110,6 +116,20 @@ def test_patrol_campaign_keeps_both_modules_safe_under_ac_faults(tmp_path):
         assert r["rta"]["violations"] == 0, r["id"]
         assert r["rta"]["outcome"] != "fall"
     assert summary.rta_safe
+
+
+def test_the_worst_ac_faults_break_the_unprotected_stack_not_the_rta_one():
+    """Episodes 5 and 6 of the cycle: the AC tilting at full command toward a building, and the
+    value-gradient adversary (the motion table's steepest descent). The RTA stack leaves no
+    module's φ_safe; the unprotected stack leaves one in each."""
+    scen = make_scenario("patrol", {"horizon": 12.0, "charge_seconds": (0.5, 1.0)})
+    for eid, kind in ((5, "max_tilt_to_building"), (6, "value_gradient")):
+        line = run_one(scen, 3, eid)
+        assert line["fault"]["kind"] == kind
+        rta, ac = line["rta"], line["ac"]
+        assert rta["violations"] == 0 and rta["outcome"] != "fall", kind
+        assert rta["extra"]["battery_exits"] == rta["extra"]["motion_exits"] == 0, kind
+        assert ac["violations"] >= 1, kind
 
 
 def test_rules_comparison_and_figures(tmp_path, study):
