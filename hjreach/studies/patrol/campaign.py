@@ -234,13 +234,17 @@ class PatrolScenario:
 
     def report(self, records: Sequence[Mapping[str, Any]]) -> str:
         """The study's lines under the campaign table (`report`)."""
-        return report(records, self.step_seconds)
+        return report(records, self.step_seconds, self.stacks)
 
 
 STACK_NAMES = {"rta": "RTA", "ac": "AC alone", "sc": "SC alone"}
 
 
-def report(records: Sequence[Mapping[str, Any]], step_s: float) -> str:
+def report(
+    records: Sequence[Mapping[str, Any]],
+    step_s: float,
+    stacks: Sequence[str] = ("rta", "ac", "sc"),
+) -> str:
     """The study's own lines under the campaign table, over the episodes within the assumptions:
     per stack the mission (patrol time before the landing starts, waypoints visited), landings,
     touchdown charge, φ_safe exits per module and AC shares; then P2b per module of the RTA stack
@@ -250,7 +254,8 @@ def report(records: Sequence[Mapping[str, Any]], step_s: float) -> str:
     if not inside:
         return "no episode within the assumptions yet"
     out = [f"mission and modules, {len(inside)} episodes within the assumptions:"]
-    for st, name in STACK_NAMES.items():
+    for st in stacks:
+        name = STACK_NAMES[st]
         xs = [r[st]["extra"] for r in inside if st in r]
         if not xs:
             out.append(f"  {name:<9} not run (add it with --stacks {st} on the same --out)")

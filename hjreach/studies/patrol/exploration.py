@@ -236,6 +236,40 @@ class ExplorationScenario:
     ) -> EpisodeResult:
         return self.run(spec, stack, mcap=mcap)[0]
 
+    def report(self, records: Sequence[Mapping[str, Any]]) -> str:
+        """The study's lines under the campaign table (`report`)."""
+        return report(records)
+
+
+def report(records: Sequence[Mapping[str, Any]]) -> str:
+    """The study's own lines under the campaign table, over the episodes within the assumptions:
+    P2a of the RTA stack (every take-over's braking margin: the SC's braking reference from the
+    take-over state keeps at least the TEB from every true wall when the margin is >= 0; the
+    clearance flown while the SC held control), P2b (take-overs handed back in the central area,
+    or braked to a stop before a wall and held there), and the closest approach of both stacks."""
+    inside = [r for r in records if r.get("assumptions", True) and "rta" in r]
+    if not inside:
+        return "no episode within the assumptions yet"
+    rx = [r["rta"]["extra"] for r in inside]
+    margins = [m for x in rx for m in x["brake_margins"]]
+    clear = [x["min_sc_clearance"] for x in rx if x["min_sc_clearance"] is not None]
+    fmt = lambda v: "-" if v is None else f"{v:.3f} m"
+    p2a = (
+        f"P2a (RTA): {sum(x['takeovers'] for x in rx)} take-overs, {len(margins)} braking margins, "
+        f"{sum(m < 0 for m in margins)} below 0, the smallest {fmt(min(margins, default=None))} "
+        f"after the TEB (d_fire {rx[0]['d_fire']:.3f} m); smallest clearance flown under the SC "
+        f"{fmt(min(clear, default=None))}"
+    )
+    p2b = (
+        f"P2b (RTA): {sum(x['handed_back'] for x in rx)} handed back in the central area, "
+        f"{sum(x['stopped_on_wall'] for x in rx)} braked to a stop before a wall and held"
+    )
+    ac = [r["ac"]["extra"] for r in inside if "ac" in r]
+    near = f"closest approach to a true wall: RTA {fmt(min(x['closest_approach'] for x in rx))}"
+    if ac:
+        near += f", explorer alone {fmt(min(x['closest_approach'] for x in ac))}"
+    return f"{p2a}\n{p2b}\n{near}"
+
 
 def mission_time(results: Sequence[EpisodeResult]) -> Mission:
     """Exploring time under the AC, mean over the episodes, in plant steps (no goal to reach)."""

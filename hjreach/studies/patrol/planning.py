@@ -33,7 +33,7 @@ from typing import Any
 import numpy as np
 
 from hjreach.errors import ConfigError
-from hjreach.studies.campaign import EpisodeResult, EpisodeSpec, episode_spec
+from hjreach.studies.campaign import STACKS, EpisodeResult, EpisodeSpec, episode_spec
 from hjreach.studies.patrol.battery import NOMINAL_DRAIN
 from hjreach.studies.patrol.campaign import (
     PATROL_KINDS,
@@ -92,6 +92,8 @@ class PlanSettings:
 
 class PlannerScenario(PatrolScenario):
     """The campaign scenario (`hjreach.studies.campaign.Scenario`) of the sampling planner."""
+
+    stacks = STACKS  # the RTA and unprotected stacks only: the SC alone never asks for a plan
 
     def __init__(
         self,
@@ -158,6 +160,38 @@ class PlannerScenario(PatrolScenario):
         c = plan_counts(trace, self.study.padding)
         extra = {**res.extra, "plans": c.to_dict(), "all_injected_dropped": c.all_injected_dropped}
         return replace(res, extra=extra), r, trace
+
+    def report(self, records: Sequence[Mapping[str, Any]]) -> str:
+        """The plans under the campaign table (`plans_report`), then the patrol stack's lines."""
+        return f"{plans_report(records)}\n{super().report(records)}"
+
+
+def plans_report(records: Sequence[Mapping[str, Any]]) -> str:
+    """Plans over all episodes: per stack produced, injected by bug, dropped by reason and failed
+    solves; for the RTA stack the episodes whose dropped plans are exactly the injected ones (the
+    contract drops every bad plan and no good one), for the unprotected one the bad plans flown."""
+    out = []
+    for st, name in (("rta", "RTA"), ("ac", "AC alone")):
+        ps = [r[st]["extra"]["plans"] for r in records if st in r]
+        if not ps:
+            continue
+        inj = {b: sum(p["injected"].get(b, 0) for p in ps) for b in PLANNER_BUGS}
+        drop = {q: sum(p["dropped"].get(q, 0) for p in ps) for q in REASONS}
+        line = (
+            f"plans ({name}, {len(ps)} ep): {sum(p['produced'] for p in ps)} produced, "
+            f"{sum(inj.values())} injected ({', '.join(f'{b} {c}' for b, c in inj.items())}), "
+            f"{sum(drop.values())} dropped ({', '.join(f'{q} {c}' for q, c in drop.items() if c) or 'none'}), "
+            f"{sum(p['failed'] for p in ps)} failed solves"
+        )
+        if st == "rta":
+            exact = sum(
+                bool(r["rta"]["extra"]["all_injected_dropped"]) for r in records if "rta" in r
+            )
+            line += f"; dropped exactly the injected ones in {exact}/{len(ps)} episodes"
+        else:
+            line += f"; {sum(inj.values()) - sum(drop.values())} bad plans passed on unchecked"
+        out.append(line)
+    return "\n".join(out)
 
 
 def make_planner_scenario(
