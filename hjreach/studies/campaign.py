@@ -376,7 +376,7 @@ def run_one(
     spec = episode_spec(scenario, campaign_seed, episode_id)
     line = spec.to_dict()
     if base is not None:
-        mine = {k: base[k] for k in line}
+        mine = {k: base.get(k) for k in line}
         if mine != json.loads(json.dumps(line)):
             raise HjreachError(
                 f"episode {episode_id}: its stored draw differs from the one this code makes "
