@@ -102,12 +102,8 @@ def _count(name: str):
 
 
 def _stacks(text: str) -> tuple[str, ...]:
-    """`--stacks rta,ac,sc`: a comma-separated list of campaign stacks (no jax import here)."""
-    names = tuple(t.strip() for t in text.split(",") if t.strip())
-    bad = [n for n in names if n not in ("rta", "ac", "sc")]
-    if not names or bad:
-        raise argparse.ArgumentTypeError(f"--stacks must list some of rta,ac,sc, got {text!r}")
-    return names
+    """`--stacks rta,ac,sc` -> its names; `CampaignConfig` refuses an unknown or empty list."""
+    return tuple(t.strip() for t in text.split(",") if t.strip())
 
 
 def _parse_sets(model: str, items: Sequence[str], defaults: dict) -> dict:

@@ -381,3 +381,13 @@ def test_check_full_reaches_the_fuller_search_or_says_there_is_none(monkeypatch)
         rc, out, _ = run(["check", quad, *argv])
         assert rc == 0 and f"full={want}" in out and "note:" not in out
     assert seen == [False, True]
+
+
+@pytest.mark.parametrize("stacks", ["rta,ghost", ",", "sc,"])
+def test_campaign_stacks_are_checked_by_the_campaign_config(stacks, tmp_path):
+    """`--stacks` is only split by the parser; the one check (`CampaignConfig`) names the option,
+    and a list the scenario does not run (mountaincar has no SC alone) is refused before any run."""
+    out = tmp_path / "c.jsonl"
+    rc, _, err = run(["campaign", "mountaincar", "--episodes", 1, "--stacks", stacks, "--out", out])
+    assert rc == 2 and ("--stacks" in err or "runs the stacks" in err), err
+    assert not out.exists()

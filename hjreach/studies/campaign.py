@@ -812,7 +812,7 @@ def main(args: argparse.Namespace) -> int:
         out=Path(args.out),
         scenario_kwargs=kwargs,
         progress=not getattr(args, "quiet", False),
-        stacks=tuple(getattr(args, "stacks", None) or STACKS),
+        stacks=STACKS if getattr(args, "stacks", None) is None else args.stacks,
     )
     if getattr(args, "replay", None) is not None:
         line = replay(
