@@ -198,11 +198,6 @@ def check_stack(stack: str, supported: Sequence[str] = STACKS) -> None:
         )
 
 
-def scenario_stacks(scenario: Any) -> tuple[str, ...]:
-    """The stacks a scenario runs: its ``stacks`` attribute, else `STACKS`."""
-    return tuple(getattr(scenario, "stacks", STACKS))
-
-
 def result_from_trace(
     stack: str,
     outcome: str,
@@ -454,15 +449,15 @@ def _truncate_partial_line(path: Path) -> None:
             path.write_bytes(data[: data.rfind(b"\n") + 1])
 
 
-def _compact(path: Path, header: dict[str, Any]) -> None:
-    """Rewrite a results file with one line per episode (the last: a line that added stacks to an
-    episode supersedes the one before it), atomically; a file with no superseded line is kept."""
+def _compact(path: Path, done: Mapping[int, dict[str, Any]]) -> None:
+    """Rewrite a results file as `done` (its episodes' last lines: a line that added stacks to an
+    episode supersedes the one before it), one line per episode, atomically; a file with no
+    superseded line is kept."""
     if not path.exists():
         return
-    raw = [ln for ln in path.read_text().split("\n")[:-1] if ln.strip()]
-    done = read_results(path, header)
-    if len(raw) == len(done):
-        return
+    with open(path) as fh:
+        if sum(1 for ln in fh if ln.strip()) == len(done):
+            return
     tmp = path.with_name(path.name + ".compact")
     tmp.write_text("".join(json.dumps(done[i], separators=(",", ":")) + "\n" for i in sorted(done)))
     tmp.replace(path)
@@ -678,7 +673,7 @@ def run_campaign(config: CampaignConfig) -> Summary:
     scenario = make_scenario(config.scenario, config.scenario_kwargs)
     header = _header(scenario, config)
     out = config.out
-    supported = scenario_stacks(scenario)
+    supported = tuple(getattr(scenario, "stacks", STACKS))
     for st in config.stacks:
         check_stack(st, supported)
     done = read_results(out, header)
@@ -747,7 +742,7 @@ def run_campaign(config: CampaignConfig) -> Summary:
                         raise
         finally:
             bar.close()
-    _compact(out, header)
+    _compact(out, done)
     sel = [done[i] for i in range(config.episodes) if i in done]
     summary = summarize(
         sel,
