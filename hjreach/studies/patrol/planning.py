@@ -37,6 +37,7 @@ from hjreach.studies.campaign import STACKS, EpisodeResult, EpisodeSpec, episode
 from hjreach.studies.patrol.battery import NOMINAL_DRAIN
 from hjreach.studies.patrol.campaign import (
     PATROL_KINDS,
+    STACK_NAMES,
     Injection,
     PatrolScenario,
     Settings,
@@ -171,7 +172,8 @@ def plans_report(records: Sequence[Mapping[str, Any]]) -> str:
     solves; for the RTA stack the episodes whose dropped plans are exactly the injected ones (the
     contract drops every bad plan and no good one), for the unprotected one the bad plans flown."""
     out = []
-    for st, name in (("rta", "RTA"), ("ac", "AC alone")):
+    for st in STACKS:
+        name = STACK_NAMES[st]
         ps = [r[st]["extra"]["plans"] for r in records if st in r]
         if not ps:
             continue
