@@ -54,16 +54,21 @@ def _explore(margins, clear, near, back=0, stop=0):
 def test_exploration_report_counts_a_negative_braking_margin():
     recs = [
         {
-            "rta": {"extra": _explore([0.4, 1.2], 1.5, 1.5, back=2)},
-            "ac": {"extra": _explore([], None, 0.0)},
+            "rta": {"contained": 0, "extra": _explore([0.4, 1.2], 1.5, 1.5, back=2)},
+            "ac": {"contained": 0, "extra": _explore([], None, 0.0)},
         },
-        {"rta": {"extra": _explore([-0.05], 0.9, 0.9, stop=1)}},
-        {"assumptions": False, "rta": {"extra": _explore([-3.0], 0.1, 0.1)}},  # outside: left out
+        {"rta": {"contained": 0, "extra": _explore([-0.05], 0.9, 0.9, stop=1)}},
+        # open at the horizon: one held from an AC out of contract, one on the way back
+        {"rta": {"contained": 3, "extra": _explore([0.5], 1.0, 1.0)}},
+        {"rta": {"contained": 0, "extra": _explore([0.7, 0.8], 1.1, 1.1, back=1)}},
+        {"assumptions": False, "rta": {"contained": 0, "extra": _explore([-3.0], 0.1, 0.1)}},
     ]
     p2a, p2b, near = exploration_report(recs).splitlines()
-    assert "3 take-overs, 3 braking margins, 1 below 0, the smallest -0.050 m" in p2a
+    assert "6 take-overs, 6 braking margins, 1 below 0, the smallest -0.050 m" in p2a
     assert "under the SC 0.900 m" in p2a
-    assert "2 handed back" in p2b and "1 braked to a stop" in p2b
+    assert "3 handed back" in p2b and "1 braked to a stop" in p2b
+    assert "2 open at the horizon: 1 held from an AC whose output" in p2b
+    assert "1 on the way back" in p2b
     assert near.endswith("RTA 0.900 m, explorer alone 0.000 m")
 
 

@@ -91,6 +91,17 @@ def test_tiny_campaign_rta_safe_ac_hits_a_wall_and_p2a_holds(tmp_path):
         if x["takeovers"]:
             assert x["min_sc_clearance"] > 0
     assert takeovers >= 1
+    # P2b past the horizon: the take-overs the 11 s horizon cut are handed back when flown on
+    from hjreach.studies.patrol.exploration import fly_on, make_scenario, open_takeovers
+
+    _held, back = open_takeovers(eps)
+    assert back >= 1  # these two episodes end with the SC on its way back
+    rows = fly_on(make_scenario(horizon=11.0), eps, 40.0)
+    assert sum(r.open_at_horizon for r in rows) == back
+    assert sum(r.handed_back for r in rows) == back
+    assert all(r.collisions == 0 and r.phi_safe_exits == 0 for r in rows)
+    with pytest.raises(ConfigError, match="past the campaign's horizon"):
+        fly_on(make_scenario(horizon=11.0), eps, 11.0)
 
 
 def test_an_injection_survives_its_json_form():

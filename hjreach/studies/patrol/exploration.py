@@ -21,15 +21,16 @@ true walls, minus the TEB) and ``min_sc_clearance`` (the flown clearance while t
 from __future__ import annotations
 
 import argparse
+import json
 import math
 from collections.abc import Mapping, Sequence
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from hjreach.errors import ConfigError
+from hjreach.errors import ConfigError, HjreachError
 from hjreach.studies.campaign import (
     EpisodeResult,
     EpisodeSpec,
@@ -260,15 +261,118 @@ def report(records: Sequence[Mapping[str, Any]]) -> str:
         f"after the TEB (d_fire {rx[0]['d_fire']:.3f} m); smallest clearance flown under the SC "
         f"{fmt(min(clear, default=None))}"
     )
+    held, back = open_takeovers(inside)
+    horizon = inside[0].get("campaign", {}).get("identity", {}).get("settings", {}).get("horizon")
+    at = f"the {horizon:g} s horizon" if horizon else "the horizon"
     p2b = (
         f"P2b (RTA): {sum(x['handed_back'] for x in rx)} handed back in the central area, "
-        f"{sum(x['stopped_on_wall'] for x in rx)} braked to a stop before a wall and held"
+        f"{sum(x['stopped_on_wall'] for x in rx)} braked to a stop before a wall and held; "
+        f"{held + back} open at {at}: {held} held from an AC whose output stays out of "
+        f"contract (contained faults), {back} on the way back (`--fly-on` flies them on)"
     )
     ac = [r["ac"]["extra"] for r in inside if "ac" in r]
     near = f"closest approach to a true wall: RTA {fmt(min(x['closest_approach'] for x in rx))}"
     if ac:
         near += f", explorer alone {fmt(min(x['closest_approach'] for x in ac))}"
     return f"{p2a}\n{p2b}\n{near}"
+
+
+def _open(x: Mapping[str, Any]) -> int:
+    return int(x["takeovers"] - x["handed_back"] - x["stopped_on_wall"])
+
+
+def open_takeovers(records: Sequence[Mapping[str, Any]]) -> tuple[int, int]:
+    """(held, on the way back): the RTA stack's take-overs still open at the horizon, split by
+    whether the episode had a contained fault (an AC publishing out of contract, whose topic the
+    DM treats as unknown and so never hands back to) or not (the SC still flying back)."""
+    held = back = 0
+    for r in records:
+        n = _open(r["rta"]["extra"])
+        if r["rta"]["contained"]:
+            held += n
+        else:
+            back += n
+    return held, back
+
+
+@dataclass(frozen=True)
+class FlyOn:
+    """One episode's RTA run flown on past the campaign's horizon (`fly_on`)."""
+
+    episode: int
+    kind: str
+    open_at_horizon: int  # take-overs open at the campaign's horizon
+    handed_back: int  # of those, handed back by the longer horizon
+    last_handback: float | None  # the latest of those hand-backs, s after the campaign's horizon
+    collisions: int
+    phi_safe_exits: int
+
+
+def fly_on(
+    scenario: ExplorationScenario,
+    records: Sequence[Mapping[str, Any]],
+    horizon: float,
+    sample: int | None = None,
+) -> list[FlyOn]:
+    """Re-fly the RTA stack of the episodes whose take-overs were open at the campaign's horizon
+    without a contained fault, to `horizon` (every `sample`-th such episode when given), and
+    report which of those take-overs the DM hands back: P2b for the SC episodes the campaign cut."""
+    from hjreach.studies.campaign import episode_spec
+
+    h0 = scenario.settings.horizon
+    if not horizon > h0:
+        raise ConfigError(
+            "--fly-on", f"must be past the campaign's horizon {h0:g} s, got {horizon}"
+        )
+    todo = [
+        r
+        for r in records
+        if r.get("assumptions", True)
+        and "rta" in r
+        and not r["rta"]["contained"]
+        and _open(r["rta"]["extra"]) > 0
+    ]
+    if sample:
+        todo = todo[:: int(sample)]
+    ident = json.loads(json.dumps(scenario.identity()))
+    out = []
+    for r in todo:
+        if r["campaign"]["identity"] != ident:
+            raise HjreachError(
+                f"episode {r['id']} was run by another exploration campaign "
+                f"{r['campaign']['identity']}; this scenario is {ident}"
+            )
+        spec = episode_spec(scenario, int(r["campaign"]["seed"]), int(r["id"]))
+        if list(spec.start) != list(r["start"]) or spec.extra["walls"] != r["extra"]["walls"]:
+            raise HjreachError(f"episode {r['id']}: its stored draw differs from this code's")
+        res, _ = scenario.study.run(replace(scenario.run_spec(spec, "rta"), horizon=horizon))
+        cut = [e for e in res.sc_episodes if e[0] < h0 and not (e[2] and e[1] <= h0)]
+        back = [e[1] - h0 for e in cut if e[2]]
+        out.append(
+            FlyOn(
+                int(r["id"]),
+                str(r["fault"]["kind"]),
+                len(cut),
+                len(back),
+                max(back) if back else None,
+                res.collisions,
+                res.phi_safe_exits,
+            )
+        )
+    return out
+
+
+def fly_on_summary(rows: Sequence[FlyOn], h0: float, horizon: float) -> str:
+    n = sum(x.open_at_horizon for x in rows)
+    b = sum(x.handed_back for x in rows)
+    last = max((x.last_handback for x in rows if x.last_handback is not None), default=None)
+    tail = "" if last is None else f", the last {last:.1f} s after it"
+    return (
+        f"fly-on to {horizon:g} s of {len(rows)} episodes: {n} take-overs open at the {h0:g} s "
+        f"horizon, {b} handed back in the central area{tail}, {n - b} still open; "
+        f"{sum(x.collisions for x in rows)} collisions, {sum(x.phi_safe_exits for x in rows)} "
+        "exits from φ_safe over the longer flights"
+    )
 
 
 def mission_time(results: Sequence[EpisodeResult]) -> Mission:
@@ -364,8 +468,33 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--artifact", default=None)
     ap.add_argument("--out", default="exploration_rta.png")
+    ap.add_argument(
+        "--fly-on",
+        type=float,
+        metavar="SECONDS",
+        help="with --results: re-fly the RTA episodes whose take-overs were open at the "
+        "campaign's horizon (no contained fault) to SECONDS, and count their hand-backs",
+    )
+    ap.add_argument("--results", help="a campaign results file (JSON lines), for --fly-on")
+    ap.add_argument("--sample", type=int, help="with --fly-on: every SAMPLE-th such episode")
     a = ap.parse_args(argv)
     scen = make_scenario(a.artifact, a.horizon)
+    if a.fly_on is not None:
+        if not a.results:
+            raise ConfigError("--fly-on", "needs --results FILE (a campaign's results)")
+        from hjreach.studies.campaign import read_results
+
+        recs = [v for _, v in sorted(read_results(Path(a.results)).items())]
+        rows = fly_on(scen, recs, a.fly_on, a.sample)
+        print("ep kind       open back  last_s coll exits")
+        for x in rows:
+            last = "      -" if x.last_handback is None else f"{x.last_handback:7.1f}"
+            print(
+                f"{x.episode:>2} {x.kind:<10} {x.open_at_horizon:>4} {x.handed_back:>4} {last} "
+                f"{x.collisions:>4} {x.phi_safe_exits:>5}"
+            )
+        print(fly_on_summary(rows, scen.settings.horizon, a.fly_on))
+        return 0
     geo = scen.study.geo
     print(
         f"d_fire = v_max*2Δ + v_max²/(2a) + TEB = {scen.study.cfg.v_max}*{2 * geo.delta:g} + "

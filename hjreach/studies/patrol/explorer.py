@@ -388,6 +388,7 @@ class RunResult:
     trajectory: np.ndarray
     switch_points: list[tuple[float, float, str]]
     walls_sensed: Walls
+    sc_episodes: tuple[tuple[float, float, bool], ...] = ()  # (t_start, t_end, handed_back)
 
 
 class ExplorationStudy:
@@ -603,6 +604,9 @@ class ExplorationStudy:
             trajectory=traj,
             switch_points=points,
             walls_sensed=tuple(tuple(float(c) for c in walls[k]) for k in sensed),
+            sc_episodes=tuple(
+                (float(e["t_start"]), float(e["t_end"]), bool(e["handed_back"])) for e in eps
+            ),
         )
 
 
