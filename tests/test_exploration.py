@@ -104,6 +104,21 @@ def test_tiny_campaign_rta_safe_ac_hits_a_wall_and_p2a_holds(tmp_path):
         fly_on(make_scenario(horizon=11.0), eps, 11.0)
 
 
+def test_fly_on_refuses_a_record_of_another_campaign():
+    from hjreach.errors import HjreachError
+    from hjreach.studies.patrol.exploration import fly_on, make_scenario
+
+    scen = make_scenario(horizon=11.0)
+    other = {**json.loads(json.dumps(scen.identity())), "config": {"v_max": 9.0}}
+    rec = {
+        "campaign": {"scenario": "exploration", "seed": 0, "identity": other},
+        "id": 0,
+        "rta": {"contained": 0, "extra": {"takeovers": 1, "handed_back": 0, "stopped_on_wall": 0}},
+    }
+    with pytest.raises(HjreachError, match="another exploration campaign"):
+        fly_on(scen, [rec], 30.0)
+
+
 def test_an_injection_survives_its_json_form():
     from hjreach.studies.patrol.exploration import Injection
     from hjreach.studies.patrol.explorer import ACFault
