@@ -358,6 +358,17 @@ def episode_spec(scenario: Scenario, campaign_seed: int, episode_id: int) -> Epi
     return scenario.sample_episode(episode_id, seed, np.random.default_rng(seed))
 
 
+def check_stored_draw(spec: EpisodeSpec, stored: Mapping[str, Any]) -> None:
+    """Refuse an episode's stored line whose draw (start, fault, extra, ...) is not the one this
+    code makes from the same seed: results from another version of the scenario's sampling."""
+    line = spec.to_dict()
+    if {k: stored.get(k) for k in line} != json.loads(json.dumps(line)):
+        raise HjreachError(
+            f"episode {spec.episode_id}: its stored draw differs from the one this code makes "
+            "(the scenario's sampling changed; use another --out)"
+        )
+
+
 def run_one(
     scenario: Scenario,
     campaign_seed: int,
@@ -371,12 +382,7 @@ def run_one(
     spec = episode_spec(scenario, campaign_seed, episode_id)
     line = spec.to_dict()
     if base is not None:
-        mine = {k: base.get(k) for k in line}
-        if mine != json.loads(json.dumps(line)):
-            raise HjreachError(
-                f"episode {episode_id}: its stored draw differs from the one this code makes "
-                "(the scenario's sampling changed; use another --out)"
-            )
+        check_stored_draw(spec, base)
         line = {k: v for k, v in base.items() if k not in ("campaign", "wall_s")}
     for stack in stacks:
         line[stack] = scenario.run_episode(spec, stack).to_dict()

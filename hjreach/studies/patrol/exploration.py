@@ -239,15 +239,16 @@ class ExplorationScenario:
 
     def report(self, records: Sequence[Mapping[str, Any]]) -> str:
         """The study's lines under the campaign table (`report`)."""
-        return report(records)
+        return report(records, self.settings.horizon)
 
 
-def report(records: Sequence[Mapping[str, Any]]) -> str:
+def report(records: Sequence[Mapping[str, Any]], horizon: float | None = None) -> str:
     """The study's own lines under the campaign table, over the episodes within the assumptions:
     P2a of the RTA stack (every take-over's braking margin: the SC's braking reference from the
     take-over state keeps at least the TEB from every true wall when the margin is >= 0; the
     clearance flown while the SC held control), P2b (take-overs handed back in the central area,
-    or braked to a stop before a wall and held there), and the closest approach of both stacks."""
+    or braked to a stop before a wall and held there; those still open at the campaign's `horizon`
+    split by `open_takeovers`), and the closest approach of both stacks."""
     inside = [r for r in records if r.get("assumptions", True) and "rta" in r]
     if not inside:
         return "no episode within the assumptions yet"
@@ -262,8 +263,7 @@ def report(records: Sequence[Mapping[str, Any]]) -> str:
         f"{fmt(min(clear, default=None))}"
     )
     held, back = open_takeovers(inside)
-    horizon = inside[0].get("campaign", {}).get("identity", {}).get("settings", {}).get("horizon")
-    at = f"the {horizon:g} s horizon" if horizon else "the horizon"
+    at = "the horizon" if horizon is None else f"the {horizon:g} s horizon"
     p2b = (
         f"P2b (RTA): {sum(x['handed_back'] for x in rx)} handed back in the central area, "
         f"{sum(x['stopped_on_wall'] for x in rx)} braked to a stop before a wall and held; "
@@ -317,7 +317,7 @@ def fly_on(
     """Re-fly the RTA stack of the episodes whose take-overs were open at the campaign's horizon
     without a contained fault, to `horizon` (every `sample`-th such episode when given), and
     report which of those take-overs the DM hands back: P2b for the SC episodes the campaign cut."""
-    from hjreach.studies.campaign import episode_spec
+    from hjreach.studies.campaign import check_stored_draw, episode_spec
 
     h0 = scenario.settings.horizon
     if not horizon > h0:
@@ -343,8 +343,7 @@ def fly_on(
                 f"{r['campaign']['identity']}; this scenario is {ident}"
             )
         spec = episode_spec(scenario, int(r["campaign"]["seed"]), int(r["id"]))
-        if list(spec.start) != list(r["start"]) or spec.extra["walls"] != r["extra"]["walls"]:
-            raise HjreachError(f"episode {r['id']}: its stored draw differs from this code's")
+        check_stored_draw(spec, r)
         res, _ = scenario.study.run(replace(scenario.run_spec(spec, "rta"), horizon=horizon))
         cut = [e for e in res.sc_episodes if e[0] < h0 and not (e[2] and e[1] <= h0)]
         back = [e[1] - h0 for e in cut if e[2]]
