@@ -16,6 +16,17 @@ Measured figures: benchmarks/README.md, "quad_teb_refinement.py".
     python benchmarks/quad_teb_refinement.py --grids 25,25,13,17 33,33,17,23 41,41,21,29
     python benchmarks/quad_teb_refinement.py --scheme eno2         # the scheme the presets had
     python benchmarks/quad_teb_refinement.py --grids 21,21,21,21 31,31,31,31 --uncapped
+    python benchmarks/quad_teb_refinement.py --scheme eno2 --horizons 5,10 --grids 25,25,13,17 33,33,17,23
+
+``--horizons T1,T2,..``: instead of running each grid until its interior rate has stopped, solve
+every grid to the same fixed horizons and give the figures and extrapolations per horizon. The
+stopping time of the rate test moves from grid to grid, and the discrete max-cost solution keeps
+creeping long after it (numerical dissipation fills the well of V: at 29 x 29 x 15 x 21 ENO2
+sqrt(c) is 0.80 m at the stop, 0.85 m at tau = 60 s), so only a fixed horizon refines one
+quantity; two horizons whose grid limits agree show that the continuous value has stopped rising.
+``--warm`` (with ``--horizons``): each grid starts from the previous grid's last table,
+interpolated (and raised to the cost), instead of from the cost: the discrete max-cost problem
+has more than one steady state, and this shows which one a start reaches.
 """
 
 from __future__ import annotations
@@ -37,7 +48,12 @@ def one(
     scheme: str,
     tol: float | None = None,
     capped: bool = True,
-) -> dict:
+    horizons: tuple[float, ...] = (),
+    start=None,
+) -> tuple[list[dict], tuple]:
+    """The study's figures for one grid: one row (the solve run until its rate test stops), or one
+    row per fixed horizon in ``horizons``; and (grid, last table). ``start`` (grid, table): a
+    coarser solve's table to start the fixed-horizon solve from (interpolated, at least the cost)."""
     import numpy as np
 
     from synth.quad10d.config import (
@@ -68,34 +84,59 @@ def one(
         shape,
         (p["track_x_range"], p["track_v_range"], p["track_theta_range"], p["track_omega_range"]),
     )
+    model = models(p)[0]
     t0 = time.perf_counter()
-    sol = _max_cost(models(p)[0], g, p, scheme, False, capped=capped)
+    if horizons:
+        from hjreach.solver import solve
+        from synth.quad10d.tracking import max_cost_problem
+
+        l, settings = max_cost_problem(g, scheme, capped=capped)
+        v0 = l
+        if start is not None:
+            g0, t0_table = start
+            at = np.clip(g.states.reshape(-1, g.ndim), g0.lo, g0.hi)
+            v0 = np.maximum(np.asarray(g0.interpolate(t0_table, at), float).reshape(g.shape), l)
+        sol = solve(model, g, v0, [0.0, *horizons], kind="max_cost", settings=settings, cost=l)
+        tables = [(float(t), np.asarray(v, float)) for t, v in zip(sol.times[1:], sol.values[1:])]
+        status = {"converged": None, "residual": None, "steps": None}
+    else:
+        sol = _max_cost(model, g, p, scheme, False, capped=capped)
+        tables = [(float(sol.times[-1]), np.asarray(sol.final, float))]
+        status = {
+            "converged": bool(sol.converged),
+            "residual": float(sol.residual),
+            "steps": int(sol.steps),
+        }
     wall = time.perf_counter() - t0
-    v = np.asarray(sol.final, float)
-    c, arg = handover_level(g, v, handover_set(p))
     tracked = attitude_nodes(g, tracked_attitudes(p))
-    hold = hold_allowance(models(p)[0], g, v, c, cfg.sc_period, tracked)
-    # the shipped TEB, as synth.quad10d.tracking.solve_tracking derives it from this table
     f = p["teb_hold_factor"]
-    level, ship_hold = _smooth_and_hold(
-        models(p)[0], g, v, c, p["smooth_teb_xy"], f, cfg.sc_period, tracked
-    )
-    return {
-        "shape": list(shape),
-        "tau": float(sol.times[-1]),
-        "converged": bool(sol.converged),
-        "residual": float(sol.residual),
-        "steps": int(sol.steps),
-        "v_max": float(v.max()),
-        "wall_s": wall,
-        "c": c,
-        "sqrt_c": math.sqrt(c),
-        "hold": hold,
-        "teb": math.sqrt(c + hold),
-        "ship_hold": ship_hold,
-        "teb_shipped": teb_from_level(level, ship_hold, f),
-        "argmax": arg,
-    }
+    rows = []
+    for tau, v in tables:
+        c, arg = handover_level(g, v, handover_set(p))
+        hold = hold_allowance(model, g, v, c, cfg.sc_period, tracked)
+        # the shipped TEB, as synth.quad10d.tracking.solve_tracking derives it from this table
+        level, ship_hold = _smooth_and_hold(
+            model, g, v, c, p["smooth_teb_xy"], f, cfg.sc_period, tracked
+        )
+        rows.append(
+            {
+                "shape": list(shape),
+                "tau": tau,
+                **status,
+                "v_max": float(v.max()),
+                "v_origin": float(g.interpolate(v, np.zeros((1, 4)))[0]),
+                "wall_s": wall,
+                "c": c,
+                "sqrt_c": math.sqrt(c),
+                "hold": hold,
+                "teb": math.sqrt(c + hold),
+                "ship_hold": ship_hold,
+                "teb_shipped": teb_from_level(level, ship_hold, f),
+                "hold_factor": f,
+                "argmax": arg,
+            }
+        )
+    return rows, (g, tables[-1][1])
 
 
 def richardson(h: list[float], f: list[float]) -> tuple[float, float]:
@@ -135,6 +176,16 @@ def main() -> None:
     ap.add_argument(
         "--scheme", default=None, help="tracking scheme (default: the 'default' preset's)"
     )
+    ap.add_argument(
+        "--horizons",
+        default=None,
+        help="comma-separated fixed horizons (s): solve every grid to these instead of its stop",
+    )
+    ap.add_argument(
+        "--warm",
+        action="store_true",
+        help="start each grid from the previous grid's last table (with --horizons)",
+    )
     args = ap.parse_args()
     if args.scheme is None:
         from synth.quad10d.config import PRESETS
@@ -143,30 +194,71 @@ def main() -> None:
     print(
         f"tracking scheme {args.scheme}, cost {'x_r^2' if args.uncapped else 'capped'}", flush=True
     )
-    rows = []
+    horizons = tuple(float(t) for t in args.horizons.split(",")) if args.horizons else ()
+    if args.warm and not horizons:
+        ap.error("--warm needs --horizons")
+    groups: dict[str, list[dict]] = {}
+    last = None
     for s in args.grids:
         shape = tuple(int(v) for v in s.split(","))
-        r = one(shape, args.max_time, args.scheme, args.tol, not args.uncapped)
-        rows.append(r)
-        print(
-            f"{'x'.join(map(str, shape)):>14}  tau {r['tau']:6.2f} s  converged {r['converged']!s:5}  "
-            f"residual {r['residual']:.2e}  {r['wall_s']:7.1f} s  sqrt(c) {r['sqrt_c']:.4f} m  "
-            f"sqrt(c + hold) {r['teb']:.4f} m  shipped TEB {r['teb_shipped']:.4f} m  "
-            f"argmax {r['argmax']}",
-            flush=True,
+        rows, end = one(
+            shape,
+            args.max_time,
+            args.scheme,
+            args.tol,
+            not args.uncapped,
+            horizons,
+            last if args.warm else None,
         )
-        print("ROW " + json.dumps(r), flush=True)
-    if len(rows) >= 2:
-        (ha, fa), (hb, fb) = ((1.0 / (r["shape"][0] - 1), r) for r in rows[-2:])
-        for key in ("sqrt_c", "teb", "teb_shipped"):
-            f0 = fb[key] - (fa[key] - fb[key]) * hb / (ha - hb)
-            print(f"order-1 extrapolation of {key} from the two finest grids: {f0:.4f} m")
-    if len(rows) >= 3:
-        h = [1.0 / (r["shape"][0] - 1) for r in rows[-3:]]
-        for key in ("sqrt_c", "teb", "teb_shipped"):
-            f0, order = richardson(h, [r[key] for r in rows[-3:]])
+        last = end
+        for r in rows:
+            stop = (
+                f"converged {r['converged']!s:5}  residual {r['residual']:.2e}"
+                if r["converged"] is not None
+                else "fixed horizon"
+            )
             print(
-                f"Richardson {key} from the three finest grids: {f0:.4f} m (observed order {order:.2f})"
+                f"{'x'.join(map(str, shape)):>14}  tau {r['tau']:6.2f} s  {stop}  "
+                f"{r['wall_s']:7.1f} s  sqrt(c) {r['sqrt_c']:.4f} m  V(0) {r['v_origin']:.4f} m^2  "
+                f"sqrt(c + hold) {r['teb']:.4f} m  shipped TEB {r['teb_shipped']:.4f} m  "
+                f"argmax {r['argmax']}",
+                flush=True,
+            )
+            print("ROW " + json.dumps(r), flush=True)
+            groups.setdefault(f"tau = {r['tau']:g} s" if horizons else "at the stop", []).append(r)
+    for name, rows in groups.items():
+        extrapolate(rows, name)
+
+
+def extrapolate(rows: list[dict], name: str) -> None:
+    """Print the order-1 and Richardson extrapolations of one group of rows (coarse to fine), of
+    sqrt(c), sqrt(c + hold) and the shipped TEB, and of c and the shipped hold apart: c falls
+    under refinement while the hold (a largest secant slope) need not, so their sum need not
+    converge monotonically even where each part does."""
+    h = [1.0 / (r["shape"][0] - 1) for r in rows]
+    keys = ("sqrt_c", "teb", "teb_shipped", "c", "ship_hold")
+    if len(rows) >= 2:
+        order1 = {}
+        for key in keys:
+            fa, fb = rows[-2][key], rows[-1][key]
+            order1[key] = fb - (fa - fb) * h[-1] / (h[-2] - h[-1])
+            print(
+                f"{name}: order-1 extrapolation of {key} from the two finest grids: {order1[key]:.4f}"
+            )
+    if len(rows) >= 3:
+        rich = {}
+        for key in keys:
+            rich[key], order = richardson(h[-3:], [r[key] for r in rows[-3:]])
+            print(
+                f"{name}: Richardson {key} from the three finest grids: {rich[key]:.4f} "
+                f"(observed order {order:.2f})"
+            )
+        f1 = rows[-1]["hold_factor"] + 1.0
+        if math.isfinite(rich["c"]):
+            print(
+                f"{name}: TEB from Richardson c and the finest grid's hold: "
+                f"sqrt({rich['c']:.4f} + {f1:g} x {rows[-1]['ship_hold']:.4f}) = "
+                f"{math.sqrt(rich['c'] + f1 * rows[-1]['ship_hold']):.4f} m"
             )
 
 

@@ -54,6 +54,17 @@ def _track_grid(shape, halfwidths):
     return Grid(tuple(-v for v in h), h, tuple(shape))
 
 
+def max_cost_problem(grid, scheme: str, *, capped: bool = True):
+    """(cost, settings) of the tracking max-cost solves (`_max_cost`): x_r^2, capped at
+    (0.8 x_range)^2 unless ``capped=False``; ``scheme`` with zero-slope ghost cells in float32."""
+    import dataclasses
+
+    l = grid.states[..., 0] ** 2
+    if capped:
+        l = np.minimum(l, (0.8 * grid.hi[0]) ** 2)
+    return l, dataclasses.replace(_settings(scheme), boundary="constant", dtype="float32")
+
+
 def _max_cost(model, grid, p: dict, scheme: str, progress: bool, *, capped: bool = True):
     """Converged FaSTrack value V = opt sup_t x_r^2 with the cost capped at (0.8 x_range)^2
     (``capped=False``: the plain x_r^2).
@@ -75,14 +86,9 @@ def _max_cost(model, grid, p: dict, scheme: str, progress: bool, *, capped: bool
     (`solve_to_convergence`); ``track_max_time`` is only a safeguard, and a solve that reaches it
     reports ``converged=False``.
     """
-    import dataclasses
-
     from hjreach.solver import solve_to_convergence
 
-    l = grid.states[..., 0] ** 2
-    if capped:
-        l = np.minimum(l, (0.8 * grid.hi[0]) ** 2)
-    settings = dataclasses.replace(_settings(scheme), boundary="constant", dtype="float32")
+    l, settings = max_cost_problem(grid, scheme, capped=capped)
     return solve_to_convergence(
         model,
         grid,
