@@ -1,0 +1,92 @@
+"""A/B of the WENO5 derivative pair: today's `hjreach.solver.upwind.weno5` against a form that
+computes the smoothness indicators and weights once per five-difference window.
+
+The left-biased derivative at node i + 1 and the right-biased one at node i read the same five
+differences d_{i-2..i+2}, reversed, and their three smoothness indicators are the same three
+numbers (beta_1 of one side is beta_3 of the other). The shared form evaluates the indicators and
+both weighted sums per window, then slices left and right out of them: in exact arithmetic the
+same scheme, with about 40 of the 137 flop per axis saved if XLA keeps the window arrays. Prints
+the largest relative difference per axis (float32 rounding) and the median time of the four axes'
+pairs, jitted, each form timed alternately.
+
+    python benchmarks/weno5_shared_window.py                 # 31^4, the quad problem's size
+    python benchmarks/weno5_shared_window.py 101 101 101     # Air3D's
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+import time
+
+os.environ.setdefault("JAX_PLATFORMS", "cpu")
+
+
+def weno5_shared(padded, axis: int, dx: float):
+    """(left, right) as `weno5`, with the indicators and weights computed once per window."""
+    from hjreach.solver.upwind import WENO_EPS, _diffs, _shift
+
+    n = padded.shape[axis] - 6
+    d = _diffs(padded, axis, dx)
+    v1, v2, v3, v4, v5 = (_shift(d, axis, k, n + 1) for k in range(5))  # window w: d_{w..w+4}
+    s1 = (13 / 12) * (v1 - 2 * v2 + v3) ** 2 + 0.25 * (v1 - 4 * v2 + 3 * v3) ** 2
+    s2 = (13 / 12) * (v2 - 2 * v3 + v4) ** 2 + 0.25 * (v2 - v4) ** 2
+    s3 = (13 / 12) * (v3 - 2 * v4 + v5) ** 2 + 0.25 * (3 * v3 - 4 * v4 + v5) ** 2
+    q1, q2, q3 = (1.0 / (s + WENO_EPS) ** 2 for s in (s1, s2, s3))
+    a1, a2, a3 = 0.1 * q1, 0.6 * q2, 0.3 * q3  # left-biased, node w
+    left = (
+        a1 * (v1 / 3 - 7 * v2 / 6 + 11 * v3 / 6)
+        + a2 * (-v2 / 6 + 5 * v3 / 6 + v4 / 3)
+        + a3 * (v3 / 3 + 5 * v4 / 6 - v5 / 6)
+    ) / (a1 + a2 + a3)
+    b1, b2, b3 = 0.1 * q3, 0.6 * q2, 0.3 * q1  # right-biased, node w - 1 (the window reversed)
+    right = (
+        b1 * (v5 / 3 - 7 * v4 / 6 + 11 * v3 / 6)
+        + b2 * (-v4 / 6 + 5 * v3 / 6 + v2 / 3)
+        + b3 * (v3 / 3 + 5 * v2 / 6 - v1 / 6)
+    ) / (b1 + b2 + b3)
+    return _shift(left, axis, 0, n), _shift(right, axis, 1, n)
+
+
+def main() -> None:
+    import jax
+    import jax.numpy as jnp
+    import numpy as np
+
+    from hjreach.solver.boundary import constant
+    from hjreach.solver.upwind import weno5
+
+    shape = tuple(int(s) for s in sys.argv[1:]) or (31, 31, 31, 31)
+    rng = np.random.default_rng(0)
+    x = jnp.asarray(np.cumsum(rng.normal(size=shape), axis=0).astype(np.float32))
+
+    def pairs(scheme):
+        def f(v):
+            out = jnp.zeros_like(v)
+            for ax in range(v.ndim):
+                left, right = scheme(constant(v, ax, 3), ax, 0.1)
+                out = out + jnp.abs(left) + jnp.abs(right)
+            return out
+
+        return jax.jit(f)
+
+    for ax in range(len(shape)):
+        a = jax.jit(weno5, static_argnums=(1, 2))(constant(x, ax, 3), ax, 0.1)
+        b = jax.jit(weno5_shared, static_argnums=(1, 2))(constant(x, ax, 3), ax, 0.1)
+        rel = max(float(jnp.max(jnp.abs(p - q) / (1 + jnp.abs(p)))) for p, q in zip(a, b))
+        print(f"axis {ax}: largest relative difference {rel:.2e}")
+    forms = {"weno5 (today)": pairs(weno5), "shared window": pairs(weno5_shared)}
+    for f in forms.values():
+        f(x).block_until_ready()
+    times = {k: [] for k in forms}
+    for _ in range(9):
+        for k, f in forms.items():
+            t0 = time.perf_counter()
+            f(x).block_until_ready()
+            times[k].append(time.perf_counter() - t0)
+    for k, t in times.items():
+        print(f"{k:>14}: median {np.median(t) * 1e3:.2f} ms over {len(t)} runs ({shape})")
+
+
+if __name__ == "__main__":
+    main()
