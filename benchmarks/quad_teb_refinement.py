@@ -93,9 +93,9 @@ def one(
         l, settings = max_cost_problem(g, scheme, capped=capped)
         v0 = l
         if start is not None:
-            g0, t0_table = start
+            g0, table0 = start
             at = np.clip(g.states.reshape(-1, g.ndim), g0.lo, g0.hi)
-            v0 = np.maximum(np.asarray(g0.interpolate(t0_table, at), float).reshape(g.shape), l)
+            v0 = np.maximum(np.asarray(g0.interpolate(table0, at), float).reshape(g.shape), l)
         sol = solve(model, g, v0, [0.0, *horizons], kind="max_cost", settings=settings, cost=l)
         tables = [(float(t), np.asarray(v, float)) for t, v in zip(sol.times[1:], sol.values[1:])]
         status = {"converged": None, "residual": None, "steps": None}
@@ -238,13 +238,10 @@ def extrapolate(rows: list[dict], name: str) -> None:
     h = [1.0 / (r["shape"][0] - 1) for r in rows]
     keys = ("sqrt_c", "teb", "teb_shipped", "c", "ship_hold")
     if len(rows) >= 2:
-        order1 = {}
         for key in keys:
             fa, fb = rows[-2][key], rows[-1][key]
-            order1[key] = fb - (fa - fb) * h[-1] / (h[-2] - h[-1])
-            print(
-                f"{name}: order-1 extrapolation of {key} from the two finest grids: {order1[key]:.4f}"
-            )
+            f0 = fb - (fa - fb) * h[-1] / (h[-2] - h[-1])
+            print(f"{name}: order-1 extrapolation of {key} from the two finest grids: {f0:.4f}")
     if len(rows) >= 3:
         rich = {}
         for key in keys:
