@@ -8,8 +8,9 @@ hand-over level c = max V(0, 0, theta, omega) over the take-over set and the one
 sqrt(c + hold), and the TEB the synthesis ships from that table (`_smooth_and_hold`,
 `teb_from_level`: sqrt(c + (f + 1) hold) with the hold taken over the region the tracker holds,
 for the default preset's parameters). Then extrapolations in
-h = 1 / (n_x - 1) (the grids are refined along every axis together): order 1 from the two finest
-grids and Richardson, c(h) = c0 + A h^p with the order p observed on the three finest.
+h = 1 / (n - 1), n the node count of the first axis the grids refine (x when every axis is refined
+together, v for a series that refines v and omega only): order 1 from the two finest grids and
+Richardson, c(h) = c0 + A h^p with the order p observed on the three finest.
 Measured figures: benchmarks/README.md, "quad_teb_refinement.py".
 
     python benchmarks/quad_teb_refinement.py                       # 17/25/33, the default scheme
@@ -17,6 +18,12 @@ Measured figures: benchmarks/README.md, "quad_teb_refinement.py".
     python benchmarks/quad_teb_refinement.py --scheme eno2         # the scheme the presets had
     python benchmarks/quad_teb_refinement.py --grids 21,21,21,21 31,31,31,31 --uncapped
     python benchmarks/quad_teb_refinement.py --scheme eno2 --horizons 5,10 --grids 25,25,13,17 33,33,17,23
+    python benchmarks/quad_teb_refinement.py --scheme eno2 --horizons 5 --grids 29,29,15,21 29,57,15,41 29,113,15,81
+    python benchmarks/quad_teb_refinement.py --grids 29,29,15,21 --set track_x_range=1.5
+    python benchmarks/quad_teb_refinement.py --scheme eno2 --grids 81,81 161,161 321,321 641,641
+
+Two-axis grids (``--grids 81,81 ...``) study the vertical (z, v_z) tracking table instead: its
+hand-over level is the table at the origin and its hold is taken over the whole level set.
 
 ``--horizons T1,T2,..``: instead of running each grid until its interior rate has stopped, solve
 every grid to the same fixed horizons and give the figures and extrapolations per horizon. The
@@ -27,6 +34,8 @@ quantity; two horizons whose grid limits agree show that the continuous value ha
 ``--warm`` (with ``--horizons``): each grid starts from the previous grid's last table,
 interpolated (and raised to the cost), instead of from the cost: the discrete max-cost problem
 has more than one steady state, and this shows which one a start reaches.
+``--set NAME=VALUE`` changes a quadrotor parameter (`synth.quad10d.config.DEFAULT_PARAMS`), e.g.
+the tracking grid's half-widths.
 """
 
 from __future__ import annotations
@@ -50,41 +59,40 @@ def one(
     capped: bool = True,
     horizons: tuple[float, ...] = (),
     start=None,
+    overrides: dict | None = None,
 ) -> tuple[list[dict], tuple]:
     """The study's figures for one grid: one row (the solve run until its rate test stops), or one
     row per fixed horizon in ``horizons``; and (grid, last table). ``start`` (grid, table): a
-    coarser solve's table to start the fixed-horizon solve from (interpolated, at least the cost)."""
+    coarser solve's table to start the fixed-horizon solve from (interpolated, at least the cost).
+    ``overrides``: quadrotor parameters (`synth.quad10d.config.DEFAULT_PARAMS`) to change, e.g.
+    the tracking grid's half-widths."""
     import numpy as np
 
-    from synth.quad10d.config import (
-        handover_set,
-        make_config,
-        models,
-        teb_from_level,
-        tracked_attitudes,
-    )
+    from synth.quad10d.config import make_config, models, teb_from_level, tracked_attitudes
     from synth.quad10d.tracking import (
         _max_cost,
-        _smooth_and_hold,
         _track_grid,
         attitude_nodes,
-        handover_level,
         hold_allowance,
+        table_levels,
     )
 
     cfg = make_config(
         delta=0.1,
         resolution="default",
-        params={"track_max_time": max_time, **({} if tol is None else {"track_tol": tol})},
+        params={
+            "track_max_time": max_time,
+            **({} if tol is None else {"track_tol": tol}),
+            **(overrides or {}),
+        },
         ac_period=0.01,
         sc_period=0.01,
     )
     p = cfg.p
-    g = _track_grid(
-        shape,
-        (p["track_x_range"], p["track_v_range"], p["track_theta_range"], p["track_omega_range"]),
-    )
-    model = models(p)[0]
+    vertical = len(shape) == 2
+    ranges = ("z", "vz") if vertical else ("x", "v", "theta", "omega")
+    g = _track_grid(shape, tuple(p[f"track_{r}_range"] for r in ranges))
+    model = models(p)[1 if vertical else 0]
     t0 = time.perf_counter()
     if horizons:
         from hjreach.solver import solve
@@ -108,23 +116,22 @@ def one(
             "steps": int(sol.steps),
         }
     wall = time.perf_counter() - t0
-    tracked = attitude_nodes(g, tracked_attitudes(p))
+    tracked = None if vertical else attitude_nodes(g, tracked_attitudes(p))
     f = p["teb_hold_factor"]
     rows = []
     for tau, v in tables:
-        c, arg = handover_level(g, v, handover_set(p))
+        # the hand-over level and the shipped TEB, as synth.quad10d.tracking.solve_tracking
+        # derives them from this table; hold: the allowance at the level c alone
+        lev = table_levels(model, g, v, p, cfg.sc_period)
+        c, arg, level, ship_hold = lev.c, lev.argmax, lev.smooth, lev.hold
         hold = hold_allowance(model, g, v, c, cfg.sc_period, tracked)
-        # the shipped TEB, as synth.quad10d.tracking.solve_tracking derives it from this table
-        level, ship_hold = _smooth_and_hold(
-            model, g, v, c, p["smooth_teb_xy"], f, cfg.sc_period, tracked
-        )
         rows.append(
             {
                 "shape": list(shape),
                 "tau": tau,
                 **status,
                 "v_max": float(v.max()),
-                "v_origin": float(g.interpolate(v, np.zeros((1, 4)))[0]),
+                "v_origin": float(g.interpolate(v, np.zeros((1, g.ndim)))[0]),
                 "wall_s": wall,
                 "c": c,
                 "sqrt_c": math.sqrt(c),
@@ -186,7 +193,18 @@ def main() -> None:
         action="store_true",
         help="start each grid from the previous grid's last table (with --horizons)",
     )
+    ap.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="NAME=VALUE",
+        help="a quadrotor parameter to change (repeatable), e.g. track_x_range=1.5",
+    )
     args = ap.parse_args()
+    from hjreach.cli import _parse_sets
+    from synth.quad10d.config import DEFAULT_PARAMS, MODEL
+
+    overrides = _parse_sets(MODEL, args.set, DEFAULT_PARAMS)
     if args.scheme is None:
         from synth.quad10d.config import PRESETS
 
@@ -209,6 +227,7 @@ def main() -> None:
             not args.uncapped,
             horizons,
             last if args.warm else None,
+            overrides,
         )
         last = end
         for r in rows:
@@ -235,7 +254,10 @@ def extrapolate(rows: list[dict], name: str) -> None:
     sqrt(c), sqrt(c + hold) and the shipped TEB, and of c and the shipped hold apart: c falls
     under refinement while the hold (a largest secant slope) need not, so their sum need not
     converge monotonically even where each part does."""
-    h = [1.0 / (r["shape"][0] - 1) for r in rows]
+    # h along the first axis the study refines (x for uniform refinement, v for a v/omega series)
+    first, last = rows[0]["shape"], rows[-1]["shape"]
+    axis = next((i for i in range(len(first)) if first[i] != last[i]), 0)
+    h = [1.0 / (r["shape"][axis] - 1) for r in rows]
     keys = ("sqrt_c", "teb", "teb_shipped", "c", "ship_hold")
     if len(rows) >= 2:
         for key in keys:

@@ -311,3 +311,52 @@ def test_uncapped_fastrack_max_cost_converges_with_the_monotone_boundary():
 
     c, _ = handover_level(g, sol.final.astype(float), handover_set(p))
     assert 0.75 < math.sqrt(c) < 1.0
+
+
+def _shipped_teb(shape, horizon=None):
+    """The TEB `synth.quad10d.tracking.solve_tracking` ships from one tracking table (x/y for a
+    4-axis grid, z for a 2-axis one), solved to its stop or to ``horizon`` (s); and c."""
+    from synth.quad10d.config import models, teb_from_level
+    from synth.quad10d.tracking import _max_cost, _track_grid, max_cost_problem, table_levels
+
+    _, _, p = _quad_x((5, 5, 5, 5))
+    vertical = len(shape) == 2
+    names = ("z", "vz") if vertical else ("x", "v", "theta", "omega")
+    g = _track_grid(shape, tuple(p[f"track_{n}_range"] for n in names))
+    model = models(p)[1 if vertical else 0]
+    if horizon is None:
+        sol = _max_cost(model, g, p, "eno2", False)
+        assert sol.converged
+    else:
+        l, settings = max_cost_problem(g, "eno2")
+        sol = solve(model, g, l, [horizon], kind="max_cost", settings=settings, cost=l)
+    lev = table_levels(model, g, sol.final, p, 0.01)
+    return teb_from_level(lev.smooth, lev.hold, p["teb_hold_factor"]), lev.c
+
+
+@pytest.mark.slow
+def test_default_vertical_teb_is_within_5_percent_above_a_much_finer_grids():
+    # issue 11: the default preset's vertical tracking grid ships a TEB no smaller than, and
+    # within 5 % of, the grid-converged figure (0.796-0.802 m, benchmarks/README.md); a 4x finer
+    # grid (641^2, 0.799 m) stands for it here. The old default 81^2 shipped 1.051 m (31 % above)
+    from synth.quad10d.config import make_config
+
+    shape = make_config(
+        delta=0.1, resolution="default", params=None, ac_period=0.01, sc_period=0.01
+    ).preset["track_z"]
+    shipped, _ = _shipped_teb(shape)
+    fine, _ = _shipped_teb((641, 641))
+    assert fine <= shipped <= 1.05 * fine, (shape, shipped, fine)
+
+
+@pytest.mark.slow
+def test_tracking_level_error_is_in_the_velocity_and_rate_spacings():
+    # why the default x/y tracking grid gives v and omega twice the nodes of x and theta: from
+    # 17x17x9x11 (tau = 3 s), doubling v and omega lowers c (its discretization error, c falls
+    # under refinement) far more than doubling x and theta, which also halves the CFL step
+    # (measured sqrt(c) 0.954 -> 0.806 m against 0.936 m)
+    _, base = _shipped_teb((17, 17, 9, 11), horizon=3.0)
+    _, v_omega = _shipped_teb((17, 33, 9, 21), horizon=3.0)
+    _, x_theta = _shipped_teb((33, 17, 17, 11), horizon=3.0)
+    assert v_omega < x_theta < base
+    assert base - v_omega > 4.0 * (base - x_theta), (base, v_omega, x_theta)

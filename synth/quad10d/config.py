@@ -122,13 +122,17 @@ PRESETS: dict[str, dict[str, Any]] = {
     # refused V_2Delta at the hand-over set's TEBs (orders -0.25 to 0.26 at dx = TEB/2 .. TEB/3;
     # solve_planar alone, 2026-12-17); with 13 it passes at dx = TEB/3 for the default (TEB 1.47 m)
     # and the rotorpy (0.88 m) parameters. Issue 10's note.
-    # track_xy (29, 29, 15, 21): its shipped x/y TEB (1.012 m, ENO2) is that of 33x33x17x23 at a
-    # third of the solve time and above the finer grids' (0.999 / 0.987 m at 41 / 49, ENO2); the
-    # converged figure is not yet established (benchmarks/README.md, "quad_teb_refinement.py",
-    # 2026-12-22); 25x25x13x17 gave 1.055 m
+    # track_xy (29, 57, 15, 41): c is set by the v and omega spacings, hardly by x and theta
+    # (one axis doubled from 29x29x15x21 at tau = 5 s, ENO2: sqrt(c) 0.802 -> v 0.767, omega 0.770,
+    # x 0.796, theta 0.800 m), and theta sets the CFL step; so v and omega get twice the nodes.
+    # Shipped x/y TEB 0.978 m (ENO2, at its stop), 1.4-3.3 % above the grid-converged 0.947-0.964 m
+    # (benchmarks/README.md, "quad_teb_refinement.py", 2026-12-24: anisotropic refinement);
+    # 29x29x15x21 gave 1.011 m (5.4-7.7 % above), 25x25x13x17 1.055 m.
+    # track_z (161, 161): z TEB 0.825 m (ENO2), 2.8-3.6 % above the grid-converged 0.796-0.802 m;
+    # 81 x 81 gave 1.051 m (31 % above; the hold allowance's slopes over a coarse grid)
     "default": {
-        "track_xy": (29, 29, 15, 21),
-        "track_z": (81, 81),
+        "track_xy": (29, 57, 15, 41),
+        "track_z": (161, 161),
         "planner_xy": (17, 17, 9, 11),
         "planar_spacing_per_teb": 3.0,
         "planar_v": 13,
@@ -136,14 +140,15 @@ PRESETS: dict[str, dict[str, Any]] = {
         "vertical": (121, 101),
         "track_scheme": "eno2",
         "reach_scheme": "eno2",
-        "note": "planar dx <= TEB/3 (design rule), 13 velocity nodes; target <= 5 min on 2 cores",
+        "note": "planar dx <= TEB/3 (design rule), 13 velocity nodes; under 3 min on 2 cores",
     },
-    # track_xy (33, 33, 17, 23): over the take-over set, sqrt(c) 0.7915 m (ENO2), 16 % above
-    # WENO5's 0.682 m extrapolation; the shipped TEB is set by the hold allowance, which grows
-    # under refinement (benchmarks/README.md, "quad_teb_refinement.py", 2026-12-18)
+    # track_xy (29, 81, 15, 61): TEB x/y 0.966 m at tau = 5 s (ENO2, a 67 s solve), just above
+    # the grid-converged 0.947-0.964 m; track_z (321, 321): 0.805 m, just above the converged
+    # 0.796-0.802 m
+    # (benchmarks/README.md, "quad_teb_refinement.py", 2026-12-24: anisotropic refinement)
     "fine": {
-        "track_xy": (33, 33, 17, 23),
-        "track_z": (81, 81),
+        "track_xy": (29, 81, 15, 61),
+        "track_z": (321, 321),
         "planner_xy": (17, 17, 9, 11),
         "planar_spacing_per_teb": 4.0,
         "planar_v": 29,
@@ -151,8 +156,8 @@ PRESETS: dict[str, dict[str, Any]] = {
         "vertical": (121, 101),
         "track_scheme": "eno2",
         "reach_scheme": "eno2",
-        "note": "planar dx <= TEB/4, tracking grid 33x33x17x23; the x/y tracking solve alone "
-        "takes about 40 s on 2 cores",
+        "note": "planar dx <= TEB/4, tracking grid 29x81x15x61; the x/y tracking solve alone "
+        "takes about 70 s on 2 cores",
     },
 }
 

@@ -351,6 +351,32 @@ def _smooth_and_hold(
     )
 
 
+@dataclass(frozen=True)
+class Levels:
+    """What one tracking table gives the TEB (`teb_from_level`): the hand-over level c and where
+    it is attained, the SC's smooth level and the least hold allowance (`least_hold`)."""
+
+    c: float
+    argmax: tuple[float, float]
+    smooth: float
+    hold: float
+
+
+def table_levels(model, grid, values, p: dict, period: float) -> Levels:
+    """`Levels` of an x/y table (a 4-axis grid: c over the hand-over set, the hold over the
+    cells of the attitudes the plant can have) or a z table (2 axes: c the table at the origin,
+    the hold over its whole level set), for the parameters ``p`` and an SC period ``period``."""
+    v = np.asarray(values, float)
+    if grid.ndim == 2:
+        c, arg = max(float(grid.interpolate(v, np.zeros((1, 2)))[0]), 0.0), (0.0, 0.0)
+        within, target = None, p["smooth_teb_z"]
+    else:
+        c, arg = handover_level(grid, v, handover_set(p))
+        within, target = attitude_nodes(grid, tracked_attitudes(p)), p["smooth_teb_xy"]
+    smooth, hold = _smooth_and_hold(model, grid, v, c, target, p["teb_hold_factor"], period, within)
+    return Levels(c, arg, smooth, hold)
+
+
 def attitude_nodes(grid, aset) -> np.ndarray:
     """Mask (1, 1, n_theta, n_omega) of the x/y tracking grid's attitude nodes that are corners of
     a (theta, omega) cell meeting the polygon `aset` (`config.tracked_attitudes`): the nodes the
@@ -401,15 +427,8 @@ def solve_tracking(cfg: Config, progress: bool = False) -> Tracking:
     spz = _max_cost(plan_z, gz, p, pre["track_scheme"], progress)
     _require_converged({"ref_xy": sx, "ref_z": sz, "planner_xy": spx, "planner_z": spz}, p)
     vx, vz = np.asarray(sx.final, float), np.asarray(sz.final, float)
-    c, arg = handover_level(gx, vx, handover_set(p))
-    npz = gz
-    c_z = max(float(npz.interpolate(vz, np.zeros((1, 2)))[0]), 0.0)
-    f = p["teb_hold_factor"]
-    tracked = attitude_nodes(gx, tracked_attitudes(p))
-    smooth_xy, hold_xy = _smooth_and_hold(
-        ref_x, gx, vx, c, p["smooth_teb_xy"], f, cfg.sc_period, tracked
-    )
-    smooth_z, hold_z = _smooth_and_hold(ref_z, gz, vz, c_z, p["smooth_teb_z"], f, cfg.sc_period)
+    lx = table_levels(ref_x, gx, vx, p, cfg.sc_period)
+    lz = table_levels(ref_z, gz, vz, p, cfg.sc_period)
     v0 = float(gx.interpolate(vx, np.zeros((1, 4)))[0])
     # bang-bang tracker: u*(x) from the central-difference gradient of V (float32, as solved)
     ux = optimal_control_table(ref_x, gx, vx.astype(np.float32))
@@ -421,13 +440,13 @@ def solve_tracking(cfg: Config, progress: bool = False) -> Tracking:
         grid_z=gz,
         value_z=vz,
         control_z=uz,
-        c_xy=c,
-        c_z=c_z,
-        smooth_z=smooth_z,
-        smooth_xy=smooth_xy,
-        handover_argmax=arg,
-        hold_xy=hold_xy,
-        hold_z=hold_z,
+        c_xy=lx.c,
+        c_z=lz.c,
+        smooth_z=lz.smooth,
+        smooth_xy=lx.smooth,
+        handover_argmax=lx.argmax,
+        hold_xy=lx.hold,
+        hold_z=lz.hold,
         v0_xy=v0,
         planner_min_xy=float(np.min(spx.final)),
         planner_min_z=float(np.min(spz.final)),
