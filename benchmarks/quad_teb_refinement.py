@@ -60,12 +60,13 @@ def one(
     horizons: tuple[float, ...] = (),
     start=None,
     overrides: dict | None = None,
+    split: bool = False,
 ) -> tuple[list[dict], tuple]:
     """The study's figures for one grid: one row (the solve run until its rate test stops), or one
     row per fixed horizon in ``horizons``; and (grid, last table). ``start`` (grid, table): a
     coarser solve's table to start the fixed-horizon solve from (interpolated, at least the cost).
     ``overrides``: quadrotor parameters (`synth.quad10d.config.DEFAULT_PARAMS`) to change, e.g.
-    the tracking grid's half-widths."""
+    the tracking grid's half-widths. ``split``: add `hold_split` at the TEB's level to each row."""
     import numpy as np
 
     from synth.quad10d.config import make_config, models, teb_from_level, tracked_attitudes
@@ -143,7 +144,45 @@ def one(
                 "argmax": arg,
             }
         )
+        if split:
+            within = None if tracked is None else np.broadcast_to(tracked, v.shape)
+            rows[-1]["split"] = hold_split(model, g, v, level + (f + 1.0) * ship_hold, within)
     return rows, (g, tables[-1][1])
+
+
+def hold_split(model, grid, values, level: float, within) -> dict:
+    """Where `tracking.hold_allowance`'s slopes come from, at the TEB's level: per axis, the
+    largest secant slope over {V <= level} grown by one node in every direction (what the hold
+    reads: the corners of every cell that meets the set), over pairs with both ends in the set,
+    and the largest central difference in the set; and the largest H*+ over either set."""
+    import numpy as np
+    from scipy.ndimage import binary_dilation
+
+    from synth.quad10d.tracking import _HoldTerms
+
+    v = np.asarray(values, float)
+    terms = _HoldTerms.of(model, grid, v)
+    inside = v <= level
+    grown = binary_dilation(inside, np.ones((3,) * v.ndim, bool))
+    if within is not None:
+        inside, grown = inside & within, grown & within
+    central = np.gradient(v, *grid.spacing)
+    out = {
+        "h_star_grown": max(float(terms.h_star[grown].max()), 0.0),
+        "h_star_set": max(float(terms.h_star[inside].max()), 0.0),
+    }
+    for i, d in enumerate(terms.slopes):
+        n = v.shape[i]
+
+        def pairs(m, i=i, n=n):
+            return m.take(range(n - 1), axis=i) & m.take(range(1, n), axis=i)
+
+        out[f"axis{i}"] = (
+            float(d[pairs(grown)].max()),
+            float(d[pairs(inside)].max()) if pairs(inside).any() else 0.0,
+            float(np.abs(central[i][inside]).max()) if inside.any() else 0.0,
+        )
+    return out
 
 
 def richardson(h: list[float], f: list[float]) -> tuple[float, float]:
@@ -200,6 +239,11 @@ def main() -> None:
         metavar="NAME=VALUE",
         help="a quadrotor parameter to change (repeatable), e.g. track_x_range=1.5",
     )
+    ap.add_argument(
+        "--hold-split",
+        action="store_true",
+        help="print where the hold's slopes come from (`hold_split`) for each row",
+    )
     args = ap.parse_args()
     from hjreach.cli import _parse_sets
     from synth.quad10d.config import DEFAULT_PARAMS, MODEL
@@ -228,6 +272,7 @@ def main() -> None:
             horizons,
             last if args.warm else None,
             overrides,
+            args.hold_split,
         )
         last = end
         for r in rows:
@@ -243,6 +288,18 @@ def main() -> None:
                 f"argmax {r['argmax']}",
                 flush=True,
             )
+            if "split" in r:
+                sp = r["split"]
+                print(
+                    f"{'':>14}  H*+ max {sp['h_star_grown']:.3f} over the grown set, "
+                    f"{sp['h_star_set']:.3f} over the set; slopes (grown secant, secant in the set, "
+                    "central in the set): "
+                    + "; ".join(
+                        f"axis {i} " + ", ".join(f"{x:.3f}" for x in sp[f"axis{i}"])
+                        for i in range(len(shape))
+                    ),
+                    flush=True,
+                )
             print("ROW " + json.dumps(r), flush=True)
             groups.setdefault(f"tau = {r['tau']:g} s" if horizons else "at the stop", []).append(r)
     for name, rows in groups.items():

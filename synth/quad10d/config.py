@@ -125,9 +125,9 @@ PRESETS: dict[str, dict[str, Any]] = {
     # track_xy (29, 57, 15, 41): c is set by the v and omega spacings, hardly by x and theta
     # (one axis doubled from 29x29x15x21 at tau = 5 s, ENO2: sqrt(c) 0.802 -> v 0.767, omega 0.770,
     # x 0.796, theta 0.800 m), and theta sets the CFL step; so v and omega get twice the nodes.
-    # Shipped x/y TEB 0.978 m (ENO2, at its stop), 1.4-3.3 % above the grid-converged 0.947-0.964 m
-    # (benchmarks/README.md, "quad_teb_refinement.py", 2026-12-24: anisotropic refinement);
-    # 29x29x15x21 gave 1.011 m (5.4-7.7 % above), 25x25x13x17 1.055 m.
+    # Shipped x/y TEB 0.978 m (ENO2, at its stop) against 1.011 m with 29x29x15x21 (1.055 m with
+    # 25x25x13x17); c is within 10 % of its converged 0.47-0.48 m^2, the hold has not converged
+    # (benchmarks/README.md, "quad_teb_refinement.py", 2026-12-24: which axes set the TEB).
     # track_z (161, 161): z TEB 0.825 m (ENO2), 2.8-3.6 % above the grid-converged 0.796-0.802 m;
     # 81 x 81 gave 1.051 m (31 % above; the hold allowance's slopes over a coarse grid)
     "default": {
@@ -142,10 +142,9 @@ PRESETS: dict[str, dict[str, Any]] = {
         "reach_scheme": "eno2",
         "note": "planar dx <= TEB/3 (design rule), 13 velocity nodes; under 3 min on 2 cores",
     },
-    # track_xy (29, 81, 15, 61): TEB x/y 0.966 m at tau = 5 s (ENO2, a 67 s solve), just above
-    # the grid-converged 0.947-0.964 m; track_z (321, 321): 0.805 m, just above the converged
-    # 0.796-0.802 m
-    # (benchmarks/README.md, "quad_teb_refinement.py", 2026-12-24: anisotropic refinement)
+    # track_xy (29, 81, 15, 61): TEB x/y 0.966 m at tau = 5 s (ENO2, a 67 s solve); track_z
+    # (321, 321): 0.805 m, just above the grid-converged 0.796-0.802 m
+    # (benchmarks/README.md, "quad_teb_refinement.py", 2026-12-24: which axes set the TEB)
     "fine": {
         "track_xy": (29, 81, 15, 61),
         "track_z": (321, 321),
