@@ -61,12 +61,14 @@ def one(
     start=None,
     overrides: dict | None = None,
     split: bool = False,
+    rule: str = "ring",
 ) -> tuple[list[dict], tuple]:
     """The study's figures for one grid: one row (the solve run until its rate test stops), or one
     row per fixed horizon in ``horizons``; and (grid, last table). ``start`` (grid, table): a
     coarser solve's table to start the fixed-horizon solve from (interpolated, at least the cost).
     ``overrides``: quadrotor parameters (`synth.quad10d.config.DEFAULT_PARAMS`) to change, e.g.
-    the tracking grid's half-widths. ``split``: add `hold_split` at the TEB's level to each row."""
+    the tracking grid's half-widths. ``split``: add `hold_split` at the TEB's level to each row. ``rule``: the hold's slope rule
+    (`tracking.hold_allowance`; the synthesis ships "ring")."""
     import numpy as np
 
     from synth.quad10d.config import make_config, models, teb_from_level, tracked_attitudes
@@ -123,9 +125,9 @@ def one(
     for tau, v in tables:
         # the hand-over level and the shipped TEB, as synth.quad10d.tracking.solve_tracking
         # derives them from this table; hold: the allowance at the level c alone
-        lev = table_levels(model, g, v, p, cfg.sc_period)
+        lev = table_levels(model, g, v, p, cfg.sc_period, rule)
         c, arg, level, ship_hold = lev.c, lev.argmax, lev.smooth, lev.hold
-        hold = hold_allowance(model, g, v, c, cfg.sc_period, tracked)
+        hold = hold_allowance(model, g, v, c, cfg.sc_period, tracked, rule)
         rows.append(
             {
                 "shape": list(shape),
@@ -244,6 +246,12 @@ def main() -> None:
         action="store_true",
         help="print where the hold's slopes come from (`hold_split`) for each row",
     )
+    ap.add_argument(
+        "--hold-rule",
+        default="ring",
+        choices=("ring", "cells"),
+        help="the hold allowance's slope rule (tracking.hold_allowance; the synthesis ships ring)",
+    )
     args = ap.parse_args()
     from hjreach.cli import _parse_sets
     from synth.quad10d.config import DEFAULT_PARAMS, MODEL
@@ -254,7 +262,9 @@ def main() -> None:
 
         args.scheme = PRESETS["default"]["track_scheme"]
     print(
-        f"tracking scheme {args.scheme}, cost {'x_r^2' if args.uncapped else 'capped'}", flush=True
+        f"tracking scheme {args.scheme}, cost {'x_r^2' if args.uncapped else 'capped'}, "
+        f"hold rule {args.hold_rule}",
+        flush=True,
     )
     horizons = tuple(float(t) for t in args.horizons.split(",")) if args.horizons else ()
     if args.warm and not horizons:
@@ -273,6 +283,7 @@ def main() -> None:
             last if args.warm else None,
             overrides,
             args.hold_split,
+            args.hold_rule,
         )
         last = end
         for r in rows:

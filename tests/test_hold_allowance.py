@@ -134,3 +134,40 @@ def test_a_tracking_grid_narrower_than_the_tracked_attitudes_is_refused_before_s
             ac_period=0.01,
             sc_period=0.01,
         )
+
+
+# ---------------------------------------------------------- the slope bound of the hold allowance
+@pytest.mark.parametrize("shape", [(9, 7), (7, 6, 5)])
+def test_cell_slope_bound_covers_the_interpolants_slope_in_the_level_set(shape):
+    """`_cell_slope_bound` is at least |dV/dx_i| of the multilinear interpolant at every sampled
+    point of {V <= level} in the cells that meet it, and at most the largest secant over the
+    grown set (the rule before it): it leaves out only what the level rules out."""
+    from scipy.ndimage import binary_dilation
+
+    from hjreach.grid import Grid
+
+    rng = np.random.default_rng(len(shape))
+    g = Grid((0.0,) * len(shape), tuple(float(n - 1) for n in shape), shape)
+    v = rng.gamma(1.0, 1.0, size=shape) ** 2  # rough, with steep rings around low nodes
+    level = float(np.quantile(v, 0.3))
+    cells = tuple(n - 1 for n in shape)
+    meets = np.minimum.reduce([qt._corner(v, c) for c in qt._offsets(v.ndim)]) <= level
+    none = np.zeros(cells, bool)
+    pts = rng.uniform(0.0, 1.0, size=(200_000, len(shape))) * (np.array(shape) - 1)
+    vals = np.asarray(g.interpolate(v, pts), float)
+    for axis in range(len(shape)):
+        d = np.abs(np.diff(v, axis=axis))
+        bound = qt._cell_slope_bound(v, d, axis, meets, none, level)
+        # the interpolant is linear along the axis inside a cell: a central difference is exact
+        frac = pts[:, axis] - np.floor(pts[:, axis])
+        ok = (vals <= level) & (frac > 1e-3) & (frac < 1 - 1e-3)
+        e = np.zeros(len(shape))
+        e[axis] = 5e-4
+        slope = np.abs(np.asarray(g.interpolate(v, pts[ok] + e) - g.interpolate(v, pts[ok] - e)))
+        slope /= 2 * e[axis]
+        assert slope.max() <= bound * (1 + 1e-9), (axis, slope.max(), bound)
+        assert bound >= 0.9 * slope.max()  # and not loose on a dense sample
+        grown = binary_dilation(v <= level, np.ones((3,) * v.ndim, bool))
+        n = shape[axis]
+        pair = grown.take(range(n - 1), axis=axis) & grown.take(range(1, n), axis=axis)
+        assert bound <= d[pair].max()

@@ -221,6 +221,7 @@ def hold_allowance(
     level: float,
     period: float,
     within: np.ndarray | None = None,
+    rule: str = "ring",
 ) -> float:
     """Rise of V during one held tracker command from a state of {V <= level}, at most
     T (max H*^+ + max |grad V . B| diam U) (m^2): the continuous-time game does not see the SC's
@@ -233,15 +234,19 @@ def hold_allowance(
     its positive part (round-off and the converged rate) is measured at the nodes with central
     differences and added. |(grad V . B)_j| <= sum_i L_i |B_ij|, L_i the largest slope of V along
     axis i over the cells the tracker can be in: the nodes of {V <= level} (at least the 3^d nodes
-    around the origin) grown by one node hold every corner of every cell that meets that set, and
-    L_i is the largest difference along an axis-i edge with both ends in the grown set (the
-    multilinear interpolant's slope in a cell is a mean of its edges'). Only the mismatch between
-    the held and the optimal command costs anything: the drift and the disturbance are in H*.
+    around the origin) grown by one node hold every corner of every cell that meets that set. With
+    ``rule="ring"`` (what the synthesis ships) L_i is the largest difference along an axis-i edge
+    with both ends in the grown set (the multilinear interpolant's slope in a cell is a mean of its
+    edges'); with ``rule="cells"`` it is the interpolant's largest slope at the points of
+    {V <= level} only (`_cell_slope_bound`; the cells at the origin count whole), which does not
+    read the steep edges of the ring of nodes outside the set at full weight. Only the mismatch
+    between the held and the optimal command costs anything: the drift and the disturbance are in
+    H*.
     ``level`` must be the level the tracker is held to (`least_hold`), not a first estimate.
     ``within`` (a node mask, `attitude_nodes`): only these nodes count, the corners of the cells
     the tracker can be in given the attitudes the plant can have.
     """
-    return _HoldTerms.of(model, grid, values).allowance(level, period, within)
+    return _HoldTerms.of(model, grid, values).allowance(level, period, within, rule)
 
 
 @dataclass(frozen=True)
@@ -275,25 +280,104 @@ class _HoldTerms:
             np.asarray(U.hi, float) - np.asarray(U.lo, float),
         )
 
-    def allowance(self, level: float, period: float, within: np.ndarray | None) -> float:
-        """`hold_allowance` at `level`: the maxima over the nodes of {V <= level} grown by one."""
+    def allowance(
+        self, level: float, period: float, within: np.ndarray | None, rule: str = "ring"
+    ) -> float:
+        """`hold_allowance` at `level`: H*+ and |B| over the nodes of {V <= level} grown by one;
+        the slopes (`HOLD_RULES`) over the same nodes ("ring") or, by `_cell_slope_bound`, at the
+        points of {V <= level} in the cells that meet it ("cells")."""
         from scipy.ndimage import binary_dilation
 
         v = self.v
-        region = v <= max(level, 1e-9)
+        lv = max(level, 1e-9)
         centre = tuple(slice(n // 2 - 1, n // 2 + 2) for n in v.shape)
-        region[centre] = True
-        region = binary_dilation(region, np.ones((3,) * v.ndim, bool))
-        if within is not None:
-            region &= np.broadcast_to(within, region.shape)
+        forced = np.zeros(v.shape, bool)
+        forced[centre] = True
+        region = binary_dilation((v <= lv) | forced, np.ones((3,) * v.ndim, bool))
+        inside = None if within is None else np.broadcast_to(within, v.shape)
+        if inside is not None:
+            region &= inside
         B = self.b_abs[region].max(axis=0)  # (d, m)
-        L = np.zeros(v.ndim)
-        for i, d in enumerate(self.slopes):
-            n = region.shape[i]
-            pair = region.take(range(n - 1), axis=i) & region.take(range(1, n), axis=i)
-            L[i] = float(d[pair].max()) if pair.any() else 0.0
-        mismatch = float(np.sum((L @ B) * self.widths))
-        return period * (max(float(self.h_star[region].max()), 0.0) + mismatch)
+        h_star = max(float(self.h_star[region].max()), 0.0)
+        if rule == "ring":
+            L = np.zeros(v.ndim)
+            for i, d in enumerate(self.slopes):
+                n = region.shape[i]
+                pair = region.take(range(n - 1), axis=i) & region.take(range(1, n), axis=i)
+                L[i] = float(d[pair].max()) if pair.any() else 0.0
+            return period * (h_star + float(np.sum((L @ B) * self.widths)))
+        if rule != "cells":
+            raise ValueError(f"unknown hold rule {rule!r}: one of {', '.join(HOLD_RULES)}")
+        # cells (by lower corner): meeting the set or the origin's block, all corners in `within`
+        corners = [_corner(v, c) for c in _offsets(v.ndim)]
+        meets = np.minimum.reduce(corners) <= lv
+        at_centre = np.logical_or.reduce([_corner(forced, c) for c in _offsets(v.ndim)])
+        if inside is not None:
+            ok = np.logical_and.reduce([_corner(inside, c) for c in _offsets(v.ndim)])
+            meets, at_centre = meets & ok, at_centre & ok
+        L = np.array(
+            [_cell_slope_bound(v, d, i, meets, at_centre, lv) for i, d in enumerate(self.slopes)]
+        )
+        return period * (h_star + float(np.sum((L @ B) * self.widths)))
+
+
+def _offsets(ndim: int, skip: int | None = None):
+    """The corner offsets {0, 1}^ndim of a cell (0 on axis ``skip``: its axis-``skip`` edges)."""
+    import itertools
+
+    for c in itertools.product((0, 1), repeat=ndim):
+        if skip is None or c[skip] == 0:
+            yield c
+
+
+def _corner(a: np.ndarray, c, shape=None) -> np.ndarray:
+    """``a`` at the corner ``c`` of every cell, indexed by the cell's lower corner."""
+    shape = shape or tuple(n - 1 for n in a.shape)
+    return a[tuple(slice(cj, cj + n) for cj, n in zip(c, shape))]
+
+
+def _cell_slope_bound(v, d, axis, meets, forced, level) -> float:
+    """Largest |dV/dx_axis| of the multilinear interpolant of ``v`` at the points of the cells
+    ``meets`` where it is <= ``level`` (and anywhere in the cells ``forced``). ``d``:
+    |diff(v, axis)| / dx.
+
+    In a cell the axis derivative at a point is sum_e w_e s_e over the cell's axis edges e (slopes
+    s_e), the weights w_e >= 0 (sum 1) those of the point's other coordinates, and the value there
+    is at least sum_e w_e m_e, m_e the smaller end value of edge e. So at a point with V <= level
+    the slope is at most max {sum_e w_e |s_e| : w in the simplex, sum_e w_e m_e <= level}: a linear
+    program whose optimum is one edge with m_e <= level, or two edges mixed so that the
+    constraint is tight. Edges whose ends both lie far above the level (the ring of nodes just
+    outside the set) then count only with the weight the level leaves them, instead of fully.
+    """
+    cells = tuple(n - 1 for n in v.shape)
+    lo = np.minimum(
+        v.take(range(v.shape[axis] - 1), axis=axis), v.take(range(1, v.shape[axis]), axis=axis)
+    )
+    a = np.stack([_corner(d, c, cells)[meets] for c in _offsets(v.ndim, axis)], axis=1)
+    m = np.stack([_corner(lo, c, cells)[meets] for c in _offsets(v.ndim, axis)], axis=1)
+    best = 0.0
+    if a.size:
+        low = m <= level
+        one = np.where(low, a, -np.inf).max(axis=1)  # a single edge below the level
+        for p in range(a.shape[1]):
+            ap, mp = a[:, p : p + 1], m[:, p : p + 1]
+            with np.errstate(divide="ignore", invalid="ignore"):
+                w = np.where(low[:, p : p + 1] & ~low, (level - mp) / (m - mp), 0.0)
+            one = np.maximum(
+                one, (ap + w * (a - ap)).max(axis=1, where=low[:, p : p + 1], initial=-np.inf)
+            )
+        best = float(one.max())
+    if forced.any():
+        af = np.stack([_corner(d, c, cells)[forced] for c in _offsets(v.ndim, axis)], axis=1)
+        best = max(best, float(af.max()))
+    return max(best, 0.0)
+
+
+#: The slope rules of `hold_allowance`: "ring" ships; "cells" is sharper (benchmarks/README.md).
+HOLD_RULES = ("ring", "cells")
+#: With the "cells" rule `least_hold` raises each step by this share, to end at a post-fixed point.
+HOLD_RTOL = 1e-4
+HOLD_MAX_STEPS = 500
 
 
 def least_hold(
@@ -304,6 +388,7 @@ def least_hold(
     f: float,
     period: float,
     within: np.ndarray | None = None,
+    rule: str = "ring",
 ) -> tuple[float, float]:
     """(l, h): the least hold allowance h >= 0 that covers its own level set,
     `hold_allowance`(l + (f + 1) h) <= h with l = smooth(h) the SC's smooth level, and that l.
@@ -311,15 +396,19 @@ def least_hold(
     The tracker is held to {V <= l + (f + 1) h} (the TEB's level, `teb_from_level`), so the slopes
     behind h must be taken over that set; a smaller set (a first estimate of h) can leave the TEB
     short. smooth(h) + (f + 1) h must not fall as h grows (`smooth_level` is such a function). The
-    iteration from h = 0 rises monotonically and stops when the set stops growing: the allowance is
-    a function of the set of nodes, and there are finitely many. ``within``: `hold_allowance`'s.
+    iteration from h = 0 rises monotonically and stops at the first h that covers its own set.
+    With the "ring" rule the allowance is a function of the set of nodes, and there are finitely
+    many, so it stops at the least fixed point. With "cells" the allowance grows continuously with
+    the level, so each step is raised by the factor ``1 + HOLD_RTOL`` to pass the fixed point in
+    finitely many steps (ending at most about HOLD_RTOL above the least one). ``within``,
+    ``rule``: `hold_allowance`'s.
     """
     from hjreach.errors import SolverError
 
     terms = _HoldTerms.of(model, grid, values)
     top = float(terms.v.max())
     h = 0.0
-    for _ in range(terms.v.size + 1):
+    for _ in range(HOLD_MAX_STEPS):
         level = smooth(h) + (f + 1.0) * h
         if level >= top:
             raise SolverError(
@@ -327,11 +416,15 @@ def least_hold(
                 f"tracking table ({top:.4g} m^2, the capped cost): the tracker is not held inside "
                 "the grid; widen the tracking ranges (track_*_range) or shorten the SC period"
             )
-        new = terms.allowance(level, period, within)
+        new = terms.allowance(level, period, within, rule)
         if new <= h:
             return smooth(h), h
-        h = new
-    raise SolverError("the hold allowance did not settle")  # unreachable: the sets are finite
+        h = new * (1.0 + HOLD_RTOL) if rule == "cells" else new
+    raise SolverError(
+        f"the hold allowance did not settle in {HOLD_MAX_STEPS} steps (last {h:.4g} m^2): the "
+        "allowance grows with its own level set at least as fast as the set grows; shorten the SC "
+        "period"
+    )
 
 
 def _smooth_and_hold(
@@ -343,11 +436,12 @@ def _smooth_and_hold(
     f: float,
     period: float,
     within: np.ndarray | None = None,
+    rule: str = "ring",
 ):
     """(smooth level l, hold allowance) of one axis group: the least fixed point (`least_hold`) with
     the smooth level of `smooth_level`, max(c, target^2 - (f + 1) hold)."""
     return least_hold(
-        model, grid, values, lambda h: smooth_level(c, target_teb, h, f), f, period, within
+        model, grid, values, lambda h: smooth_level(c, target_teb, h, f), f, period, within, rule
     )
 
 
@@ -362,10 +456,11 @@ class Levels:
     hold: float
 
 
-def table_levels(model, grid, values, p: dict, period: float) -> Levels:
+def table_levels(model, grid, values, p: dict, period: float, rule: str = "ring") -> Levels:
     """`Levels` of an x/y table (a 4-axis grid: c over the hand-over set, the hold over the
     cells of the attitudes the plant can have) or a z table (2 axes: c the table at the origin,
-    the hold over its whole level set), for the parameters ``p`` and an SC period ``period``."""
+    the hold over its whole level set), for the parameters ``p``, an SC period ``period`` and
+    the hold's slope ``rule`` (`hold_allowance`)."""
     v = np.asarray(values, float)
     if grid.ndim == 2:
         c, arg = max(float(grid.interpolate(v, np.zeros((1, 2)))[0]), 0.0), (0.0, 0.0)
@@ -373,7 +468,9 @@ def table_levels(model, grid, values, p: dict, period: float) -> Levels:
     else:
         c, arg = handover_level(grid, v, handover_set(p))
         within, target = attitude_nodes(grid, tracked_attitudes(p)), p["smooth_teb_xy"]
-    smooth, hold = _smooth_and_hold(model, grid, v, c, target, p["teb_hold_factor"], period, within)
+    smooth, hold = _smooth_and_hold(
+        model, grid, v, c, target, p["teb_hold_factor"], period, within, rule
+    )
     return Levels(c, arg, smooth, hold)
 
 
