@@ -67,17 +67,17 @@ def one(
     row per fixed horizon in ``horizons``; and (grid, last table). ``start`` (grid, table): a
     coarser solve's table to start the fixed-horizon solve from (interpolated, at least the cost).
     ``overrides``: quadrotor parameters (`synth.quad10d.config.DEFAULT_PARAMS`) to change, e.g.
-    the tracking grid's half-widths. ``split``: add `hold_split` at the TEB's level to each row. ``rule``: the hold's slope rule
-    (`tracking.hold_allowance`; the synthesis ships "ring")."""
+    the tracking grid's half-widths. ``split``: add `hold_split` at the TEB's level to each row.
+    ``rule``: the hold's slope rule (`tracking.hold_allowance`; the synthesis ships "ring")."""
     import numpy as np
 
     from synth.quad10d.config import make_config, models, teb_from_level, tracked_attitudes
     from synth.quad10d.tracking import (
         _max_cost,
-        _track_grid,
         attitude_nodes,
         hold_allowance,
         table_levels,
+        tracking_grid,
     )
 
     cfg = make_config(
@@ -93,8 +93,7 @@ def one(
     )
     p = cfg.p
     vertical = len(shape) == 2
-    ranges = ("z", "vz") if vertical else ("x", "v", "theta", "omega")
-    g = _track_grid(shape, tuple(p[f"track_{r}_range"] for r in ranges))
+    g = tracking_grid(p, shape)
     model = models(p)[1 if vertical else 0]
     t0 = time.perf_counter()
     if horizons:
@@ -160,7 +159,7 @@ def hold_split(model, grid, values, level: float, within) -> dict:
     import numpy as np
     from scipy.ndimage import binary_dilation
 
-    from synth.quad10d.tracking import _HoldTerms
+    from synth.quad10d.tracking import _HoldTerms, edge_max
 
     v = np.asarray(values, float)
     terms = _HoldTerms.of(model, grid, v)
@@ -174,14 +173,9 @@ def hold_split(model, grid, values, level: float, within) -> dict:
         "h_star_set": max(float(terms.h_star[inside].max()), 0.0),
     }
     for i, d in enumerate(terms.slopes):
-        n = v.shape[i]
-
-        def pairs(m, i=i, n=n):
-            return m.take(range(n - 1), axis=i) & m.take(range(1, n), axis=i)
-
         out[f"axis{i}"] = (
-            float(d[pairs(grown)].max()),
-            float(d[pairs(inside)].max()) if pairs(inside).any() else 0.0,
+            edge_max(d, grown, i),
+            edge_max(d, inside, i),
             float(np.abs(central[i][inside]).max()) if inside.any() else 0.0,
         )
     return out

@@ -22,7 +22,7 @@ def vertical():
     cfg = make_config(delta=0.1, resolution="coarse", params=None, ac_period=0.01, sc_period=0.01)
     p = cfg.p
     ref_z = models(p)[1]
-    g = qt._track_grid(cfg.preset["track_z"], (p["track_z_range"], p["track_vz_range"]))
+    g = qt.tracking_grid(p, cfg.preset["track_z"])
     sol = qt._max_cost(ref_z, g, p, cfg.preset["track_scheme"], False)
     assert sol.converged
     v = np.asarray(sol.final, float)
@@ -86,10 +86,7 @@ def test_attitude_nodes_hold_every_cell_an_attitude_of_the_polygon_can_be_in():
 
     cfg = make_config(delta=0.1, resolution="coarse", params=None, ac_period=0.01, sc_period=0.01)
     p = cfg.p
-    g = qt._track_grid(
-        cfg.preset["track_xy"],
-        (p["track_x_range"], p["track_v_range"], p["track_theta_range"], p["track_omega_range"]),
-    )
+    g = qt.tracking_grid(p, cfg.preset["track_xy"])
     aset = tracked_attitudes(dict(DEFAULT_PARAMS))
     mask = qt.attitude_nodes(g, aset)[0, 0]
     th, om = g.coordinates[2], g.coordinates[3]
@@ -168,6 +165,4 @@ def test_cell_slope_bound_covers_the_interpolants_slope_in_the_level_set(shape):
         assert slope.max() <= bound * (1 + 1e-9), (axis, slope.max(), bound)
         assert bound >= 0.9 * slope.max()  # and not loose on a dense sample
         grown = binary_dilation(v <= level, np.ones((3,) * v.ndim, bool))
-        n = shape[axis]
-        pair = grown.take(range(n - 1), axis=axis) & grown.take(range(1, n), axis=axis)
-        assert bound <= d[pair].max()
+        assert bound <= qt.edge_max(d, grown, axis)

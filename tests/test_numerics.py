@@ -263,17 +263,10 @@ def test_float32_gap_does_not_grow_under_refinement_with_the_monotone_boundary()
 # ------------------------------------------------------------------------------------------------
 def _quad_x(shape):
     from synth.quad10d.config import make_config, models
-    from synth.quad10d.tracking import _track_grid
+    from synth.quad10d.tracking import tracking_grid
 
     cfg = make_config(delta=0.1, resolution="default", params=None, ac_period=0.01, sc_period=0.01)
-    p = cfg.p
-    ranges = (
-        p["track_x_range"],
-        p["track_v_range"],
-        p["track_theta_range"],
-        p["track_omega_range"],
-    )
-    return models(p)[0], _track_grid(shape, ranges), p
+    return models(cfg.p)[0], tracking_grid(cfg.p, shape), cfg.p
 
 
 def test_tracking_solve_cut_off_by_the_safeguard_is_refused():
@@ -316,14 +309,12 @@ def test_uncapped_fastrack_max_cost_converges_with_the_monotone_boundary():
 def _shipped_teb(shape, horizon=None):
     """The TEB `synth.quad10d.tracking.solve_tracking` ships from one tracking table (x/y for a
     4-axis grid, z for a 2-axis one), solved to its stop or to ``horizon`` (s); and c."""
-    from synth.quad10d.config import models, teb_from_level
-    from synth.quad10d.tracking import _max_cost, _track_grid, max_cost_problem, table_levels
+    from synth.quad10d.config import make_config, models, teb_from_level
+    from synth.quad10d.tracking import _max_cost, max_cost_problem, table_levels, tracking_grid
 
-    _, _, p = _quad_x((5, 5, 5, 5))
-    vertical = len(shape) == 2
-    names = ("z", "vz") if vertical else ("x", "v", "theta", "omega")
-    g = _track_grid(shape, tuple(p[f"track_{n}_range"] for n in names))
-    model = models(p)[1 if vertical else 0]
+    p = make_config(delta=0.1, resolution="default", params=None, ac_period=0.01, sc_period=0.01).p
+    g = tracking_grid(p, shape)
+    model = models(p)[1 if len(shape) == 2 else 0]
     if horizon is None:
         sol = _max_cost(model, g, p, "eno2", False)
         assert sol.converged

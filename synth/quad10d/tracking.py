@@ -54,6 +54,15 @@ def _track_grid(shape, halfwidths):
     return Grid(tuple(-v for v in h), h, tuple(shape))
 
 
+#: The half-width parameters (``track_<name>_range``) of the x/y (4-axis) and z (2-axis) tables.
+TRACK_AXES = {4: ("x", "v", "theta", "omega"), 2: ("z", "vz")}
+
+
+def tracking_grid(p: dict, shape) -> Any:
+    """The x/y (4 axes) or z (2 axes) tracking grid of ``shape`` over the parameters' ranges."""
+    return _track_grid(shape, tuple(p[f"track_{a}_range"] for a in TRACK_AXES[len(shape)]))
+
+
 def max_cost_problem(grid, scheme: str, *, capped: bool = True):
     """(cost, settings) of the tracking max-cost solves (`_max_cost`): x_r^2, capped at
     (0.8 x_range)^2 unless ``capped=False``; ``scheme`` with zero-slope ghost cells in float32."""
@@ -300,11 +309,7 @@ class _HoldTerms:
         B = self.b_abs[region].max(axis=0)  # (d, m)
         h_star = max(float(self.h_star[region].max()), 0.0)
         if rule == "ring":
-            L = np.zeros(v.ndim)
-            for i, d in enumerate(self.slopes):
-                n = region.shape[i]
-                pair = region.take(range(n - 1), axis=i) & region.take(range(1, n), axis=i)
-                L[i] = float(d[pair].max()) if pair.any() else 0.0
+            L = np.array([edge_max(d, region, i) for i, d in enumerate(self.slopes)])
             return period * (h_star + float(np.sum((L @ B) * self.widths)))
         if rule != "cells":
             raise ValueError(f"unknown hold rule {rule!r}: one of {', '.join(HOLD_RULES)}")
@@ -319,6 +324,14 @@ class _HoldTerms:
             [_cell_slope_bound(v, d, i, meets, at_centre, lv) for i, d in enumerate(self.slopes)]
         )
         return period * (h_star + float(np.sum((L @ B) * self.widths)))
+
+
+def edge_max(d: np.ndarray, mask: np.ndarray, axis: int) -> float:
+    """The largest ``d`` (a per-edge array, ``np.diff``-shaped along ``axis``) over the axis edges
+    with both ends in the node mask ``mask``; 0 when there is none (the "ring" rule's slope)."""
+    n = mask.shape[axis]
+    pair = mask.take(range(n - 1), axis=axis) & mask.take(range(1, n), axis=axis)
+    return float(d[pair].max()) if pair.any() else 0.0
 
 
 def _offsets(ndim: int, skip: int | None = None):
@@ -377,7 +390,7 @@ def _cell_slope_bound(v, d, axis, meets, forced, level) -> float:
 HOLD_RULES = ("ring", "cells")
 #: With the "cells" rule `least_hold` raises each step by this share, to end at a post-fixed point.
 HOLD_RTOL = 1e-4
-HOLD_MAX_STEPS = 500
+HOLD_MAX_STEPS = 500  # the "cells" rule's; the "ring" rule stops within the number of node sets
 
 
 def least_hold(
@@ -408,7 +421,8 @@ def least_hold(
     terms = _HoldTerms.of(model, grid, values)
     top = float(terms.v.max())
     h = 0.0
-    for _ in range(HOLD_MAX_STEPS):
+    steps = HOLD_MAX_STEPS if rule == "cells" else terms.v.size + 1  # ring: finitely many sets
+    for _ in range(steps):
         level = smooth(h) + (f + 1.0) * h
         if level >= top:
             raise SolverError(
@@ -421,7 +435,7 @@ def least_hold(
             return smooth(h), h
         h = new * (1.0 + HOLD_RTOL) if rule == "cells" else new
     raise SolverError(
-        f"the hold allowance did not settle in {HOLD_MAX_STEPS} steps (last {h:.4g} m^2): the "
+        f"the hold allowance did not settle in {steps} steps (last {h:.4g} m^2): the "
         "allowance grows with its own level set at least as fast as the set grows; shorten the SC "
         "period"
     )
@@ -506,15 +520,7 @@ def solve_tracking(cfg: Config, progress: bool = False) -> Tracking:
     p = cfg.p
     ref_x, ref_z, plan_x, plan_z, _, _ = models(p)
     pre = cfg.preset
-    gx = _track_grid(
-        pre["track_xy"],
-        (p["track_x_range"], p["track_v_range"], p["track_theta_range"], p["track_omega_range"]),
-    )
-    gz = _track_grid(pre["track_z"], (p["track_z_range"], p["track_vz_range"]))
-    gpx = _track_grid(
-        pre["planner_xy"],
-        (p["track_x_range"], p["track_v_range"], p["track_theta_range"], p["track_omega_range"]),
-    )
+    gx, gz, gpx = (tracking_grid(p, pre[k]) for k in ("track_xy", "track_z", "planner_xy"))
     _say(progress, f"tracking x/y (double-integrator reference) on {gx.shape}")
     sx = _max_cost(ref_x, gx, p, pre["track_scheme"], progress)
     _say(progress, f"tracking z (double-integrator reference) on {gz.shape}")
