@@ -36,6 +36,11 @@ interpolated (and raised to the cost), instead of from the cost: the discrete ma
 has more than one steady state, and this shows which one a start reaches.
 ``--set NAME=VALUE`` changes a quadrotor parameter (`synth.quad10d.config.DEFAULT_PARAMS`), e.g.
 the tracking grid's half-widths.
+``--hold-rule ring cells``: read each table with both of the hold allowance's slope rules
+(`tracking.hold_allowance`), a row for each (default: the default preset's rule for the table);
+``--hold-split`` prints, per row, where the hold's slopes and H*+ come from (`hold_split`).
+
+    python benchmarks/quad_teb_refinement.py --scheme weno5 --horizons 5 --hold-rule ring cells --grids 21,41,11,29 29,57,15,41 41,81,21,57
 """
 
 from __future__ import annotations
@@ -61,14 +66,14 @@ def one(
     start=None,
     overrides: dict | None = None,
     split: bool = False,
-    rule: str = "ring",
+    rules: tuple[str, ...] = ("ring",),
 ) -> tuple[list[dict], tuple]:
     """The study's figures for one grid: one row (the solve run until its rate test stops), or one
     row per fixed horizon in ``horizons``; and (grid, last table). ``start`` (grid, table): a
     coarser solve's table to start the fixed-horizon solve from (interpolated, at least the cost).
     ``overrides``: quadrotor parameters (`synth.quad10d.config.DEFAULT_PARAMS`) to change, e.g.
     the tracking grid's half-widths. ``split``: add `hold_split` at the TEB's level to each row.
-    ``rule``: the hold's slope rule (`tracking.hold_allowance`; the synthesis ships "ring")."""
+    ``rules``: the hold's slope rules (`tracking.hold_allowance`), one row per table and rule."""
     import numpy as np
 
     from synth.quad10d.config import make_config, models, teb_from_level, tracked_attitudes
@@ -121,7 +126,7 @@ def one(
     tracked = None if vertical else attitude_nodes(g, tracked_attitudes(p))
     f = p["teb_hold_factor"]
     rows = []
-    for tau, v in tables:
+    for (tau, v), rule in ((t, r) for t in tables for r in rules):
         # the hand-over level and the shipped TEB, as synth.quad10d.tracking.solve_tracking
         # derives them from this table; hold: the allowance at the level c alone
         lev = table_levels(model, g, v, p, cfg.sc_period, rule)
@@ -131,6 +136,7 @@ def one(
             {
                 "shape": list(shape),
                 "tau": tau,
+                "rule": rule,
                 **status,
                 "v_max": float(v.max()),
                 "v_origin": float(g.interpolate(v, np.zeros((1, g.ndim)))[0]),
@@ -153,9 +159,10 @@ def one(
 
 def hold_split(model, grid, values, level: float, within) -> dict:
     """Where `tracking.hold_allowance`'s slopes come from, at the TEB's level: per axis, the
-    largest secant slope over {V <= level} grown by one node in every direction (what the hold
-    reads: the corners of every cell that meets the set), over pairs with both ends in the set,
-    and the largest central difference in the set; and the largest H*+ over either set."""
+    largest secant slope over {V <= level} grown by one node in every direction (what the "ring"
+    rule reads: the corners of every cell that meets the set), over pairs with both ends in the
+    set, the largest central difference in the set, and the "cells" rule's slope; and the largest
+    H*+ over either set."""
     import numpy as np
     from scipy.ndimage import binary_dilation
 
@@ -172,11 +179,13 @@ def hold_split(model, grid, values, level: float, within) -> dict:
         "h_star_grown": max(float(terms.h_star[grown].max()), 0.0),
         "h_star_set": max(float(terms.h_star[inside].max()), 0.0),
     }
+    cells = terms.terms(level, within, "cells")[1]
     for i, d in enumerate(terms.slopes):
         out[f"axis{i}"] = (
             edge_max(d, grown, i),
             edge_max(d, inside, i),
             float(np.abs(central[i][inside]).max()) if inside.any() else 0.0,
+            float(cells[i]),
         )
     return out
 
@@ -216,7 +225,7 @@ def main() -> None:
         "--tol", type=float, default=None, help="track_tol, m^2/s (default: the parameter's)"
     )
     ap.add_argument(
-        "--scheme", default=None, help="tracking scheme (default: the 'default' preset's)"
+        "--scheme", default=None, help="tracking scheme (default: the default preset's)"
     )
     ap.add_argument(
         "--horizons",
@@ -242,22 +251,24 @@ def main() -> None:
     )
     ap.add_argument(
         "--hold-rule",
-        default="ring",
+        nargs="+",
+        default=None,
         choices=("ring", "cells"),
-        help="the hold allowance's slope rule (tracking.hold_allowance; the synthesis ships ring)",
+        help="the hold allowance's slope rules (tracking.hold_allowance), a row for each "
+        "(default: the default preset's)",
     )
     args = ap.parse_args()
     from hjreach.cli import _parse_sets
     from synth.quad10d.config import DEFAULT_PARAMS, MODEL
 
     overrides = _parse_sets(MODEL, args.set, DEFAULT_PARAMS)
-    if args.scheme is None:
-        from synth.quad10d.config import PRESETS
+    from synth.quad10d.config import PRESETS
 
-        args.scheme = PRESETS["default"]["track_scheme"]
+    default = PRESETS["default"]
     print(
-        f"tracking scheme {args.scheme}, cost {'x_r^2' if args.uncapped else 'capped'}, "
-        f"hold rule {args.hold_rule}",
+        f"tracking scheme {args.scheme or 'as the default preset'}, "
+        f"cost {'x_r^2' if args.uncapped else 'capped'}, "
+        f"hold rules {', '.join(args.hold_rule or ['as the default preset'])}",
         flush=True,
     )
     horizons = tuple(float(t) for t in args.horizons.split(",")) if args.horizons else ()
@@ -267,17 +278,18 @@ def main() -> None:
     last = None
     for s in args.grids:
         shape = tuple(int(v) for v in s.split(","))
+        group = "z" if len(shape) == 2 else "xy"
         rows, end = one(
             shape,
             args.max_time,
-            args.scheme,
+            args.scheme or default["track_scheme"][group],
             args.tol,
             not args.uncapped,
             horizons,
             last if args.warm else None,
             overrides,
             args.hold_split,
-            args.hold_rule,
+            tuple(args.hold_rule or [default["hold_rule"][group]]),
         )
         last = end
         for r in rows:
@@ -287,7 +299,7 @@ def main() -> None:
                 else "fixed horizon"
             )
             print(
-                f"{'x'.join(map(str, shape)):>14}  tau {r['tau']:6.2f} s  {stop}  "
+                f"{'x'.join(map(str, shape)):>14}  {r['rule']:5}  tau {r['tau']:6.2f} s  {stop}  "
                 f"{r['wall_s']:7.1f} s  sqrt(c) {r['sqrt_c']:.4f} m  V(0) {r['v_origin']:.4f} m^2  "
                 f"sqrt(c + hold) {r['teb']:.4f} m  shipped TEB {r['teb_shipped']:.4f} m  "
                 f"argmax {r['argmax']}",
@@ -298,7 +310,7 @@ def main() -> None:
                 print(
                     f"{'':>14}  H*+ max {sp['h_star_grown']:.3f} over the grown set, "
                     f"{sp['h_star_set']:.3f} over the set; slopes (grown secant, secant in the set, "
-                    "central in the set): "
+                    "central in the set, cells rule): "
                     + "; ".join(
                         f"axis {i} " + ", ".join(f"{x:.3f}" for x in sp[f"axis{i}"])
                         for i in range(len(shape))
@@ -306,7 +318,8 @@ def main() -> None:
                     flush=True,
                 )
             print("ROW " + json.dumps(r), flush=True)
-            groups.setdefault(f"tau = {r['tau']:g} s" if horizons else "at the stop", []).append(r)
+            at = f"tau = {r['tau']:g} s" if horizons else "at the stop"
+            groups.setdefault(f"{at}, {r['rule']} rule", []).append(r)
     for name, rows in groups.items():
         extrapolate(rows, name)
 

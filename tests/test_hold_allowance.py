@@ -23,7 +23,7 @@ def vertical():
     p = cfg.p
     ref_z = models(p)[1]
     g = qt.tracking_grid(p, cfg.preset["track_z"])
-    sol = qt._max_cost(ref_z, g, p, cfg.preset["track_scheme"], False)
+    sol = qt._max_cost(ref_z, g, p, cfg.preset["track_scheme"]["z"], False)
     assert sol.converged
     v = np.asarray(sol.final, float)
     c_z = max(float(g.interpolate(v, np.zeros((1, 2)))[0]), 0.0)

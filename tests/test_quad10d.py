@@ -153,6 +153,40 @@ def test_check_refuses_a_hold_that_does_not_cover_its_level_set(art):
     assert not all(r.passed for r in longer.values())
 
 
+def test_check_re_derives_the_hold_with_the_rule_the_table_records(art):
+    """The tracking tables record their hold's slope rule (the preset's); the hold-cover check
+    re-derives the hold with it: a TEB from the sharper "cells" rule passes when the table says
+    "cells" and is refused when it says "ring" (or nothing, as older artifacts); an unknown rule
+    is refused by name. (On the coarse grid the two rules differ in z; in x/y they agree.)"""
+    from synth.quad10d import tracking as qt
+    from synth.quad10d.config import PRESETS, models, teb_from_level
+
+    assert art.tables["tracking_value_xy"].attrs["hold_rule"] == "ring"
+    t = art.tables["tracking_value_z"]
+    assert t.attrs["hold_rule"] == PRESETS["coarse"]["hold_rule"]["z"] == "ring"
+    p, f = art.params, art.params["teb_hold_factor"]
+    lev = qt.table_levels(models(p)[1], t.grid, t.values, p, art.sc_period, "cells")
+    assert lev.hold < 0.99 * art.scalars["hold_allowance_z"]  # else the test shows nothing
+    s = dict(art.scalars)
+    s.update(
+        hold_allowance_z=lev.hold,
+        smooth_level_z=lev.smooth,
+        teb_z=teb_from_level(lev.smooth, lev.hold, f),
+    )
+
+    def verdict(attrs):
+        tables = {**art.tables, t.name: dataclasses.replace(t, attrs=attrs)}
+        bad = dataclasses.replace(art, scalars=s, tables=tables)
+        res = {r.name: r for r in qcheck.hold_cover_checks(bad, art.sc_period)}
+        return res["TEB z covers its hold allowance's level set"]
+
+    assert verdict({**t.attrs, "hold_rule": "cells"}).passed
+    assert not verdict({**t.attrs, "hold_rule": "ring"}).passed
+    assert not verdict({k: v for k, v in t.attrs.items() if k != "hold_rule"}).passed
+    unknown = verdict({**t.attrs, "hold_rule": "edges"})
+    assert not unknown.passed and "unknown hold_rule 'edges'" in unknown.detail
+
+
 def test_check_fails_when_phi_safer_is_too_large(art):
     """A PhiSafer table shifted up by its largest error bound plus 1 m claims states that can leave
     phi_safe within 2 Delta (a rollout leaves it)."""

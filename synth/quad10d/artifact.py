@@ -126,6 +126,7 @@ def _tracking_tables(cfg: Config, track: Tracking) -> dict:
             "cost_cap_m2": (0.8 * gx.hi[0]) ** 2,
             "reference": "double integrator |a_ref| <= a_ref_max",
             "axes_apply_to": "x and y",
+            "hold_rule": cfg.preset["hold_rule"]["xy"],
         },
     )
     tables["tracking_control_xy"] = Table(
@@ -157,7 +158,11 @@ def _tracking_tables(cfg: Config, track: Tracking) -> dict:
         {},
         0.0,
         "not a set table",
-        {"value_units": "m^2", "cost_cap_m2": (0.8 * gz.hi[0]) ** 2},
+        {
+            "value_units": "m^2",
+            "cost_cap_m2": (0.8 * gz.hi[0]) ** 2,
+            "hold_rule": cfg.preset["hold_rule"]["z"],
+        },
     )
     tables["tracking_control_z"] = Table(
         "tracking_control_z",

@@ -895,10 +895,11 @@ def hold_cover_checks(art, sc: float) -> list[CheckResult]:
     """Per axis group: the stated TEB is at least sqrt(l + (f + 1) h) with h the least hold
     allowance that covers its own level set (`tracking.least_hold`, re-derived from the tracking
     table at the stated smooth level l and the SC period `sc`, x/y over the attitudes the plant can
-    have, `config.tracked_attitudes`). A TEB above it is sound (the tracker is held to the smaller
+    have, `config.tracked_attitudes`, with the slope rule the table records, `tracking.hold_rule`).
+    A TEB above it is sound (the tracker is held to the smaller
     set); one below it is not, whatever the stored hold says."""
     from hjreach.errors import HjreachError
-    from synth.quad10d.tracking import attitude_nodes, least_hold
+    from synth.quad10d.tracking import attitude_nodes, hold_rule, least_hold
 
     p, s, t = art.params, art.scalars, art.tables
     f = p["teb_hold_factor"]
@@ -920,6 +921,7 @@ def hold_cover_checks(art, sc: float) -> list[CheckResult]:
                 f,
                 sc,
                 within,
+                hold_rule(tab),
             )
         except HjreachError as exc:  # the level set reaches the table's top, or the grid is short
             out.append(

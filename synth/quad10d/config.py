@@ -105,6 +105,9 @@ PARAM_UNITS: dict[str, tuple[str, str]] = {
 #: second solve at half resolution ((n - 1) / 2 + 1 points per axis). "planar_cells": the planar
 #: PhiSafer/TTF2D cell tables split each planar cell in 1 or 2 per axis (`artifact.certify_reach`);
 #: the cell size, not the HJ grid, limits how much of the safe set PhiSafer grants (issue 10's note).
+#: "track_scheme": the scheme of each tracking solve ("xy", "z": the reference tables; "planner":
+#: the kinematic planner's); "hold_rule": the hold allowance's slope rule per table
+#: (`tracking.hold_allowance`), recorded in the tracking table's attrs for `hjreach check`.
 PRESETS: dict[str, dict[str, Any]] = {
     "coarse": {
         "track_xy": (17, 17, 9, 11),
@@ -114,7 +117,8 @@ PRESETS: dict[str, dict[str, Any]] = {
         "planar_v": 13,
         "planar_cells": (2, 2, 2, 2),
         "vertical": (41, 41),
-        "track_scheme": "eno2",
+        "track_scheme": {"xy": "eno2", "z": "eno2", "planner": "eno2"},
+        "hold_rule": {"xy": "ring", "z": "ring"},
         "reach_scheme": "eno2",
         "note": "tests and smoke runs (< 60 s)",
     },
@@ -125,11 +129,13 @@ PRESETS: dict[str, dict[str, Any]] = {
     # track_xy (29, 57, 15, 41): c is set by the v and omega spacings, hardly by x and theta
     # (one axis doubled from 29x29x15x21 at tau = 5 s, ENO2: sqrt(c) 0.802 -> v 0.767, omega 0.770,
     # x 0.796, theta 0.800 m), and theta sets the CFL step; so v and omega get twice the nodes.
-    # Shipped x/y TEB 0.978 m (ENO2, at its stop) against 1.011 m with 29x29x15x21 (1.055 m with
-    # 25x25x13x17); c is within 10 % of its converged 0.47-0.48 m^2, the hold has not converged
-    # (benchmarks/README.md, "quad_teb_refinement.py", 2026-12-24: which axes set the TEB).
-    # track_z (161, 161): z TEB 0.825 m (ENO2), 2.8-3.6 % above the grid-converged 0.796-0.802 m;
-    # 81 x 81 gave 1.051 m (31 % above; the hold allowance's slopes over a coarse grid)
+    # x/y: WENO5 (c 0.477 m^2 against the converged 0.47-0.48; ENO2's is 0.520) and the "cells"
+    # hold rule (the "ring" rule's hold converges at order ~1/3 from above). Shipped x/y TEB
+    # 0.871 m, 1.4-3.1 % above the grid-converged 0.845-0.859 m of the refinement study
+    # (benchmarks/README.md, "quad_teb_refinement.py", 2026-12-24 (evening)); 0.978 m with ENO2
+    # and the ring rule. track_z (161, 161), ENO2, ring: z TEB 0.825 m, 2.8-3.6 % above the
+    # grid-converged 0.796-0.802 m (81 x 81 gave 1.051 m, 31 % above; WENO5 at 161 x 161 0.849 m,
+    # the "cells" rule 0.762 m: below it)
     "default": {
         "track_xy": (29, 57, 15, 41),
         "track_z": (161, 161),
@@ -138,13 +144,14 @@ PRESETS: dict[str, dict[str, Any]] = {
         "planar_v": 13,
         "planar_cells": (1, 1, 2, 2),
         "vertical": (121, 101),
-        "track_scheme": "eno2",
+        "track_scheme": {"xy": "weno5", "z": "eno2", "planner": "eno2"},
+        "hold_rule": {"xy": "cells", "z": "ring"},
         "reach_scheme": "eno2",
         "note": "planar dx <= TEB/3 (design rule), 13 velocity nodes; under 3 min on 2 cores",
     },
-    # track_xy (29, 81, 15, 61): TEB x/y 0.966 m at tau = 5 s (ENO2, a 67 s solve); track_z
-    # (321, 321): 0.805 m, just above the grid-converged 0.796-0.802 m
-    # (benchmarks/README.md, "quad_teb_refinement.py", 2026-12-24: which axes set the TEB)
+    # track_xy (29, 81, 15, 61), WENO5, cells: TEB x/y 0.862 m at tau = 5 s (a 112 s solve);
+    # track_z (321, 321), ENO2, ring: 0.805 m, just above the grid-converged 0.796-0.802 m
+    # (benchmarks/README.md, "quad_teb_refinement.py", 2026-12-24)
     "fine": {
         "track_xy": (29, 81, 15, 61),
         "track_z": (321, 321),
@@ -153,10 +160,11 @@ PRESETS: dict[str, dict[str, Any]] = {
         "planar_v": 29,
         "planar_cells": (1, 1, 1, 1),
         "vertical": (121, 101),
-        "track_scheme": "eno2",
+        "track_scheme": {"xy": "weno5", "z": "eno2", "planner": "eno2"},
+        "hold_rule": {"xy": "cells", "z": "ring"},
         "reach_scheme": "eno2",
         "note": "planar dx <= TEB/4, tracking grid 29x81x15x61; the x/y tracking solve alone "
-        "takes about 70 s on 2 cores",
+        "takes about 2 min on 2 cores",
     },
 }
 

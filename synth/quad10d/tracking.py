@@ -244,11 +244,12 @@ def hold_allowance(
     differences and added. |(grad V . B)_j| <= sum_i L_i |B_ij|, L_i the largest slope of V along
     axis i over the cells the tracker can be in: the nodes of {V <= level} (at least the 3^d nodes
     around the origin) grown by one node hold every corner of every cell that meets that set. With
-    ``rule="ring"`` (what the synthesis ships) L_i is the largest difference along an axis-i edge
+    ``rule="ring"`` (the coarse preset's, and z's) L_i is the largest difference along an axis-i edge
     with both ends in the grown set (the multilinear interpolant's slope in a cell is a mean of its
     edges'); with ``rule="cells"`` it is the interpolant's largest slope at the points of
     {V <= level} only (`_cell_slope_bound`; the cells at the origin count whole), which does not
-    read the steep edges of the ring of nodes outside the set at full weight. Only the mismatch
+    read the steep edges of the ring of nodes outside the set at full weight (the default and
+    fine presets' x/y rule, `config.PRESETS`'s "hold_rule"). Only the mismatch
     between the held and the optimal command costs anything: the drift and the disturbance are in
     H*.
     ``level`` must be the level the tracker is held to (`least_hold`), not a first estimate.
@@ -292,9 +293,16 @@ class _HoldTerms:
     def allowance(
         self, level: float, period: float, within: np.ndarray | None, rule: str = "ring"
     ) -> float:
-        """`hold_allowance` at `level`: H*+ and |B| over the nodes of {V <= level} grown by one;
-        the slopes (`HOLD_RULES`) over the same nodes ("ring") or, by `_cell_slope_bound`, at the
-        points of {V <= level} in the cells that meet it ("cells")."""
+        """`hold_allowance` at `level` (`terms`: its H*+, slopes and |B|)."""
+        h_star, L, B = self.terms(level, within, rule)
+        return period * (h_star + float(np.sum((L @ B) * self.widths)))
+
+    def terms(
+        self, level: float, within: np.ndarray | None, rule: str = "ring"
+    ) -> tuple[float, np.ndarray, np.ndarray]:
+        """(max H*+, L per axis, max |B|) behind `allowance`: H*+ and |B| over the nodes of
+        {V <= level} grown by one; the slopes (`HOLD_RULES`) over the same nodes ("ring") or, by
+        `_cell_slope_bound`, at the points of {V <= level} in the cells that meet it ("cells")."""
         from scipy.ndimage import binary_dilation
 
         v = self.v
@@ -310,7 +318,7 @@ class _HoldTerms:
         h_star = max(float(self.h_star[region].max()), 0.0)
         if rule == "ring":
             L = np.array([edge_max(d, region, i) for i, d in enumerate(self.slopes)])
-            return period * (h_star + float(np.sum((L @ B) * self.widths)))
+            return h_star, L, B
         if rule != "cells":
             raise ValueError(f"unknown hold rule {rule!r}: one of {', '.join(HOLD_RULES)}")
         # cells (by lower corner): meeting the set or the origin's block, all corners in `within`
@@ -323,7 +331,7 @@ class _HoldTerms:
         L = np.array(
             [_cell_slope_bound(v, d, i, meets, at_centre, lv) for i, d in enumerate(self.slopes)]
         )
-        return period * (h_star + float(np.sum((L @ B) * self.widths)))
+        return h_star, L, B
 
 
 def edge_max(d: np.ndarray, mask: np.ndarray, axis: int) -> float:
@@ -386,8 +394,26 @@ def _cell_slope_bound(v, d, axis, meets, forced, level) -> float:
     return max(best, 0.0)
 
 
-#: The slope rules of `hold_allowance`: "ring" ships; "cells" is sharper (benchmarks/README.md).
+#: The slope rules of `hold_allowance` ("cells" is the sharper; each preset names its own per
+#: table, and the tracking tables record theirs: `hold_rule`).
 HOLD_RULES = ("ring", "cells")
+
+
+def hold_rule(table) -> str:
+    """The slope rule a tracking `Table`'s hold allowance was derived with: its attrs'
+    ``hold_rule``, "ring" where the attrs name none (artifacts made before it was recorded, all
+    with that rule). An unknown rule is an error: the hold cannot be re-derived from it."""
+    from hjreach.errors import HjreachError
+
+    rule = table.attrs.get("hold_rule", "ring")
+    if rule not in HOLD_RULES:
+        raise HjreachError(
+            f"tracking table {table.name!r}: unknown hold_rule {rule!r} (one of "
+            f"{', '.join(HOLD_RULES)})"
+        )
+    return rule
+
+
 #: With the "cells" rule `least_hold` raises each step by this share, to end at a post-fixed point.
 HOLD_RTOL = 1e-4
 HOLD_MAX_STEPS = 500  # the "cells" rule's; the "ring" rule stops within the number of node sets
@@ -522,16 +548,17 @@ def solve_tracking(cfg: Config, progress: bool = False) -> Tracking:
     pre = cfg.preset
     gx, gz, gpx = (tracking_grid(p, pre[k]) for k in ("track_xy", "track_z", "planner_xy"))
     _say(progress, f"tracking x/y (double-integrator reference) on {gx.shape}")
-    sx = _max_cost(ref_x, gx, p, pre["track_scheme"], progress)
+    scheme, rule = pre["track_scheme"], pre["hold_rule"]
+    sx = _max_cost(ref_x, gx, p, scheme["xy"], progress)
     _say(progress, f"tracking z (double-integrator reference) on {gz.shape}")
-    sz = _max_cost(ref_z, gz, p, pre["track_scheme"], progress)
+    sz = _max_cost(ref_z, gz, p, scheme["z"], progress)
     _say(progress, f"tracking x/y (kinematic planner) on {gpx.shape}")
-    spx = _max_cost(plan_x, gpx, p, pre["track_scheme"], progress)
-    spz = _max_cost(plan_z, gz, p, pre["track_scheme"], progress)
+    spx = _max_cost(plan_x, gpx, p, scheme["planner"], progress)
+    spz = _max_cost(plan_z, gz, p, scheme["planner"], progress)
     _require_converged({"ref_xy": sx, "ref_z": sz, "planner_xy": spx, "planner_z": spz}, p)
     vx, vz = np.asarray(sx.final, float), np.asarray(sz.final, float)
-    lx = table_levels(ref_x, gx, vx, p, cfg.sc_period)
-    lz = table_levels(ref_z, gz, vz, p, cfg.sc_period)
+    lx = table_levels(ref_x, gx, vx, p, cfg.sc_period, rule["xy"])
+    lz = table_levels(ref_z, gz, vz, p, cfg.sc_period, rule["z"])
     v0 = float(gx.interpolate(vx, np.zeros((1, 4)))[0])
     # bang-bang tracker: u*(x) from the central-difference gradient of V (float32, as solved)
     ux = optimal_control_table(ref_x, gx, vx.astype(np.float32))
