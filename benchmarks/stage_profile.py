@@ -63,6 +63,12 @@ def main() -> None:
     ap.add_argument("--reps", type=int, default=10, help="timed repetitions per piece (best of)")
     ap.add_argument("--steps", type=int, default=30, help="RK3 steps in the timed solve")
     ap.add_argument("--hlo", help="also write the loop's optimized HLO to this file")
+    ap.add_argument(
+        "--lanes",
+        type=int,
+        default=None,
+        help="SolverSettings.lanes (default: the settings' own; 1: the innermost axis unpadded)",
+    )
     args = ap.parse_args()
 
     import jax
@@ -76,6 +82,10 @@ def main() -> None:
 
     shape = tuple(args.shape or SIZES["full"][args.problem])
     dyn, grid, l, kw, settings = hjreach_problem(args.problem, shape)
+    if args.lanes is not None:
+        import dataclasses
+
+        settings = dataclasses.replace(settings, lanes=args.lanes)
     _, prog, v0, aux = S._prepare(
         dyn, grid, l, kw["kind"], settings, None, kw.get("cost"), track_ttr=False
     )
@@ -91,7 +101,8 @@ def main() -> None:
     pts = math.prod(shape)
     print(
         f"{args.problem} {'x'.join(map(str, shape))} ({pts} points), WENO5 + TVD-RK3 + global LF, "
-        f"float32, jax {jax.__version__}, {os.cpu_count()} CPU cores"
+        f"float32, jax {jax.__version__}, {os.cpu_count()} CPU cores, innermost axis carried "
+        f"with {S._lane_fill(grid, prog)} lane slots (lanes={settings.lanes})"
     )
     print(f"grid-sized passes in one RK3 step (XLA's fusions that write >= {pts} values):")
     for name, dims in passes:
@@ -113,9 +124,10 @@ def main() -> None:
             f"  axis {i}: ghost cells {tp * 1e3:7.2f} ms, pad + WENO5 pair {tw * 1e3:7.2f} ms "
             f"({tw / pts * 1e9:.2f} ns per point)"
         )
-    alpha = S._alpha_grid(dyn, grid, jnp.dtype(settings.dtype))
+    fill = S._lane_fill(grid, prog)
+    alpha = S._alpha_grid(dyn, grid, jnp.dtype(settings.dtype), None, fill)
     rhs = jax.jit(S._make_rhs(dyn, grid, prog, alpha))
-    t_rhs = best_time(rhs, v, args.reps)
+    t_rhs = best_time(rhs, S._lane_pad(v, grid.ndim, fill), args.reps)
     flop = flop_per_point(grid.ndim)
     print(
         f"  one right-hand side (a stage, alone): {t_rhs * 1e3:.2f} ms = {t_rhs / pts * 1e9:.2f} ns "

@@ -131,6 +131,10 @@ class SolverSettings:
         keeps the double integrator's normalized gap below 1.3 under refinement, but it is worse
         on Air3D and loses the convergence order of the quad workspace BRTs; used by the quad
         FaSTrack max-cost solves) or ``"extrapolate"`` (plain linear), see `hjreach.solver.boundary`.
+    lanes: an unsharded solve carries the grid's innermost axis padded to a multiple of this many
+        nodes (8: one AVX2 vector of float32), the extra slots never read by a real node and
+        dropped at the end; 1 turns it off. The answer is the same to round-off; a stage on
+        31^4 takes about half the time (benchmarks/README.md, "the innermost axis's length").
     """
 
     scheme: str = "weno5"
@@ -139,6 +143,7 @@ class SolverSettings:
     cfl: float = 0.75
     dtype: str = "float64"
     boundary: str = "extrapolate_away"
+    lanes: int = 8
 
     def __post_init__(self):
         for name, valid in (
@@ -157,6 +162,13 @@ class SolverSettings:
         if not (0.0 < cfl <= 1.0):
             raise ConfigError("SolverSettings.cfl", f"must be in (0, 1], got {self.cfl}")
         object.__setattr__(self, "cfl", cfl)
+        if isinstance(self.lanes, bool) or not isinstance(self.lanes, (int, np.integer)):
+            raise ConfigError(
+                "SolverSettings.lanes", f"must be an integer >= 1, got {self.lanes!r}"
+            )
+        if not 1 <= self.lanes <= 64:
+            raise ConfigError("SolverSettings.lanes", f"must be in [1, 64], got {self.lanes}")
+        object.__setattr__(self, "lanes", int(self.lanes))
 
     @classmethod
     def with_accuracy(cls, accuracy: str, **kwargs) -> SolverSettings:
@@ -215,16 +227,48 @@ class _Program:
     cost: bool  # V <- max(V, cost)
     track_ttr: bool  # carry T(x)
     dtype: str
+    lanes: int = 1  # SolverSettings.lanes
 
 
-def _states(grid: Grid, dtype, plan):
-    """The nodes (of this block, under a sharded solve)."""
-    return grid_ops.states(grid, dtype) if plan is None else _sh.local_states(grid, dtype, plan)
+def _lane_fill(grid: Grid, prog: _Program, plan=None) -> int:
+    """Slots past the innermost axis's last node (`SolverSettings.lanes`): none under a sharded
+    solve, or when the periodic wrap of the ghost cells would need more nodes than the axis has."""
+    n, width = grid.shape[-1], SCHEMES[prog.scheme][1]
+    fill = -n % prog.lanes
+    return 0 if plan is not None or n < width + fill else fill
 
 
-def _alpha_grid(dynamics: Dynamics, grid: Grid, dtype, plan=None) -> list:
-    """Global partial bounds at every node: list of ndim arrays of the grid's (block's) shape."""
-    b = _gridmap(dynamics.partial_bounds, grid.ndim)(_states(grid, dtype, plan)).astype(dtype)
+def _lane_pad(a, nd: int, fill: int):
+    """``a`` (grid-shaped on its first ``nd`` axes) with ``fill`` slots appended to axis
+    ``nd - 1``: copies of its first columns (finite, never read by a real node)."""
+    if not fill or jnp.ndim(a) < nd:
+        return a
+    return jnp.concatenate([a, lax.slice_in_dim(a, 0, fill, axis=nd - 1)], axis=nd - 1)
+
+
+def _lane_cut(a, nd: int, n: int):
+    """``a`` without the slots `_lane_pad` appended (axis ``nd - 1`` cut to ``n``)."""
+    return a if jnp.ndim(a) < nd or a.shape[nd - 1] == n else lax.slice_in_dim(a, 0, n, axis=nd - 1)
+
+
+def _states(grid: Grid, dtype, plan, fill: int = 0):
+    """The nodes (of this block, under a sharded solve); ``fill`` slots past the innermost axis
+    (`_lane_fill`) hold copies of its last node, so the model is only evaluated in the domain."""
+    if plan is not None:
+        return _sh.local_states(grid, dtype, plan)
+    if not fill:
+        return grid_ops.states(grid, dtype)
+    xs = grid_ops.states(grid, dtype)
+    last = lax.slice_in_dim(xs, grid.shape[-1] - 1, grid.shape[-1], axis=grid.ndim - 1)
+    reps = jnp.concatenate([last] * fill, axis=grid.ndim - 1)
+    return jnp.concatenate([xs, reps], axis=grid.ndim - 1)
+
+
+def _alpha_grid(dynamics: Dynamics, grid: Grid, dtype, plan=None, fill: int = 0) -> list:
+    """Global partial bounds at every node: list of ndim arrays of the grid's (block's) shape,
+    with ``fill`` lane slots (`_states`)."""
+    xs = _states(grid, dtype, plan, fill)
+    b = _gridmap(dynamics.partial_bounds, grid.ndim)(xs).astype(dtype)
     return [b[..., i] for i in range(grid.ndim)]
 
 
@@ -238,11 +282,16 @@ def _gridmap(fn, nd: int):
 
 def _make_rhs(dynamics: Dynamics, grid: Grid, prog: _Program, alpha, plan=None):
     """``Hhat`` (``min(0, Hhat)`` for a tube) of a grid-shaped V; under a sharded solve
-    (``plan``) of this block's V, with ghost cells from the neighbours (`sharding.pad`)."""
+    (``plan``) of this block's V, with ghost cells from the neighbours (`sharding.pad`).
+    Unsharded, V's innermost axis carries `_lane_fill` slots past its last node (`_lane_pad`;
+    ``alpha`` too): the innermost axis's ghost cells are built from the real nodes, and the other
+    axes' stencils do not mix columns, so no real node reads a slot."""
     scheme, width = SCHEMES[prog.scheme]
     dtype = jnp.dtype(prog.dtype)
-    xs = _states(grid, dtype, plan)
+    fill = _lane_fill(grid, prog, plan)
+    xs = _states(grid, dtype, plan, fill)
     nd = grid.ndim
+    n_in = grid.shape[-1]
     ham = _gridmap(dynamics.hamiltonian, nd)
     pads = []
     for i in range(nd):
@@ -261,15 +310,23 @@ def _make_rhs(dynamics: Dynamics, grid: Grid, prog: _Program, alpha, plan=None):
     def box(a, op):
         """The whole grid's min or max of a gradient component (real nodes only when sharded)."""
         if plan is None:
-            return op(a)
-        fill = jnp.inf if op is jnp.min else -jnp.inf
-        local = op(a if real is None else jnp.where(real, a, fill))
+            return op(_lane_cut(a, nd, n_in))
+        inf = jnp.inf if op is jnp.min else -jnp.inf
+        local = op(a if real is None else jnp.where(real, a, inf))
         return _sh.all_min(local, plan) if op is jnp.min else lax.pmax(local, plan.names)
+
+    def padded(v, i):
+        if i < nd - 1 or not fill:
+            return pads[i](v, i, width)
+        # the real nodes' ghost cells, ``fill`` more on the right: the stencil's output then
+        # has the slots' width too, and every array of the stage keeps whole vectors
+        p = pads[i](lax.slice_in_dim(v, 0, n_in, axis=i), i, width + fill)
+        return lax.slice_in_dim(p, fill, p.shape[i], axis=i)
 
     def rhs(v):
         left, right = [], []
         for i in range(nd):
-            pl, pr = scheme(pads[i](v, i, width), i, grid.spacing[i])
+            pl, pr = scheme(padded(v, i), i, grid.spacing[i])
             left.append(pl)
             right.append(pr)
         pavg = jnp.stack([(a + b) * 0.5 for a, b in zip(left, right)], axis=-1)
@@ -300,9 +357,12 @@ def _advance_impl(dynamics, grid, prog, v, ttr, tau0, n, dt_max, last, aux, plan
     in float64, so no step count is formed in the solve's dtype or in int32 arithmetic).
     With ``plan`` it runs on one block inside `shard_map` (`_advance_sharded`)."""
     dtype = jnp.dtype(prog.dtype)
-    alpha = _alpha_grid(dynamics, grid, dtype, plan) if prog.dissipation == "global" else None
+    nd, fill = grid.ndim, _lane_fill(grid, prog, plan)
+    alpha = _alpha_grid(dynamics, grid, dtype, plan, fill) if prog.dissipation == "global" else None
     rhs = _make_rhs(dynamics, grid, prog, alpha, plan)
     integrate = INTEGRATORS[prog.integrator]
+    v, ttr = _lane_pad(v, nd, fill), _lane_pad(ttr, nd, fill)
+    aux = {k: _lane_pad(a, nd, fill) for k, a in aux.items()}
 
     def body(k, carry):
         v, ttr = carry
@@ -320,7 +380,7 @@ def _advance_impl(dynamics, grid, prog, v, ttr, tau0, n, dt_max, last, aux, plan
         return v_new, ttr
 
     v, ttr = lax.fori_loop(0, n, body, (v, ttr))
-    return v, ttr
+    return _lane_cut(v, nd, grid.shape[-1]), _lane_cut(ttr, nd, grid.shape[-1])
 
 
 _advance = jax.jit(_advance_impl, static_argnums=(0, 1, 2))
@@ -511,6 +571,7 @@ def _prepare(dynamics, grid, l, kind, settings, obstacle, cost, track_ttr=False)
         cost="cost" in aux,
         track_ttr=track_ttr,
         dtype=settings.dtype,
+        lanes=settings.lanes,
     )
     return settings, prog, v0, aux
 

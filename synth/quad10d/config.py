@@ -108,6 +108,10 @@ PARAM_UNITS: dict[str, tuple[str, str]] = {
 #: "track_scheme": the scheme of each tracking solve ("xy", "z": the reference tables; "planner":
 #: the kinematic planner's); "hold_rule": the hold allowance's slope rule per table
 #: (`tracking.hold_allowance`), recorded in the tracking table's attrs for `hjreach check`.
+#: "solver_lanes": `SolverSettings.lanes` of every solve. The coarse preset keeps 1 (unpadded):
+#: its shipped artifacts were made so, and a resynthesis must reproduce them, while a padded
+#: innermost axis changes the float32 tables by round-off that long solves amplify (the coarse
+#: x/y tracking table by up to 0.011 m^2 of 5.76, c by 1e-4 of itself).
 PRESETS: dict[str, dict[str, Any]] = {
     "coarse": {
         "track_xy": (17, 17, 9, 11),
@@ -119,6 +123,7 @@ PRESETS: dict[str, dict[str, Any]] = {
         "vertical": (41, 41),
         "track_scheme": {"xy": "eno2", "z": "eno2", "planner": "eno2"},
         "hold_rule": {"xy": "ring", "z": "ring"},
+        "solver_lanes": 1,
         "reach_scheme": "eno2",
         "note": "tests and smoke runs (< 60 s)",
     },
@@ -146,6 +151,7 @@ PRESETS: dict[str, dict[str, Any]] = {
         "vertical": (121, 101),
         "track_scheme": {"xy": "weno5", "z": "eno2", "planner": "eno2"},
         "hold_rule": {"xy": "cells", "z": "ring"},
+        "solver_lanes": 8,
         "reach_scheme": "eno2",
         "note": "planar dx <= TEB/3 (design rule), 13 velocity nodes; under 3 min on 2 cores",
     },
@@ -162,6 +168,7 @@ PRESETS: dict[str, dict[str, Any]] = {
         "vertical": (121, 101),
         "track_scheme": {"xy": "weno5", "z": "eno2", "planner": "eno2"},
         "hold_rule": {"xy": "cells", "z": "ring"},
+        "solver_lanes": 8,
         "reach_scheme": "eno2",
         "note": "planar dx <= TEB/4, tracking grid 29x81x15x61; the x/y tracking solve alone "
         "takes about 2 min on 2 cores",
@@ -470,10 +477,13 @@ def models(p: dict):
     return ref_x, ref_z, plan_x, plan_z, planar, vertical
 
 
-def _settings(scheme: str):
+def _settings(scheme: str, lanes: int = 8):
+    """The pipeline's solver settings for ``scheme``; ``lanes``: the preset's "solver_lanes"."""
     from hjreach.solver import SolverSettings
 
-    return SolverSettings(scheme=scheme, integrator="rk3" if scheme == "weno5" else "rk2")
+    return SolverSettings(
+        scheme=scheme, integrator="rk3" if scheme == "weno5" else "rk2", lanes=lanes
+    )
 
 
 def _say(progress: bool, msg: str) -> None:

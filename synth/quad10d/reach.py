@@ -82,14 +82,16 @@ def _half(shape):
 REACH_BOUNDARY = "extrapolate_away"
 
 
-def _reach(model, grid, l, times, scheme, progress):
+def _reach(model, grid, l, times, scheme, progress, lanes: int = 8):
     import dataclasses
 
     from hjreach.solver import solve
 
     # float32 as the shipped tables (their margins carry the float32 storage term, and the audit
     # re-checks them); float64 would double the main job's reach time
-    settings = dataclasses.replace(_settings(scheme), boundary=REACH_BOUNDARY, dtype="float32")
+    settings = dataclasses.replace(
+        _settings(scheme, lanes), boundary=REACH_BOUNDARY, dtype="float32"
+    )
     return solve(
         model,
         grid,
@@ -180,7 +182,15 @@ def _solve_part(
             f"{part} reach on {grid.shape} (and {_half(shape)} for the "
             f"discretization margin), horizon {horizon:g} s",
         )
-        sol = _reach(model, grid, l.astype(np.float32), times, scheme, progress and res == "fine")
+        sol = _reach(
+            model,
+            grid,
+            l.astype(np.float32),
+            times,
+            scheme,
+            progress and res == "fine",
+            cfg.preset["solver_lanes"],
+        )
         out[res] = (grid, l, np.asarray(sol.values, float), sol.time_to_reach)
     grid, l, vals, ttf = out["fine"]
     _, _, vals_h, _ = out["half"]

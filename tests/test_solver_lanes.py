@@ -1,0 +1,149 @@
+"""The innermost axis carried padded to whole vectors (`SolverSettings.lanes`): the same answer as
+the unpadded solve, for every scheme, boundary, dissipation and kind, periodic or not; and no real
+node ever reads a slot (slots poisoned with NaN leave the answer unchanged)."""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from dynamics.analytic import DoubleIntegrator
+from hjreach.errors import ConfigError
+from hjreach.grid import Grid
+from hjreach.sets import Box
+from hjreach.solver import SolverSettings, solve, solve_to_convergence, time_to_reach
+from hjreach.solver import solvers as S
+from hjreach.solver.system import AffineDynamics
+
+
+@dataclass(frozen=True)
+class Dubins(AffineDynamics):
+    """x' = cos(theta), y' = sin(theta), theta' = u, |u| <= 1 (theta periodic, the innermost axis)."""
+
+    control_mode: str = "min"
+    disturbance_mode: str = "max"
+
+    @property
+    def control_set(self):
+        return Box([-1.0], [1.0])
+
+    def drift(self, x):
+        return jnp.stack([jnp.cos(x[2]), jnp.sin(x[2]), jnp.zeros_like(x[0])])
+
+    def control_matrix(self, x):
+        return jnp.array([[0.0], [0.0], [1.0]], dtype=x.dtype)
+
+
+def _di(shape):
+    g = Grid([-2.0, -2.0], [2.0, 2.0], shape)
+    x = g.states
+    return DoubleIntegrator(), g, np.hypot(x[..., 0], x[..., 1]) - 0.5
+
+
+def _dubins(shape):
+    g = Grid([-2.0, -2.0, -np.pi], [2.0, 2.0, np.pi], shape, periodic=(False, False, True))
+    x = g.states
+    return Dubins(), g, np.hypot(x[..., 0] - 0.3, x[..., 1]) - 0.6
+
+
+def _both(run, settings):
+    """(lanes=8, lanes=1) answers of ``run(settings)``."""
+    return run(settings), run(dataclasses.replace(settings, lanes=1))
+
+
+CASES = [
+    # (problem, shape, scheme, boundary, dissipation, dtype)
+    ("di", (21, 19), "weno5", "extrapolate_away", "global", "float64"),
+    ("di", (17, 21), "eno2", "constant", "local", "float64"),
+    ("di", (19, 13), "upwind1", "extrapolate", "local_local", "float64"),
+    ("di", (21, 19), "weno5", "constant", "global", "float32"),
+    ("dubins", (15, 13, 21), "weno5", "extrapolate_away", "global", "float64"),
+    ("dubins", (13, 15, 13), "eno2", "extrapolate", "local", "float64"),
+]
+
+
+@pytest.mark.parametrize("problem, shape, scheme, boundary, dissipation, dtype", CASES)
+def test_padded_innermost_axis_gives_the_unpadded_answer(
+    problem, shape, scheme, boundary, dissipation, dtype
+):
+    dyn, g, l = (_di if problem == "di" else _dubins)(shape)
+    assert (
+        S._lane_fill(
+            g, S._Program(scheme, dissipation, "rk3", boundary, True, False, False, False, dtype, 8)
+        )
+        > 0
+    )
+    base = SolverSettings(scheme=scheme, boundary=boundary, dissipation=dissipation, dtype=dtype)
+    a, b = _both(lambda s: solve(dyn, g, l, [0.0, 0.3, 0.6], kind="brt", settings=s), base)
+    assert a.steps == b.steps and a.status == b.status == "ok"
+    tol = (1e-12 if dtype == "float64" else 5e-6) * float(np.abs(b.values).max())
+    assert np.max(np.abs(a.values - b.values)) <= tol
+    # the answer moved: the comparison is not of two copies of l
+    assert np.max(np.abs(b.values[-1] - b.values[0])) > 100 * tol
+
+
+def test_every_kind_gives_the_unpadded_answer():
+    """reach-avoid (obstacle), max-cost (cost), time to reach (T carried) and a converged solve."""
+    dyn, g, l = _di((21, 19))
+    x = g.states
+    obstacle = np.abs(x[..., 0] - 1.0) - 0.2
+    s = SolverSettings(dtype="float64")
+    a, b = _both(
+        lambda s: solve(dyn, g, l, [0.0, 0.5], kind="reach_avoid", obstacle=obstacle, settings=s),
+        s,
+    )
+    assert np.allclose(a.values, b.values, rtol=0, atol=1e-12)
+    cost = np.minimum(x[..., 0] ** 2, 1.0)
+    a, b = _both(lambda s: solve(dyn, g, cost, [0.0, 0.5], kind="max_cost", settings=s), s)
+    assert np.allclose(a.values, b.values, rtol=0, atol=1e-12)
+    ta, tb = _both(lambda s: time_to_reach(dyn, g, l, 1.0, settings=s), s)
+    assert np.array_equal(np.isinf(ta), np.isinf(tb)) and np.isfinite(tb).sum() > 0
+    assert np.allclose(ta[np.isfinite(ta)], tb[np.isfinite(tb)], rtol=0, atol=1e-12)
+    a, b = _both(
+        lambda s: solve_to_convergence(
+            dyn, g, cost, kind="max_cost", tol=1e-3, max_time=5.0, check_every=20, settings=s
+        ),
+        s,
+    )
+    assert a.steps == b.steps and a.converged == b.converged
+    assert np.allclose(a.final, b.final, rtol=0, atol=1e-12)
+
+
+@pytest.mark.parametrize("problem, shape", [("di", (23, 17)), ("dubins", (11, 13, 19))])
+def test_no_real_node_reads_a_lane_slot(monkeypatch, problem, shape):
+    """Slots filled with NaN instead of copies: the answer is finite and unchanged (a slot read by
+    a real node would carry the NaN into it within a step)."""
+    dyn, g, l = (_di if problem == "di" else _dubins)(shape)
+    s = SolverSettings(dtype="float64")
+    ref = solve(dyn, g, l, [0.0, 0.4], kind="brt", settings=dataclasses.replace(s, lanes=1))
+    real_pad = S._lane_pad
+
+    def poisoned(a, nd, fill):
+        out = real_pad(a, nd, fill)
+        if not fill or jnp.ndim(a) < nd:
+            return out
+        cols = jnp.arange(out.shape[nd - 1]).reshape((-1,) + (1,) * (jnp.ndim(a) - nd))
+        return jnp.where(cols >= out.shape[nd - 1] - fill, jnp.nan, out)
+
+    monkeypatch.setattr(S, "_lane_pad", poisoned)
+    got = solve(dyn, g, l, [0.0, 0.4], kind="brt", settings=s)
+    assert np.all(np.isfinite(got.values))
+    assert np.allclose(got.values, ref.values, rtol=0, atol=1e-12)
+
+
+def test_lanes_setting_is_checked_and_whole_vectors_need_no_slots():
+    for bad in (0, -8, 2.5, True, 65):
+        with pytest.raises(ConfigError, match="lanes"):
+            SolverSettings(lanes=bad)
+    prog = S._Program(
+        "weno5", "global", "rk3", "extrapolate_away", True, False, False, False, "float32", 8
+    )
+    assert S._lane_fill(Grid([0, 0], [1, 1], (9, 16)), prog) == 0
+    assert S._lane_fill(Grid([0, 0], [1, 1], (9, 31)), prog) == 1
+    assert S._lane_fill(Grid([0, 0], [1, 1], (9, 31)), dataclasses.replace(prog, lanes=1)) == 0
+    # a periodic innermost axis too short for its wrapped ghost cells and slots: none
+    assert S._lane_fill(Grid([0, 0], [1, 1], (9, 5), periodic=(False, True)), prog) == 0
