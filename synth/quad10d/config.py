@@ -136,7 +136,7 @@ PRESETS: dict[str, dict[str, Any]] = {
     # x 0.796, theta 0.800 m), and theta sets the CFL step; so v and omega get twice the nodes.
     # x/y: WENO5 (c 0.477 m^2 against the converged 0.47-0.48; ENO2's is 0.520) and the "cells"
     # hold rule (the "ring" rule's hold converges at order ~1/3 from above). Shipped x/y TEB
-    # 0.871 m, 1.4-3.1 % above the grid-converged 0.845-0.859 m of the refinement study
+    # 0.871 m, 1.2-4.9 % above the grid-converged 0.831-0.861 m of the refinement study
     # (benchmarks/README.md, "quad_teb_refinement.py", 2026-12-24 (evening)); 0.978 m with ENO2
     # and the ring rule. track_z (161, 161), ENO2, ring: z TEB 0.825 m, 2.8-3.6 % above the
     # grid-converged 0.796-0.802 m (81 x 81 gave 1.051 m, 31 % above; WENO5 at 161 x 161 0.849 m,
