@@ -57,12 +57,12 @@ def _both(run, settings):
 
 CASES = [
     # (problem, shape, scheme, boundary, dissipation, dtype)
-    ("di", (21, 19), "weno5", "extrapolate_away", "global", "float64"),
-    ("di", (17, 21), "eno2", "constant", "local", "float64"),
-    ("di", (19, 13), "upwind1", "extrapolate", "local_local", "float64"),
-    ("di", (21, 19), "weno5", "constant", "global", "float32"),
-    ("dubins", (15, 13, 21), "weno5", "extrapolate_away", "global", "float64"),
-    ("dubins", (13, 15, 13), "eno2", "extrapolate", "local", "float64"),
+    ("di", (21, 23), "weno5", "extrapolate_away", "global", "float64"),
+    ("di", (17, 39), "eno2", "constant", "local", "float64"),
+    ("di", (19, 46), "upwind1", "extrapolate", "local_local", "float64"),
+    ("di", (21, 23), "weno5", "constant", "global", "float32"),
+    ("dubins", (15, 13, 61), "weno5", "extrapolate_away", "global", "float64"),
+    ("dubins", (13, 15, 23), "eno2", "extrapolate", "local", "float64"),
 ]
 
 
@@ -88,7 +88,7 @@ def test_padded_innermost_axis_gives_the_unpadded_answer(
 
 def test_every_kind_gives_the_unpadded_answer():
     """reach-avoid (obstacle), max-cost (cost), time to reach (T carried) and a converged solve."""
-    dyn, g, l = _di((21, 19))
+    dyn, g, l = _di((21, 23))
     x = g.states
     obstacle = np.abs(x[..., 0] - 1.0) - 0.2
     s = SolverSettings(dtype="float64")
@@ -113,7 +113,7 @@ def test_every_kind_gives_the_unpadded_answer():
     assert np.allclose(a.final, b.final, rtol=0, atol=1e-12)
 
 
-@pytest.mark.parametrize("problem, shape", [("di", (23, 17)), ("dubins", (11, 13, 19))])
+@pytest.mark.parametrize("problem, shape", [("di", (23, 31)), ("dubins", (11, 13, 53))])
 def test_no_real_node_reads_a_lane_slot(monkeypatch, problem, shape):
     """Slots filled with NaN instead of copies: the answer is finite and unchanged (a slot read by
     a real node would carry the NaN into it within a step)."""
@@ -145,5 +145,7 @@ def test_lanes_setting_is_checked_and_whole_vectors_need_no_slots():
     assert S._lane_fill(Grid([0, 0], [1, 1], (9, 16)), prog) == 0
     assert S._lane_fill(Grid([0, 0], [1, 1], (9, 31)), prog) == 1
     assert S._lane_fill(Grid([0, 0], [1, 1], (9, 31)), dataclasses.replace(prog, lanes=1)) == 0
-    # a periodic innermost axis too short for its wrapped ghost cells and slots: none
-    assert S._lane_fill(Grid([0, 0], [1, 1], (9, 5), periodic=(False, True)), prog) == 0
+    assert S._lane_fill(Grid([0, 0], [1, 1], (9, 101)), prog) == 3
+    # too many slots (more than 3, or more than a sixteenth of the axis): none
+    for n in (41, 57, 13, 51):
+        assert S._lane_fill(Grid([0, 0], [1, 1], (9, n)), prog) == 0, n

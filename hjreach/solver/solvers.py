@@ -132,9 +132,10 @@ class SolverSettings:
         on Air3D and loses the convergence order of the quad workspace BRTs; used by the quad
         FaSTrack max-cost solves) or ``"extrapolate"`` (plain linear), see `hjreach.solver.boundary`.
     lanes: an unsharded solve carries the grid's innermost axis padded to a multiple of this many
-        nodes (8: one AVX2 vector of float32), the extra slots never read by a real node and
-        dropped at the end; 1 turns it off. The answer is the same to round-off; a stage on
-        31^4 takes about half the time (benchmarks/README.md, "the innermost axis's length").
+        nodes when that takes only a few slots (`_lane_fill`: at most ``lanes // 2 - 1`` and a
+        sixteenth of the axis), the slots never read by a real node and dropped at the end; 1
+        turns it off. The answer is the same to round-off; a stage on 31^4 takes about half the
+        time (benchmarks/README.md, "stage_profile.py": the padded innermost axis).
     """
 
     scheme: str = "weno5"
@@ -231,11 +232,15 @@ class _Program:
 
 
 def _lane_fill(grid: Grid, prog: _Program, plan=None) -> int:
-    """Slots past the innermost axis's last node (`SolverSettings.lanes`): none under a sharded
-    solve, or when the periodic wrap of the ghost cells would need more nodes than the axis has."""
-    n, width = grid.shape[-1], SCHEMES[prog.scheme][1]
+    """Slots past the innermost axis's last node (`SolverSettings.lanes`). Only a few: at most
+    ``lanes // 2 - 1`` and a sixteenth of the axis (31 -> 32 halves a quad stage, 101 -> 104 and
+    53 -> 56 gain 10-15 %, while 41 -> 48, 57 -> 64 and 13 -> 16 were 10-50 % slower; measured
+    with `stage_profile.py --lanes`, benchmarks/README.md). None under a sharded solve. (A
+    periodic axis wraps ``width + fill`` ghost nodes, fewer than its 16 fill <= n nodes.)"""
+    n = grid.shape[-1]
     fill = -n % prog.lanes
-    return 0 if plan is not None or n < width + fill else fill
+    few = fill <= prog.lanes // 2 - 1 and 16 * fill <= n
+    return fill if plan is None and few else 0
 
 
 def _lane_pad(a, nd: int, fill: int):
