@@ -253,7 +253,7 @@ def _lane_pad(a, nd: int, fill: int):
 
 def _lane_cut(a, nd: int, n: int):
     """``a`` without the slots `_lane_pad` appended (axis ``nd - 1`` cut to ``n``)."""
-    return a if jnp.ndim(a) < nd or a.shape[nd - 1] == n else lax.slice_in_dim(a, 0, n, axis=nd - 1)
+    return a if jnp.ndim(a) < nd else lax.slice_in_dim(a, 0, n, axis=nd - 1)
 
 
 def _states(grid: Grid, dtype, plan, fill: int = 0):
@@ -385,6 +385,8 @@ def _advance_impl(dynamics, grid, prog, v, ttr, tau0, n, dt_max, last, aux, plan
         return v_new, ttr
 
     v, ttr = lax.fori_loop(0, n, body, (v, ttr))
+    if not fill:  # (a sharded block's axis is shorter than the grid's: nothing to cut)
+        return v, ttr
     return _lane_cut(v, nd, grid.shape[-1]), _lane_cut(ttr, nd, grid.shape[-1])
 
 
