@@ -259,11 +259,9 @@ def main() -> None:
     )
     args = ap.parse_args()
     from hjreach.cli import _parse_sets
-    from synth.quad10d.config import DEFAULT_PARAMS, MODEL
+    from synth.quad10d.config import DEFAULT_PARAMS, MODEL, PRESETS
 
     overrides = _parse_sets(MODEL, args.set, DEFAULT_PARAMS)
-    from synth.quad10d.config import PRESETS
-
     default = PRESETS["default"]
     print(
         f"tracking scheme {args.scheme or 'as the default preset'}, "

@@ -315,7 +315,7 @@ def _make_rhs(dynamics: Dynamics, grid: Grid, prog: _Program, alpha, plan=None):
     def box(a, op):
         """The whole grid's min or max of a gradient component (real nodes only when sharded)."""
         if plan is None:
-            return op(_lane_cut(a, nd, n_in))
+            return op(_lane_cut(a, nd, n_in) if fill else a)
         inf = jnp.inf if op is jnp.min else -jnp.inf
         local = op(a if real is None else jnp.where(real, a, inf))
         return _sh.all_min(local, plan) if op is jnp.min else lax.pmax(local, plan.names)

@@ -477,13 +477,13 @@ def models(p: dict):
     return ref_x, ref_z, plan_x, plan_z, planar, vertical
 
 
-def _settings(scheme: str, lanes: int = 8):
-    """The pipeline's solver settings for ``scheme``; ``lanes``: the preset's "solver_lanes"."""
+def _settings(scheme: str, lanes: int | None = None):
+    """The pipeline's solver settings for ``scheme``; ``lanes``: the preset's "solver_lanes"
+    (None: `SolverSettings`' own)."""
     from hjreach.solver import SolverSettings
 
-    return SolverSettings(
-        scheme=scheme, integrator="rk3" if scheme == "weno5" else "rk2", lanes=lanes
-    )
+    extra = {} if lanes is None else {"lanes": lanes}
+    return SolverSettings(scheme=scheme, integrator="rk3" if scheme == "weno5" else "rk2", **extra)
 
 
 def _say(progress: bool, msg: str) -> None:

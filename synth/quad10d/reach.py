@@ -82,7 +82,7 @@ def _half(shape):
 REACH_BOUNDARY = "extrapolate_away"
 
 
-def _reach(model, grid, l, times, scheme, progress, lanes: int = 8):
+def _reach(model, grid, l, times, scheme, progress, lanes: int | None = None):
     import dataclasses
 
     from hjreach.solver import solve

@@ -63,10 +63,10 @@ def tracking_grid(p: dict, shape) -> Any:
     return _track_grid(shape, tuple(p[f"track_{a}_range"] for a in TRACK_AXES[len(shape)]))
 
 
-def max_cost_problem(grid, scheme: str, *, capped: bool = True, lanes: int = 8):
+def max_cost_problem(grid, scheme: str, *, capped: bool = True, lanes: int | None = None):
     """(cost, settings) of the tracking max-cost solves (`_max_cost`): x_r^2, capped at
     (0.8 x_range)^2 unless ``capped=False``; ``scheme`` with zero-slope ghost cells in float32
-    (``lanes``: `SolverSettings.lanes`)."""
+    (``lanes``: `SolverSettings.lanes`, None for its default)."""
     import dataclasses
 
     l = grid.states[..., 0] ** 2
@@ -77,7 +77,14 @@ def max_cost_problem(grid, scheme: str, *, capped: bool = True, lanes: int = 8):
 
 
 def _max_cost(
-    model, grid, p: dict, scheme: str, progress: bool, *, capped: bool = True, lanes: int = 8
+    model,
+    grid,
+    p: dict,
+    scheme: str,
+    progress: bool,
+    *,
+    capped: bool = True,
+    lanes: int | None = None,
 ):
     """Converged FaSTrack value V = opt sup_t x_r^2 with the cost capped at (0.8 x_range)^2
     (``capped=False``: the plain x_r^2).
