@@ -37,8 +37,10 @@ and each library's time as a multiple of it.
 ``--quick`` uses 51^3 and 21^4. Each (library, problem) runs in its own subprocess so that its peak
 memory (ru_maxrss, which includes the ~0.3 GB of a process that imported jax) is its own. For each
 library the compile time is measured apart from the run (hj_reachability: ``jit.lower().compile()``;
-hjreach: first call minus a second identical call). Finally hjreach's time to convergence of the
-quad problem under its interior convergence test is reported.
+hjreach: first call minus a second identical call). Finally the time to convergence of the quad
+problem under hjreach's interior convergence test (`solve_to_convergence`: every 20 CFL steps,
+cells >= 3 from the edges): hjreach's for the plain and the capped cost, hj_reachability's for the
+capped one (the same test in chunks of 20 of its steps; ``--peer-uncapped`` for the other too).
 
 Usage::
 
@@ -99,9 +101,13 @@ QUAD = {
 #: `hjreach.solver.upwind` writes it (an add, a multiply or a divide each count 1 flop):
 #:
 #: - one-sided differences d_k = (v_{k+1} - v_k) / dx: 2 per axis;
-#: - one WENO5 side: the three candidate stencils p1..p3 (3 multiplies + 2 adds each: 15), the three
-#:   smoothness indicators (12 + 9 + 12 = 33), + eps (3), the weights c_k / r_k^2 (2 each: 6), the
-#:   normalised combination (5 + 2 + 1 divide: 8): 65; both sides: 130 per axis;
+#: - the WENO5 pair, per five-difference window (one window per node: the left-biased derivative
+#:   at node i + 1 and the right-biased one at node i read it, reversed, and share its three
+#:   smoothness indicators): the indicators (12 + 9 + 12 = 33), 1 / (beta + eps)^2 (3 each: 9),
+#:   both sides' weights (6), both sides' three candidate stencils (3 multiplies + 2 adds each:
+#:   30), both normalised combinations (5 + 2 + 1 divide each: 16): 94 (the two sides apart, as
+#:   `upwind.weno5` was written until 2026-12-24 evening, cost 130; hj_reachability also computes
+#:   the indicators once per window);
 #: - Lax-Friedrichs: the average gradient (2) and alpha_i (p+ - p-) / 2 accumulated (3): 5 per axis;
 #: - the Hamiltonian at the average gradient with its drift, control and disturbance terms
 #:   precomputed per node: p . f (2 d - 1), |p . g_u| u_max and |p . g_d| d_max (about 2 d + 3):
@@ -109,13 +115,16 @@ QUAD = {
 #: - the RK3 stage combination (v + dt L, then the convex combination) and the tube's min or the
 #:   cost's max: 5.
 #:
-#: So FLOP_PER_POINT(d) = 137 d + 20: Air3D (d = 3) 431, the quad x-subsystem (d = 4) 568.
+#: So FLOP_PER_POINT(d) = 101 d + 20: Air3D (d = 3) 323, the quad x-subsystem (d = 4) 424. (Until
+#: 2026-12-24 evening the count was 137 d + 20, with the two WENO sides apart; the floors in
+#: benchmarks/README.md before then use it.)
+#:
 #: Bytes: a stage that makes one pass over the grid reads the stage value and the step's start value
-#: and writes the new value, 12 B per point in float32 (the drift and bound coefficients recomputed
-#: from the node's coordinates rather than read). The floor of a solve is
-#: steps x 3 stages x points x max(FLOP_PER_POINT / F, BYTES_PER_POINT / B), with F and B this
+#: and writes the new value, 12 B per point in float32 (the drift and bound coefficients broadcast
+#: from the few axes they vary on, `hjreach.solver.terms`, rather than read). The floor of a solve
+#: is steps x 3 stages x points x max(FLOP_PER_POINT / F, BYTES_PER_POINT / B), with F and B this
 #: machine's attainable float32 flop rate and copy bandwidth, measured in the same run (`_machine`).
-FLOP_PER_AXIS, FLOP_FIXED, BYTES_PER_POINT = 137, 20, 12
+FLOP_PER_AXIS, FLOP_FIXED, BYTES_PER_POINT = 101, 20, 12
 
 
 def flop_per_point(ndim: int) -> int:
@@ -323,6 +332,7 @@ def run_hjreach(
             converged=sol.converged,
             residual=sol.residual,
             conv_steps=sol.steps,
+            dt=sol.dt,
             v_origin=float(grid.interpolate(sol.final, np.zeros(grid.ndim))),
         )
         return res
@@ -350,6 +360,9 @@ def run_peer(
     dtype: str = "float32",
     horizon: float | None = None,
     boundary: str = "extrapolate_away",
+    convergence: bool = False,
+    cap: float | None = None,
+    every: float | None = None,
 ) -> dict:
     import jax
 
@@ -434,6 +447,8 @@ def run_peer(
 
         dyn = QuadX()
         values = grid.states[..., 0] ** 2
+        if cap is not None:  # as hjreach_problem
+            values = jnp.minimum(values, cap**2)
         cost = values
         settings = hj.SolverSettings.with_accuracy(
             "very_high", value_postprocessor=lambda t, v: jnp.maximum(v, cost)
@@ -447,6 +462,9 @@ def run_peer(
         "shape": list(shape),
         "rss_setup_mb": _peak_mb(),
     }
+    if convergence:
+        res.update(_peer_convergence(hj, settings, dyn, grid, values, every, per))
+        return res
     t0 = time.perf_counter()
     compiled = hj.solve.lower(settings, dyn, grid, times, values, progress_bar=False).compile()
     res["compile_s"] = time.perf_counter() - t0
@@ -460,6 +478,50 @@ def run_peer(
     np.save(out, np.asarray(out_values[-1]))
     res["peak_mb"] = _peak_mb()
     return res
+
+
+def _peer_convergence(hj, settings, dyn, grid, values, every: float, per) -> dict:
+    """hj_reachability to the convergence test of `hjreach.solver.solve_to_convergence` (rate
+    max |dV| / D over the cells >= 3 from the non-periodic edges, D = ``every`` = 20 of its CFL
+    steps, stopped when below CONV_TOL and below 1e-2 of the largest rate so far or below 16 eps
+    max|V| / D), in chunks of D with `hj.step` (its CFL step is hjreach's: the same bound)."""
+    import jax
+    import jax.numpy as jnp
+
+    inner = tuple(slice(None) if p else slice(3, n - 3) for p, n in zip(per, values.shape))
+    dtype = values.dtype
+
+    def chunk(t, v, d):
+        return hj.step(
+            settings, dyn, grid, jnp.asarray(t, dtype), v, jnp.asarray(t - d, dtype), False
+        )
+
+    t0 = time.perf_counter()
+    jax.block_until_ready(chunk(0.0, values, every))  # compiles (the same program every chunk)
+    compile_s = time.perf_counter() - t0
+    eps = float(jnp.finfo(dtype).eps)
+    t, v, peak, rate, checks, converged = 0.0, values, 0.0, float("inf"), 0, False
+    t0 = time.perf_counter()
+    while -t < CONV_MAX_TIME * (1 - 1e-9):
+        d = min(every, CONV_MAX_TIME + t)
+        v1 = chunk(t, v, d)
+        rate = float(jnp.max(jnp.abs(v1 - v)[inner])) / d
+        floor = 16 * eps * float(jnp.max(jnp.abs(v1)[inner])) / d
+        peak, t, v, checks = max(peak, rate), t - d, v1, checks + 1
+        if rate < CONV_TOL and (rate <= 1e-2 * peak or rate <= floor):
+            converged = True
+            break
+    v = jax.block_until_ready(v)
+    centre = tuple(n // 2 for n in values.shape)  # the origin: every axis is symmetric, n odd
+    return {
+        "conv_s": time.perf_counter() - t0,
+        "conv_compile_s": compile_s,
+        "conv_tau": -t,
+        "converged": converged,
+        "residual": rate,
+        "conv_steps": 20 * checks,
+        "v_origin": float(v[centre]),
+    }
 
 
 # ---------------------------------------------------------------------------------------------
@@ -489,6 +551,9 @@ def _child(args) -> None:
             dtype=dtype,
             horizon=args.horizon,
             boundary=args.boundary,
+            convergence=args.convergence,
+            cap=args.cap,
+            every=args.every,
         )
     print("RESULT " + json.dumps(res), flush=True)
 
@@ -502,6 +567,7 @@ def _spawn(
     cap: float | None = None,
     round_l: str | None = None,
     boundary: str = "extrapolate_away",
+    every: float | None = None,
 ) -> dict:
     cmd = (
         [
@@ -521,6 +587,7 @@ def _spawn(
         + (["--convergence"] if convergence else [])
         + (["--cap", str(cap)] if cap is not None else [])
         + (["--round-l", round_l] if round_l is not None else [])
+        + (["--every", repr(every)] if every is not None else [])
     )
     proc = subprocess.run(cmd, capture_output=True, text=True, check=False)
     for line in proc.stdout.splitlines():
@@ -562,6 +629,12 @@ def main() -> None:
         "ratio is that of the medians (default 3)",
     )
     ap.add_argument("--no-convergence", action="store_true", help="skip the convergence run")
+    ap.add_argument(
+        "--peer-uncapped",
+        action="store_true",
+        help="also run hj_reachability to convergence on the uncapped cost (its 60 s safeguard "
+        "takes it about 100 min at 31^4 here; by default only the capped cost is run for both)",
+    )
     ap.add_argument(
         "--no-reference",
         action="store_true",
@@ -733,13 +806,32 @@ def main() -> None:
                     "cost x_r^2" if cap is None else f"cost min(x_r^2, {cap}^2) as synth/quad10d.py"
                 )
                 print(
-                    f"\nquad {'x'.join(map(str, shape))} to convergence, {what} (hjreach; max |dV/dtau| < "
+                    f"\nquad {'x'.join(map(str, shape))} to convergence, {what} (max |dV/dtau| < "
                     f"{CONV_TOL:g} m^2/s over cells >= 3 from the boundary, checked every 20 steps, max "
-                    f"{CONV_MAX_TIME:g} s): converged={c['converged']} at tau = {c['conv_tau']:.2f} s "
-                    f"({c['conv_steps']} steps, last rate {c['residual']:.2e}) in {c['conv_s']:.2f} s "
-                    f"(+ compile {c['conv_compile_s']:.2f} s); V(0) = {c['v_origin']:.4f} m^2 -> sqrt = "
-                    f"{math.sqrt(max(c['v_origin'], 0)):.3f} m"
+                    f"{CONV_MAX_TIME:g} s):"
                 )
+                runs = [("hjreach", c)]
+                if cap is not None or args.peer_uncapped:  # the peer: the same test, 20 steps apart
+                    every = 20 * c["dt"] * (1 - 1e-6)  # (20 steps, the last a hair short)
+                    runs.append(
+                        (
+                            "hj_reachability",
+                            _spawn(
+                                "peer", "quad", shape, "", convergence=True, cap=cap, every=every
+                            ),
+                        )
+                    )
+                for lib, r in runs:
+                    print(
+                        f"  {lib:<15} converged={r['converged']} at tau = {r['conv_tau']:.2f} s "
+                        f"({r['conv_steps']} steps, last rate {r['residual']:.2e}) in "
+                        f"{r['conv_s']:.2f} s (+ compile {r['conv_compile_s']:.2f} s); V(0) = "
+                        f"{r['v_origin']:.4f} m^2 -> sqrt = {math.sqrt(max(r['v_origin'], 0)):.3f} m"
+                    )
+                if len(runs) == 2:
+                    print(
+                        f"  ratio (time to convergence): {runs[1][1]['conv_s'] / c['conv_s']:.2f}x"
+                    )
     if agree:
         print(
             f"\nsame-scheme agreement in float64: max relative difference {max(agree):.2e} "

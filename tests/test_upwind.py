@@ -86,3 +86,52 @@ def test_multidimensional_axis_handling():
     assert lx.shape == f.shape and ly.shape == f.shape
     np.testing.assert_allclose(lx, 2, atol=1e-9)
     np.testing.assert_allclose(ry, 3, atol=1e-9)
+
+
+def _weno5_two_sides(padded, axis, dx):
+    """WENO5 as two sides evaluated apart (Osher & Fedkiw's eqs. 3.28-3.35, hj_reachability's
+    form): the reference for the shared-window `upwind.weno5`."""
+    import jax.numpy as jnp
+    from jax import lax
+
+    def side(v1, v2, v3, v4, v5):
+        p = (
+            v1 / 3 - 7 * v2 / 6 + 11 * v3 / 6,
+            -v2 / 6 + 5 * v3 / 6 + v4 / 3,
+            v3 / 3 + 5 * v4 / 6 - v5 / 6,
+        )
+        s = (
+            13 / 12 * (v1 - 2 * v2 + v3) ** 2 + 0.25 * (v1 - 4 * v2 + 3 * v3) ** 2,
+            13 / 12 * (v2 - 2 * v3 + v4) ** 2 + 0.25 * (v2 - v4) ** 2,
+            13 / 12 * (v3 - 2 * v4 + v5) ** 2 + 0.25 * (3 * v3 - 4 * v4 + v5) ** 2,
+        )
+        a = [c / (b + 1e-6) ** 2 for c, b in zip((0.1, 0.6, 0.3), s)]
+        return sum(ak * pk for ak, pk in zip(a, p)) / sum(a)
+
+    n = padded.shape[axis] - 6
+    d = jnp.diff(padded, axis=axis) / dx
+    s = [lax.slice_in_dim(d, k, k + n, axis=axis) for k in range(6)]
+    return side(*s[:5]), side(s[5], s[4], s[3], s[2], s[1])
+
+
+@pytest.mark.parametrize("axis", [0, 1, 2])
+def test_weno5_shared_window_equals_the_two_sides_apart(axis):
+    """The shared-window WENO5 is the same scheme: on a rough field (kinks, plateaus and noise,
+    so every weight is exercised) it agrees with the two sides evaluated apart to round-off."""
+    rng = np.random.default_rng(3)
+    shape = (13, 11, 12)
+    base = np.cumsum(rng.normal(size=shape), axis=axis)
+    base[base > 1.0] = 1.0  # plateaus: zero smoothness indicators (eps decides the weights)
+    fn, width = SCHEMES["weno5"]
+    with jax.enable_x64(True):
+        for dtype, tol in ((np.float64, 1e-12), (np.float32, 2e-5)):
+            v = jax.numpy.asarray(base.astype(dtype))
+            padded = bc.extrapolate_away(v, axis, width)
+            got = fn(padded, axis, 0.1)
+            want = _weno5_two_sides(padded, axis, 0.1)
+            scale = float(np.max(np.abs(np.asarray(want[0])))) + 1.0
+            for g, w in zip(got, want):
+                assert g.shape == w.shape and g.dtype == dtype
+                assert np.max(np.abs(np.asarray(g) - np.asarray(w))) <= tol * scale
+    # the reference really differs from a wrong stencil (e.g. the sides swapped)
+    assert np.max(np.abs(np.asarray(got[0]) - np.asarray(want[1]))) > 1e-2

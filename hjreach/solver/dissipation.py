@@ -39,12 +39,17 @@ DISSIPATIONS = ("global", "local", "local_local")
 
 
 def lax_friedrichs(
-    h_avg: Array, left: Sequence[Array], right: Sequence[Array], alpha: Sequence[Array]
+    h_avg: Array,
+    left: Sequence[Array],
+    right: Sequence[Array],
+    alpha: Sequence[Array],
+    halved: bool = False,
 ) -> Array:
-    """``Hhat = H(avg) + sum_i alpha_i (p^+_i - p^-_i) / 2`` (arrays of the grid's shape)."""
+    """``Hhat = H(avg) + sum_i alpha_i (p^+_i - p^-_i) / 2`` (arrays of the grid's shape);
+    ``halved``: ``alpha`` holds ``alpha_i / 2`` already (the same values: halving is exact)."""
     out = h_avg
     for a, pl, pr in zip(alpha, left, right):
-        out = out + 0.5 * a * (pr - pl)
+        out = out + (a if halved else 0.5 * a) * (pr - pl)
     return out
 
 

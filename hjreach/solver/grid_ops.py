@@ -21,15 +21,29 @@ from hjreach.grid import Grid
 Array = Any
 
 
-def states(grid: Grid, dtype=jnp.float32) -> Array:
-    """The nodes as a jnp array ``(*shape, ndim)`` built from broadcasts (fuses under jit)."""
+def states(grid: Grid, dtype=jnp.float32, fill: int = 0) -> Array:
+    """The nodes as a jnp array ``(*shape, ndim)`` built from broadcasts (fuses under jit).
+    ``fill`` more slots past the innermost axis's last node (the solver's lane slots) hold
+    copies of it, so a model is only evaluated in the domain."""
     out = []
     for i, (a, d, n) in enumerate(zip(grid.lo, grid.spacing, grid.shape)):
         c = a + d * jax.lax.iota(dtype, n)
         shape = [1] * grid.ndim
         shape[i] = n
         out.append(jnp.broadcast_to(c.reshape(shape), grid.shape))
-    return jnp.stack(out, axis=-1)
+    xs = jnp.stack(out, axis=-1)
+    if not fill:
+        return xs
+    last = jax.lax.slice_in_dim(xs, grid.shape[-1] - 1, grid.shape[-1], axis=grid.ndim - 1)
+    return jnp.concatenate([xs, jnp.concatenate([last] * fill, axis=grid.ndim - 1)], grid.ndim - 1)
+
+
+def gridmap(fn, nd: int):
+    """Map a per-point function of vectors (..., n) over the nd leading grid axes (nested vmap,
+    no reshapes: XLA then folds the stacked vector components back into the fused loop)."""
+    for _ in range(nd):
+        fn = jax.vmap(fn)
+    return fn
 
 
 def gradient(grid: Grid, values: Array) -> Array:

@@ -86,6 +86,7 @@ from hjreach.grid import Grid
 from hjreach.solver import boundary as _bc
 from hjreach.solver import grid_ops
 from hjreach.solver import sharding as _sh
+from hjreach.solver import terms as _terms
 from hjreach.solver.dissipation import DISSIPATIONS, lax_friedrichs
 from hjreach.solver.sharding import Sharding
 from hjreach.solver.system import AffineDynamics, Dynamics, check_partial_bounds
@@ -136,6 +137,13 @@ class SolverSettings:
         sixteenth of the axis), the slots never read by a real node and dropped at the end; 1
         turns it off. The answer is the same to round-off; a stage on 31^4 takes about half the
         time (benchmarks/README.md, "stage_profile.py": the padded innermost axis).
+    node_terms: evaluate the model's per-node terms (the global LF coefficients; an affine
+        model's drift and input matrices) once per solve and keep each along the axes it varies
+        on (`hjreach.solver.terms`), instead of the stage evaluating them at every node; False
+        turns it off. Unsharded solves only. The same values, so the same answer up to the
+        round-off of a transcendental evaluated in another XLA program (an ulp, which long
+        float32 solves can amplify); a stage on Air3D 101^3 or the quad 31^4 takes about 0.7 of
+        the time (benchmarks/README.md).
     """
 
     scheme: str = "weno5"
@@ -145,6 +153,7 @@ class SolverSettings:
     dtype: str = "float64"
     boundary: str = "extrapolate_away"
     lanes: int = 8
+    node_terms: bool = True
 
     def __post_init__(self):
         for name, valid in (
@@ -170,6 +179,11 @@ class SolverSettings:
         if not 1 <= self.lanes <= 64:
             raise ConfigError("SolverSettings.lanes", f"must be in [1, 64], got {self.lanes}")
         object.__setattr__(self, "lanes", int(self.lanes))
+        if not isinstance(self.node_terms, (bool, np.bool_)):
+            raise ConfigError(
+                "SolverSettings.node_terms", f"must be True or False, got {self.node_terms!r}"
+            )
+        object.__setattr__(self, "node_terms", bool(self.node_terms))
 
     @classmethod
     def with_accuracy(cls, accuracy: str, **kwargs) -> SolverSettings:
@@ -229,6 +243,7 @@ class _Program:
     track_ttr: bool  # carry T(x)
     dtype: str
     lanes: int = 1  # SolverSettings.lanes
+    node_terms: bool = False  # SolverSettings.node_terms
 
 
 def _lane_fill(grid: Grid, prog: _Program, plan=None) -> int:
@@ -257,16 +272,10 @@ def _lane_cut(a, nd: int, n: int):
 
 
 def _states(grid: Grid, dtype, plan, fill: int = 0):
-    """The nodes (of this block, under a sharded solve); ``fill`` slots past the innermost axis
-    (`_lane_fill`) hold copies of its last node, so the model is only evaluated in the domain."""
+    """The nodes (of this block, under a sharded solve); ``fill`` lane slots (`grid_ops.states`)."""
     if plan is not None:
         return _sh.local_states(grid, dtype, plan)
-    if not fill:
-        return grid_ops.states(grid, dtype)
-    xs = grid_ops.states(grid, dtype)
-    last = lax.slice_in_dim(xs, grid.shape[-1] - 1, grid.shape[-1], axis=grid.ndim - 1)
-    reps = jnp.concatenate([last] * fill, axis=grid.ndim - 1)
-    return jnp.concatenate([xs, reps], axis=grid.ndim - 1)
+    return grid_ops.states(grid, dtype, fill)
 
 
 def _alpha_grid(dynamics: Dynamics, grid: Grid, dtype, plan=None, fill: int = 0) -> list:
@@ -277,12 +286,7 @@ def _alpha_grid(dynamics: Dynamics, grid: Grid, dtype, plan=None, fill: int = 0)
     return [b[..., i] for i in range(grid.ndim)]
 
 
-def _gridmap(fn, nd: int):
-    """Map a per-point function of vectors (..., n) over the nd leading grid axes (nested vmap,
-    no reshapes: XLA then folds the stacked vector components back into the fused loop)."""
-    for _ in range(nd):
-        fn = jax.vmap(fn)
-    return fn
+_gridmap = grid_ops.gridmap
 
 
 def _make_rhs(dynamics: Dynamics, grid: Grid, prog: _Program, alpha, plan=None):
@@ -328,14 +332,48 @@ def _make_rhs(dynamics: Dynamics, grid: Grid, prog: _Program, alpha, plan=None):
         p = pads[i](lax.slice_in_dim(v, 0, n_in, axis=i), i, width + fill)
         return lax.slice_in_dim(p, fill, p.shape[i], axis=i)
 
+    # the model's terms, reduced to the axes they vary on (`hjreach.solver.terms`); unsharded only
+    terms = (
+        _terms.node_terms(dynamics, grid, prog.dtype, fill)
+        if plan is None and prog.node_terms
+        else None
+    )
+    affine = terms is not None and terms.f is not None
+
+    def model_terms(shape):
+        """(f, G, D) of the affine model at every node, as nested lists of grid-shaped entries:
+        each a reduced term broadcast, or (a term varying along nearly every axis) the stage's
+        own evaluation at the nodes."""
+        full = {}
+
+        def entry(reduced, name, idx):
+            if reduced is not None:
+                return jnp.broadcast_to(jnp.asarray(reduced), shape)
+            if name not in full:
+                full[name] = _gridmap(getattr(dynamics, name), nd)(xs)
+            return full[name][(..., *idx)]
+
+        def matrix(rows, name):
+            if rows is None:
+                return None
+            return [[entry(a, name, (i, j)) for j, a in enumerate(r)] for i, r in enumerate(rows)]
+
+        f = [entry(a, "drift", (i,)) for i, a in enumerate(terms.f)]
+        return f, matrix(terms.g, "control_matrix"), matrix(terms.d, "disturbance_matrix")
+
     def rhs(v):
         left, right = [], []
         for i in range(nd):
             pl, pr = scheme(padded(v, i), i, grid.spacing[i])
             left.append(pl)
             right.append(pr)
-        pavg = jnp.stack([(a + b) * 0.5 for a, b in zip(left, right)], axis=-1)
-        h = ham(xs, pavg).astype(dtype)
+        if affine:
+            f, g, d = model_terms(v.shape)
+            pavg = [(a + b) * 0.5 for a, b in zip(left, right)]
+            h = dynamics.hamiltonian_of_terms(f, g, d, pavg).astype(dtype)
+        else:
+            pavg = jnp.stack([(a + b) * 0.5 for a, b in zip(left, right)], axis=-1)
+            h = ham(xs, pavg).astype(dtype)
         if prog.dissipation in ("local", "local_local"):
             lo = [jnp.minimum(a, b) for a, b in zip(left, right)]
             hi = [jnp.maximum(a, b) for a, b in zip(left, right)]
@@ -345,10 +383,16 @@ def _make_rhs(dynamics: Dynamics, grid: Grid, prog: _Program, alpha, plan=None):
             b = _gridmap(dynamics.local_partial_bounds, nd)(
                 xs, jnp.stack(lo, -1), jnp.stack(hi, -1)
             ).astype(dtype)
-            alphas = [b[..., i] for i in range(nd)]
+            alphas, halved = [b[..., i] for i in range(nd)], False
+        elif terms is not None:  # global LF: alpha / 2, reduced
+            alphas = [
+                0.5 * alpha[i] if a is None else jnp.broadcast_to(jnp.asarray(a), v.shape)
+                for i, a in enumerate(terms.half_alpha)
+            ]
+            halved = True
         else:
-            alphas = alpha
-        out = lax_friedrichs(h, left, right, alphas)
+            alphas, halved = alpha, False
+        out = lax_friedrichs(h, left, right, alphas, halved=halved)
         if prog.tube:
             out = jnp.minimum(out, 0.0)
         return out
@@ -579,6 +623,7 @@ def _prepare(dynamics, grid, l, kind, settings, obstacle, cost, track_ttr=False)
         track_ttr=track_ttr,
         dtype=settings.dtype,
         lanes=settings.lanes,
+        node_terms=settings.node_terms,
     )
     return settings, prog, v0, aux
 

@@ -215,10 +215,11 @@ def _argopt(s: Array, info, mode: str) -> Array:
     return c + sign * h * jnp.where(norm > 0, s / safe, 0.0)
 
 
-def _cols(mat: Array, p: Array) -> list:
-    """s_j = sum_i p_i M_ij written as scalar products (no dot: keeps the XLA loop fusible)."""
-    n, m = mat.shape
-    return [sum(p[i] * mat[i, j] for i in range(n)) for j in range(m)]
+def _cols(mat, p) -> list:
+    """s_j = sum_i p_i M_ij written as scalar products (no dot: keeps the XLA loop fusible).
+    ``mat`` is an (n, m) array or nested sequences of n rows of m entries."""
+    n, m = len(mat), len(mat[0])
+    return [sum(p[i] * mat[i][j] for i in range(n)) for j in range(m)]
 
 
 class AffineDynamics(Dynamics):
@@ -303,12 +304,19 @@ class AffineDynamics(Dynamics):
 
     def hamiltonian(self, x: Array, p: Array) -> Array:
         """``H(x, p) = p.f(x) + opt_u (G^T p).u + opt_d (D^T p).d`` (closed form, no argmax)."""
+        dmat = self.disturbance_matrix(x) if self._infos()[1] is not None else None
+        return self.hamiltonian_of_terms(self.drift(x), self.control_matrix(x), dmat, p)
+
+    def hamiltonian_of_terms(self, f, g, d, p):
+        """`hamiltonian` from the model's terms at x: ``f`` (n entries), ``g`` and ``d`` ((n, m)
+        and (n, q) arrays or nested rows; ``d`` None without a disturbance) and ``p`` (n
+        entries), each entry a scalar or an array of one shape. The solver evaluates the terms
+        once per solve (`hjreach.solver.terms`) and calls this in its stage."""
         cinfo, dinfo = self._infos()
-        f = self.drift(x)
-        h = sum(p[i] * f[i] for i in range(f.shape[0]))
-        h = h + _support(_cols(self.control_matrix(x), p), cinfo, self.control_mode)
+        h = sum(p[i] * f[i] for i in range(len(f)))
+        h = h + _support(_cols(g, p), cinfo, self.control_mode)
         if dinfo is not None:
-            h = h + _support(_cols(self.disturbance_matrix(x), p), dinfo, self.disturbance_mode)
+            h = h + _support(_cols(d, p), dinfo, self.disturbance_mode)
         return h
 
     def _bounds(self, x: Array, s_u=None, s_d=None) -> Array:

@@ -11,9 +11,10 @@ differences ``D^- phi_i = d_{i-1}``, ``D^+ phi_i = d_i``:
   argument of smaller magnitude (ties: the left one), mirrored for ``phi_x^+`` (2 ghost nodes);
 * ``weno5``: Jiang & Shu's fifth-order WENO on ``v1..v5 = d_{i-3..i+1}`` (left) and
   ``d_{i+2..i-2}`` (right, reversed), smoothness indicators on the divided differences and
-  ``eps = 1e-6`` as in ToolboxLS ``upwindFirstWENO5a`` and hj_reachability (3 ghost nodes).
+  ``eps = 1e-6`` as in ToolboxLS ``upwindFirstWENO5a`` and hj_reachability (3 ghost nodes);
+  each window's indicators serve both sides (`weno5`).
 
-Everything is whole-array slicing and arithmetic, so one XLA loop fusion evaluates the stencil.
+Everything is whole-array slicing and arithmetic, so an XLA loop fusion evaluates each stencil.
 """
 
 from __future__ import annotations
@@ -59,27 +60,37 @@ def eno2(padded: Array, axis: int, dx: float) -> tuple[Array, Array]:
     return left, right
 
 
-def _weno5_side(v1, v2, v3, v4, v5):
-    p1 = v1 / 3 - 7 * v2 / 6 + 11 * v3 / 6
-    p2 = -v2 / 6 + 5 * v3 / 6 + v4 / 3
-    p3 = v3 / 3 + 5 * v4 / 6 - v5 / 6
-    s1 = (13 / 12) * (v1 - 2 * v2 + v3) ** 2 + 0.25 * (v1 - 4 * v2 + 3 * v3) ** 2
-    s2 = (13 / 12) * (v2 - 2 * v3 + v4) ** 2 + 0.25 * (v2 - v4) ** 2
-    s3 = (13 / 12) * (v3 - 2 * v4 + v5) ** 2 + 0.25 * (3 * v3 - 4 * v4 + v5) ** 2
-    r1, r2, r3 = s1 + WENO_EPS, s2 + WENO_EPS, s3 + WENO_EPS
-    a1 = 0.1 / (r1 * r1)
-    a2 = 0.6 / (r2 * r2)
-    a3 = 0.3 / (r3 * r3)
-    return (a1 * p1 + a2 * p2 + a3 * p3) / (a1 + a2 + a3)
-
-
 def weno5(padded: Array, axis: int, dx: float) -> tuple[Array, Array]:
+    """Both WENO5 derivatives from one pass over the five-difference windows.
+
+    The left-biased derivative at node i + 1 and the right-biased one at node i read the same
+    window ``w = d_{i-2..i+2}`` (reversed for the right one), so their three smoothness indicators
+    are the same three numbers (beta_1 of one is beta_3 of the other, beta_2 is shared): each
+    window's indicators and weights are computed once and both weighted sums are formed from
+    them (Jiang & Shu's scheme unchanged, about a third fewer operations than two separate
+    sides). The two window arrays pass an optimization barrier, so XLA writes them once instead
+    of evaluating the window twice inside each consumer."""
     n = padded.shape[axis] - 6
     d = _diffs(padded, axis, dx)  # node i <-> padded i+3; D^- phi_i = d_{i+2}
-    s = [_shift(d, axis, k, n) for k in range(6)]  # s[k] = d_{i+k}
-    left = _weno5_side(s[0], s[1], s[2], s[3], s[4])
-    right = _weno5_side(s[5], s[4], s[3], s[2], s[1])
-    return left, right
+    v1, v2, v3, v4, v5 = (_shift(d, axis, k, n + 1) for k in range(5))  # window w: d_{w..w+4}
+    b1 = (13 / 12) * (v1 - 2 * v2 + v3) ** 2 + 0.25 * (v1 - 4 * v2 + 3 * v3) ** 2
+    b2 = (13 / 12) * (v2 - 2 * v3 + v4) ** 2 + 0.25 * (v2 - v4) ** 2
+    b3 = (13 / 12) * (v3 - 2 * v4 + v5) ** 2 + 0.25 * (3 * v3 - 4 * v4 + v5) ** 2
+    q1, q2, q3 = (1.0 / ((b + WENO_EPS) * (b + WENO_EPS)) for b in (b1, b2, b3))
+    a1, a2, a3 = 0.1 * q1, 0.6 * q2, 0.3 * q3  # left-biased, at node w
+    left = (
+        a1 * (v1 / 3 - 7 * v2 / 6 + 11 * v3 / 6)
+        + a2 * (-v2 / 6 + 5 * v3 / 6 + v4 / 3)
+        + a3 * (v3 / 3 + 5 * v4 / 6 - v5 / 6)
+    ) / (a1 + a2 + a3)
+    c1, c2, c3 = 0.1 * q3, 0.6 * q2, 0.3 * q1  # right-biased, at node w - 1 (window reversed)
+    right = (
+        c1 * (v5 / 3 - 7 * v4 / 6 + 11 * v3 / 6)
+        + c2 * (-v4 / 6 + 5 * v3 / 6 + v2 / 3)
+        + c3 * (v3 / 3 + 5 * v2 / 6 - v1 / 6)
+    ) / (c1 + c2 + c3)
+    left, right = lax.optimization_barrier((left, right))
+    return _shift(left, axis, 0, n), _shift(right, axis, 1, n)
 
 
 SCHEMES: dict[str, tuple[Callable, int]] = {

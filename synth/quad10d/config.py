@@ -108,10 +108,13 @@ PARAM_UNITS: dict[str, tuple[str, str]] = {
 #: "track_scheme": the scheme of each tracking solve ("xy", "z": the reference tables; "planner":
 #: the kinematic planner's); "hold_rule": the hold allowance's slope rule per table
 #: (`tracking.hold_allowance`), recorded in the tracking table's attrs for `hjreach check`.
-#: "solver_lanes": `SolverSettings.lanes` of every solve. The coarse preset keeps 1 (unpadded):
-#: its shipped artifacts were made so, and a resynthesis must reproduce them, while a padded
-#: innermost axis changes the float32 tables by round-off that long solves amplify (the coarse
-#: x/y tracking table by up to 0.011 m^2 of 5.76, c by 1e-4 of itself).
+#: "solver": `SolverSettings` fields of every solve ({}: the settings' own). The coarse preset
+#: keeps the solver as its shipped artifacts were made (the innermost axis unpadded, lanes 1; the
+#: stage evaluating the model at every node, node_terms False), because a resynthesis must
+#: reproduce them, while each of these moves the
+#: float32 tables by round-off that long solves amplify (the padding: the coarse x/y tracking
+#: table by up to 0.011 m^2 of 5.76, c by 1e-4 of itself; the node terms, whose tan(theta) is
+#: evaluated in another XLA program: the planar V_2Delta table by more than the test's 1e-4).
 PRESETS: dict[str, dict[str, Any]] = {
     "coarse": {
         "track_xy": (17, 17, 9, 11),
@@ -123,7 +126,7 @@ PRESETS: dict[str, dict[str, Any]] = {
         "vertical": (41, 41),
         "track_scheme": {"xy": "eno2", "z": "eno2", "planner": "eno2"},
         "hold_rule": {"xy": "ring", "z": "ring"},
-        "solver_lanes": 1,
+        "solver": {"lanes": 1, "node_terms": False},
         "reach_scheme": "eno2",
         "note": "tests and smoke runs (< 60 s)",
     },
@@ -151,7 +154,7 @@ PRESETS: dict[str, dict[str, Any]] = {
         "vertical": (121, 101),
         "track_scheme": {"xy": "weno5", "z": "eno2", "planner": "eno2"},
         "hold_rule": {"xy": "cells", "z": "ring"},
-        "solver_lanes": 8,
+        "solver": {},
         "reach_scheme": "eno2",
         "note": "planar dx <= TEB/3 (design rule), 13 velocity nodes; under 3 min on 2 cores",
     },
@@ -168,7 +171,7 @@ PRESETS: dict[str, dict[str, Any]] = {
         "vertical": (121, 101),
         "track_scheme": {"xy": "weno5", "z": "eno2", "planner": "eno2"},
         "hold_rule": {"xy": "cells", "z": "ring"},
-        "solver_lanes": 8,
+        "solver": {},
         "reach_scheme": "eno2",
         "note": "planar dx <= TEB/4, tracking grid 29x81x15x61; the x/y tracking solve alone "
         "takes about 2 min on 2 cores",
@@ -477,13 +480,13 @@ def models(p: dict):
     return ref_x, ref_z, plan_x, plan_z, planar, vertical
 
 
-def _settings(scheme: str, lanes: int | None = None):
-    """The pipeline's solver settings for ``scheme``; ``lanes``: the preset's "solver_lanes"
-    (None: `SolverSettings`' own)."""
+def _settings(scheme: str, solver: dict | None = None):
+    """The pipeline's solver settings for ``scheme``; ``solver``: the preset's "solver" fields
+    (None or {}: `SolverSettings`' own)."""
     from hjreach.solver import SolverSettings
 
-    extra = {} if lanes is None else {"lanes": lanes}
-    return SolverSettings(scheme=scheme, integrator="rk3" if scheme == "weno5" else "rk2", **extra)
+    rk = "rk3" if scheme == "weno5" else "rk2"
+    return SolverSettings(scheme=scheme, integrator=rk, **(solver or {}))
 
 
 def _say(progress: bool, msg: str) -> None:

@@ -82,7 +82,7 @@ def _half(shape):
 REACH_BOUNDARY = "extrapolate_away"
 
 
-def _reach(model, grid, l, times, scheme, progress, lanes: int | None = None):
+def _reach(model, grid, l, times, scheme, progress, solver: dict | None = None):
     import dataclasses
 
     from hjreach.solver import solve
@@ -90,7 +90,7 @@ def _reach(model, grid, l, times, scheme, progress, lanes: int | None = None):
     # float32 as the shipped tables (their margins carry the float32 storage term, and the audit
     # re-checks them); float64 would double the main job's reach time
     settings = dataclasses.replace(
-        _settings(scheme, lanes), boundary=REACH_BOUNDARY, dtype="float32"
+        _settings(scheme, solver), boundary=REACH_BOUNDARY, dtype="float32"
     )
     return solve(
         model,
@@ -189,7 +189,7 @@ def _solve_part(
             times,
             scheme,
             progress and res == "fine",
-            cfg.preset["solver_lanes"],
+            cfg.preset["solver"],
         )
         out[res] = (grid, l, np.asarray(sol.values, float), sol.time_to_reach)
     grid, l, vals, ttf = out["fine"]

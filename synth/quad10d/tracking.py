@@ -63,16 +63,16 @@ def tracking_grid(p: dict, shape) -> Any:
     return _track_grid(shape, tuple(p[f"track_{a}_range"] for a in TRACK_AXES[len(shape)]))
 
 
-def max_cost_problem(grid, scheme: str, *, capped: bool = True, lanes: int | None = None):
+def max_cost_problem(grid, scheme: str, *, capped: bool = True, solver: dict | None = None):
     """(cost, settings) of the tracking max-cost solves (`_max_cost`): x_r^2, capped at
     (0.8 x_range)^2 unless ``capped=False``; ``scheme`` with zero-slope ghost cells in float32
-    (``lanes``: `SolverSettings.lanes`, None for its default)."""
+    (``solver``: the preset's `SolverSettings` fields, None for the settings' own)."""
     import dataclasses
 
     l = grid.states[..., 0] ** 2
     if capped:
         l = np.minimum(l, (0.8 * grid.hi[0]) ** 2)
-    settings = _settings(scheme, lanes)
+    settings = _settings(scheme, solver)
     return l, dataclasses.replace(settings, boundary="constant", dtype="float32")
 
 
@@ -84,7 +84,7 @@ def _max_cost(
     progress: bool,
     *,
     capped: bool = True,
-    lanes: int | None = None,
+    solver: dict | None = None,
 ):
     """Converged FaSTrack value V = opt sup_t x_r^2 with the cost capped at (0.8 x_range)^2
     (``capped=False``: the plain x_r^2).
@@ -108,7 +108,7 @@ def _max_cost(
     """
     from hjreach.solver import solve_to_convergence
 
-    l, settings = max_cost_problem(grid, scheme, capped=capped, lanes=lanes)
+    l, settings = max_cost_problem(grid, scheme, capped=capped, solver=solver)
     return solve_to_convergence(
         model,
         grid,
@@ -559,13 +559,13 @@ def solve_tracking(cfg: Config, progress: bool = False) -> Tracking:
     pre = cfg.preset
     gx, gz, gpx = (tracking_grid(p, pre[k]) for k in ("track_xy", "track_z", "planner_xy"))
     _say(progress, f"tracking x/y (double-integrator reference) on {gx.shape}")
-    scheme, rule, lanes = pre["track_scheme"], pre["hold_rule"], pre["solver_lanes"]
-    sx = _max_cost(ref_x, gx, p, scheme["xy"], progress, lanes=lanes)
+    scheme, rule, solver = pre["track_scheme"], pre["hold_rule"], pre["solver"]
+    sx = _max_cost(ref_x, gx, p, scheme["xy"], progress, solver=solver)
     _say(progress, f"tracking z (double-integrator reference) on {gz.shape}")
-    sz = _max_cost(ref_z, gz, p, scheme["z"], progress, lanes=lanes)
+    sz = _max_cost(ref_z, gz, p, scheme["z"], progress, solver=solver)
     _say(progress, f"tracking x/y (kinematic planner) on {gpx.shape}")
-    spx = _max_cost(plan_x, gpx, p, scheme["planner"], progress, lanes=lanes)
-    spz = _max_cost(plan_z, gz, p, scheme["planner"], progress, lanes=lanes)
+    spx = _max_cost(plan_x, gpx, p, scheme["planner"], progress, solver=solver)
+    spz = _max_cost(plan_z, gz, p, scheme["planner"], progress, solver=solver)
     _require_converged({"ref_xy": sx, "ref_z": sz, "planner_xy": spx, "planner_z": spz}, p)
     vx, vz = np.asarray(sx.final, float), np.asarray(sz.final, float)
     lx = table_levels(ref_x, gx, vx, p, cfg.sc_period, rule["xy"])
