@@ -77,6 +77,10 @@ DOMAIN = {
     "quad": ((-1.0, -2.0, -0.6, -4.0), (1.0, 2.0, 0.6, 4.0), (False,) * 4),
 }
 EDGE_BAND = 5  # --sensitivity: cells from a non-periodic edge that count as the edge band
+#: ghost cells of the convergence runs: the zero-slope closure the synthesis' tracking solves use
+#: (hj_reachability gets it as an "edge" pad); with extrapolated ghosts the quad 31^4 capped cost
+#: still rises at the edges after 60 s (rate 0.033 m^2/s, 658 s of hjreach, 2026-12-24 night)
+CONV_BOUNDARY = "constant"
 CONV_TOL, CONV_MAX_TIME = 1e-2, 60.0  # max |dV/dtau| (m^2/s) over cells >= 3 from the boundary
 #: --float32-gap: grids per problem (the double integrator over three refinements)
 GAP_SHAPES = {
@@ -800,13 +804,20 @@ def main() -> None:
             shape = SIZES[size]["quad"]
             for cap in (None, 0.8):
                 c = _spawn(
-                    "hjreach", "quad", shape, str(Path(tmp) / "conv.npy"), convergence=True, cap=cap
+                    "hjreach",
+                    "quad",
+                    shape,
+                    str(Path(tmp) / "conv.npy"),
+                    convergence=True,
+                    cap=cap,
+                    boundary=CONV_BOUNDARY,
                 )
                 what = (
                     "cost x_r^2" if cap is None else f"cost min(x_r^2, {cap}^2) as synth/quad10d.py"
                 )
                 print(
-                    f"\nquad {'x'.join(map(str, shape))} to convergence, {what} (max |dV/dtau| < "
+                    f"\nquad {'x'.join(map(str, shape))} to convergence, {what}, zero-slope ghost "
+                    f"cells (max |dV/dtau| < "
                     f"{CONV_TOL:g} m^2/s over cells >= 3 from the boundary, checked every 20 steps, max "
                     f"{CONV_MAX_TIME:g} s):"
                 )
@@ -817,7 +828,14 @@ def main() -> None:
                         (
                             "hj_reachability",
                             _spawn(
-                                "peer", "quad", shape, "", convergence=True, cap=cap, every=every
+                                "peer",
+                                "quad",
+                                shape,
+                                "",
+                                convergence=True,
+                                cap=cap,
+                                boundary=CONV_BOUNDARY,
+                                every=every,
                             ),
                         )
                     )

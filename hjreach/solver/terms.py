@@ -4,16 +4,18 @@ A stage of the solver reads, besides the value and its one-sided derivatives, th
 at every node: the dissipation coefficients ``alpha_i(x)`` (global Lax-Friedrichs) and, for an
 `AffineDynamics` with its closed-form Hamiltonian, the drift ``f(x)`` and the input matrices
 ``G(x)``, ``D(x)``. Left to XLA, these are hoisted out of the stepping loop as grid-sized arrays
-that the stage's last pass reads back from memory every stage (on Air3D 101^3: 11 of the 19
-grid-sized arrays that pass read).
+that the stage's last pass reads back from memory every stage (on Air3D 101^3 that pass read 8
+such arrays and the nodes' coordinates beside the 6 one-sided derivatives and 2 values, and took
+about a third of the stage; with the terms reduced, XLA fuses the whole stage into one pass
+after the ghost-cell copies: `benchmarks/stage_profile.py`).
 
 Most terms vary along few axes: Air3D's drift depends on the heading alone, its control column on
 x or y alone, several entries are constants. `node_terms` evaluates every term at the nodes once
 per compiled program and keeps each with a length-1 axis wherever its values do not change along
 that axis, compared bit for bit, so broadcasting it back gives the very values the stage would
 compute at every node. The stage broadcasts them from constants of a few KB (read from cache).
-A term that varies along nearly every axis (reduced to more than 1/8 of the grid) is left to the
-stage to compute from the nodes, as before.
+A term that varies along nearly every axis (reduced to more than 1/8 of the grid, or to more
+than `MAX_VALUES`) is left to the stage to compute from the nodes, as before.
 """
 
 from __future__ import annotations
@@ -32,8 +34,10 @@ from hjreach.solver.system import AffineDynamics, Dynamics
 #: Largest grid (points) whose terms are evaluated ahead of the loop; a larger one keeps the
 #: stage's own evaluation (the evaluation holds one group of terms, e.g. G, at every node).
 MAX_POINTS = 2**24
-#: A reduced term is kept only if it has at most this fraction of the grid's points.
+#: A reduced term is kept only if it has at most this fraction of the grid's points and at most
+#: MAX_VALUES values (it is compiled into the program as a constant).
 MAX_FRACTION = 1 / 8
+MAX_VALUES = 2**18
 
 
 @dataclass(frozen=True, eq=False)
@@ -72,7 +76,7 @@ def affine_hamiltonian(dynamics: Dynamics) -> bool:
     )
 
 
-@functools.lru_cache(maxsize=16)
+@functools.lru_cache(maxsize=4)
 def node_terms(dynamics: Dynamics, grid: Grid, dtype: str, fill: int) -> NodeTerms | None:
     """The reduced terms of a model on a grid in ``dtype`` (its innermost axis with ``fill``
     lane slots, `grid_ops.states`), or None for a grid above `MAX_POINTS`. Evaluated once per
@@ -87,7 +91,7 @@ def node_terms(dynamics: Dynamics, grid: Grid, dtype: str, fill: int) -> NodeTer
 
     def keep(a):
         r = reduce_axes(a)
-        return r if r.size <= max(1, points * MAX_FRACTION) else None
+        return r if r.size <= max(1, min(points * MAX_FRACTION, MAX_VALUES)) else None
 
     def at_nodes(fn):
         """``fn`` at every node, reduced entry by entry: one group of terms at a time, each
