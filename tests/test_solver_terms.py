@@ -13,30 +13,12 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
+from dynamics.analytic import Air3D
 from hjreach.grid import Grid
-from hjreach.sets import Ball, Box
+from hjreach.sets import Ball
 from hjreach.solver import SolverSettings, solve
 from hjreach.solver import terms as T
 from hjreach.solver.system import AffineDynamics
-
-
-@dataclass(frozen=True)
-class Air3D(AffineDynamics):
-    """Relative Dubins cars (speed 1, the evader's turn rate in [-1, 1], the pursuer's too)."""
-
-    control_mode: str = "max"
-    disturbance_mode: str = "min"
-    control_set = Box([-1.0], [1.0])
-    disturbance_set = Box([-1.0], [1.0])
-
-    def drift(self, x):
-        return jnp.array([-1.0 + jnp.cos(x[2]), jnp.sin(x[2]), 0.0 * x[0]])
-
-    def control_matrix(self, x):
-        return jnp.array([[x[1]], [-x[0]], [-1.0 + 0 * x[0]]])
-
-    def disturbance_matrix(self, x):
-        return jnp.array([[0.0], [0.0], [1.0]], dtype=x.dtype)
 
 
 @dataclass(frozen=True)
@@ -66,6 +48,10 @@ class OwnHamiltonian(Air3D):
         return AffineDynamics.partial_bounds(self, x)
 
 
+#: Air3D (`dynamics.analytic`) at unit speeds, the scale of GRID
+AIR3D = Air3D(evader_speed=1.0, pursuer_speed=1.0)
+OWN = OwnHamiltonian(evader_speed=1.0, pursuer_speed=1.0)
+
 GRID = Grid([-3.0, -2.0, 0.0], [3.0, 2.0, 2 * np.pi], (23, 19, 21), periodic=(False, False, True))
 
 
@@ -94,7 +80,7 @@ def test_reduce_axes_keeps_exactly_the_axes_a_term_varies_on():
 
 
 def test_node_terms_of_air3d_vary_along_the_axes_of_its_formulas():
-    t = T.node_terms(Air3D(), GRID, "float32", 0)
+    t = T.node_terms(AIR3D, GRID, "float32", 0)
     # the heading alone; 0 * x is -0.0 where x < 0, so that entry keeps the x axis (the sign)
     assert [a.shape for a in t.f] == [(1, 1, 21), (1, 1, 21), (23, 1, 1)]
     assert [r[0].shape for r in t.g] == [(1, 19, 1), (23, 1, 1), (1, 1, 1)]  # y, -x, -1
@@ -111,20 +97,23 @@ def test_node_terms_of_air3d_vary_along_the_axes_of_its_formulas():
     assert c.f[0] is None  # varies along every axis: left to the stage
     assert c.f[1].shape == (23, 1, 21) and c.f[2].shape == (1, 1, 21)
     assert c.d is None and c.g[1][1].shape == (23, 1, 1)
-    own = T.node_terms(OwnHamiltonian(), GRID, "float32", 0)
+    own = T.node_terms(OWN, GRID, "float32", 0)
     assert own.f is None and own.g is None  # the Hamiltonian is the model's own
+    # a local LF solve bounds its own dissipation: no alpha, and nothing at all for OWN
+    assert T.node_terms(AIR3D, GRID, "float32", 0, alpha=False).half_alpha is None
+    assert T.node_terms(OWN, GRID, "float32", 0, alpha=False) is None
 
 
 @pytest.mark.parametrize(
     "model,settings,kind",
     [
-        (Air3D(), SolverSettings(dtype="float32"), "brt"),
-        (Air3D(), SolverSettings(scheme="eno2", integrator="rk2"), "brs"),
-        (Air3D(), SolverSettings(dissipation="local"), "brt"),
-        (Air3D(), SolverSettings(dissipation="local_local", boundary="constant"), "brt"),
+        (AIR3D, SolverSettings(dtype="float32"), "brt"),
+        (AIR3D, SolverSettings(scheme="eno2", integrator="rk2"), "brs"),
+        (AIR3D, SolverSettings(dissipation="local"), "brt"),
+        (AIR3D, SolverSettings(dissipation="local_local", boundary="constant"), "brt"),
         (Coupled(), SolverSettings(dtype="float32"), "brt"),
         (Coupled(), SolverSettings(scheme="upwind1", lanes=1), "max_cost"),
-        (OwnHamiltonian(), SolverSettings(), "brt"),
+        (OWN, SolverSettings(), "brt"),
     ],
 )
 def test_a_solve_reading_the_terms_is_the_solve_evaluating_them(model, settings, kind):
@@ -144,12 +133,12 @@ def test_a_solve_reading_the_terms_is_the_solve_evaluating_them(model, settings,
 def test_a_grid_above_the_limit_keeps_the_stage_s_own_evaluation(monkeypatch):
     monkeypatch.setattr(T, "MAX_POINTS", GRID.size - 1)
     T.node_terms.cache_clear()
-    assert T.node_terms(Air3D(), GRID, "float32", 0) is None
-    v = _solve(Air3D(), SolverSettings(dtype="float32"))
+    assert T.node_terms(AIR3D, GRID, "float32", 0) is None
+    v = _solve(AIR3D, SolverSettings(dtype="float32"))
     monkeypatch.undo()
     T.node_terms.cache_clear()
     jax.clear_caches()
-    assert np.max(np.abs(v - _solve(Air3D(), SolverSettings(dtype="float32")))) <= 1e-6 * np.ptp(v)
+    assert np.max(np.abs(v - _solve(AIR3D, SolverSettings(dtype="float32")))) <= 1e-6 * np.ptp(v)
 
 
 def test_node_terms_setting_is_checked():

@@ -142,8 +142,8 @@ class SolverSettings:
         on (`hjreach.solver.terms`), instead of the stage evaluating them at every node; False
         turns it off. Unsharded solves only. The same values, so the same answer up to the
         round-off of a transcendental evaluated in another XLA program (an ulp, which long
-        float32 solves can amplify); a stage on Air3D 101^3 or the quad 31^4 takes about 0.7 of
-        the time (benchmarks/README.md).
+        float32 solves can amplify). With the shared WENO5 window, a stage on Air3D 101^3 and
+        the quad 31^4 became 1.85x and 1.61x faster (`stage_profile.py`, benchmarks/README.md).
     """
 
     scheme: str = "weno5"
@@ -334,7 +334,7 @@ def _make_rhs(dynamics: Dynamics, grid: Grid, prog: _Program, alpha, plan=None):
 
     # the model's terms, reduced to the axes they vary on (`hjreach.solver.terms`); unsharded only
     terms = (
-        _terms.node_terms(dynamics, grid, prog.dtype, fill)
+        _terms.node_terms(dynamics, grid, prog.dtype, fill, prog.dissipation == "global")
         if plan is None and prog.node_terms
         else None
     )

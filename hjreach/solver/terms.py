@@ -45,13 +45,14 @@ class NodeTerms:
     """Reduced terms: numpy arrays of the grid's rank with length-1 axes where a term does not
     vary, or None where the stage computes the term itself.
 
-    half_alpha: ``alpha_i / 2`` per axis (the Lax-Friedrichs factor; halving is exact in binary).
+    half_alpha: ``alpha_i / 2`` per axis (the Lax-Friedrichs factor; halving is exact in binary),
+        or None when the solve's dissipation is not the global one (it bounds its own).
     f, g, d: the drift (n entries) and the input matrices as rows of entries, for an
         `AffineDynamics` that keeps its own Hamiltonian (else None; ``d`` None without a
         disturbance).
     """
 
-    half_alpha: tuple
+    half_alpha: tuple | None
     f: tuple | None
     g: tuple | None
     d: tuple | None
@@ -77,16 +78,19 @@ def affine_hamiltonian(dynamics: Dynamics) -> bool:
 
 
 @functools.lru_cache(maxsize=4)
-def node_terms(dynamics: Dynamics, grid: Grid, dtype: str, fill: int) -> NodeTerms | None:
+def node_terms(
+    dynamics: Dynamics, grid: Grid, dtype: str, fill: int, alpha: bool = True
+) -> NodeTerms | None:
     """The reduced terms of a model on a grid in ``dtype`` (its innermost axis with ``fill``
-    lane slots, `grid_ops.states`), or None for a grid above `MAX_POINTS`. Evaluated once per
-    (model, grid, dtype, fill), also when called inside a trace."""
+    lane slots, `grid_ops.states`); ``alpha``: also the global LF coefficients. None for a grid
+    above `MAX_POINTS`, or when there is nothing to evaluate (no ``alpha`` and a model with its
+    own Hamiltonian). Evaluated once per argument tuple, also when called inside a trace."""
     shape = grid.shape[:-1] + (grid.shape[-1] + fill,)
     points = math.prod(shape)
-    if points > MAX_POINTS:
+    affine = affine_hamiltonian(dynamics)
+    if points > MAX_POINTS or not (alpha or affine):
         return None
     nd = grid.ndim
-    affine = affine_hamiltonian(dynamics)
     has_d = affine and dynamics._infos()[1] is not None
 
     def keep(a):
@@ -111,9 +115,8 @@ def node_terms(dynamics: Dynamics, grid: Grid, dtype: str, fill: int) -> NodeTer
             for i in range(vals.shape[-2])
         )
 
-    half = at_nodes(lambda x: 0.5 * dynamics.partial_bounds(x))
     return NodeTerms(
-        half_alpha=half,
+        half_alpha=at_nodes(lambda x: 0.5 * dynamics.partial_bounds(x)) if alpha else None,
         f=at_nodes(dynamics.drift) if affine else None,
         g=at_nodes(dynamics.control_matrix) if affine else None,
         d=at_nodes(dynamics.disturbance_matrix) if has_d else None,

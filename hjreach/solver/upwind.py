@@ -66,10 +66,13 @@ def weno5(padded: Array, axis: int, dx: float) -> tuple[Array, Array]:
     The left-biased derivative at node i + 1 and the right-biased one at node i read the same
     window ``w = d_{i-2..i+2}`` (reversed for the right one), so their three smoothness indicators
     are the same three numbers (beta_1 of one is beta_3 of the other, beta_2 is shared): each
-    window's indicators and weights are computed once and both weighted sums are formed from
-    them (Jiang & Shu's scheme unchanged, about a third fewer operations than two separate
-    sides). The two window arrays pass an optimization barrier, so XLA writes them once instead
-    of evaluating the window twice inside each consumer."""
+    window's indicators and weights are written once and both weighted sums are formed from them
+    (Jiang & Shu's scheme unchanged; 94 operations per window against 130 for two sides apart).
+    Whether the sharing survives compilation is XLA's choice: inside the solver's stage it fuses
+    everything into one pass and evaluates each window for both nodes that read it (no memory
+    traffic for the windows, no saving of operations; benchmarks/README.md, 2026-12-24 night).
+    The optimization barrier on the two window arrays keeps them apart when this is called on
+    its own."""
     n = padded.shape[axis] - 6
     d = _diffs(padded, axis, dx)  # node i <-> padded i+3; D^- phi_i = d_{i+2}
     v1, v2, v3, v4, v5 = (_shift(d, axis, k, n + 1) for k in range(5))  # window w: d_{w..w+4}
