@@ -165,9 +165,10 @@ def best_time(f, x, reps: int, *, chain: bool = False) -> float:
 def _machine() -> dict:
     """Attainable float32 flop rate (eight independent fused degree-32 Horner chains summed: 522
     flop per element over 1 M elements, the size of the full grids, so arithmetic and not memory
-    bounds it) and copy
-    bandwidth (y = x + 1 in place over 64 M elements, 256 MB: 8 B per element), best of 7, with
-    every core XLA uses. Runs in its own process, as the solves do."""
+    bounds it; the better of 256- and 512-bit vectors, the widths `SolverSettings.vector_width`
+    offers on an AVX-512 machine) and copy bandwidth (y = x + 1 in place over 64 M elements,
+    256 MB: 8 B per element), best of 7, with every core XLA uses. Runs in its own process, as
+    the solves do."""
     import jax
     import jax.numpy as jnp
     import numpy as np
@@ -176,7 +177,6 @@ def _machine() -> dict:
     # stencil's independent terms
     coefs = np.linspace(-0.99, 0.99, 8 * 33).reshape(8, 33)
 
-    @jax.jit
     def horner(x):
         acc = jnp.zeros_like(x)
         ys = [jnp.full_like(x, float(c[0])) for c in coefs]
@@ -187,10 +187,18 @@ def _machine() -> dict:
         return acc * 1e-3 + x  # stays in [-0.5, 0.5]: the next call sees the same kind of input
 
     x = jnp.asarray(np.random.default_rng(0).uniform(-0.5, 0.5, 1 << 20), jnp.float32)
-    flops = (2 * 32 * 8 + 8 + 2) * x.size / best_time(horner, x, 7, chain=True)
+    rates = {}
+    for width in (256, 512):
+        f = jax.jit(horner, compiler_options={"xla_cpu_prefer_vector_width": width})
+        rates[width] = (2 * 32 * 8 + 8 + 2) * x.size / best_time(f, x, 7, chain=True)
     big = jnp.zeros(1 << 26, jnp.float32)
     bw = 8 * big.size / best_time(jax.jit(lambda a: a + 1.0, donate_argnums=0), big, 7, chain=True)
-    return {"gflops": flops / 1e9, "gbs": bw / 1e9, "devices": jax.device_count()}
+    return {
+        "gflops": max(rates.values()) / 1e9,
+        "gflops_by_width": {w: r / 1e9 for w, r in rates.items()},
+        "gbs": bw / 1e9,
+        "devices": jax.device_count(),
+    }
 
 
 def floor_s(problem: str, shape, steps: int, machine: dict) -> tuple[float, float]:
@@ -872,8 +880,9 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as tmp:
         machine = _spawn("machine", "none", [1], str(Path(tmp) / "machine.npy"))
         print(
-            f"machine: attainable {machine['gflops']:.1f} Gflop/s float32 (fused Horner polynomial), "
-            f"copy bandwidth {machine['gbs']:.1f} GB/s (y = x + 1, 256 MB), {machine['devices']} "
+            f"machine: attainable {machine['gflops']:.1f} Gflop/s float32 (fused Horner polynomial; "
+            + ", ".join(f"{v:.1f} at {w} bits" for w, v in machine["gflops_by_width"].items())
+            + f"), copy bandwidth {machine['gbs']:.1f} GB/s (y = x + 1, 256 MB), {machine['devices']} "
             f"XLA device(s); floor counts {FLOP_PER_AXIS} d + {FLOP_FIXED} flop and "
             f"{BYTES_PER_POINT} B per point per stage (the derivation is in this script)"
         )

@@ -69,6 +69,12 @@ def main() -> None:
         default=None,
         help="SolverSettings.lanes (default: the settings' own; 1: the innermost axis unpadded)",
     )
+    ap.add_argument(
+        "--vector-width",
+        type=int,
+        default=None,
+        help="SolverSettings.vector_width in bits (default: the settings' own)",
+    )
     args = ap.parse_args()
 
     import jax
@@ -82,16 +88,18 @@ def main() -> None:
 
     shape = tuple(args.shape or SIZES["full"][args.problem])
     dyn, grid, l, kw, settings = hjreach_problem(args.problem, shape)
-    if args.lanes is not None:
-        import dataclasses
+    import dataclasses
 
+    if args.lanes is not None:
         settings = dataclasses.replace(settings, lanes=args.lanes)
+    if args.vector_width is not None:
+        settings = dataclasses.replace(settings, vector_width=args.vector_width)
     _, prog, v0, aux = S._prepare(
         dyn, grid, l, kw["kind"], settings, None, kw.get("cost"), track_ttr=False
     )
     dt = np.float32(1e-4)
     aux_j = {k: jnp.asarray(v) for k, v in aux.items()}
-    lowered = S._advance.lower(
+    lowered = S._advance(prog.vector_width).lower(
         dyn, grid, prog, jnp.asarray(v0), None, np.float32(0), 3, dt, dt, aux_j
     )
     hlo = lowered.compile().as_text()
@@ -102,7 +110,8 @@ def main() -> None:
     print(
         f"{args.problem} {'x'.join(map(str, shape))} ({pts} points), WENO5 + TVD-RK3 + global LF, "
         f"float32, jax {jax.__version__}, {os.cpu_count()} CPU cores, innermost axis carried "
-        f"with {S._lane_fill(grid, prog)} lane slots (lanes={settings.lanes})"
+        f"with {S._lane_fill(grid, prog)} lane slots (lanes={prog.lanes}), vectors of "
+        f"{prog.vector_width} bits"
     )
     print(f"grid-sized passes in one RK3 step (XLA's fusions that write >= {pts} values):")
     for name, dims in passes:
@@ -113,12 +122,16 @@ def main() -> None:
     )
 
     v = jnp.asarray(v0)
+    options = {"xla_cpu_prefer_vector_width": prog.vector_width}
     width = U.SCHEMES["weno5"][1]
     print(f"pieces (best of {args.reps}):")
     for i in range(grid.ndim):
         bc = bc_mod.periodic if grid.periodic[i] else bc_mod.BOUNDARIES[settings.boundary]
-        pad = jax.jit(lambda v, i=i, bc=bc: bc(v, i, width))
-        pair = jax.jit(lambda v, i=i, bc=bc: U.weno5(bc(v, i, width), i, grid.spacing[i]))
+        pad = jax.jit(lambda v, i=i, bc=bc: bc(v, i, width), compiler_options=options)
+        pair = jax.jit(
+            lambda v, i=i, bc=bc: U.weno5(bc(v, i, width), i, grid.spacing[i]),
+            compiler_options=options,
+        )
         tp, tw = best_time(pad, v, args.reps), best_time(pair, v, args.reps)
         print(
             f"  axis {i}: ghost cells {tp * 1e3:7.2f} ms, pad + WENO5 pair {tw * 1e3:7.2f} ms "
@@ -126,7 +139,7 @@ def main() -> None:
         )
     fill = S._lane_fill(grid, prog)
     alpha = S._alpha_grid(dyn, grid, jnp.dtype(settings.dtype), None, fill)
-    rhs = jax.jit(S._make_rhs(dyn, grid, prog, alpha))
+    rhs = jax.jit(S._make_rhs(dyn, grid, prog, alpha), compiler_options=options)
     t_rhs = best_time(rhs, S._lane_pad(v, grid.ndim, fill), args.reps)
     flop = flop_per_point(grid.ndim)
     print(

@@ -51,7 +51,7 @@ def _dubins(shape):
 
 
 def _both(run, settings):
-    """(lanes=8, lanes=1) answers of ``run(settings)``."""
+    """(default lanes, lanes=1) answers of ``run(settings)``."""
     return run(settings), run(dataclasses.replace(settings, lanes=1))
 
 
@@ -71,13 +71,9 @@ def test_padded_innermost_axis_gives_the_unpadded_answer(
     problem, shape, scheme, boundary, dissipation, dtype
 ):
     dyn, g, l = (_di if problem == "di" else _dubins)(shape)
-    assert (
-        S._lane_fill(
-            g, S._Program(scheme, dissipation, "rk3", boundary, True, False, False, False, dtype, 8)
-        )
-        > 0
-    )
     base = SolverSettings(scheme=scheme, boundary=boundary, dissipation=dissipation, dtype=dtype)
+    prog = S._Program(scheme, dissipation, "rk3", boundary, True, False, False, False, dtype)
+    assert S._lane_fill(g, dataclasses.replace(prog, lanes=S._lanes(base))) > 0
     a, b = _both(lambda s: solve(dyn, g, l, [0.0, 0.3, 0.6], kind="brt", settings=s), base)
     assert a.steps == b.steps and a.status == b.status == "ok"
     tol = (1e-12 if dtype == "float64" else 5e-6) * float(np.abs(b.values).max())
@@ -139,13 +135,42 @@ def test_lanes_setting_is_checked_and_whole_vectors_need_no_slots():
     for bad in (0, -8, 2.5, True, 65):
         with pytest.raises(ConfigError, match="lanes"):
             SolverSettings(lanes=bad)
+    for bad in (0, 384, 1024, True, "512"):
+        with pytest.raises(ConfigError, match="vector_width"):
+            SolverSettings(vector_width=bad)
+    # None: one vector of the dtype (16 float32 or 8 float64 nodes at 512 bits)
+    assert S._lanes(SolverSettings(dtype="float32")) == 16
+    assert S._lanes(SolverSettings(dtype="float64")) == 8
+    assert S._lanes(SolverSettings(dtype="float32", vector_width=256)) == 8
+    assert S._lanes(SolverSettings(dtype="float64", vector_width=128)) == 2
+    assert S._lanes(SolverSettings(lanes=3, vector_width=128)) == 3
     prog = S._Program(
-        "weno5", "global", "rk3", "extrapolate_away", True, False, False, False, "float32", 8
+        "weno5", "global", "rk3", "extrapolate_away", True, False, False, False, "float32", 16
     )
-    assert S._lane_fill(Grid([0, 0], [1, 1], (9, 16)), prog) == 0
-    assert S._lane_fill(Grid([0, 0], [1, 1], (9, 31)), prog) == 1
-    assert S._lane_fill(Grid([0, 0], [1, 1], (9, 31)), dataclasses.replace(prog, lanes=1)) == 0
-    assert S._lane_fill(Grid([0, 0], [1, 1], (9, 101)), prog) == 3
-    # too many slots (more than 3, or more than a sixteenth of the axis): none
-    for n in (41, 57, 13, 51):
-        assert S._lane_fill(Grid([0, 0], [1, 1], (9, n)), prog) == 0, n
+
+    def fill(n, p=prog):
+        return S._lane_fill(Grid([0, 0], [1, 1], (9, n)), p)
+
+    assert [fill(n) for n in (16, 32, 31, 13, 101, 41, 57)] == [0, 0, 1, 3, 11, 7, 7]
+    assert fill(31, dataclasses.replace(prog, lanes=1)) == 0
+    assert fill(101, dataclasses.replace(prog, lanes=8)) == 3
+    # padding that would more than double the axis: none
+    assert [fill(n) for n in (3, 7, 8, 9)] == [0, 0, 8, 7]
+
+
+def test_vector_width_gives_the_same_answer_bit_for_bit():
+    """The compile option changes the vectors, not the operations: 128, 256 and 512 bits agree
+    exactly (each width its own compiled program), padded or not."""
+    dyn, g, l = _dubins((15, 13, 61))
+    runs = [
+        solve(dyn, g, l, [0.0, 0.4], kind="brt", settings=SolverSettings(vector_width=w, lanes=k))
+        for w in (128, 256, 512)
+        for k in (None, 1)
+    ]
+    assert runs[0].steps > 0 and np.max(np.abs(runs[0].final - l)) > 1e-3
+    for r in runs[1:]:
+        assert r.steps == runs[0].steps
+    for r in runs[2::2]:
+        assert np.array_equal(r.values, runs[0].values)
+    for r in runs[3::2]:
+        assert np.array_equal(r.values, runs[1].values)

@@ -97,6 +97,7 @@ Array = Any
 
 KINDS = ("brs", "brt", "reach_avoid", "max_cost")
 _DTYPES = ("float32", "float64")
+VECTOR_WIDTHS = (128, 256, 512)
 
 
 def enable_compilation_cache(path: str | os.PathLike | None = None) -> Path:
@@ -132,11 +133,20 @@ class SolverSettings:
         keeps the double integrator's normalized gap below 1.3 under refinement, but it is worse
         on Air3D and loses the convergence order of the quad workspace BRTs; used by the quad
         FaSTrack max-cost solves) or ``"extrapolate"`` (plain linear), see `hjreach.solver.boundary`.
-    lanes: an unsharded solve carries the grid's innermost axis padded to a multiple of this many
-        nodes when that takes only a few slots (`_lane_fill`: at most ``lanes // 2 - 1`` and a
-        sixteenth of the axis), the slots never read by a real node and dropped at the end; 1
-        turns it off. The answer is the same to round-off; a stage on 31^4 takes about half the
-        time (benchmarks/README.md, "stage_profile.py": the padded innermost axis).
+    vector_width: the widest vectors, in bits, that XLA:CPU's code generator may use in the
+        stepping loops (LLVM's prefer-vector-width, passed as a compile option of those loops
+        only): 512 (default) lets a machine with AVX-512 use its 16-float registers, one without
+        keeps its widest; 256 is XLA's own default. Ignored off CPU. The same operations in the
+        same order, so the same answer bit for bit. On this project's 2-core AVX-512 machine a
+        stage on the quad 31^4 took 0.64x the time of 256 (benchmarks/README.md, 2026-12-25).
+    lanes: an unsharded solve carries the grid's innermost axis padded to a whole number of
+        vectors of this many nodes (`_lane_fill`: when the padding at most doubles the axis), the
+        slots never read by a real node and dropped at the end; None (default): one vector,
+        ``vector_width`` over the dtype's bits (16 float32 or 8 float64 nodes at 512); 1 turns
+        it off. The answer is the same to round-off. A row that is not whole vectors leaves
+        XLA:CPU a scalar remainder loop that costs up to ten times as much per node: at 512
+        bits a stage on 31^3 x 13 took 2.7 ms padded to 16 against 16.5 ms unpadded
+        (benchmarks/README.md, 2026-12-25, ``stage_profile.py --lanes``).
     node_terms: evaluate the model's per-node terms (the global LF coefficients; an affine
         model's drift and input matrices) once per solve and keep each along the axes it varies
         on (`hjreach.solver.terms`), instead of the stage evaluating them at every node; False
@@ -152,7 +162,8 @@ class SolverSettings:
     cfl: float = 0.75
     dtype: str = "float64"
     boundary: str = "extrapolate_away"
-    lanes: int = 8
+    vector_width: int = 512
+    lanes: int | None = None
     node_terms: bool = True
 
     def __post_init__(self):
@@ -172,13 +183,20 @@ class SolverSettings:
         if not (0.0 < cfl <= 1.0):
             raise ConfigError("SolverSettings.cfl", f"must be in (0, 1], got {self.cfl}")
         object.__setattr__(self, "cfl", cfl)
-        if isinstance(self.lanes, bool) or not isinstance(self.lanes, (int, np.integer)):
+        if self.vector_width not in VECTOR_WIDTHS or isinstance(self.vector_width, bool):
             raise ConfigError(
-                "SolverSettings.lanes", f"must be an integer >= 1, got {self.lanes!r}"
+                "SolverSettings.vector_width",
+                f"got {self.vector_width!r}; valid: {', '.join(map(str, VECTOR_WIDTHS))} (bits)",
             )
-        if not 1 <= self.lanes <= 64:
-            raise ConfigError("SolverSettings.lanes", f"must be in [1, 64], got {self.lanes}")
-        object.__setattr__(self, "lanes", int(self.lanes))
+        object.__setattr__(self, "vector_width", int(self.vector_width))
+        if self.lanes is not None:
+            if isinstance(self.lanes, bool) or not isinstance(self.lanes, (int, np.integer)):
+                raise ConfigError(
+                    "SolverSettings.lanes", f"must be None or an integer >= 1, got {self.lanes!r}"
+                )
+            if not 1 <= self.lanes <= 64:
+                raise ConfigError("SolverSettings.lanes", f"must be in [1, 64], got {self.lanes}")
+            object.__setattr__(self, "lanes", int(self.lanes))
         if not isinstance(self.node_terms, (bool, np.bool_)):
             raise ConfigError(
                 "SolverSettings.node_terms", f"must be True or False, got {self.node_terms!r}"
@@ -242,20 +260,28 @@ class _Program:
     cost: bool  # V <- max(V, cost)
     track_ttr: bool  # carry T(x)
     dtype: str
-    lanes: int = 1  # SolverSettings.lanes
+    lanes: int = 1  # SolverSettings.lanes, resolved (`_prepare`)
     node_terms: bool = False  # SolverSettings.node_terms
+    vector_width: int = 512  # SolverSettings.vector_width
 
 
 def _lane_fill(grid: Grid, prog: _Program, plan=None) -> int:
-    """Slots past the innermost axis's last node (`SolverSettings.lanes`). Only a few: at most
-    ``lanes // 2 - 1`` and a sixteenth of the axis (31 -> 32 halves a quad stage, 101 -> 104 and
-    53 -> 56 gain 10-15 %, while 41 -> 48, 57 -> 64 and 13 -> 16 were 10-50 % slower; measured
-    with `stage_profile.py --lanes`, benchmarks/README.md). None under a sharded solve. (A
-    periodic axis wraps ``width + fill`` ghost nodes, fewer than its 16 fill <= n nodes.)"""
+    """Slots past the innermost axis's last node (`SolverSettings.lanes`): up to a whole number
+    of ``lanes``-node vectors, when that at most doubles the axis. None under a sharded solve.
+    (A periodic axis wraps ``width + fill`` ghost nodes, at most its ``n`` nodes plus the
+    stencil's width.) Measured at 512 bits with `stage_profile.py --lanes` on Air3D
+    101 x 101 x n and the quad 31^3 x n (benchmarks/README.md, 2026-12-25): the padded stage was
+    the faster for every n tried (13 to 101), by 1.4x (101 -> 112) to 6x (13 -> 16)."""
     n = grid.shape[-1]
     fill = -n % prog.lanes
-    few = fill <= prog.lanes // 2 - 1 and 16 * fill <= n
-    return fill if plan is None and few else 0
+    return fill if plan is None and fill <= n else 0
+
+
+def _lanes(settings: SolverSettings) -> int:
+    """`SolverSettings.lanes`, None resolved to one vector of the solve's dtype."""
+    if settings.lanes is not None:
+        return settings.lanes
+    return max(1, settings.vector_width // (8 * np.dtype(settings.dtype).itemsize))
 
 
 def _lane_pad(a, nd: int, fill: int):
@@ -400,6 +426,23 @@ def _make_rhs(dynamics: Dynamics, grid: Grid, prog: _Program, alpha, plan=None):
     return rhs
 
 
+def _width_jit(fn, static_argnums: tuple[int, ...]):
+    """``fn`` jitted once per `SolverSettings.vector_width`: ``_width_jit(fn, s)(width)`` is the
+    jit whose programs XLA:CPU compiles with that prefer-vector-width (a compile option, so each
+    width is a jit of its own; ``width`` is also in the `_Program` the loops take, so the
+    persistent cache keys differ too)."""
+
+    @functools.cache
+    def at(width: int):
+        return jax.jit(
+            fn,
+            static_argnums=static_argnums,
+            compiler_options={"xla_cpu_prefer_vector_width": width},
+        )
+
+    return at
+
+
 def _advance_impl(dynamics, grid, prog, v, ttr, tau0, n, dt_max, last, aux, plan=None):
     """``n`` steps from tau0: ``n - 1`` full CFL steps ``dt_max`` and a last one of ``last`` (the
     schedule of ToolboxLS and hj_reachability; `_schedule` computes ``n`` and ``last`` on the host
@@ -434,7 +477,7 @@ def _advance_impl(dynamics, grid, prog, v, ttr, tau0, n, dt_max, last, aux, plan
     return _lane_cut(v, nd, grid.shape[-1]), _lane_cut(ttr, nd, grid.shape[-1])
 
 
-_advance = jax.jit(_advance_impl, static_argnums=(0, 1, 2))
+_advance = _width_jit(_advance_impl, (0, 1, 2))
 
 
 def _block_specs(plan, prog, aux):
@@ -442,8 +485,7 @@ def _block_specs(plan, prog, aux):
     return blk, rep, (blk if prog.track_ttr else rep), {k: blk for k in aux}
 
 
-@functools.partial(jax.jit, static_argnums=(0, 1, 2, 3))
-def _advance_sharded(plan, dynamics, grid, prog, v, ttr, tau0, n, dt_max, last, aux):
+def _advance_sharded_impl(plan, dynamics, grid, prog, v, ttr, tau0, n, dt_max, last, aux):
     """`_advance_impl` on every block of the plan's mesh (`hjreach.solver.sharding`)."""
     blk, rep, t_spec, a_spec = _block_specs(plan, prog, aux)
     f = functools.partial(_advance_impl, dynamics, grid, prog, plan=plan)
@@ -453,6 +495,9 @@ def _advance_sharded(plan, dynamics, grid, prog, v, ttr, tau0, n, dt_max, last, 
         in_specs=(blk, t_spec, rep, rep, rep, rep, a_spec),
         out_specs=(blk, t_spec),
     )(v, ttr, tau0, n, dt_max, last, aux)
+
+
+_advance_sharded = _width_jit(_advance_sharded_impl, (0, 1, 2, 3))
 
 
 def _converge_impl(
@@ -523,11 +568,10 @@ def _converge_impl(
     return v, step, rate, peak, done
 
 
-_converge = jax.jit(_converge_impl, static_argnums=(0, 1, 2, 11))
+_converge = _width_jit(_converge_impl, (0, 1, 2, 11))
 
 
-@functools.partial(jax.jit, static_argnums=(0, 1, 2, 3, 12))
-def _converge_sharded(plan, dynamics, grid, prog, v, *args):
+def _converge_sharded_impl(plan, dynamics, grid, prog, v, *args):
     """`_converge_impl` on every block of the plan's mesh (scalars replicated)."""
     blk, rep, _, a_spec = _block_specs(plan, prog, args[-1])
     step0, dt, n_total, check_every, tol, rtol, peak0, margin, max_checks, aux = args
@@ -557,6 +601,9 @@ def _converge_sharded(plan, dynamics, grid, prog, v, *args):
         in_specs=(blk, *([rep] * 8), a_spec),
         out_specs=(blk, rep, rep, rep, rep),
     )(v, step0, dt, n_total, check_every, tol, rtol, peak0, max_checks, aux)
+
+
+_converge_sharded = _width_jit(_converge_sharded_impl, (0, 1, 2, 3, 12))
 
 
 # ------------------------------------------------------------------------------------------------
@@ -622,8 +669,9 @@ def _prepare(dynamics, grid, l, kind, settings, obstacle, cost, track_ttr=False)
         cost="cost" in aux,
         track_ttr=track_ttr,
         dtype=settings.dtype,
-        lanes=settings.lanes,
+        lanes=_lanes(settings),
         node_terms=settings.node_terms,
+        vector_width=settings.vector_width,
     )
     return settings, prog, v0, aux
 
@@ -786,12 +834,12 @@ def _run_intervals(dynamics, grid, prog, settings, v0, aux, times, progress, thr
         v = jnp.asarray(v0, dtype)
         aux_j = {k: jnp.asarray(a, dtype) for k, a in aux.items()}
         scalar = jnp.asarray
-        advance = _advance
+        advance = _advance(prog.vector_width)
     else:  # blocks on the mesh; scalars as numpy (replicated, also across processes)
         v = _sh.place(v0, shard, dtype)
         aux_j = {k: _sh.place(a, shard, dtype) for k, a in aux.items()}
         scalar = np.asarray
-        advance = functools.partial(_advance_sharded, shard)
+        advance = functools.partial(_advance_sharded(prog.vector_width), shard)
     ttr = (
         jnp.where(v <= 0, jnp.asarray(0, dtype), jnp.asarray(jnp.inf, dtype))
         if prog.track_ttr
@@ -1027,11 +1075,14 @@ def solve_to_convergence(
         if shard is None:
             aux_j = {k: jnp.asarray(a, dtype) for k, a in aux.items()}
             v = jnp.asarray(v0, dtype)
-            scalar, converge = jnp.asarray, _converge
+            scalar, converge = jnp.asarray, _converge(prog.vector_width)
         else:
             aux_j = {k: _sh.place(a, shard, dtype) for k, a in aux.items()}
             v = _sh.place(v0, shard, dtype)
-            scalar, converge = np.asarray, functools.partial(_converge_sharded, shard)
+            scalar, converge = (
+                np.asarray,
+                functools.partial(_converge_sharded(prog.vector_width), shard),
+            )
         step, rate, peak = 0, float("inf"), 0.0
         on = f" on {shard.devices} devices" if shard is not None else ""
         bar = _progress_bar(progress, max_time, f"{kind} to convergence {grid.shape}{on}")
