@@ -138,15 +138,16 @@ class SolverSettings:
         only): 512 (default) lets a machine with AVX-512 use its 16-float registers, one without
         keeps its widest; 256 is XLA's own default. Ignored off CPU. The same operations in the
         same order, so the same answer bit for bit. On this project's 2-core AVX-512 machine a
-        stage on the quad 31^4 took 0.64x the time of 256 (benchmarks/README.md, 2026-12-25).
+        stage on the quad 31^4 took 2.79 ms against 5.51 ms at 256 bits and 8 lanes (the
+        defaults until then; `benchmarks/lanes_and_width.py`, benchmarks/README.md, 2026-12-25).
     lanes: an unsharded solve carries the grid's innermost axis padded to a whole number of
         vectors of this many nodes (`_lane_fill`: when the padding at most doubles the axis), the
         slots never read by a real node and dropped at the end; None (default): one vector,
         ``vector_width`` over the dtype's bits (16 float32 or 8 float64 nodes at 512); 1 turns
         it off. The answer is the same to round-off. A row that is not whole vectors leaves
         XLA:CPU a scalar remainder loop that costs up to ten times as much per node: at 512
-        bits a stage on 31^3 x 13 took 2.7 ms padded to 16 against 16.5 ms unpadded
-        (benchmarks/README.md, 2026-12-25, ``stage_profile.py --lanes``).
+        bits a stage on 31^3 x 13 took 2.15 ms padded to 16 against 15.39 ms unpadded
+        (`benchmarks/lanes_and_width.py`, benchmarks/README.md, 2026-12-25).
     node_terms: evaluate the model's per-node terms (the global LF coefficients; an affine
         model's drift and input matrices) once per solve and keep each along the axes it varies
         on (`hjreach.solver.terms`), instead of the stage evaluating them at every node; False
@@ -269,9 +270,9 @@ def _lane_fill(grid: Grid, prog: _Program, plan=None) -> int:
     """Slots past the innermost axis's last node (`SolverSettings.lanes`): up to a whole number
     of ``lanes``-node vectors, when that at most doubles the axis. None under a sharded solve.
     (A periodic axis wraps ``width + fill`` ghost nodes, at most its ``n`` nodes plus the
-    stencil's width.) Measured at 512 bits with `stage_profile.py --lanes` on Air3D
-    101 x 101 x n and the quad 31^3 x n (benchmarks/README.md, 2026-12-25): the padded stage was
-    the faster for every n tried (13 to 101), by 1.4x (101 -> 112) to 6x (13 -> 16)."""
+    stencil's width.) Measured with `benchmarks/lanes_and_width.py` on Air3D 101 x 101 x n and
+    the quad 31^3 x n, n from 13 to 101 (benchmarks/README.md, 2026-12-25): at 512 bits the
+    padded stage was the faster for every n, by 1.08x (101 -> 112) to 7.6x (13 -> 16)."""
     n = grid.shape[-1]
     fill = -n % prog.lanes
     return fill if plan is None and fill <= n else 0

@@ -82,8 +82,8 @@ def weno5(padded: Array, axis: int, dx: float) -> tuple[Array, Array]:
     window. Whether the sharing survives compilation is XLA's choice: inside the solver's stage it
     fuses everything into one pass and evaluates each window for both nodes that read it (no
     memory traffic for the windows, no saving of operations; benchmarks/README.md, 2026-12-24
-    night). The optimization barrier on the two window arrays keeps them apart when this is called
-    on its own."""
+    night). The optimization barrier on the two window arrays is for backends that honour one;
+    XLA:CPU removes it before fusion (no barrier is left in its optimized HLO)."""
     n = padded.shape[axis] - 6
     d = _diffs(padded, axis, dx)  # node i <-> padded i+3; D^- phi_i = d_{i+2}
     v1, v2, v3, v4, v5 = (_shift(d, axis, k, n + 1) for k in range(5))  # window w: d_{w..w+4}
