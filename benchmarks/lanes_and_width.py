@@ -31,14 +31,13 @@ os.environ.setdefault("JAX_PLATFORMS", "cpu")
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from solver_vs_hj_reachability import hjreach_problem
+from stage_profile import stage_rhs
 
 SETTINGS = {"256/1": (256, 1), "256/8": (256, 8), "512/1": (512, 1), "512/16": (512, 16)}
 
 
 def stage_times(problem: str, shape: tuple[int, ...], rounds: int, calls: int) -> dict:
     """{setting: (slots, median ms per stage)} for one grid shape."""
-    import jax
-    import jax.numpy as jnp
     import numpy as np
 
     from hjreach.solver import solvers as S
@@ -52,12 +51,7 @@ def stage_times(problem: str, shape: tuple[int, ...], rounds: int, calls: int) -
         if (width, fill) in seen:
             continue
         seen.add((width, fill))
-        alpha = S._alpha_grid(dyn, grid, jnp.dtype(prog.dtype), None, fill)
-        rhs = jax.jit(
-            S._make_rhs(dyn, grid, prog, alpha),
-            compiler_options={"xla_cpu_prefer_vector_width": width},
-        )
-        v = S._lane_pad(jnp.asarray(v0), grid.ndim, fill)
+        rhs, v = stage_rhs(dyn, grid, prog, v0)
         rhs(v).block_until_ready()
         fns[name] = (rhs, v, fill)
     ms = {k: [] for k in fns}

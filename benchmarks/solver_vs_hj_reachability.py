@@ -173,6 +173,8 @@ def _machine() -> dict:
     import jax.numpy as jnp
     import numpy as np
 
+    from hjreach.solver.solvers import _compile_options
+
     # 8 independent chains per element (degree 32 each), so the FMA latency is hidden as in a
     # stencil's independent terms
     coefs = np.linspace(-0.99, 0.99, 8 * 33).reshape(8, 33)
@@ -189,7 +191,7 @@ def _machine() -> dict:
     x = jnp.asarray(np.random.default_rng(0).uniform(-0.5, 0.5, 1 << 20), jnp.float32)
     rates = {}
     for width in (256, 512):
-        f = jax.jit(horner, compiler_options={"xla_cpu_prefer_vector_width": width})
+        f = jax.jit(horner, compiler_options=_compile_options(width))
         rates[width] = (2 * 32 * 8 + 8 + 2) * x.size / best_time(f, x, 7, chain=True)
     big = jnp.zeros(1 << 26, jnp.float32)
     bw = 8 * big.size / best_time(jax.jit(lambda a: a + 1.0, donate_argnums=0), big, 7, chain=True)

@@ -56,6 +56,23 @@ def grid_passes(hlo: str, shape: tuple[int, ...]) -> list[tuple[str, tuple[int, 
     return out
 
 
+def stage_rhs(dyn, grid, prog, v0):
+    """(the solver's right-hand side, one RK stage, jitted as its loops are, with the program's
+    vector width; ``v0`` carried with the program's lane slots), as the stepping loop runs it."""
+    import jax
+    import jax.numpy as jnp
+
+    from hjreach.solver import solvers as S
+
+    fill = S._lane_fill(grid, prog)
+    alpha = S._alpha_grid(dyn, grid, jnp.dtype(prog.dtype), None, fill)
+    rhs = jax.jit(
+        S._make_rhs(dyn, grid, prog, alpha),
+        compiler_options=S._compile_options(prog.vector_width),
+    )
+    return rhs, S._lane_pad(jnp.asarray(v0), grid.ndim, fill)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--problem", choices=["air3d", "quad"], default="quad")
@@ -122,7 +139,7 @@ def main() -> None:
     )
 
     v = jnp.asarray(v0)
-    options = {"xla_cpu_prefer_vector_width": prog.vector_width}
+    options = S._compile_options(prog.vector_width)
     width = U.SCHEMES["weno5"][1]
     print(f"pieces (best of {args.reps}):")
     for i in range(grid.ndim):
@@ -137,10 +154,8 @@ def main() -> None:
             f"  axis {i}: ghost cells {tp * 1e3:7.2f} ms, pad + WENO5 pair {tw * 1e3:7.2f} ms "
             f"({tw / pts * 1e9:.2f} ns per point)"
         )
-    fill = S._lane_fill(grid, prog)
-    alpha = S._alpha_grid(dyn, grid, jnp.dtype(settings.dtype), None, fill)
-    rhs = jax.jit(S._make_rhs(dyn, grid, prog, alpha), compiler_options=options)
-    t_rhs = best_time(rhs, S._lane_pad(v, grid.ndim, fill), args.reps)
+    rhs, v_in = stage_rhs(dyn, grid, prog, v0)
+    t_rhs = best_time(rhs, v_in, args.reps)
     flop = flop_per_point(grid.ndim)
     print(
         f"  one right-hand side (a stage, alone): {t_rhs * 1e3:.2f} ms = {t_rhs / pts * 1e9:.2f} ns "

@@ -184,7 +184,7 @@ class SolverSettings:
         if not (0.0 < cfl <= 1.0):
             raise ConfigError("SolverSettings.cfl", f"must be in (0, 1], got {self.cfl}")
         object.__setattr__(self, "cfl", cfl)
-        if self.vector_width not in VECTOR_WIDTHS or isinstance(self.vector_width, bool):
+        if self.vector_width not in VECTOR_WIDTHS:  # (True == 1 is not in it either)
             raise ConfigError(
                 "SolverSettings.vector_width",
                 f"got {self.vector_width!r}; valid: {', '.join(map(str, VECTOR_WIDTHS))} (bits)",
@@ -282,7 +282,7 @@ def _lanes(settings: SolverSettings) -> int:
     """`SolverSettings.lanes`, None resolved to one vector of the solve's dtype."""
     if settings.lanes is not None:
         return settings.lanes
-    return max(1, settings.vector_width // (8 * np.dtype(settings.dtype).itemsize))
+    return settings.vector_width // (8 * np.dtype(settings.dtype).itemsize)
 
 
 def _lane_pad(a, nd: int, fill: int):
@@ -427,6 +427,11 @@ def _make_rhs(dynamics: Dynamics, grid: Grid, prog: _Program, alpha, plan=None):
     return rhs
 
 
+def _compile_options(width: int) -> dict:
+    """The XLA compile options of a stepping loop at `SolverSettings.vector_width` ``width``."""
+    return {"xla_cpu_prefer_vector_width": width}
+
+
 def _width_jit(fn, static_argnums: tuple[int, ...]):
     """``fn`` jitted once per `SolverSettings.vector_width`: ``_width_jit(fn, s)(width)`` is the
     jit whose programs XLA:CPU compiles with that prefer-vector-width (a compile option, so each
@@ -435,11 +440,7 @@ def _width_jit(fn, static_argnums: tuple[int, ...]):
 
     @functools.cache
     def at(width: int):
-        return jax.jit(
-            fn,
-            static_argnums=static_argnums,
-            compiler_options={"xla_cpu_prefer_vector_width": width},
-        )
+        return jax.jit(fn, static_argnums=static_argnums, compiler_options=_compile_options(width))
 
     return at
 
